@@ -1,0 +1,25 @@
+"""The Python face of the bcg_msgs interfaces: types, numpy conversion and bag I/O.
+
+Everything here works without a ROS runtime except :func:`to_rclpy` / :func:`from_rclpy`,
+which need the built ``bcg_msgs`` rclpy package.
+
+* :mod:`bcg_msgs_py.typestore` — the ``.msg`` definitions registered in a rosbags typestore;
+* :mod:`bcg_msgs_py.convert` — numpy arrays ⇄ messages (rosbags dataclasses, rclpy classes);
+* :mod:`bcg_msgs_py.bag` — rosbag2-compatible MCAP bags.
+"""
+
+from bcg_msgs_py.bag import BagError, BagInfo, BagMessage, BagWriter, TopicInfo, bag_info, read_messages
+from bcg_msgs_py.convert import (as_mapping, chunk_arrays, chunk_signal_names, from_rclpy,
+                                 make_chunk, make_header, stamp_to_ns, to_rclpy)
+from bcg_msgs_py.typestore import (BEAT_FEATURES, CHUNK_TYPES, FORCE_CHUNK, LIMB_BCG_CHUNK,
+                                   MSG_TYPES, PRESSURE_CHUNK, SIGNAL_WAVES, WAVE, WAVE_PAIR,
+                                   msg_dir, msg_text, typestore)
+
+__all__ = [
+    'BEAT_FEATURES', 'CHUNK_TYPES', 'FORCE_CHUNK', 'LIMB_BCG_CHUNK', 'MSG_TYPES',
+    'PRESSURE_CHUNK', 'SIGNAL_WAVES', 'WAVE', 'WAVE_PAIR',
+    'BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'TopicInfo',
+    'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_signal_names', 'from_rclpy', 'make_chunk',
+    'make_header', 'msg_dir', 'msg_text', 'read_messages', 'stamp_to_ns', 'to_rclpy',
+    'typestore',
+]

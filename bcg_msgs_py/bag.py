@@ -1,0 +1,254 @@
+"""rosbag2-compatible MCAP bags of bcg_msgs (and any Jazzy) messages, with no ROS runtime.
+
+A bag is a directory holding ``metadata.yaml`` and one ``.mcap`` file, as ``ros2 bag record
+-s mcap`` writes it; chunks are zstd-compressed inside the MCAP (rosbag2's "storage"
+compression: per-message compression makes bags rosbag2 rejects). Every channel embeds its
+``ros2msg`` schema with all dependencies, so ``mcap`` + ``mcap-ros2-support``, Foxglove and
+rosbag2 decode it with nothing of this project installed.
+
+Reading accepts such a directory or a bare ``.mcap`` file (through ``rosbags``'
+:class:`~rosbags.highlevel.AnyReader`); anything else fails with :class:`BagError`, whose
+message says what was wrong.
+
+Note on durability: the writer keeps the current chunk (1 MiB) in memory and writes the MCAP
+summary and ``metadata.yaml`` on :meth:`BagWriter.close`. A process killed before that leaves
+a bag the normal reader refuses; the recorder node (not this module) deals with that.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2 import WriterError
+
+from bcg_msgs_py.typestore import typestore
+
+__all__ = ['BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'TopicInfo', 'bag_info',
+           'read_messages']
+
+
+class BagError(Exception):
+    """A bag could not be opened, read or written; the message says why and what to do."""
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One message read from a bag.
+
+    Attributes
+    ----------
+    topic : str
+    msgtype : str
+        e.g. ``'bcg_msgs/msg/PressureChunk'``.
+    log_time_ns : int
+        Bag (receive / log) time, integer nanoseconds.
+    msg : object
+        The deserialized rosbags dataclass.
+    """
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    msg: Any
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic held in a bag: name, type and number of messages."""
+
+    topic: str
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """What a bag holds.
+
+    Attributes
+    ----------
+    path : Path
+    topics : tuple of TopicInfo
+        Sorted by topic name.
+    message_count : int
+    start_ns, end_ns : int
+        First and last log time, integer nanoseconds (0 for an empty bag).
+    """
+
+    path: Path
+    topics: tuple[TopicInfo, ...]
+    message_count: int
+    start_ns: int
+    end_ns: int
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds from the first to the last message."""
+        return (self.end_ns - self.start_ns) / 1e9
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag directory.
+
+    >>> with BagWriter('out/demo') as bag:                          # doctest: +SKIP
+    ...     bag.write('/bp', make_chunk(PRESSURE_CHUNK, ...), log_time_ns=0)
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory to create. It must not exist unless ``overwrite`` is true.
+    overwrite : bool
+        Replace an existing bag directory at ``path``.
+
+    Messages are given as rosbags dataclasses (serialized here) or as CDR ``bytes`` already
+    serialized (e.g. from a raw rclpy subscription), in non-decreasing or any log-time order.
+    """
+
+    def __init__(self, path: str | Path, *, overwrite: bool = False) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            if not overwrite:
+                raise BagError(f'{self.path} already exists; choose another path or pass '
+                               'overwrite=True (--overwrite) to replace it')
+            if not (self.path / 'metadata.yaml').is_file() and any(self.path.iterdir()):
+                raise BagError(f'{self.path} exists and is not a bag; refusing to replace it')
+            shutil.rmtree(self.path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._store = typestore()
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._writer.open()
+        self._connections: dict[str, Any] = {}
+        self._types: dict[str, str] = {}
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """Declare a topic and its type (``'pkg/msg/Name'``) before writing to it."""
+        if topic in self._connections:
+            if self._types[topic] != msgtype:
+                raise BagError(f'topic {topic} was added as {self._types[topic]}, not {msgtype}')
+            return
+        if msgtype not in self._store.types:
+            raise BagError(f'unknown message type {msgtype!r} for topic {topic}')
+        try:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self._store)
+        except WriterError as exc:
+            raise BagError(f'cannot add topic {topic} to {self.path}: {exc}') from exc
+        self._types[topic] = msgtype
+
+    def write(self, topic: str, msg: Any, log_time_ns: int) -> None:
+        """Write one message (rosbags dataclass or CDR bytes) at a log time in nanoseconds.
+
+        The topic is added on first use when ``msg`` is a dataclass; raw bytes need a prior
+        :meth:`add_topic`.
+        """
+        if topic not in self._connections:
+            if isinstance(msg, (bytes, bytearray, memoryview)):
+                raise BagError(f'topic {topic} has no type yet: call add_topic() before '
+                               'writing serialized bytes to it')
+            self.add_topic(topic, msg.__msgtype__)
+        if not isinstance(msg, (bytes, bytearray, memoryview)):
+            if msg.__msgtype__ != self._types[topic]:
+                raise BagError(f'topic {topic} holds {self._types[topic]}, '
+                               f'got a {msg.__msgtype__}')
+            msg = self._store.serialize_cdr(msg, self._types[topic])
+        self._writer.write(self._connections[topic], int(log_time_ns), bytes(msg))
+
+    def close(self) -> None:
+        """Write the MCAP summary and ``metadata.yaml``; the bag is complete after this."""
+        self._writer.close()
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _open(path: str | Path) -> AnyReader:
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: no such bag (neither a bag directory nor an .mcap file)')
+    if path.is_dir() and not (path / 'metadata.yaml').is_file():
+        raise BagError(f'{path} is a directory without metadata.yaml: not a rosbag2 bag')
+    if path.is_file():
+        with path.open('rb') as f:
+            magic = f.read(8)
+        if magic != b'\x89MCAP0\r\n':
+            raise BagError(f'{path} is not an MCAP file (it starts with {magic[:8]!r}); '
+                           'give a rosbag2 bag directory or an .mcap file')
+    reader = AnyReader([path], default_typestore=typestore())
+    try:
+        reader.open()
+    except Exception as exc:  # rosbags raises several error types for unreadable input
+        raise BagError(f'{path} cannot be read as a bag: {exc}. If a recorder was killed '
+                       'while writing it, repair it first (bcg bag repair)') from exc
+    return reader
+
+
+def bag_info(path: str | Path) -> BagInfo:
+    """Return the topics, types, counts and time span of a bag."""
+    reader = _open(path)
+    try:
+        counts: dict[tuple[str, str], int] = {}
+        for conn in reader.connections:
+            key = (conn.topic, conn.msgtype)
+            counts[key] = counts.get(key, 0) + conn.msgcount
+        topics = tuple(TopicInfo(t, m, n) for (t, m), n in sorted(counts.items()))
+        total = sum(counts.values())
+        start, end = (reader.start_time, reader.end_time - 1) if total else (0, 0)  # end_time is exclusive
+        return BagInfo(Path(path), topics, total, start, end)
+    finally:
+        reader.close()
+
+
+def read_messages(path: str | Path, topics: Sequence[str] | None = None, *,
+                  msgtypes: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    """Yield the messages of a bag in log-time order, deserialized to rosbags dataclasses.
+
+    Parameters
+    ----------
+    path : str or Path
+        A rosbag2 bag directory or an ``.mcap`` file.
+    topics : sequence of str, optional
+        Only these topics; every one must be in the bag.
+    msgtypes : iterable of str, optional
+        Only topics of these types (e.g. ``[PRESSURE_CHUNK]``); at least one must be in the bag.
+
+    Raises
+    ------
+    BagError
+        The path is not a readable bag, or it lacks the requested topics / types; the message
+        lists what the bag holds.
+    """
+    reader = _open(path)
+    try:
+        held = sorted({(c.topic, c.msgtype) for c in reader.connections})
+        listing = ', '.join(f'{t} ({m})' for t, m in held) or 'no topics'
+        conns = list(reader.connections)
+        if topics is not None:
+            missing = sorted(set(topics) - {t for t, _ in held})
+            if missing:
+                raise BagError(f'{path} has no topic {", ".join(missing)}; it holds: {listing}')
+            conns = [c for c in conns if c.topic in set(topics)]
+        if msgtypes is not None:
+            wanted = set(msgtypes)
+            conns = [c for c in conns if c.msgtype in wanted]
+            if not conns:
+                raise BagError(f'{path} has no topic of type {", ".join(sorted(wanted))}; '
+                               f'it holds: {listing}')
+        for conn, log_time, raw in reader.messages(connections=conns):
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # a corrupt message: say which, never a bare traceback
+                raise BagError(f'{path}: message on {conn.topic} at {log_time} ns does not '
+                               f'decode as {conn.msgtype}: {exc}') from exc
+            yield BagMessage(conn.topic, conn.msgtype, log_time, msg)
+    finally:
+        reader.close()

@@ -1,0 +1,259 @@
+"""numpy arrays ⇄ bcg_msgs messages, for rosbags dataclasses and rclpy message classes.
+
+Two message flavours meet here:
+
+* **rosbags dataclasses** (``typestore().types[...]``): what bags are written from and read
+  into, with no ROS runtime. Sequence fields hold numpy arrays. This is the neutral form the
+  rest of the project builds with :func:`make_chunk` and reads with :func:`chunk_arrays`.
+* **rclpy message classes** (``bcg_msgs.msg.*``): what nodes publish. Sequence fields hold
+  :class:`array.array`.
+
+:func:`to_rclpy` and :func:`from_rclpy` convert between the two for any type in the
+typestore, walking the field definitions parsed from the ``.msg`` files once per type. Numeric
+sequences take a fast path (one buffer copy, no per-element Python loop): filling an rclpy
+``float64[]`` from ``array.array('d', a.tobytes())`` costs about a microsecond where
+assigning a numpy array costs 8-40 µs (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import array
+import functools
+import importlib
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from rosbags.interfaces import Nodetype
+
+from bcg_msgs_py.typestore import CHUNK_TYPES, typestore
+
+__all__ = [
+    'as_mapping',
+    'chunk_arrays',
+    'chunk_signal_names',
+    'from_rclpy',
+    'make_chunk',
+    'make_header',
+    'stamp_to_ns',
+    'to_rclpy',
+]
+
+_NS = 1_000_000_000
+
+# ROS numeric base type -> (array.array typecode, numpy dtype)
+_NUMERIC = {
+    'float64': ('d', np.float64), 'float32': ('f', np.float32),
+    'int8': ('b', np.int8), 'uint8': ('B', np.uint8),
+    'int16': ('h', np.int16), 'uint16': ('H', np.uint16),
+    'int32': ('i', np.int32), 'uint32': ('I', np.uint32),
+    'int64': ('q', np.int64), 'uint64': ('Q', np.uint64),
+}
+_SCALAR = {name: (float if name.startswith('float') else int) for name in _NUMERIC}
+_SCALAR.update({'bool': bool, 'string': str, 'wstring': str, 'char': int, 'byte': bytes,
+                'octet': bytes})
+
+
+# --- headers and stamps -------------------------------------------------------------------
+
+def stamp_to_ns(stamp: Any) -> int:
+    """Return a ``builtin_interfaces/Time`` (either flavour) as integer nanoseconds."""
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def make_header(stamp_ns: int, frame_id: str = '') -> Any:
+    """Return a rosbags ``std_msgs/msg/Header`` for a stamp in integer nanoseconds (>= 0)."""
+    if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)) or stamp_ns < 0:
+        raise ValueError(f'stamp_ns must be a non-negative integer number of nanoseconds, '
+                         f'got {stamp_ns!r}')
+    types = typestore().types
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    return types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+        frame_id=str(frame_id))
+
+
+# --- sampled-signal chunks ----------------------------------------------------------------
+
+@functools.cache
+def chunk_signal_names(msgtype: str) -> tuple[str, ...]:
+    """Return the sample-array field names of a chunk type, in definition order.
+
+    >>> chunk_signal_names('bcg_msgs/msg/PressureChunk')
+    ('p0_inlet', 'p1_arch', 'p2_outlet')
+    """
+    if msgtype not in CHUNK_TYPES:
+        raise KeyError(f'{msgtype!r} is not a chunk type; chunk types: {", ".join(CHUNK_TYPES)}')
+    fields = typestore().fielddefs[msgtype][1]
+    return tuple(name for name, (kind, spec) in fields
+                 if kind == Nodetype.SEQUENCE and spec[0] == (Nodetype.BASE, ('float64', 0)))
+
+
+def make_chunk(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
+               frame_id: str = '', **signals: ArrayLike) -> Any:
+    """Build a chunk message (rosbags dataclass) from numpy arrays.
+
+    Parameters
+    ----------
+    msgtype : str
+        One of :data:`~bcg_msgs_py.typestore.CHUNK_TYPES`.
+    stamp_ns : int
+        Time of the first sample, integer nanoseconds.
+    sample_rate : float
+        Samples per second (Hz), finite and > 0.
+    first_sample_index : int
+        Index of the first sample since the stream began, >= 0.
+    frame_id : str, optional
+        Subject / source id carried in the header.
+    **signals : array_like, shape (n,)
+        One 1-D array per sample field of the type (e.g. ``p0_inlet``, ``p1_arch``,
+        ``p2_outlet`` in Pa), all of the same length ``n``; converted to float64.
+
+    Raises
+    ------
+    ValueError
+        A field is missing or unknown, arrays differ in length or are not 1-D, or the rate or
+        index is out of range. The message names the field.
+    """
+    names = chunk_signal_names(msgtype)
+    missing = [n for n in names if n not in signals]
+    unknown = [n for n in signals if n not in names]
+    if missing or unknown:
+        raise ValueError(f'{msgtype} takes the sample fields {", ".join(names)}; '
+                         f'missing: {", ".join(missing) or "none"}, '
+                         f'unknown: {", ".join(unknown) or "none"}')
+    if not (isinstance(sample_rate, (int, float, np.number)) and math.isfinite(sample_rate)
+            and sample_rate > 0):
+        raise ValueError(f'sample_rate must be a finite number > 0 Hz, got {sample_rate!r}')
+    if (isinstance(first_sample_index, bool)
+            or not isinstance(first_sample_index, (int, np.integer)) or first_sample_index < 0):
+        raise ValueError(f'first_sample_index must be an integer >= 0, got {first_sample_index!r}')
+    arrays = {}
+    for name in names:
+        a = np.ascontiguousarray(signals[name], dtype=np.float64)
+        if a.ndim != 1:
+            raise ValueError(f'{name} must be a 1-D array of samples, got shape {a.shape}')
+        arrays[name] = a
+    lengths = {name: a.size for name, a in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f'{msgtype} sample arrays must have equal lengths, got {lengths}')
+    return typestore().types[msgtype](
+        header=make_header(stamp_ns, frame_id), sample_rate=float(sample_rate),
+        first_sample_index=int(first_sample_index), **arrays)
+
+
+def chunk_arrays(msg: Any) -> dict[str, np.ndarray]:
+    """Return the sample arrays of a chunk message of either flavour as float64 numpy arrays.
+
+    For rclpy messages the arrays are views of the message's buffers (no copy); for rosbags
+    dataclasses they are the message's own arrays. Copy before modifying.
+    """
+    msgtype = _msgtype_of(msg)
+    return {name: np.frombuffer(getattr(msg, name), dtype=np.float64)
+            if isinstance(getattr(msg, name), array.array)
+            else np.asarray(getattr(msg, name), dtype=np.float64)
+            for name in chunk_signal_names(msgtype)}
+
+
+# --- rosbags dataclass <-> rclpy message --------------------------------------------------
+
+def to_rclpy(msg: Any) -> Any:
+    """Convert a rosbags dataclass of any registered type to the equal rclpy message.
+
+    Requires the built ``bcg_msgs`` (and the ROS 2 message packages) to be importable.
+    """
+    return _converter(msg.__msgtype__, 'rclpy')(msg)
+
+
+def from_rclpy(msg: Any, msgtype: str | None = None) -> Any:
+    """Convert an rclpy message to the equal rosbags dataclass.
+
+    ``msgtype`` (e.g. ``'bcg_msgs/msg/Wave'``) is derived from the message class when not
+    given.
+    """
+    return _converter(msgtype or _msgtype_of(msg), 'rosbags')(msg)
+
+
+def _msgtype_of(msg: Any) -> str:
+    """Return 'pkg/msg/Name' for a message of either flavour."""
+    name = getattr(msg, '__msgtype__', None)
+    if name:
+        return name
+    module = type(msg).__module__.split('.')  # rclpy: pkg.msg._name
+    if len(module) >= 2 and module[1] == 'msg':
+        return f'{module[0]}/msg/{type(msg).__name__}'
+    raise TypeError(f'{type(msg).__qualname__} is neither a rosbags nor an rclpy message')
+
+
+def _rclpy_class(msgtype: str) -> type:
+    pkg, kind, name = msgtype.split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+    except ImportError as exc:
+        raise ImportError(f'rclpy message package {pkg!r} is not importable ({exc}); '
+                          'run scripts/setup.sh to build bcg_msgs into the venv') from exc
+
+
+@functools.cache
+def _converter(msgtype: str, target: str) -> Callable[[Any], Any]:
+    """Compile a converter for one type into ``target`` ('rclpy' or 'rosbags')."""
+    store = typestore()
+    if msgtype not in store.fielddefs:
+        raise KeyError(f'{msgtype!r} is not in the typestore')
+    make = _rclpy_class(msgtype) if target == 'rclpy' else store.types[msgtype]
+    steps = [(name, _field_converter(kind, spec, target))
+             for name, (kind, spec) in store.fielddefs[msgtype][1]]
+
+    if target == 'rclpy':
+        def convert(value: Any) -> Any:
+            out = make()
+            for name, conv in steps:
+                setattr(out, name, conv(getattr(value, name)))
+            return out
+    else:
+        def convert(value: Any) -> Any:
+            return make(**{name: conv(getattr(value, name)) for name, conv in steps})
+    return convert
+
+
+def _field_converter(kind: Nodetype, spec: Any, target: str) -> Callable[[Any], Any]:
+    if kind == Nodetype.BASE:
+        return _SCALAR[spec[0]]
+    if kind == Nodetype.NAME:
+        return lambda v, t=spec: _converter(t, target)(v)
+    (elem_kind, elem_spec), _length = spec
+    if elem_kind == Nodetype.NAME:
+        return lambda seq, t=elem_spec: [_converter(t, target)(v) for v in seq]
+    base = elem_spec[0]
+    if base not in _NUMERIC:  # strings, bools: plain lists on both sides
+        return lambda seq, f=_SCALAR[base]: [f(v) for v in seq]
+    typecode, dtype = _NUMERIC[base]
+    if target == 'rosbags':
+        return lambda seq, d=dtype: np.array(seq, dtype=d)  # one buffer copy
+    if kind == Nodetype.ARRAY:  # rclpy holds fixed-size numeric arrays as numpy
+        return lambda seq, d=dtype: np.asarray(seq, dtype=d)
+    return lambda seq, c=typecode, d=dtype: array.array(
+        c, np.ascontiguousarray(seq, dtype=d).tobytes())
+
+
+def as_mapping(msg: Any) -> dict[str, Any]:
+    """Return a message of either flavour as nested plain Python data (for JSON output).
+
+    Numeric arrays become lists; nested messages become dicts; NaN stays NaN.
+    """
+    msgtype = _msgtype_of(msg)
+    out: dict[str, Any] = {}
+    for name, (kind, spec) in typestore().fielddefs[msgtype][1]:
+        value = getattr(msg, name)
+        if kind == Nodetype.NAME:
+            out[name] = as_mapping(value)
+        elif kind == Nodetype.BASE:
+            out[name] = _SCALAR[spec[0]](value)
+        elif spec[0][0] == Nodetype.NAME:
+            out[name] = [as_mapping(v) for v in value]
+        else:
+            out[name] = np.asarray(value).tolist()
+    return out
+

@@ -1,0 +1,21 @@
+"""Shared test set-up: DDS on loopback with a domain of its own, and sample messages."""
+
+from __future__ import annotations
+
+import os
+
+# Every process the project starts keeps DDS discovery on this machine (DESIGN.md), and each
+# test run gets its own domain so parallel runs never see each other's topics. This must
+# happen before rclpy is initialised anywhere.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+
+import pytest  # noqa: E402
+
+from msgsamples import make_samples  # noqa: E402
+
+
+@pytest.fixture
+def samples() -> dict[str, object]:
+    """One filled rosbags message of every bcg_msgs type."""
+    return make_samples()
