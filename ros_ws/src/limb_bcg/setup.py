@@ -1,0 +1,31 @@
+"""colcon / ament_python packaging of limb-bcg for a regular ROS 2 Jazzy install.
+
+The Python packages live at the top of the repository (bcg_nodes/, bcg_msgs_py/); this
+package reaches them through symlinks so there is one copy of the code. Outside colcon, the
+project installs with the top-level pyproject.toml (scripts/setup.sh).
+"""
+
+from setuptools import find_packages, setup
+
+package_name = 'limb_bcg'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(include=['bcg_nodes', 'bcg_nodes.*', 'bcg_msgs_py', 'bcg_msgs_py.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='limb-bcg maintainers',
+    maintainer_email='maintainers@limb-bcg.example.org',
+    description='Aortic blood pressure to limb ballistocardiogram, as ROS 2 nodes',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'bcg = bcg_nodes.cli:main',
+        ],
+    },
+)
