@@ -5,12 +5,14 @@ which need the built ``bcg_msgs`` rclpy package.
 
 * :mod:`bcg_msgs_py.typestore` — the ``.msg`` definitions registered in a rosbags typestore;
 * :mod:`bcg_msgs_py.convert` — numpy arrays ⇄ messages (rosbags dataclasses, rclpy classes);
-* :mod:`bcg_msgs_py.bag` — rosbag2-compatible MCAP bags.
+* :mod:`bcg_msgs_py.bag` — rosbag2-compatible MCAP bags;
+* :mod:`bcg_msgs_py.stream` — arrays ⇄ chunk streams in bags, with gaps and duplicates found.
 """
 
 from bcg_msgs_py.bag import BagError, BagInfo, BagMessage, BagWriter, TopicInfo, bag_info, read_messages
 from bcg_msgs_py.convert import (as_mapping, chunk_arrays, chunk_signal_names, from_rclpy,
                                  make_chunk, make_header, stamp_to_ns, to_rclpy)
+from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
 from bcg_msgs_py.typestore import (BEAT_FEATURES, CHUNK_TYPES, FORCE_CHUNK, LIMB_BCG_CHUNK,
                                    MSG_TYPES, PRESSURE_CHUNK, SIGNAL_WAVES, WAVE, WAVE_PAIR,
                                    msg_dir, msg_text, typestore)
@@ -18,8 +20,9 @@ from bcg_msgs_py.typestore import (BEAT_FEATURES, CHUNK_TYPES, FORCE_CHUNK, LIMB
 __all__ = [
     'BEAT_FEATURES', 'CHUNK_TYPES', 'FORCE_CHUNK', 'LIMB_BCG_CHUNK', 'MSG_TYPES',
     'PRESSURE_CHUNK', 'SIGNAL_WAVES', 'WAVE', 'WAVE_PAIR',
-    'BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'TopicInfo',
-    'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_signal_names', 'from_rclpy', 'make_chunk',
-    'make_header', 'msg_dir', 'msg_text', 'read_messages', 'stamp_to_ns', 'to_rclpy',
-    'typestore',
+    'BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'Segment', 'StreamReport', 'TopicInfo',
+    'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_signal_names', 'from_rclpy', 'join_chunks',
+    'make_chunk',
+    'make_header', 'msg_dir', 'msg_text', 'read_messages', 'read_stream', 'stamp_to_ns',
+    'to_rclpy', 'typestore', 'write_stream',
 ]
