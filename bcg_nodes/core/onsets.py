@@ -1,0 +1,400 @@
+"""Beat onsets (feet) of an arterial pressure wave, streaming, with artefacts flagged.
+
+Detection follows Zong et al. 2003 ("An open-source algorithm to detect onset of arterial
+blood pressure pulses", Computers in Cardiology 30:259-262), the detector behind PhysioNet's
+``wabp``:
+
+1. low-pass the pressure (2nd-order Butterworth, 16 Hz);
+2. the *slope sum function* SSF[n] = sum over the last 128 ms of the positive first
+   differences — it peaks on every systolic upstroke whatever the baseline;
+3. a beat is a crossing of an adaptive threshold by the SSF (a fraction of the median SSF
+   peak of recent beats, learnt from the first seconds), followed by a refractory period;
+4. the onset is then placed on the raw pressure by the **intersecting-tangent** method
+   (the foot used for pulse-transit timing): the tangent at the steepest point of the
+   upstroke meets the horizontal through the pressure minimum before it. The slope is taken
+   from a local least-squares (Savitzky-Golay) fit, so noise does not move the foot, and the
+   result has sub-sample resolution.
+
+Artefacts are flagged, not counted as beats: non-finite samples, pressure outside a
+physiological range (default 20-300 mmHg), flat lines (flush, saturation, a disconnected
+transducer) and pulses far smaller than recent beats. A beat whose search window touches a
+flagged span is not reported; the span is.
+
+Streaming: chunks of any size; the result does not depend on how the stream is cut (every
+decision is made by sample index on buffered data). Look-ahead: an onset is emitted once
+``latency_s`` (default 0.40 s) of samples after it have arrived, plus an initial learning
+period (``learn_s``, 3 s) before the first detection; memory is bounded by ``buffer_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from bcg_nodes.core.units import PA_PER_MMHG as MMHG
+
+__all__ = ['FlaggedSpan', 'Onset', 'OnsetConfig', 'OnsetDetector', 'detect_onsets']
+
+
+@dataclass(frozen=True)
+class OnsetConfig:
+    """Parameters of the onset detector (SI units; defaults after Zong et al. 2003).
+
+    Attributes
+    ----------
+    lowpass_hz : float
+        Cut-off of the low-pass applied before the slope sum (Hz).
+    ssf_window_s : float
+        Slope-sum window (s).
+    threshold_fraction : float
+        An SSF crossing of this fraction of the recent median SSF peak starts a beat.
+    refractory_s : float
+        No second beat within this time of a beat (s); 0.25 s allows up to 240 bpm.
+    learn_s : float
+        Initial period whose largest SSF peak seeds the threshold (s).
+    upstroke_s : float
+        The SSF peak (end of the upstroke) is searched this long after the crossing (s).
+    foot_search_s : float
+        The pressure minimum before the upstroke is searched this long before it (s).
+    slope_window_s : float
+        Length of the local least-squares fit used for the slope (s).
+    min_pa, max_pa : float
+        Physiological pressure range; samples outside are flagged (Pa).
+    flat_s : float
+        A run this long with no pressure change is flagged as a flat line (s).
+    flat_tolerance_pa : float
+        Changes below this count as no change (Pa).
+    min_pulse_fraction : float
+        A pulse whose SSF peak is below this fraction of the recent median is flagged as an
+        artefact rather than counted.
+    latency_s : float
+        Look-ahead: an onset is final when this much signal after it has arrived (s).
+    """
+
+    lowpass_hz: float = 16.0
+    ssf_window_s: float = 0.128
+    threshold_fraction: float = 0.45
+    refractory_s: float = 0.25
+    learn_s: float = 3.0
+    upstroke_s: float = 0.20
+    foot_search_s: float = 0.15
+    slope_window_s: float = 0.032
+    min_pa: float = 20.0 * MMHG
+    max_pa: float = 300.0 * MMHG
+    flat_s: float = 0.30
+    flat_tolerance_pa: float = 0.05 * MMHG
+    min_pulse_fraction: float = 0.25
+    latency_s: float = 0.40
+    buffer_s: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'OnsetConfig.{name} must be finite and > 0, got {value!r}')
+        if self.latency_s < self.upstroke_s + self.slope_window_s:
+            raise ValueError('OnsetConfig.latency_s must cover upstroke_s + slope_window_s')
+        if self.latency_s <= self.flat_s:
+            raise ValueError('OnsetConfig.latency_s must exceed flat_s')
+        if self.buffer_s < self.latency_s + self.foot_search_s + self.ssf_window_s + 1.0:
+            raise ValueError('OnsetConfig.buffer_s is too short for the search windows')
+
+
+@dataclass(frozen=True)
+class Onset:
+    """A beat onset: the foot of a pressure pulse.
+
+    Attributes
+    ----------
+    index : float
+        Foot position in (fractional) samples since the stream began.
+    sample_index : int
+        ``index`` rounded to the nearest sample.
+    time : float
+        Foot time (s) since the stream's first sample: ``index / sample_rate``.
+    upstroke_index : int
+        Sample of the steepest upstroke.
+    pulse_pa : float
+        Pulse pressure of this beat (max in the upstroke window minus the foot minimum, Pa).
+    """
+
+    index: float
+    sample_index: int
+    time: float
+    upstroke_index: int
+    pulse_pa: float
+
+
+@dataclass(frozen=True)
+class FlaggedSpan:
+    """A span of samples flagged as artefact: ``[start, end)`` sample indices and the reason."""
+
+    start: int
+    end: int
+    reason: str
+
+    @property
+    def n_samples(self) -> int:
+        return self.end - self.start
+
+
+_REASONS = {1: 'non-finite samples', 2: 'pressure outside the physiological range',
+            3: 'flat line'}
+
+
+class OnsetDetector:
+    """Streaming beat-onset detector for an arterial pressure signal.
+
+    Parameters
+    ----------
+    sample_rate : float
+        Hz, at least 4 x ``config.lowpass_hz``.
+    config : OnsetConfig, optional
+
+    Feed each chunk of pressure (Pa) to :meth:`process` and call :meth:`flush` at the end of
+    the stream; both return the onsets and flagged spans that became final, in index order.
+    """
+
+    def __init__(self, sample_rate: float, config: OnsetConfig = OnsetConfig()) -> None:
+        if not (math.isfinite(sample_rate) and sample_rate >= 4 * config.lowpass_hz):
+            raise ValueError(f'sample_rate must be finite and >= {4 * config.lowpass_hz:g} Hz '
+                             f'(4 x the low-pass cut-off), got {sample_rate!r}')
+        self.sample_rate = fs = float(sample_rate)
+        self.config = config
+        self._sos = signal.butter(2, config.lowpass_hz, fs=fs, output='sos')
+        self._w = max(2, round(config.ssf_window_s * fs))
+        self._ones = np.ones(self._w)
+        self._look = round(config.latency_s * fs)
+        self._keep = round(config.buffer_s * fs)
+        self._learn_n = round(config.learn_s * fs)
+        self._flat_n = round(config.flat_s * fs)
+        self._refractory = round(config.refractory_s * fs)
+        self._up_n = round(config.upstroke_s * fs)
+        self._back_n = round(config.foot_search_s * fs) + self._w
+        self._slope_n = max(5, round(config.slope_window_s * fs) | 1)
+        self.reset()
+
+    @property
+    def latency_s(self) -> float:
+        """Look-ahead after an onset before it is emitted (s)."""
+        return self._look / self.sample_rate
+
+    @property
+    def samples_seen(self) -> int:
+        """Samples received since the stream began (or the last reset)."""
+        return self._n
+
+    @property
+    def pending_from(self) -> int:
+        """No onset reported from now on lies before this sample index."""
+        start = self._scan if self._peaks else self._learn_at
+        return max(0, min(start, self._last_event + self._learn_n) - self._back_n)
+
+    def reset(self) -> None:
+        """Forget the stream: the next sample is index 0 and the threshold is learnt again."""
+        self._raw = np.empty(0)                 # pressure, NaN where not finite (Pa)
+        self._ssf = np.empty(0)                 # slope sum function
+        self._reason = np.empty(0, np.int8)     # artefact code per sample (0 = good)
+        self._base = 0                          # stream index of buffer element 0
+        self._n = 0                             # samples received
+        self._zi = None                         # low-pass state
+        self._last_low = 0.0
+        self._last_good = None
+        self._ssf_zi = np.zeros(self._w - 1)    # slope-sum (moving sum) state
+        self._flat_run = 0
+        self._peaks: list[float] = []           # SSF peaks of recent beats
+        self._learn_at = 0                      # start of the next learning window
+        self._scan = 0                          # next index to look for a crossing at
+        self._last_event = 0                    # last beat or learning (index)
+        self._spans_upto = 0                    # spans are reported up to this index
+        self._open_code = 0                     # artefact run still open at _spans_upto
+        self._open_start = 0
+
+    def process(self, p0: np.ndarray) -> tuple[list[Onset], list[FlaggedSpan]]:
+        """Feed a chunk of pressure samples (Pa, shape (n,)); return what became final."""
+        x = np.asarray(p0, dtype=np.float64).ravel()
+        if x.size:
+            self._append(x)
+        return self._detect(self._n - self._look)
+
+    def flush(self) -> tuple[list[Onset], list[FlaggedSpan]]:
+        """End of the stream: decide on everything still buffered."""
+        return self._detect(self._n, final=True)
+
+    # -- buffering ------------------------------------------------------------------------
+
+    def _append(self, x: np.ndarray) -> None:
+        cfg = self.config
+        finite = np.isfinite(x)
+        x = np.where(finite, x, np.nan)
+        reason = np.zeros(x.size, np.int8)
+        with np.errstate(invalid='ignore'):
+            reason[(x < cfg.min_pa) | (x > cfg.max_pa)] = 2
+        reason[~finite] = 1
+        # flat lines: runs of (near) no change, tracked across chunks; a run is marked whole
+        # once it is flat_s long (it never reaches behind the look-ahead: flat_s < latency_s)
+        prev = self._raw[-1] if self._raw.size else x[0]
+        with np.errstate(invalid='ignore'):
+            still = ~(np.abs(np.diff(np.r_[prev, x])) > cfg.flat_tolerance_pa)
+        run = _run_lengths(still, self._flat_run)
+        self._flat_run = int(run[-1])
+        self._raw = np.r_[self._raw, x]
+        self._reason = np.r_[self._reason, reason]
+        flat = run >= self._flat_n
+        for e in np.flatnonzero(run == self._flat_n):   # a run just became flat: mark it back
+            flat[max(0, e - self._flat_n + 1):e] = True
+            behind = self._n + e - self._flat_n + 1 - self._base
+            if behind < self._n - self._base:            # it began in an earlier chunk
+                seg = self._reason[max(behind, 0):self._n - self._base]
+                seg[seg == 0] = 3
+        tail = self._reason[self._n - self._base:]
+        tail[flat & (tail == 0)] = 3
+        # low-pass and slope sum, holding the last good value through bad samples; leading
+        # bad samples take the first good value (they are flagged, so it only keeps the
+        # filter quiet). lfilter/sosfilt with carried state make this chunking-exact.
+        held = _hold_last(x, self._last_good)
+        good = np.flatnonzero(np.isfinite(held))
+        if good.size:
+            self._last_good = float(held[good[-1]])
+        if self._zi is None and good.size:
+            first = held[good[0]]
+            held[:good[0]] = first
+            self._zi = signal.sosfilt_zi(self._sos) * first
+            self._last_low = float(first)
+        if self._zi is None:
+            du = np.zeros(x.size)
+        else:
+            low, self._zi = signal.sosfilt(self._sos, held, zi=self._zi)
+            du = np.clip(np.diff(np.r_[self._last_low, low]), 0.0, None)
+            self._last_low = float(low[-1])
+        ssf, self._ssf_zi = signal.lfilter(self._ones, 1.0, du, zi=self._ssf_zi)
+        self._ssf = np.r_[self._ssf, ssf]
+        self._n += x.size
+
+    # -- detection ------------------------------------------------------------------------
+
+    def _detect(self, horizon: int, final: bool = False) -> tuple[list[Onset], list[FlaggedSpan]]:
+        onsets: list[Onset] = []
+        b = self._base
+        relearn_n = 2 * self._learn_n
+        while True:
+            if not self._peaks:                       # learn the threshold
+                ws = self._learn_at
+                if ws + self._learn_n > horizon and not (final and ws < horizon):
+                    break
+                we = min(ws + self._learn_n, self._n)
+                good = self._ssf[ws - b:we - b][self._reason[ws - b:we - b] == 0]
+                self._learn_at = we
+                if good.size >= (we - ws) // 2 and good.max() > 0:
+                    self._peaks = [float(good.max())]
+                    self._scan = max(self._scan, ws)
+                    self._last_event = we
+                continue
+            lo = max(self._scan, b + 1)
+            if lo >= horizon:
+                break
+            thr = self.config.threshold_fraction * float(np.median(self._peaks))
+            s = self._ssf[lo - 1 - b:horizon - b]
+            up = np.flatnonzero((s[1:] > thr) & (s[:-1] <= thr))
+            stale = self._last_event + relearn_n      # no beat for this long: learn again
+            if up.size == 0 or lo + int(up[0]) >= stale:
+                if stale <= horizon:
+                    self._peaks, self._learn_at = [], stale - self._learn_n
+                    self._scan = self._learn_at
+                    continue
+                self._scan = horizon
+                break
+            cross = lo + int(up[0])
+            onset = self._foot(cross, min(cross + self._up_n, self._n))
+            if onset is None:
+                self._scan = cross + 1
+                continue
+            onsets.append(onset)
+            self._scan = cross + self._refractory
+            self._last_event = cross
+        spans = self._spans(horizon, final)
+        self._trim()
+        return onsets, spans
+
+    def _foot(self, cross: int, end: int) -> Onset | None:
+        """Locate the foot of the pulse whose SSF crossed the threshold at ``cross``."""
+        cfg, fs, b = self.config, self.sample_rate, self._base
+        start = max(b, cross - self._back_n)
+        if self._reason[start - b:end - b].any():
+            return None
+        peak = float(self._ssf[cross - b:end - b].max())
+        if peak < cfg.min_pulse_fraction * float(np.median(self._peaks)):
+            return None
+        raw = self._raw[start - b:end - b]
+        if raw.size < self._slope_n + 2:
+            return None
+        slope = signal.savgol_filter(raw, self._slope_n, 2, deriv=1, delta=1.0 / fs,
+                                     mode='interp')
+        smooth = signal.savgol_filter(raw, self._slope_n, 2, mode='interp')
+        top = cross - start + int(np.argmax(smooth[cross - start:]))  # end of the upstroke
+        k = int(np.argmax(slope[:top + 1]))                           # steepest point
+        if slope[k] <= 0:
+            return None
+        j = int(np.argmin(smooth[:k + 1]))                            # minimum before it
+        foot = float(np.clip(k + (smooth[j] - smooth[k]) / slope[k] * fs, j, k))
+        self._peaks = (self._peaks + [peak])[-8:]
+        index = start + foot
+        return Onset(index, int(round(index)), index / fs, start + k,
+                     float(smooth[top] - smooth[j]))
+
+    def _spans(self, horizon: int, final: bool) -> list[FlaggedSpan]:
+        """Flagged spans that ended before ``horizon`` (all of them when ``final``)."""
+        b, lo = self._base, self._spans_upto
+        hi = self._n if final else max(lo, horizon)
+        codes = self._reason[lo - b:hi - b].tolist()
+        spans: list[FlaggedSpan] = []
+        for i, code in enumerate(codes, start=lo):
+            if code != self._open_code:
+                if self._open_code:
+                    spans.append(FlaggedSpan(self._open_start, i, _REASONS[self._open_code]))
+                self._open_code, self._open_start = code, i
+        if final and self._open_code:
+            spans.append(FlaggedSpan(self._open_start, hi, _REASONS[self._open_code]))
+            self._open_code = 0
+        self._spans_upto = hi
+        return spans
+
+    def _trim(self) -> None:
+        """Drop samples no search, learning window or span report can need again."""
+        needed = [self._n - self._keep, self._scan - self._back_n, self._spans_upto,
+                  self._learn_at if not self._peaks else self._last_event + self._learn_n]
+        drop = min(needed) - self._base
+        if drop > 0:
+            self._raw, self._ssf = self._raw[drop:], self._ssf[drop:]
+            self._reason = self._reason[drop:]
+            self._base += drop
+
+
+def _run_lengths(still: np.ndarray, carry: int) -> np.ndarray:
+    """Length of the run of True ending at each element (0 where False), continuing ``carry``."""
+    idx = np.arange(still.size)
+    last_false = np.maximum.accumulate(np.where(still, -1, idx))
+    return np.where(last_false < 0, idx + 1 + carry, idx - last_false)
+
+
+def _hold_last(x: np.ndarray, last: float | None) -> np.ndarray:
+    """Replace NaN by the last finite value before it (or ``last`` for leading NaN)."""
+    out = x.copy()
+    bad = ~np.isfinite(out)
+    if not bad.any():
+        return out
+    idx = np.where(~bad, np.arange(out.size), -1)
+    np.maximum.accumulate(idx, out=idx)
+    fill = np.where(idx >= 0, out[np.clip(idx, 0, None)], np.nan if last is None else last)
+    return np.where(bad, fill, out)
+
+
+def detect_onsets(p0: np.ndarray, sample_rate: float,
+                  config: OnsetConfig = OnsetConfig()) -> tuple[list[Onset], list[FlaggedSpan]]:
+    """Onsets and flagged spans of a whole pressure signal (Pa, shape (n,)) in one call."""
+    detector = OnsetDetector(sample_rate, config)
+    onsets, spans = detector.process(p0)
+    more, more_spans = detector.flush()
+    return onsets + more, spans + more_spans
