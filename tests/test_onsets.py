@@ -153,11 +153,13 @@ def test_beats_reject_ectopic_and_noisy_beats():
     k = int(20.2 * fs)                                          # an oscillation on one beat
     p[k:k + int(0.5 * fs)] += 15 * MMHG * np.sin(2 * np.pi * 9 * np.arange(int(0.5 * fs)) / fs)
     beats, spans = segment_beats(p, fs)
-    assert any('peaks in one beat' in s.reason and s.start / fs < 20.3 < s.end / fs
-               for s in spans), spans
+    assert spans == []
+    bad = [b for b in beats if not b.valid]
+    assert len(bad) == 1 and 'peaks in one beat' in bad[0].reason
+    assert bad[0].onset.time < 20.3 < bad[0].end_index / fs
     for b in beats:   # each beat's pressures are those the generator drew for it
-        if any(s.start - 0.1 * fs <= b.end_index <= s.end for s in spans):
-            continue      # the next foot lies in the noisy beat: this beat's end moved
+        if b.end_index >= bad[0].onset.index - 0.1 * fs and b.onset.index <= bad[0].end_index:
+            continue      # the noisy beat, and the one whose end is its (moved) foot
         k = int(np.argmin(np.abs(gen.onset_times - b.onset.time)))
         assert b.duration_s == pytest.approx(np.diff(gen.onset_times)[k], abs=0.01), b
         assert b.systolic_pa == pytest.approx(gen.beat_sbp[k], abs=1.5 * MMHG)
@@ -184,8 +186,9 @@ def test_real_recording():
     flagged = sum(s.n_samples for s in spans if s.end <= 9 * fs)
     assert flagged >= 8.0 * fs
     assert all(b.onset.time > 8.6 for b in beats)
-    # the disturbance near 250 s is flagged
-    assert sum(1 for s in spans if 247 * fs <= s.start <= 255 * fs) >= 4
+    # the disturbance near 250 s: its beats are flagged invalid
+    assert sum(1 for b in beats if 247 <= b.onset.time <= 255 and not b.valid) >= 4
+    beats = [b for b in beats if b.valid]
     # every beat is paced by an ECG R peak, with a steady R-to-foot delay
     r = processing.xqrs_detect(rec.p_signal[:, rec.sig_name.index('II')], fs=fs,
                                verbose=False) / fs

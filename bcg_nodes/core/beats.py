@@ -6,8 +6,9 @@ index of Sun et al. 2006 ("An improved signal quality index for arterial blood p
 Computers in Cardiology 33): pulse pressure within a physiological range, a duration within
 the heart-rate range, no abrupt change of duration against the recent beats (ectopic beats,
 double detections in motion artefacts), and a single systolic peak (no oscillation riding on
-the pulse). A beat that fails is not counted: it is returned as a :class:`FlaggedSpan` with
-the rule that failed.
+the pulse). A beat that fails is returned with ``valid = False`` and the rule that failed, so
+that it is reported but never counted; spans of bad samples (no beat at all) come back as
+:class:`FlaggedSpan`.
 
 Streaming: a beat is final when the next onset is; latency = one beat + the onset look-ahead.
 """
@@ -65,12 +66,12 @@ class BeatConfig:
 
 @dataclass(frozen=True)
 class Beat:
-    """One beat that passed the checks.
+    """One beat, from its foot to the next.
 
     Attributes
     ----------
     number : int
-        Beats accepted since the stream began (0-based).
+        Beats since the stream began, valid or not (0-based).
     onset : Onset
         Its foot.
     end_index : float
@@ -78,7 +79,10 @@ class Beat:
     duration_s : float
     systolic_pa, diastolic_pa, pulse_pa : float
         Maximum of the beat, end-diastolic minimum at its foot (within 0.1 s before to
-        0.05 s after) and their difference (Pa).
+        0.05 s after) and their difference (Pa); NaN for a beat too short to measure.
+    valid : bool
+        False when a plausibility rule failed; ``reason`` says which.
+    reason : str
     """
 
     number: int
@@ -88,14 +92,15 @@ class Beat:
     systolic_pa: float
     diastolic_pa: float
     pulse_pa: float
+    valid: bool = True
+    reason: str = ''
 
 
 class BeatSegmenter:
     """Streaming beat segmentation of a pressure signal (Pa) at ``sample_rate`` Hz.
 
-    :meth:`process` each chunk, :meth:`flush` at the end; both return the beats and flagged
-    spans that became final, in order. Spans come from the onset detector (bad samples) and
-    from beats that failed a rule.
+    :meth:`process` each chunk, :meth:`flush` at the end; both return the beats (valid or
+    not) and the flagged spans of bad samples that became final, in order.
     """
 
     def __init__(self, sample_rate: float, config: BeatConfig = BeatConfig(),
@@ -110,6 +115,13 @@ class BeatSegmenter:
     def latency_s(self) -> float:
         """Worst-case delay from a beat's end to its emission (s): the onset look-ahead."""
         return self._onsets.latency_s
+
+    @property
+    def pending_from(self) -> int:
+        """No beat reported from now on starts before this sample index."""
+        if self._pending is not None:
+            return math.floor(self._pending.index)
+        return self._onsets.pending_from
 
     def reset(self) -> None:
         """Forget the stream."""
@@ -143,11 +155,7 @@ class BeatSegmenter:
                 self._pending = None
                 continue
             if self._pending is not None:
-                beat, span = self._judge(self._pending, item)
-                if beat is not None:
-                    beats.append(beat)
-                if span is not None:
-                    out_spans.append(span)
+                beats.append(self._judge(self._pending, item))
             self._pending = item
         # keep raw samples from the pending onset on, and from where the next onset can lie
         keep = self._onsets.pending_from - self._pre
@@ -160,43 +168,41 @@ class BeatSegmenter:
         out_spans.sort(key=lambda s: (s.start, s.end))
         return beats, out_spans
 
-    def _judge(self, onset: Onset, nxt: Onset) -> tuple[Beat | None, FlaggedSpan | None]:
-        cfg, fs = self.config, self.sample_rate
+    def _judge(self, onset: Onset, nxt: Onset) -> Beat:
+        cfg, fs, b = self.config, self.sample_rate, self._buf_base
         period = (nxt.index - onset.index) / fs
-        b = self._buf_base
         seg = self._buf[onset.sample_index - b:nxt.sample_index - b]
-        reason = None
-        if seg.size < 3:
-            reason = 'beat too short'
-        else:
-            around = self._buf[max(0, onset.sample_index - self._pre - b):
-                               onset.sample_index + self._pre // 2 - b]
-            diastolic = float(around.min())          # end-diastolic minimum at the foot
-            systolic = float(seg.max())
-            pulse = systolic - diastolic
-            median = float(np.median(self._periods)) if self._periods else None
-            if not cfg.min_period_s <= period <= cfg.max_period_s:
-                reason = (f'beat duration {period:.2f} s outside '
-                          f'{cfg.min_period_s:g}-{cfg.max_period_s:g} s')
-            elif median is not None and abs(period - median) > cfg.max_period_change * median:
-                reason = (f'beat duration {period:.2f} s differs from the recent '
-                          f'{median:.2f} s by more than {cfg.max_period_change:.0%}')
-            elif not cfg.min_pulse_pa <= pulse <= cfg.max_pulse_pa:
-                reason = (f'pulse pressure {pulse / MMHG:.0f} mmHg outside '
-                          f'{cfg.min_pulse_pa / MMHG:.0f}-{cfg.max_pulse_pa / MMHG:.0f} mmHg')
-            else:
-                n = min(seg.size - (1 - seg.size % 2), max(5, round(0.04 * fs) | 1))
-                smooth = signal.savgol_filter(seg, n, 2) if n >= 5 else seg
-                peaks, _ = signal.find_peaks(smooth, prominence=cfg.peak_prominence * pulse)
-                if peaks.size > cfg.max_peaks:
-                    reason = f'{peaks.size} pressure peaks in one beat (oscillation or noise)'
-        span = FlaggedSpan(onset.sample_index, nxt.sample_index, reason) if reason else None
-        if reason:
-            return None, span
-        self._periods = (self._periods + [period])[-cfg.history:]
-        beat = Beat(self._count, onset, nxt.index, period, systolic, diastolic, pulse)
+        number = self._count
         self._count += 1
-        return beat, None
+        if seg.size < 3:
+            return Beat(number, onset, nxt.index, period, math.nan, math.nan, math.nan,
+                        False, 'beat too short')
+        around = self._buf[max(0, onset.sample_index - self._pre - b):
+                           onset.sample_index + self._pre // 2 - b]
+        diastolic = float(around.min())          # end-diastolic minimum at the foot
+        systolic = float(seg.max())
+        pulse = systolic - diastolic
+        median = float(np.median(self._periods)) if self._periods else None
+        reason = ''
+        if not cfg.min_period_s <= period <= cfg.max_period_s:
+            reason = (f'beat duration {period:.2f} s outside '
+                      f'{cfg.min_period_s:g}-{cfg.max_period_s:g} s')
+        elif median is not None and abs(period - median) > cfg.max_period_change * median:
+            reason = (f'beat duration {period:.2f} s differs from the recent '
+                      f'{median:.2f} s by more than {cfg.max_period_change:.0%}')
+        elif not cfg.min_pulse_pa <= pulse <= cfg.max_pulse_pa:
+            reason = (f'pulse pressure {pulse / MMHG:.0f} mmHg outside '
+                      f'{cfg.min_pulse_pa / MMHG:.0f}-{cfg.max_pulse_pa / MMHG:.0f} mmHg')
+        else:
+            n = min(seg.size - (1 - seg.size % 2), max(5, round(0.04 * fs) | 1))
+            smooth = signal.savgol_filter(seg, n, 2) if n >= 5 else seg
+            peaks, _ = signal.find_peaks(smooth, prominence=cfg.peak_prominence * pulse)
+            if peaks.size > cfg.max_peaks:
+                reason = f'{peaks.size} pressure peaks in one beat (oscillation or noise)'
+        if not reason:
+            self._periods = (self._periods + [period])[-cfg.history:]
+        return Beat(number, onset, nxt.index, period, systolic, diastolic, pulse,
+                    not reason, reason)
 
 
 def segment_beats(p0: np.ndarray, sample_rate: float, config: BeatConfig = BeatConfig(),

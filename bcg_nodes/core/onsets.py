@@ -66,7 +66,7 @@ class OnsetConfig:
     flat_s : float
         A run this long with no pressure change is flagged as a flat line (s).
     flat_tolerance_pa : float
-        Changes below this count as no change (Pa).
+        A window of ``flat_s`` whose range (max - min) is below this is flat (Pa).
     min_pulse_fraction : float
         A pulse whose SSF peak is below this fraction of the recent median is flagged as an
         artefact rather than counted.
@@ -85,7 +85,7 @@ class OnsetConfig:
     min_pa: float = 20.0 * MMHG
     max_pa: float = 300.0 * MMHG
     flat_s: float = 0.30
-    flat_tolerance_pa: float = 0.05 * MMHG
+    flat_tolerance_pa: float = 0.5 * MMHG
     min_pulse_fraction: float = 0.25
     latency_s: float = 0.40
     buffer_s: float = 4.0
@@ -203,7 +203,6 @@ class OnsetDetector:
         self._last_low = 0.0
         self._last_good = None
         self._ssf_zi = np.zeros(self._w - 1)    # slope-sum (moving sum) state
-        self._flat_run = 0
         self._peaks: list[float] = []           # SSF peaks of recent beats
         self._learn_at = 0                      # start of the next learning window
         self._scan = 0                          # next index to look for a crossing at
@@ -233,24 +232,24 @@ class OnsetDetector:
         with np.errstate(invalid='ignore'):
             reason[(x < cfg.min_pa) | (x > cfg.max_pa)] = 2
         reason[~finite] = 1
-        # flat lines: runs of (near) no change, tracked across chunks; a run is marked whole
-        # once it is flat_s long (it never reaches behind the look-ahead: flat_s < latency_s)
-        prev = self._raw[-1] if self._raw.size else x[0]
-        with np.errstate(invalid='ignore'):
-            still = ~(np.abs(np.diff(np.r_[prev, x])) > cfg.flat_tolerance_pa)
-        run = _run_lengths(still, self._flat_run)
-        self._flat_run = int(run[-1])
+        # flat lines: a run of flat_s whose range stays below flat_tolerance_pa (a flush,
+        # saturation, a stuck transducer); windows reach back into the buffer, and a flat
+        # window is marked whole (never behind the look-ahead: flat_s < latency_s)
         self._raw = np.r_[self._raw, x]
         self._reason = np.r_[self._reason, reason]
-        flat = run >= self._flat_n
-        for e in np.flatnonzero(run == self._flat_n):   # a run just became flat: mark it back
-            flat[max(0, e - self._flat_n + 1):e] = True
-            behind = self._n + e - self._flat_n + 1 - self._base
-            if behind < self._n - self._base:            # it began in an earlier chunk
-                seg = self._reason[max(behind, 0):self._n - self._base]
-                seg[seg == 0] = 3
-        tail = self._reason[self._n - self._base:]
-        tail[flat & (tail == 0)] = 3
+        tail = self._raw[max(0, self._raw.size - x.size - self._flat_n + 1):]
+        if tail.size >= self._flat_n:
+            windows = np.lib.stride_tricks.sliding_window_view(tail, self._flat_n)
+            with np.errstate(invalid='ignore'):
+                flat = np.flatnonzero(np.ptp(windows, axis=1) < cfg.flat_tolerance_pa)
+            if flat.size:
+                start = self._raw.size - tail.size
+                mark = np.zeros(tail.size + 1, np.int64)
+                np.add.at(mark, flat, 1)
+                np.add.at(mark, flat + self._flat_n, -1)
+                covered = np.cumsum(mark[:-1]) > 0
+                seg = self._reason[start:]
+                seg[covered & (seg == 0)] = 3
         # low-pass and slope sum, holding the last good value through bad samples; leading
         # bad samples take the first good value (they are flagged, so it only keeps the
         # filter quiet). lfilter/sosfilt with carried state make this chunking-exact.
@@ -370,13 +369,6 @@ class OnsetDetector:
             self._raw, self._ssf = self._raw[drop:], self._ssf[drop:]
             self._reason = self._reason[drop:]
             self._base += drop
-
-
-def _run_lengths(still: np.ndarray, carry: int) -> np.ndarray:
-    """Length of the run of True ending at each element (0 where False), continuing ``carry``."""
-    idx = np.arange(still.size)
-    last_false = np.maximum.accumulate(np.where(still, -1, idx))
-    return np.where(last_false < 0, idx + 1 + carry, idx - last_false)
 
 
 def _hold_last(x: np.ndarray, last: float | None) -> np.ndarray:

@@ -1,0 +1,162 @@
+"""Wave detection on signals with exactly known waves, and the streaming per-beat analyzer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bcg_nodes.core import bp
+from bcg_nodes.core.analysis import WaveAnalyzer, analyse
+from bcg_nodes.core.streaming import simulate
+from bcg_nodes.core.waves import (FORCE, PEAK, SCALE, VALLEY, WRIST, SignalSpec, WaveSpec,
+                                  detect_waves)
+
+FS = 1000.0
+
+
+def bumps(times_s, amps, width_s=0.012, n=700, fs=FS, onset=50.0):
+    """Sum of Gaussians: each bump's extremum sits exactly at onset + time (isolated bumps)."""
+    t = (np.arange(n) - onset) / fs
+    return sum(a * np.exp(-0.5 * ((t - c) / width_s) ** 2) for c, a in zip(times_s, amps))
+
+
+def test_exact_positions_and_amplitudes():
+    times, amps = [0.045, 0.112, 0.197], [-1.0e-6, 1.5e-6, -0.8e-6]
+    x = bumps(times, amps)
+    res = detect_waves(x, FS, 50.0, SCALE)
+    assert [w.label for w in res.waves] == ['I', 'J', 'K']
+    for w, t, a in zip(res.waves, times, amps):
+        assert w.found and w.missing_reason == ''
+        assert w.time_after_onset == pytest.approx(t, abs=2e-5)       # parabola: sub-sample
+        assert w.amplitude == pytest.approx(a, rel=2e-3)
+    ij, jk = res.pair('I', 'J'), res.pair('J', 'K')
+    assert ij.valid and ij.interval == pytest.approx(0.067, abs=3e-5)
+    assert ij.amplitude == pytest.approx(2.5e-6, rel=3e-3)
+    assert jk.amplitude == pytest.approx(-2.3e-6, rel=3e-3)
+
+
+def test_fractional_onset_and_low_rate():
+    fs = 125.0
+    times, amps = [0.07, 0.13, 0.19], [0.05, -0.06, 0.03]
+    x = bumps(times, amps, width_s=0.02, n=100, fs=fs, onset=10.3)
+    res = detect_waves(x, fs, 10.3, WRIST)
+    for w, t in zip(res.waves, times):
+        assert w.found and w.time_after_onset == pytest.approx(t, abs=1.5e-3)
+
+
+def test_noise_does_not_move_waves_much():
+    rng = np.random.default_rng(0)
+    times, amps = [0.045, 0.112, 0.197], [-1.0e-6, 1.5e-6, -0.8e-6]
+    for _ in range(20):
+        x = bumps(times, amps) + rng.normal(0, 0.02e-6, 700)
+        res = detect_waves(x, FS, 50.0, SCALE)
+        for w, t in zip(res.waves, times):
+            assert w.found and abs(w.time_after_onset - t) < 0.004
+
+
+def test_missing_wave_reported_never_invented():
+    x = bumps([0.07, 0.13], [0.05, -0.06])             # no L after K
+    res = detect_waves(x, FS, 50.0, WRIST)
+    j, k, l_ = res.waves
+    assert j.found and k.found and not l_.found
+    assert l_.missing_reason.startswith('no local maximum 0.020-0.150 s after K')
+    assert math.isnan(l_.time_after_onset) and math.isnan(l_.amplitude)
+    assert res.pair('J', 'K').valid and not res.pair('K', 'L').valid
+    # a missing first wave: the rest are not searched
+    res = detect_waves(-np.abs(bumps([0.3], [1.0])), FS, 50.0, WRIST)
+    assert [w.found for w in res.waves] == [False, False, False]
+    assert res.waves[1].missing_reason == 'not searched: wave J is missing'
+
+
+def test_windows_stop_at_the_beat_end():
+    x = bumps([0.045, 0.112, 0.197], [-1.0e-6, 1.5e-6, -0.8e-6])
+    res = detect_waves(x, FS, 50.0, SCALE, end=50.0 + 0.15 * FS)
+    assert res.wave('I').found and res.wave('J').found and not res.wave('K').found
+    assert 'past the end of the beat' in res.wave('K').missing_reason or \
+        'no local minimum' in res.wave('K').missing_reason
+
+
+def test_spec_validation_and_windows():
+    with pytest.raises(ValueError, match='polarity must be PEAK'):
+        WaveSpec('J', 2, 0.0, 0.1)
+    with pytest.raises(ValueError, match='0 <= start_s < end_s'):
+        WaveSpec('J', PEAK, 0.2, 0.1)
+    wider = SCALE.with_windows(K=(0.0, 0.3))
+    assert wider.waves[2] == WaveSpec('K', VALLEY, 0.0, 0.3)
+    with pytest.raises(ValueError, match='not'):
+        SCALE.with_windows(L=(0.0, 0.1))
+    assert isinstance(FORCE, SignalSpec)
+
+
+def model_run(duration=40.0, fs=FS, seed=1):
+    waves = bp.simulate(bp.Subject(), fs, duration, first_onset=0.5,
+                        variability=bp.Variability.typical(), rng=seed)
+    force = 3.3e-4 * (waves.p1 - waves.p2) - 5.6e-4 * (waves.p0 - waves.p1)
+    out = simulate(force, fs)
+    return waves, force, out
+
+
+def test_model_beats_have_every_wave_in_order():
+    waves, force, out = model_run()
+    records, spans = analyse(FS, waves.p0, out.x5, out.a2, force)
+    assert spans == []
+    valid = [r for r in records if r.valid]
+    assert len(valid) >= 40
+    for r in valid:
+        for sig in (r.scale, r.wrist, r.force):
+            times = [w.time_after_onset for w in sig.waves]
+            assert all(w.found for w in sig.waves), (r.beat_index, sig)
+            assert times == sorted(times) and times[-1] < r.duration
+    # onsets are the generator's feet (intersecting tangent: a few ms after the exact foot)
+    ref = waves.onset_times
+    for r in valid:
+        assert np.min(np.abs(ref - r.onset_time)) < 0.015
+
+
+def test_chunking_and_interleaving_do_not_change_results():
+    waves, force, out = model_run(duration=30.0)
+    whole, _ = analyse(FS, waves.p0, out.x5, out.a2, force)
+    rng = np.random.default_rng(5)
+    an = WaveAnalyzer(FS)
+    got, pos, n = [], {'p': 0, 'l': 0, 'f': 0}, force.size
+    while min(pos.values()) < n:
+        which = str(rng.choice(['p', 'l', 'f']))
+        a = pos[which]
+        k = int(rng.choice([0, 1, 3, 50, 333, 2000]))
+        if which == 'p':
+            got += an.add_pressure(a, waves.p0[a:a + k])
+        elif which == 'l':
+            got += an.add_limb(a, out.x5[a:a + k], out.a2[a:a + k])
+        else:
+            got += an.add_force(a, force[a:a + k])
+        pos[which] = min(n, a + k)
+    got += an.flush()
+    assert got == whole and len(whole) > 25
+    assert max(b.data.size for b in an._buffers.values()) < 10 * FS
+
+
+def test_gaps_mark_beats_invalid_or_restart():
+    waves, force, out = model_run(duration=30.0)
+    an = WaveAnalyzer(FS)
+    an.add_force(0, force)
+    an.add_limb(0, out.x5[:12000], out.a2[:12000])            # 12000-12400 lost
+    an.add_limb(12400, out.x5[12400:], out.a2[12400:])
+    records = an.add_pressure(0, waves.p0) + an.flush()
+    bad = [r for r in records if not r.valid]
+    assert bad and all('gap in the scale_displacement stream at samples 12000-12400'
+                       in r.invalid_reason for r in bad)
+    for r in bad:
+        assert r.onset_sample_index < 12400 + 3 and r.onset_sample_index + r.duration * FS > 11990
+    # a gap in the pressure stream: flagged span, beats resume after it
+    an = WaveAnalyzer(FS)
+    an.add_force(0, force)
+    an.add_limb(0, out.x5, out.a2)
+    recs = an.add_pressure(0, waves.p0[:10000]) + an.add_pressure(10500, waves.p0[10500:])
+    recs += an.flush()
+    assert any(s.reason == 'gap in the pressure stream' and (s.start, s.end) == (10000, 10500)
+               for s in an.spans)
+    assert not any(r.onset_sample_index < 10500 < r.onset_sample_index + r.duration * FS
+                   for r in recs)
+    assert max(r.onset_time for r in recs) > 25
