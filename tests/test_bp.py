@@ -1,0 +1,372 @@
+"""Blood-pressure core: units, P0 generator, travel model, perturbations, cohorts, averaging."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from bcg_nodes.core import bp
+from bcg_nodes.core.units import (PA_PER_MMHG, UnknownUnitError, from_pa, mmhg_to_pa,
+                                  pa_to_mmhg, pressure_unit, to_pa)
+
+
+
+def beat_windows(g: bp.GeneratedP0) -> list[tuple[int, int]]:
+    """(first, last) sample of each whole beat, from the exact onsets."""
+    idx = g.onset_indices
+    return list(zip(idx[:-1], idx[1:]))
+
+
+def upstroke_times(p: np.ndarray, fs: float) -> np.ndarray:
+    """Time (s) each beat's upstroke crosses half its own pulse (foot + PP/2), linearly
+    interpolated between samples: a measurement independent of bp.estimate_delay."""
+    peaks, _ = signal.find_peaks(p, prominence=0.5 * np.ptp(p), distance=int(0.3 * fs))
+    out = []
+    for k in peaks:
+        lo = max(0, k - int(0.3 * fs))
+        if lo == 0:
+            continue
+        foot = lo + int(np.argmin(p[lo:k]))
+        level = 0.5 * (p[foot] + p[k])
+        i = foot + int(np.flatnonzero(p[foot:k + 1] >= level)[0])
+        out.append((i - 1 + (level - p[i - 1]) / (p[i] - p[i - 1])) / fs)
+    return np.array(out)
+
+
+def measure_delay_ms(ref: np.ndarray, x: np.ndarray, fs: float) -> float:
+    """Mean half-pulse upstroke delay of `x` behind `ref` (same beats), ms."""
+    a, b = upstroke_times(ref, fs), upstroke_times(x, fs)
+    b = b[np.searchsorted(b, a[0]):][:a.size]
+    n = min(a.size, b.size)
+    return float(np.mean(b[:n] - a[:n]) * 1e3)
+
+
+# --- units ------------------------------------------------------------------------------------
+
+def test_units_conversions_and_aliases() -> None:
+    assert mmhg_to_pa(1.0) == 133.322387415
+    assert to_pa(1.0, 'kPa') == 1000.0
+    assert pa_to_mmhg(mmhg_to_pa(120.0)) == pytest.approx(120.0, rel=1e-15)
+    arr = np.array([80.0, 120.0])
+    np.testing.assert_allclose(from_pa(to_pa(arr, 'mm Hg'), 'MMHG'), arr, rtol=1e-15)
+    assert pressure_unit('mm_Hg') == 'mmHg' and pressure_unit('KPA') == 'kPa'
+    with pytest.raises(UnknownUnitError, match=r"'psi'.*allowed units are Pa, kPa, mmHg"):
+        pressure_unit('psi')
+
+
+# --- P0 generator -----------------------------------------------------------------------------
+
+TARGETS = [(hr, s, d) for hr, s, d in itertools.product((50, 67, 88, 120), (100, 127, 160),
+                                                         (60, 77, 95)) if s - d >= 20]
+
+
+@pytest.mark.parametrize('fs', [125.0, 1000.0])
+def test_p0_hits_sbp_dbp_hr_targets(fs: float) -> None:
+    for hr, sbp, dbp in TARGETS:
+        g = bp.generate_p0(fs, 12.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp),
+                           dbp=mmhg_to_pa(dbp), first_onset=0.3)
+        p = pa_to_mmhg(g.p0)
+        wins = beat_windows(g)
+        assert len(wins) >= 8
+        maxima = np.array([p[a:b].max() for a, b in wins])
+        minima = np.array([p[a:b + 1].min() for a, b in wins])
+        assert np.abs(maxima - sbp).max() < 1.0, (hr, sbp, dbp)
+        assert np.abs(minima - dbp).max() < 1.0, (hr, sbp, dbp)
+        peaks, _ = signal.find_peaks(p, prominence=0.5 * (sbp - dbp))
+        hr_measured = 60.0 * fs / np.mean(np.diff(peaks))
+        assert abs(hr_measured - hr) < 1.0, (hr, sbp, dbp)
+
+
+def test_p0_targets_not_met_by_a_wrong_generator() -> None:
+    """The accuracy check above can fail: 2 mmHg off is detected."""
+    g = bp.generate_p0(1000.0, 5.0, heart_rate_bpm=70, sbp=mmhg_to_pa(122), dbp=mmhg_to_pa(80))
+    maxima = np.array([pa_to_mmhg(g.p0[a:b]).max() for a, b in beat_windows(g)])
+    assert np.abs(maxima - 120).max() > 1.0
+
+
+@pytest.mark.parametrize('foot_to_peak', [0.06, 0.1, 0.15])
+def test_foot_to_peak_time(foot_to_peak: float) -> None:
+    fs = 1000.0
+    g = bp.generate_p0(fs, 8.0, heart_rate_bpm=72, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(75),
+                       shape=bp.BeatShape(foot_to_peak=foot_to_peak), first_onset=0.2)
+    measured = np.array([(a + np.argmax(g.p0[a:b])) / fs - g.onset_times[k]
+                         for k, (a, b) in enumerate(beat_windows(g))])
+    assert np.all((measured >= 0.06 - 1e-3) & (measured <= 0.15 + 1e-3))
+    np.testing.assert_allclose(measured, foot_to_peak, atol=1.0 / fs)
+
+
+def test_beat_shape_rejects_out_of_range_parameters() -> None:
+    with pytest.raises(ValueError, match=r'foot_to_peak = 0.05 s is outside .*\[0.06, 0.15\]'):
+        bp.BeatShape(foot_to_peak=0.05)
+    with pytest.raises(ValueError, match='notch_level \\+ notch_depth'):
+        bp.BeatShape(notch_level=0.8, notch_depth=0.2)
+    with pytest.raises(ValueError, match=r'fs = 50 Hz is outside .*\[100, 10000\]'):
+        bp.generate_p0(50.0, 2.0, heart_rate_bpm=60, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(80))
+    with pytest.raises(ValueError, match='cannot hold the shape.*lower the heart rate'):
+        bp.generate_p0(500.0, 3.0, heart_rate_bpm=190, sbp=mmhg_to_pa(120),
+                       dbp=mmhg_to_pa(80), shape=bp.BeatShape(ejection_duration=0.3))
+    with pytest.raises(ValueError, match='must exceed dbp'):
+        bp.generate_p0(500.0, 3.0, heart_rate_bpm=60, sbp=mmhg_to_pa(85), dbp=mmhg_to_pa(80))
+
+
+def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
+    fs, hr, sbp, dbp = 1000.0, 75.0, 125.0, 80.0
+    shape = bp.BeatShape()
+    g = bp.generate_p0(fs, 8.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp), dbp=mmhg_to_pa(dbp),
+                       shape=shape, first_onset=0.1)
+    for k, (a, b) in enumerate(beat_windows(g)):
+        beat = pa_to_mmhg(g.p0[a:b])
+        peak = int(np.argmax(beat))
+        troughs, _ = signal.find_peaks(-beat[peak:])
+        assert troughs.size == 1, 'one local minimum (the notch) after the systolic peak'
+        notch = peak + troughs[0]
+        rebound = beat[notch:].max()
+        assert rebound - beat[notch] > 0.9 * shape.notch_depth * (sbp - dbp)   # >= 3 mmHg
+        t_notch = (a + notch) / fs - g.onset_times[k]
+        assert t_notch == pytest.approx(bp.ejection_duration_weissler(hr), abs=2e-3)
+
+
+def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
+    fs = 1000.0
+    var = bp.Variability.typical()
+    g = bp.generate_p0(fs, 30.0, heart_rate_bpm=70, sbp=mmhg_to_pa(125), dbp=mmhg_to_pa(75),
+                       variability=var, rng=7, first_onset=0.4567)
+    on, sched, shape = g.onset_times, g.schedule, g.shape
+    assert on[0] == 0.4567
+    np.testing.assert_array_equal(g.onset_indices, np.round(on * fs).astype(int))
+    # foot: the pressure equals the beat's DBP, and is lower than just before and after
+    np.testing.assert_allclose(bp.evaluate_p0(on, sched, shape), g.beat_dbp, rtol=0, atol=1e-9)
+    for eps in (1e-4, 1e-3):
+        assert np.all(bp.evaluate_p0(on - eps, sched, shape) > g.beat_dbp)
+        assert np.all(bp.evaluate_p0(on + eps, sched, shape) > g.beat_dbp)
+    # continuity at the joins: left and right limits agree (the beats' DBP differ)
+    assert np.std(g.beat_dbp) > mmhg_to_pa(0.5)
+    left = bp.evaluate_p0(on[1:] - 1e-9, sched, shape)
+    np.testing.assert_allclose(left, g.beat_dbp[1:], rtol=0, atol=1e-3)
+    # sampled: each beat's lowest sample is within one sample of the true foot
+    p = g.p0
+    for k in range(1, on.size - 1):
+        lo = int(round((on[k] - 0.2) * fs))
+        assert abs(lo + np.argmin(p[lo:lo + 400]) - g.onset_indices[k]) <= 1
+    # and no jumps anywhere: successive samples differ by less than the steepest upstroke
+    assert pa_to_mmhg(np.abs(np.diff(p))).max() * fs < 1500
+
+
+def test_variability_is_seedable_and_has_the_requested_spread() -> None:
+    kw = dict(heart_rate_bpm=70, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(75))
+    var = bp.Variability(hr_sd_bpm=3.0, sbp_sd=mmhg_to_pa(4.0), dbp_sd=mmhg_to_pa(2.0))
+    a = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
+    b = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
+    c = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(4), **kw)
+    np.testing.assert_array_equal(a.p0, b.p0)
+    assert np.abs(a.p0 - c.p0).max() > mmhg_to_pa(1.0)
+    assert np.std(a.beat_heart_rate_bpm) == pytest.approx(3.0, rel=0.2)
+    assert np.std(pa_to_mmhg(a.beat_sbp)) == pytest.approx(4.0, rel=0.2)
+    assert np.std(pa_to_mmhg(a.beat_dbp)) == pytest.approx(2.0, rel=0.2)
+
+
+def test_respiratory_modulation_follows_the_breathing_sinusoid() -> None:
+    var = bp.Variability(resp_rate=0.2, resp_sbp=mmhg_to_pa(5.0), resp_hr_bpm=4.0)
+    g = bp.generate_p0(250.0, 60.0, heart_rate_bpm=70, sbp=mmhg_to_pa(120),
+                       dbp=mmhg_to_pa(75), variability=var)
+    resp = np.sin(2 * np.pi * 0.2 * g.onset_times)
+    np.testing.assert_allclose(pa_to_mmhg(g.beat_sbp), 120 + 5 * resp, atol=1e-9)
+    np.testing.assert_allclose(g.beat_heart_rate_bpm, 70 + 4 * resp, atol=1e-9)
+
+
+# --- travel model -----------------------------------------------------------------------------
+
+def test_fractional_delay_is_band_limited_not_rounded() -> None:
+    fs, f, n = 125.0, 7.3, 1000
+    t = np.arange(n) / fs
+    x = np.sin(2 * np.pi * f * t)
+    for delay in (0.0123, 0.0571):
+        y = bp.fractional_delay(x, delay * fs)
+        np.testing.assert_allclose(y[20:-20], np.sin(2 * np.pi * f * (t - delay))[20:-20],
+                                   atol=1e-6)
+    y = bp.fractional_delay(x, 3.0)
+    np.testing.assert_allclose(y[3:], x[:-3], atol=1e-12)
+    np.testing.assert_allclose(y[:3], x[0], atol=1e-12)
+    periodic = np.sin(2 * np.pi * 4 * np.arange(200) / 200)      # 4 whole cycles
+    y = bp.fractional_delay(periodic, 2.5, periodic=True)
+    np.testing.assert_allclose(y, np.sin(2 * np.pi * 4 * (np.arange(200) - 2.5) / 200),
+                               atol=1e-6)
+
+
+def test_propagate_equals_the_exactly_delayed_p0() -> None:
+    fs = 1000.0
+    g = bp.generate_p0(fs, 6.0, heart_rate_bpm=70, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(80),
+                       start_time=0.5, first_onset=0.0)
+    travel = bp.TravelModel(pwv=7.0, ppa=1.0)
+    p1, p2 = bp.propagate(g.p0, fs, travel)
+    d1, d2 = travel.delays
+    ok = slice(int(0.1 * fs), None)
+    np.testing.assert_allclose(p1[ok], bp.evaluate_p0(g.time - d1, g.schedule)[ok],
+                               atol=mmhg_to_pa(0.02))
+    np.testing.assert_allclose(p2[ok], bp.evaluate_p0(g.time - d2, g.schedule)[ok],
+                               atol=mmhg_to_pa(0.02))
+
+
+def test_estimate_delay_against_an_analytic_shift() -> None:
+    fs = 125.0
+    g = bp.generate_p0(1000.0, 8.0, heart_rate_bpm=64, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(70),
+                       start_time=0.5)
+    t = 0.5 + np.arange(int(7 * fs)) / fs
+    ref = bp.evaluate_p0(t, g.schedule)
+    for true in (0.0171, 0.0657):
+        est = bp.estimate_delay(ref, 1.3 * bp.evaluate_p0(t - true, g.schedule) + 500.0, fs)
+        assert est == pytest.approx(true, abs=1e-4)
+
+
+def test_travel_delays_are_path_over_pwv() -> None:
+    fs = 1000.0
+    subject = bp.Subject(travel=bp.TravelModel(pwv=7.0))
+    w = bp.simulate(subject, fs, 10.0)
+    assert w.delays == pytest.approx((0.12 / 7.0, 0.46 / 7.0))
+    assert measure_delay_ms(w.p0, w.p1, fs) == pytest.approx(0.12 / 7.0 * 1e3, abs=0.1)
+    assert measure_delay_ms(w.p0, w.p2, fs) == pytest.approx(0.46 / 7.0 * 1e3, abs=0.1)
+
+
+@pytest.mark.parametrize('fs', [125.0, 1000.0])
+def test_pwv_perturbation_shortens_both_delays_by_the_same_factor(fs: float) -> None:
+    base = bp.Subject(travel=bp.TravelModel(pwv=7.0))
+    fast = bp.Subject(travel=base.travel.perturbed(pwv_change=0.2))
+    assert fast.travel.pwv == pytest.approx(8.4)
+    w0, w1 = bp.simulate(base, fs, 20.0), bp.simulate(fast, fs, 20.0)
+    np.testing.assert_array_equal(w0.p0, w1.p0)
+    for site, path in (('p1', 0.12), ('p2', 0.46)):
+        before = bp.estimate_delay(w0.p0, getattr(w0, site), fs)
+        after = bp.estimate_delay(w1.p0, getattr(w1, site), fs)
+        assert before == pytest.approx(path / 7.0, abs=1e-4)
+        assert after == pytest.approx(path / 8.4, abs=1e-4)
+        assert after / before == pytest.approx(1 / 1.2, rel=0.01)
+
+
+def test_small_pwv_change_moves_p2_by_a_fraction_of_a_sample() -> None:
+    fs = 125.0       # 8 ms samples; 7.0 -> 7.1 m/s moves P2 by 0.93 ms
+    w0 = bp.simulate(bp.Subject(travel=bp.TravelModel(pwv=7.0)), fs, 30.0)
+    w1 = bp.simulate(bp.Subject(travel=bp.TravelModel(pwv=7.1)), fs, 30.0)
+    shift = bp.estimate_delay(w0.p0, w0.p2, fs) - bp.estimate_delay(w1.p0, w1.p2, fs)
+    assert shift == pytest.approx(0.46 / 7.0 - 0.46 / 7.1, abs=1e-4)
+
+
+def pulse_amplitudes(w: bp.AorticWaves, site: str) -> np.ndarray:
+    """Per beat peak minus foot of a site, each in the window of its own arrival."""
+    p = getattr(w, site)
+    lag = 0.0 if site == 'p0' else w.delays[{'p1': 0, 'p2': 1}[site]]
+    idx = np.round((w.onset_times + lag - w.start_time) * w.fs).astype(int)
+    idx = idx[idx < p.size]
+    return np.array([p[a:b].max() - p[a] for a, b in zip(idx[:-1], idx[1:])])
+
+
+def test_ppa_scales_the_p2_pulse_about_its_diastolic_level() -> None:
+    fs = 1000.0
+    base = bp.Subject(travel=bp.TravelModel(ppa=1.1))
+    w0 = bp.simulate(base, fs, 10.0)
+    w1 = bp.simulate(bp.Subject(travel=base.travel.perturbed(ppa_change=0.2)), fs, 10.0)
+    np.testing.assert_array_equal(w0.p0, w1.p0)
+    np.testing.assert_array_equal(w0.p1, w1.p1)
+    np.testing.assert_allclose(pulse_amplitudes(w0, 'p2') / pulse_amplitudes(w0, 'p0'), 1.1,
+                               rtol=2e-3)
+    np.testing.assert_allclose(pulse_amplitudes(w1, 'p2') / pulse_amplitudes(w0, 'p2'), 1.2,
+                               rtol=2e-3)
+    assert pa_to_mmhg(w1.p2.min()) == pytest.approx(pa_to_mmhg(w0.p2.min()), abs=0.05)
+
+
+def test_perturb_waves_matches_repropagating_p0() -> None:
+    fs = 500.0
+    subject = bp.Subject(travel=bp.TravelModel(pwv=6.5, ppa=1.15))
+    w = bp.simulate(subject, fs, 12.0)
+    for dv, da in ((0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.1, -0.15)):
+        got = bp.perturb(w, pwv_change=dv, ppa_change=da)
+        want = bp.simulate(bp.Subject(travel=subject.travel.perturbed(pwv_change=dv,
+                                                                       ppa_change=da)),
+                           fs, 12.0)
+        inner = slice(int(0.2 * fs), -int(2.2 * fs))    # away from the held ends / baseline
+        for site in ('p0', 'p1', 'p2'):
+            np.testing.assert_allclose(getattr(got, site)[inner], getattr(want, site)[inner],
+                                       atol=mmhg_to_pa(0.05), err_msg=f'{site} {dv} {da}')
+        assert got.delays == pytest.approx(want.delays)
+
+
+def test_travel_model_validates_its_range() -> None:
+    with pytest.raises(ValueError, match=r'pwv = 25 m/s is outside .*\[3, 20\] m/s'):
+        bp.TravelModel(pwv=25.0)
+    with pytest.raises(ValueError, match='pwv = 2.4 m/s'):
+        bp.TravelModel(pwv=3.0).perturbed(pwv_change=-0.2)
+
+
+# --- cohort, averaging, standardisation --------------------------------------------------------
+
+def test_cohort_is_seedable_and_spread_as_documented() -> None:
+    a = bp.generate_cohort(rng=11)
+    assert len(a) == 20
+    assert a == bp.generate_cohort(rng=11)
+    assert a != bp.generate_cohort(rng=12)
+    spec = bp.OLDER_CARDIAC_SURGERY
+    big = bp.generate_cohort(3000, spec, rng=5)
+    values = {
+        'heart_rate_bpm': [s.heart_rate_bpm for s in big],
+        'sbp': [s.sbp for s in big], 'dbp': [s.dbp for s in big],
+        'pwv': [s.travel.pwv for s in big], 'ppa': [s.travel.ppa for s in big],
+        'foot_to_peak': [s.shape.foot_to_peak for s in big],
+        'notch_depth': [s.shape.notch_depth for s in big],
+    }
+    for name, v in values.items():
+        v = np.array(v)
+        sp = getattr(spec, name)
+        assert v.min() >= sp.low and v.max() <= sp.high, name
+        assert v.mean() == pytest.approx(sp.mean, abs=0.15 * sp.sd), name
+        assert 0.6 * sp.sd < v.std() <= sp.sd, name            # truncation narrows a little
+    pulse = np.array(values['sbp']) - np.array(values['dbp'])
+    assert pulse.min() >= spec.min_pulse_pressure
+    young = bp.generate_cohort(200, bp.YOUNG_HEALTHY, rng=5)
+    assert np.mean([s.travel.pwv for s in young]) < np.mean(values['pwv']) - 2.0
+
+
+def test_representative_wave_of_identical_beats_is_the_beat() -> None:
+    fs = 500.0
+    subject = bp.Subject(heart_rate_bpm=75.0)
+    w = bp.simulate(subject, fs, 10.0, first_onset=0.3)
+    rep = bp.representative_waves(w, n_samples=400)
+    assert rep.periodic and rep.n_samples == 400
+    assert rep.duration == pytest.approx(0.8)
+    g = bp.generate_p0(1000.0, 3.0, heart_rate_bpm=75.0, sbp=subject.sbp, dbp=subject.dbp)
+    t = g.onset_times[1] + np.arange(400) * 0.8 / 400
+    np.testing.assert_allclose(rep.p0, bp.evaluate_p0(t, g.schedule), atol=mmhg_to_pa(0.05))
+    assert rep.delays == pytest.approx(subject.travel.delays)
+    faster = bp.perturb(rep, pwv_change=0.25)
+    assert bp.estimate_delay(faster.p0, faster.p2, rep.fs, periodic=True) == pytest.approx(
+        subject.travel.delays[1] / 1.25, abs=2e-4)
+
+
+def test_group_average_and_standardisation_hit_the_targets() -> None:
+    fs = 250.0
+    cohort = bp.generate_cohort(6, rng=2)
+    rng = np.random.default_rng(9)
+    recs = [bp.simulate(s, fs, 15.0, variability=bp.Variability.typical(), rng=rng)
+            for s in cohort]
+    group = bp.representative_waves(recs)
+    periods = [np.diff(r.onset_times).mean() for r in recs]
+    assert group.duration == pytest.approx(np.mean(periods), rel=1e-3)
+    mean_sbp = np.mean([s.sbp for s in cohort])
+    assert pa_to_mmhg(group.p0.max()) == pytest.approx(pa_to_mmhg(mean_sbp), abs=6.0)
+    target_mean, target_dia = mmhg_to_pa(88.0), mmhg_to_pa(70.0)
+    std = bp.fit_standardisation(group, target_mean=target_mean, target_diastolic=target_dia)
+    scaled = [std.apply(r) for r in recs]
+    again = bp.representative_waves(scaled)
+    assert pa_to_mmhg(again.p0.mean()) == pytest.approx(88.0, abs=1e-6)
+    assert pa_to_mmhg(again.p0.min()) == pytest.approx(70.0, abs=1e-6)
+    ratio = lambda w: np.ptp(w.p2) / np.ptp(w.p0)          # noqa: E731
+    assert ratio(again) == pytest.approx(ratio(group), rel=1e-9)
+    with pytest.raises(ValueError, match='group-average representative beat'):
+        bp.fit_standardisation(recs[0], target_mean=target_mean, target_diastolic=target_dia)
+
+
+def test_representative_waves_needs_onsets() -> None:
+    w = bp.simulate(bp.Subject(), 250.0, 5.0).replace(onset_times=None)
+    with pytest.raises(ValueError, match='no onset_times: detect the beat onsets first'):
+        bp.representative_waves(w)

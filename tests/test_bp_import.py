@@ -1,0 +1,305 @@
+"""Import of recorded BP: CSV and WFDB, units, bad input, artefact flags (real record)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import wfdb
+
+from bcg_nodes.core import bp
+from bcg_nodes.core.bp_import import (MIN_DURATION, BPImportError, IrregularSamplingWarning,
+                                      from_arrays, read_csv, read_wfdb)
+from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
+
+RECORD = Path('/work/shared/data/physionet/3975656_0015')
+FS = 250.0
+
+
+@pytest.fixture(scope='module')
+def waves() -> bp.AorticWaves:
+    return bp.simulate(bp.Subject(heart_rate_bpm=68.0), FS, 8.0,
+                       variability=bp.Variability.typical(), rng=1)
+
+
+def write_csv(path: Path, header: list[str], columns: list[np.ndarray],
+              fmt: str = '%.6f') -> Path:
+    """Write columns the plain way (numpy), independent of the reader."""
+    np.savetxt(path, np.column_stack(columns), delimiter=',', header=','.join(header),
+               comments='', fmt=fmt)
+    return path
+
+
+def reasons(rec) -> list[str]:
+    return [f.reason for f in rec.flags]
+
+
+# --- CSV round trips ---------------------------------------------------------------------------
+
+def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) -> None:
+    t = waves.time + 12.5
+    path = write_csv(tmp_path / 'bp.csv', ['time [s]', 'P0 [mmHg]'],
+                     [t, pa_to_mmhg(waves.p0)], fmt='%.9f')
+    rec = read_csv(path)
+    assert rec.fs == pytest.approx(FS, rel=1e-9)
+    assert rec.start_time == pytest.approx(12.5, abs=1e-9)
+    assert rec.measured == ('p0',)
+    np.testing.assert_allclose(rec.p0, waves.p0, rtol=0, atol=1e-6 * PA_PER_MMHG)
+    # P1, P2 from the travel model, so equal to the simulated ones after the warm-up
+    lag = int(np.ceil(rec.travel.delays[1] * FS))
+    np.testing.assert_allclose(rec.p1[lag:], waves.p1[lag:], atol=mmhg_to_pa(0.5))
+    assert reasons(rec) == ['travel_warmup']
+    assert rec.flags[0].start == 0 and rec.flags[0].stop == lag
+    assert "'p0' (mmHg)" in rec.source and 'travel model' in rec.source
+
+
+def test_csv_round_trip_three_sites_with_declared_rate_and_unit(tmp_path: Path,
+                                                                waves: bp.AorticWaves) -> None:
+    kpa = [getattr(waves, s) / 1000.0 for s in ('p0', 'p1', 'p2')]
+    path = write_csv(tmp_path / 'three.csv', ['root', 'arch', 'outlet'], kpa, fmt='%.8f')
+    rec = read_csv(path, columns=['root', 'arch', 'outlet'], unit='kPa', fs=FS)
+    assert rec.measured == ('p0', 'p1', 'p2') and rec.travel is None
+    for site in ('p0', 'p1', 'p2'):
+        np.testing.assert_allclose(getattr(rec, site), getattr(waves, site), atol=1e-4)
+    assert rec.flags == ()
+    assert rec.waves().delays is None
+
+
+def test_csv_units_per_column_in_the_header(tmp_path: Path, waves: bp.AorticWaves) -> None:
+    path = write_csv(tmp_path / 'mixed.csv', ['t (ms)', 'p0 [Pa]', 'p1 [kPa]', 'p2 [mm Hg]'],
+                     [waves.time * 1e3, waves.p0, waves.p1 / 1e3, pa_to_mmhg(waves.p2)],
+                     fmt='%.9f')
+    rec = read_csv(path, columns=('p0', 'p1', 'p2'))
+    assert rec.fs == pytest.approx(FS)
+    for site in ('p0', 'p1', 'p2'):
+        np.testing.assert_allclose(getattr(rec, site), getattr(waves, site), atol=1e-3)
+
+
+# --- CSV bad input -----------------------------------------------------------------------------
+
+def small_csv(tmp_path: Path, body: list[str], header: str = 'time [s],p0 [mmHg]') -> Path:
+    path = tmp_path / 'small.csv'
+    path.write_text('\n'.join([header] + body) + '\n')
+    return path
+
+
+def beat_rows(n: int = 600, fs: float = 125.0) -> list[str]:
+    t = np.arange(n) / fs
+    p = 90 + 25 * np.sin(2 * np.pi * 1.2 * t)
+    return [f'{a:.3f},{b:.2f}' for a, b in zip(t, p)]
+
+
+def test_csv_non_monotonic_time_names_the_line(tmp_path: Path) -> None:
+    rows = beat_rows()
+    rows[5], rows[6] = rows[6], rows[5]       # data rows 6, 7 are file lines 7, 8
+    with pytest.raises(BPImportError, match=r'line 8: time 0.04 s is not after 0.048 s '
+                                            r'\(line 7\): times must increase strictly'):
+        read_csv(small_csv(tmp_path, rows))
+
+
+def test_csv_irregular_sampling_is_an_error_or_resampled(tmp_path: Path) -> None:
+    rows = beat_rows()
+    rows = rows[:300] + rows[310:]             # 80 ms hole after data row 300 (line 301)
+    path = small_csv(tmp_path, rows)
+    with pytest.raises(BPImportError, match=r'line 302: time 2.48 s breaks the 0.008 s '
+                                            r'sampling interval.*resample=True'):
+        read_csv(path)
+    with pytest.warns(IrregularSamplingWarning, match='line 302'):
+        rec = read_csv(path, resample=True)
+    assert rec.fs == pytest.approx(125.0)
+    assert rec.n_samples == 600
+    hole = [f for f in rec.flags if f.reason == 'nan_interpolated']
+    lag = int(np.ceil(rec.travel.delays[1] * 125.0))     # extended for the derived P1/P2
+    assert [(f.start, f.stop) for f in hole] == [(300, 310 + lag)]
+    expected = 90 + 25 * np.sin(2 * np.pi * 1.2 * np.arange(600) / 125.0)
+    ok = np.ones(600, bool)
+    ok[299:310] = False
+    np.testing.assert_allclose(pa_to_mmhg(rec.p0[ok]), expected[ok], atol=0.01)
+
+
+def test_csv_jittered_time_stamps_are_regular(tmp_path: Path) -> None:
+    t = np.arange(900) / 300.0                  # 3.333 ms, written to 1 ms: +-0.5 ms jitter
+    rows = [f'{a:.3f},{90 + 25 * np.sin(2 * np.pi * a):.2f}' for a in t]
+    rec = read_csv(small_csv(tmp_path, rows))
+    assert rec.fs == pytest.approx(300.0, rel=1e-3)
+
+
+def test_csv_bad_cells_and_rows_name_the_line(tmp_path: Path) -> None:
+    rows = beat_rows()
+    rows[9] = '0.072,abc'
+    with pytest.raises(BPImportError, match=r"line 11: column 'p0': 'abc' is not a number"):
+        read_csv(small_csv(tmp_path, rows))
+    rows = beat_rows()
+    rows[3] = '0.024,90.0,7'
+    with pytest.raises(BPImportError, match='line 5: 3 fields, the header has 2'):
+        read_csv(small_csv(tmp_path, rows))
+    rows = beat_rows()
+    rows[20] = ',90.0'
+    with pytest.raises(BPImportError, match='line 22: time is missing'):
+        read_csv(small_csv(tmp_path, rows))
+
+
+def test_csv_columns_header_and_rate(tmp_path: Path) -> None:
+    rows = beat_rows()
+    with pytest.raises(BPImportError, match=r"line 1: no column 'abp' for pressure; the "
+                                            r"columns are \['time', 'p0'\]"):
+        read_csv(small_csv(tmp_path, rows), columns='abp')
+    with pytest.raises(BPImportError, match='line 1: no header'):
+        read_csv(small_csv(tmp_path, rows[1:], header=rows[0]), fs=125.0, unit='mmHg')
+    with pytest.raises(BPImportError, match='no time column.*pass fs= or time_column='):
+        read_csv(small_csv(tmp_path, [r.split(',')[1] for r in rows], header='p0 [mmHg]'))
+    with pytest.raises(BPImportError, match=r'fs=100 Hz contradicts the time column \(125 Hz\)'):
+        read_csv(small_csv(tmp_path, rows), fs=100.0, time_column='time')
+    with pytest.raises(BPImportError, match='columns: give one name.*or three'):
+        read_csv(small_csv(tmp_path, rows), columns=['p0', 'time'])
+
+
+def test_csv_units_must_be_known_and_declared(tmp_path: Path) -> None:
+    rows = beat_rows()
+    with pytest.raises(BPImportError, match=r"line 1: column 'p0': unknown pressure unit "
+                                            r"'psi': allowed units are Pa, kPa, mmHg"):
+        read_csv(small_csv(tmp_path, rows, header='time [s],p0 [psi]'))
+    with pytest.raises(BPImportError, match=r"line 1: column 'p0' has no unit: pass unit= or "
+                                            r"write it in the header.*Pa, kPa, mmHg"):
+        read_csv(small_csv(tmp_path, rows, header='time,p0'))
+    with pytest.raises(BPImportError, match="unknown pressure unit 'cmH2O'"):
+        read_csv(small_csv(tmp_path, rows, header='time,p0'), unit='cmH2O')
+    with pytest.raises(BPImportError, match=r"column 'p0' is in mmHg by its header but "
+                                            r"unit='kPa' was passed"):
+        read_csv(small_csv(tmp_path, rows), unit='kPa')
+    with pytest.raises(BPImportError, match=r"time unit 'min' is not one of s, ms"):
+        read_csv(small_csv(tmp_path, rows, header='time [min],p0 [mmHg]'))
+
+
+def test_csv_too_short_says_the_minimum(tmp_path: Path) -> None:
+    with pytest.raises(BPImportError, match=rf'record too short: 1.600 s \(200 samples at '
+                                            rf'125 Hz\); the minimum is {MIN_DURATION:g} s'):
+        read_csv(small_csv(tmp_path, beat_rows(200)))
+
+
+def test_csv_nan_runs_are_filled_and_flagged(tmp_path: Path) -> None:
+    rows = beat_rows(1000)
+    for i in range(100, 110):                  # 10 samples = 0.08 s: short
+        rows[i] = rows[i].split(',')[0] + ',nan'
+    for i in range(500, 550):                  # 50 samples = 0.4 s: long
+        rows[i] = rows[i].split(',')[0] + ','
+    rows[999] = rows[999].split(',')[0] + ',NaN'   # at the end: held
+    rec = read_csv(small_csv(tmp_path, rows), columns='p0', travel=bp.TravelModel(pwv=9.2))
+    assert np.isfinite(rec.p0).all() and np.isfinite(rec.p1).all() and np.isfinite(rec.p2).all()
+    lag = int(np.ceil(0.46 / 9.2 * 125.0))
+    spans = {(f.reason, f.start): f for f in rec.flags}
+    short, long = spans[('nan_interpolated', 100)], spans[('nan_gap', 500)]
+    assert (short.stop, long.stop) == (110 + lag, 550 + lag)    # extended for P1/P2
+    assert 'filled by linear interpolation' in short.detail
+    assert 'not usable' in long.detail
+    assert spans[('nan_interpolated', 999)].stop == 1000
+    line = np.interp(np.arange(100, 110), [99, 110],
+                     [float(rows[99].split(',')[1]), float(rows[110].split(',')[1])])
+    np.testing.assert_allclose(pa_to_mmhg(rec.p0[100:110]), line, atol=1e-9)
+    assert rec.p0[999] == rec.p0[998]
+
+
+def test_implausible_values_are_flagged_not_errors() -> None:
+    fs = 125.0
+    t = np.arange(int(20 * fs)) / fs
+    p = 90 + 25 * np.sin(2 * np.pi * 1.2 * t)
+    p[:500] = 0.0                              # flush: 0-4 s at 0 mmHg
+    p[1000:1100] = 270.0                       # saturation: 8-8.8 s
+    rec = from_arrays([p], fs, 'mmHg', source='synthetic')
+    got = {f.reason for f in rec.flags}
+    assert {'implausible_low', 'implausible_high', 'no_pulsatility', 'slew'} <= got
+    low = next(f for f in rec.flags if f.reason == 'implausible_low')
+    high = next(f for f in rec.flags if f.reason == 'implausible_high')
+    assert low.start == 0 and 500 <= low.stop <= 500 + 10
+    assert high.start == 1000 and 1100 <= high.stop <= 1100 + 10
+    assert 'max 270.0 mmHg' in high.detail
+    mask = rec.flagged_mask()
+    assert not mask[1200:].any()
+
+
+def test_from_arrays_checks_shapes_rate_and_unit() -> None:
+    p = np.full(1000, 90.0)
+    with pytest.raises(BPImportError, match='one pressure .* or three'):
+        from_arrays([p, p], 125.0, 'mmHg')
+    with pytest.raises(BPImportError, match='1-D of one length'):
+        from_arrays([p, p, p[:-1]], 125.0, 'mmHg')
+    with pytest.raises(BPImportError, match='sample rate 20 Hz is too low: the minimum is 50'):
+        from_arrays([p], 20.0, 'mmHg')
+    with pytest.raises(BPImportError, match="unknown pressure unit 'bar'"):
+        from_arrays([p], 125.0, 'bar')
+    with pytest.raises(BPImportError, match='channel p0 has no valid sample'):
+        from_arrays([np.full(1000, np.nan)], 125.0, 'mmHg')
+
+
+# --- WFDB --------------------------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def real() -> object:
+    return read_wfdb(RECORD, channels='ABP')
+
+
+def test_wfdb_real_record_by_name_and_index(real) -> None:
+    raw = wfdb.rdrecord(str(RECORD))
+    assert real.fs == 125.0 and real.n_samples == 37500 and real.start_time == 0.0
+    np.testing.assert_allclose(real.p0, raw.p_signal[:, 2] * 133.322387415, rtol=1e-12)
+    assert "'ABP' (index 2, mmHg)" in real.source
+    by_index = read_wfdb(str(RECORD) + '.hea', channels=2)
+    np.testing.assert_array_equal(by_index.p0, real.p0)
+    np.testing.assert_array_equal(by_index.p2, real.p2)
+    assert [f.reason for f in by_index.flags] == [f.reason for f in real.flags]
+
+
+def test_wfdb_real_record_flags_the_first_8_s_artefact(real) -> None:
+    first = real.flagged_intervals()[0]
+    assert first[0] == 0.0 and 8.0 <= first[1] <= 9.0
+    got = {f.reason for f in real.flags if f.start / real.fs < 8.0}
+    assert {'implausible_low', 'implausible_high', 'no_pulsatility'} <= got
+    mask = real.flagged_mask()
+    assert mask[: int(8.0 * real.fs)].all()
+    clean = slice(int(11 * real.fs), int(240 * real.fs))
+    assert not mask[clean].any()
+    # the derived P2 is plausible outside the flags: amplified, not below P0's diastole
+    assert np.isfinite(real.p2).all()
+    p0, p2 = pa_to_mmhg(real.p0[clean]), pa_to_mmhg(real.p2[clean])
+    assert np.ptp(p2) == pytest.approx(1.2 * np.ptp(p0), rel=0.15)
+    assert p2.min() > p0.min() - 5
+
+
+def test_wfdb_sample_range_sets_start_time() -> None:
+    rec = read_wfdb(RECORD, channels='ABP', sampfrom=1500, sampto=3000)
+    assert rec.start_time == 12.0 and rec.n_samples == 1500
+    assert not any(f.reason != 'travel_warmup' for f in rec.flags)
+
+
+def test_wfdb_channel_that_is_not_a_pressure_is_an_error() -> None:
+    with pytest.raises(BPImportError, match=r"channel 'II' \(index 0\) is in 'mV', not a "
+                                            r"pressure unit \(Pa, kPa, mmHg\)"):
+        read_wfdb(RECORD, channels='II')
+    with pytest.raises(BPImportError, match=r"no channel named 'PAP'; channels: 0 'II' \(mV\), "
+                                            r"1 'V' \(mV\), 2 'ABP' \(mmHg\)"):
+        read_wfdb(RECORD, channels='PAP')
+    with pytest.raises(BPImportError, match='channel index 3 out of range'):
+        read_wfdb(RECORD, channels=3)
+    with pytest.raises(FileNotFoundError, match='WFDB record'):
+        read_wfdb(RECORD.with_name('missing'))
+
+
+def test_wfdb_missing_samples_are_flagged(tmp_path: Path) -> None:
+    fs = 125.0
+    t = np.arange(int(10 * fs)) / fs
+    sig = np.column_stack([90 + 25 * np.sin(2 * np.pi * 1.1 * t),
+                           70 + 20 * np.sin(2 * np.pi * 1.1 * (t - 0.05)),
+                           np.sin(2 * np.pi * 1.1 * t)])
+    sig[300:306, 0] = np.nan
+    wfdb.wrsamp('rec', fs=fs, units=['mmHg', 'kPa', 'mV'], sig_name=['AOP', 'FAP', 'ECG'],
+                p_signal=sig * [1, 0.1, 1], fmt=['16', '16', '16'], write_dir=str(tmp_path))
+    rec = read_wfdb(tmp_path / 'rec', channels=['AOP', 'FAP', 'AOP'])
+    assert rec.measured == ('p0', 'p1', 'p2')
+    np.testing.assert_allclose(rec.p1, sig[:, 1] * 0.1 * 1000, rtol=1e-3,
+                               atol=20)
+    nan_flags = [f for f in rec.flags if f.reason == 'nan_interpolated']
+    assert sorted((f.channel, f.start, f.stop) for f in nan_flags) == [('p0', 300, 306),
+                                                                      ('p2', 300, 306)]
+    with pytest.raises(BPImportError, match=r"channel 'ECG' \(index 2\) is in 'mV'"):
+        read_wfdb(tmp_path / 'rec', channels=['AOP', 'FAP', 'ECG'])
