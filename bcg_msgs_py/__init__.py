@@ -11,7 +11,8 @@ which need the built ``bcg_msgs`` rclpy package.
 
 from bcg_msgs_py.bag import BagError, BagInfo, BagMessage, BagWriter, TopicInfo, bag_info, read_messages
 from bcg_msgs_py.convert import (as_mapping, chunk_arrays, chunk_signal_names, from_rclpy,
-                                 make_chunk, make_header, stamp_to_ns, to_rclpy)
+                                 make_chunk, make_header, stamp_to_ns, to_message,
+                                 to_rclpy)
 from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
 from bcg_msgs_py.typestore import (BEAT_FEATURES, CHUNK_TYPES, FORCE_CHUNK, LIMB_BCG_CHUNK,
                                    MSG_TYPES, PRESSURE_CHUNK, SIGNAL_WAVES, WAVE, WAVE_PAIR,
@@ -24,5 +25,5 @@ __all__ = [
     'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_signal_names', 'from_rclpy', 'join_chunks',
     'make_chunk',
     'make_header', 'msg_dir', 'msg_text', 'read_messages', 'read_stream', 'stamp_to_ns',
-    'to_rclpy', 'typestore', 'write_stream',
+    'to_message', 'to_rclpy', 'typestore', 'write_stream',
 ]

@@ -160,6 +160,10 @@ class BagWriter:
             msg = self._store.serialize_cdr(msg, self._types[topic])
         self._writer.write(self._connections[topic], int(log_time_ns), bytes(msg))
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store a key/value string in ``metadata.yaml`` (rosbag2 ``custom_data``)."""
+        self._writer.set_custom_data(key, value)
+
     def close(self) -> None:
         """Write the MCAP summary and ``metadata.yaml``; the bag is complete after this."""
         self._writer.close()

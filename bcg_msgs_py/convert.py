@@ -38,6 +38,7 @@ __all__ = [
     'make_chunk',
     'make_header',
     'stamp_to_ns',
+    'to_message',
     'to_rclpy',
 ]
 
@@ -155,6 +156,44 @@ def chunk_arrays(msg: Any) -> dict[str, np.ndarray]:
             if isinstance(getattr(msg, name), array.array)
             else np.asarray(getattr(msg, name), dtype=np.float64)
             for name in chunk_signal_names(msgtype)}
+
+
+# --- any record with the fields' names -> message ------------------------------------------
+
+def to_message(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '') -> Any:
+    """Build a rosbags message from any object whose attributes are named as its fields.
+
+    The model core's result records (e.g. ``bcg_nodes.core.analysis.BeatRecord``) mirror the
+    messages field by field, so one converter serves all of them. Nested messages and
+    sequences of messages are converted recursively; a ``std_msgs/Header`` field is filled
+    from ``stamp_ns`` and ``frame_id`` rather than read from ``value``.
+
+    Raises
+    ------
+    AttributeError
+        ``value`` lacks a field of ``msgtype``; the message names the field.
+    """
+    store = typestore()
+    kwargs = {}
+    for name, (kind, spec) in store.fielddefs[msgtype][1]:
+        if kind == Nodetype.NAME and spec == 'std_msgs/msg/Header':
+            kwargs[name] = make_header(stamp_ns, frame_id)
+            continue
+        if not hasattr(value, name):
+            raise AttributeError(f'{type(value).__name__} has no field {name!r} of {msgtype}')
+        item = getattr(value, name)
+        if kind == Nodetype.BASE:
+            kwargs[name] = _SCALAR[spec[0]](item)
+        elif kind == Nodetype.NAME:
+            kwargs[name] = to_message(spec, item, stamp_ns=stamp_ns, frame_id=frame_id)
+        elif spec[0][0] == Nodetype.NAME:
+            kwargs[name] = [to_message(spec[0][1], v, stamp_ns=stamp_ns, frame_id=frame_id)
+                            for v in item]
+        elif spec[0][1][0] in _NUMERIC:
+            kwargs[name] = np.asarray(item, dtype=_NUMERIC[spec[0][1][0]][1])
+        else:
+            kwargs[name] = [_SCALAR[spec[0][1][0]](v) for v in item]
+    return store.types[msgtype](**kwargs)
 
 
 # --- rosbags dataclass <-> rclpy message --------------------------------------------------

@@ -1,13 +1,23 @@
-"""The ``bcg`` command: what ``ros2 bag`` / ``ros2 topic`` would do here, and the project's jobs.
+"""The ``bcg`` command: the project's jobs, and what ``ros2 bag`` / ``ros2 topic`` would do here.
 
 Subcommands::
 
-    bcg info BAG [--json]                   topics, types, counts and time span of a bag
-    bcg echo BAG [--topic T ...] [--json]   print the messages of a bag (arrays summarised)
-    bcg demo [--out DIR]                    write a sample bag of every message type, show it
+    bcg demo [--out DIR]                      main job: the sample bag through the model
+    bcg model [--param NAME=VALUE ...] [--json]
+                                              modal frequencies, damping, DC gains
+    bcg simulate [--bp BAG | generator options] [--out BAG] [--png FILE]
+                                              BP -> force -> limb BCG, bag + Fig. 3 PNG
+    bcg features BAG [--namespace NS] [--json] [--png FILE]
+                                              per-beat I/J/K and J/K/L waves, summary
+    bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
+    bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
+    bcg sample-bags [--out DIR]               rebuild the shipped sample bags
+    bcg info BAG [--json]                     topics, types, counts and time span of a bag
+    bcg echo BAG [--topic T ...] [--json]     print the messages of a bag (arrays summarised)
 
-Exit codes: 0 success; 1 the input could not be used (bad bag, bad data: one line on stderr
-says why); 2 wrong command-line usage.
+Units: SI in bags and JSON (Pa, N, m, m/s^2, s); tables label their units (ms, µm, mm/s²,
+mmHg). Exit codes: 0 success; 1 the input could not be used (one line on stderr says why);
+2 wrong command-line usage.
 """
 
 from __future__ import annotations
@@ -34,7 +44,237 @@ def ensure_local_discovery() -> None:
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-# --- bcg info ------------------------------------------------------------------------------
+def _jsonable(value: Any) -> Any:
+    """NaN/inf become null so the output is valid JSON."""
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _params(pairs: Sequence[str]):
+    """``NAME=VALUE`` strings -> ModelParams (body parameters and the aortic areas)."""
+    from bcg_nodes.core.aorta import AortaParams
+    from bcg_nodes.core.body import BodyParams
+    from bcg_nodes.core.pipeline import ModelParams
+
+    body, aorta = {}, {}
+    for pair in pairs:
+        name, sep, value = pair.partition('=')
+        if not sep:
+            raise ValueError(f'--param takes NAME=VALUE, got {pair!r}')
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f'--param {name}: {value!r} is not a number') from None
+        (aorta if name in ('area_ascending', 'area_descending') else body)[name] = number
+    return ModelParams(BodyParams.from_mapping(body), AortaParams(**aorta))
+
+
+# --- bcg model -----------------------------------------------------------------------------
+
+def _model(args: argparse.Namespace) -> int:
+    from bcg_nodes.core import body
+
+    params = _params(args.param).body
+    m = body.modes(params)
+    gains = body.dc_gain(params, ('x5', 'x2'))
+    out = {'parameters': params.as_dict(),
+           'modes': [{'frequency_hz': float(f), 'damping_ratio': float(z)}
+                     for f, z in zip(m.frequency_hz, m.damping_ratio)],
+           'dc_gain_m_per_n': {'scale_displacement': float(gains[0]),
+                               'wrist_displacement': float(gains[1])}}
+    if args.json:
+        print(json.dumps(out))
+        return EXIT_OK
+    print('5-DOF body + scale model (SI units)')
+    print(f'{"mode":>4}  {"frequency (Hz)":>14}  {"damping ratio":>13}')
+    for i, mode in enumerate(out['modes'], 1):
+        print(f'{i:>4}  {mode["frequency_hz"]:>14.3f}  {mode["damping_ratio"]:>13.4f}')
+    print(f'DC gain, scale displacement x5 per newton: {gains[0]:.4e} m/N  (1/k5 = '
+          f'{1 / params.k5:.4e})')
+    print(f'DC gain, wrist displacement x2 per newton: {gains[1]:.4e} m/N')
+    return EXIT_OK
+
+
+# --- bcg simulate --------------------------------------------------------------------------
+
+def _simulate(args: argparse.Namespace) -> int:
+    from bcg_nodes.bags import bag_features, write_features, write_simulation
+    from bcg_nodes.core import bp
+    from bcg_nodes.core.pipeline import run_model
+    from bcg_nodes.core.units import mmhg_to_pa
+    from bcg_nodes.plots import plot_beat
+
+    params = _params(args.param)
+    if args.bp:
+        src = bm.read_stream(args.bp, bm.PRESSURE_CHUNK, args.topic)
+        seg = max(src.segments, key=lambda s: s.n_samples)
+        fs = seg.sample_rate
+        p = seg.signals
+        sim = run_model(p['p0_inlet'], p['p1_arch'], p['p2_outlet'], fs, params)
+        source = f'{Path(args.bp).name} ({src.topic}, {seg.n_samples} samples at {fs:g} Hz)'
+    else:
+        fs = args.fs
+        subject = bp.Subject(heart_rate_bpm=args.hr, sbp=mmhg_to_pa(args.sbp_mmhg),
+                             dbp=mmhg_to_pa(args.dbp_mmhg),
+                             travel=bp.TravelModel(pwv=args.pwv, ppa=args.ppa))
+        waves = bp.simulate(subject, fs, args.duration, first_onset=0.3,
+                            variability=bp.Variability.typical() if args.variability else None,
+                            rng=args.seed)
+        sim = run_model(waves.p0, waves.p1, waves.p2, fs, params)
+        source = (f'generated: {args.hr:g} bpm, {args.sbp_mmhg:g}/{args.dbp_mmhg:g} mmHg, '
+                  f'PWV {args.pwv:g} m/s, PPA {args.ppa:g}, {args.duration:g} s at {fs:g} Hz')
+    out = Path(args.out)
+    with bm.BagWriter(out, overwrite=args.overwrite) as writer:
+        n = write_simulation(writer, sim, chunk_size=args.chunk)
+    feats = bag_features(out)
+    with bm.BagWriter(out, overwrite=True) as writer:   # rewrite with the features added
+        n = write_simulation(writer, sim, chunk_size=args.chunk)
+        n += write_features(writer, feats.records)
+    print(f'source: {source}')
+    print(f'wrote {out}: {n} messages, {len(feats.records)} beats')
+    beat = next((r for r in feats.records if r.valid), None)
+    if args.png and beat is not None:
+        k = beat.onset_sample_index
+        png = plot_beat(sim, k + (beat.onset_time * fs - k), beat.onset_time * fs
+                        + beat.duration * fs, args.png, record=beat,
+                        title=f'beat {beat.beat_index} of {Path(args.out).name}: {source}')
+        print(f'wrote {png}')
+    return EXIT_OK
+
+
+# --- bcg features --------------------------------------------------------------------------
+
+_TABLE_UNITS = {'m': (1e6, 'µm'), 'm/s^2': (1e3, 'mm/s²'), 'N': (1.0, 'N')}
+
+
+def _features(args: argparse.Namespace) -> int:
+    from bcg_nodes.bags import bag_features
+    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.plots import plot_beat
+
+    feats = bag_features(args.bag, args.namespace, _params(args.param))
+    summary = summarise_beats(feats.records)
+    if args.json:
+        for r in feats.records:
+            print(json.dumps(_jsonable({'beat': bm.as_mapping(
+                bm.to_message(bm.BEAT_FEATURES, r))})))
+        print(json.dumps(_jsonable({
+            'summary': summary, 'simulated': feats.simulated, 'sample_rate_hz': feats.sample_rate,
+            'flagged_spans': [{'start_s': s.start / feats.sample_rate,
+                               'end_s': s.end / feats.sample_rate, 'reason': s.reason}
+                              for s in feats.spans],
+            'stream': {'gaps': feats.stream.gaps,
+                       'duplicate_chunks': feats.stream.duplicate_chunks}})))
+    else:
+        _print_summary(args.bag, feats, summary)
+    if args.png:
+        beat = next((r for r in feats.records if r.valid), None)
+        if beat is None or not feats.segments:
+            print('no valid simulated beat to draw', file=sys.stderr)
+        else:
+            sim = feats.segments[0]
+            first = feats.stream.segments[0].first_sample_index
+            onset = beat.onset_time * feats.sample_rate - first
+            png = plot_beat(sim, onset, onset + beat.duration * feats.sample_rate, args.png,
+                            record=beat, title=f'{args.bag}: beat {beat.beat_index}')
+            print(f'wrote {png}', file=sys.stderr if args.json else sys.stdout)
+    return EXIT_OK
+
+
+def _print_summary(bag: Path, feats, summary: dict) -> None:
+    print(f'bag: {bag}  ({"limb BCG simulated from BP" if feats.simulated else "recorded BCG"},'
+          f' {feats.sample_rate:g} Hz)')
+    print(f'beats: {summary["beats"]} ({summary["valid_beats"]} valid), heart rate '
+          f'{summary["heart_rate_bpm"]["mean"] or float("nan"):.1f} bpm')
+    for span in feats.spans:
+        print(f'flagged: {span.start / feats.sample_rate:8.2f}-{span.end / feats.sample_rate:8.2f}'
+              f' s  {span.reason}')
+    for name, sig in summary['signals'].items():
+        scale, unit = _TABLE_UNITS[sig['unit']]
+        presence = ', '.join(f'{k} {v["presence"]:.0%}' for k, v in sig['waves'].items())
+        print(f'\n{name} (waves present: {presence})')
+        print(f'  {"pair":<5} {"interval (ms)":>16} {"amplitude (" + unit + ")":>22}  beats')
+        for key, pair in sig['pairs'].items():
+            iv, am = pair['interval_s'], pair['amplitude']
+            if not iv['n']:
+                print(f'  {key:<5} {"-":>16} {"-":>22}  0')
+                continue
+            se_iv = (iv['se'] or 0) * 1e3
+            se_am = (am['se'] or 0) * scale
+            print(f'  {key:<5} {iv["mean"] * 1e3:>9.1f} ± {se_iv:<4.1f}'
+                  f' {am["mean"] * scale:>14.3f} ± {se_am:<5.3f}  {iv["n"]}')
+
+
+# --- bcg import ----------------------------------------------------------------------------
+
+def _import(args: argparse.Namespace) -> int:
+    from bcg_nodes.bags import write_pressure
+    from bcg_nodes.core import bp_import
+    from bcg_nodes.core.bp import TravelModel
+
+    travel = TravelModel(pwv=args.pwv, ppa=args.ppa)
+    if args.format == 'csv':
+        columns = args.columns.split(',')
+        rec = bp_import.read_csv(args.source, columns=columns if len(columns) > 1 else columns[0],
+                                 unit=args.unit, fs=args.fs, time_column=args.time_column,
+                                 resample=args.resample, travel=travel)
+    else:
+        channels = [int(c) if c.isdigit() else c for c in args.channel.split(',')]
+        rec = bp_import.read_wfdb(args.source, channels=channels if len(channels) > 1
+                                  else channels[0], travel=travel)
+    out = Path(args.out)
+    with bm.BagWriter(out, overwrite=args.overwrite) as writer:
+        n = write_pressure(writer, rec.p0, rec.p1, rec.p2, rec.fs, chunk_size=args.chunk,
+                           start_ns=max(0, round(rec.start_time * 1e9)),
+                           frame_id=Path(args.source).name)
+        writer.set_custom_data('limb_bcg.source', rec.source)
+        writer.set_custom_data('limb_bcg.flagged_spans', json.dumps(
+            [{'start': f.start, 'stop': f.stop, 'reason': f.reason, 'channel': f.channel,
+              'detail': f.detail} for f in rec.flags]))
+    print(f'source: {rec.source}')
+    print(f'{rec.n_samples} samples at {rec.fs:g} Hz ({rec.n_samples / rec.fs:.1f} s), '
+          f'measured: {", ".join(rec.measured)}')
+    for a, b in rec.flagged_intervals():
+        print(f'flagged: {a:8.2f}-{b:8.2f} s')
+    print(f'wrote {out}: {n} pressure messages on /bp/aortic')
+    return EXIT_OK
+
+
+# --- bcg sample-bags, demo -----------------------------------------------------------------
+
+def _sample_bags(args: argparse.Namespace) -> int:
+    from bcg_nodes.samples import write_cohort_bag, write_representative_bag
+
+    out = Path(args.out)
+    for path in (write_representative_bag(out / 'representative'),
+                 write_cohort_bag(out / 'cohort')):
+        size = sum(f.stat().st_size for f in path.iterdir())
+        print(f'wrote {path} ({size / 1e6:.2f} MB)')
+    return EXIT_OK
+
+
+def _demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    bag = Path(args.bag)
+    print(f'== the sample BP bag {bag} through the model ==')
+    code = _simulate(argparse.Namespace(
+        bp=bag, topic=None, param=[], out=out / 'simulated', overwrite=True, chunk=50,
+        png=out / 'beat.png'))
+    if code:
+        return code
+    print('\n== per-beat waves ==')
+    return _features(argparse.Namespace(bag=out / 'simulated', namespace='', param=[],
+                                        json=False, png=None))
+
+
+# --- bcg info / echo -----------------------------------------------------------------------
 
 def _info(args: argparse.Namespace) -> int:
     info = bm.bag_info(args.bag)
@@ -56,8 +296,6 @@ def _info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-# --- bcg echo ------------------------------------------------------------------------------
-
 def _summarise(value: Any, full: bool) -> Any:
     """Long arrays become {n, min, max, first}; NaN becomes null (valid JSON)."""
     if isinstance(value, dict):
@@ -68,11 +306,9 @@ def _summarise(value: Any, full: bool) -> Any:
             finite = a[np.isfinite(a)]
             return {'n': a.size, 'min': float(finite.min()) if finite.size else None,
                     'max': float(finite.max()) if finite.size else None,
-                    'first': [_summarise(v, full) for v in value[:3]]}
+                    'first': _jsonable(value[:3])}
         return [_summarise(v, full) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    return _jsonable(value)
 
 
 def _echo(args: argparse.Namespace) -> int:
@@ -87,16 +323,6 @@ def _echo(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-# --- bcg demo ------------------------------------------------------------------------------
-
-def _demo(args: argparse.Namespace) -> int:
-    from bcg_nodes.demo import write_demo_bag
-
-    path = write_demo_bag(Path(args.out))
-    print(f'wrote {path}\n')
-    return _info(argparse.Namespace(bag=path, json=False))
-
-
 # --- entry point ---------------------------------------------------------------------------
 
 def _parser() -> argparse.ArgumentParser:
@@ -105,10 +331,86 @@ def _parser() -> argparse.ArgumentParser:
         '(ROS 2 Jazzy). Units are SI throughout (Pa, N, m, m/s^2, s).')
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
-    def command(name: str, run: Callable[[argparse.Namespace], int], help_: str):
-        p = sub.add_parser(name, help=help_, description=help_)
+    def command(name: str, run: Callable[[argparse.Namespace], int], help_: str,
+                parent: Any = sub) -> argparse.ArgumentParser:
+        p = parent.add_parser(name, help=help_, description=help_)
         p.set_defaults(run=run)
         return p
+
+    def param_option(p: argparse.ArgumentParser) -> None:
+        p.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                       help='model parameter in SI units, e.g. k5=900e3 or '
+                       'area_ascending=6e-4 (repeatable)')
+
+    def out_options(p: argparse.ArgumentParser, default: str | None) -> None:
+        p.add_argument('--out', default=default, required=default is None,
+                       help='bag directory to write' + (' (default: %(default)s)'
+                                                        if default else ''))
+        p.add_argument('--overwrite', action='store_true', help='replace an existing bag')
+        p.add_argument('--chunk', type=int, default=50, help='samples per message '
+                       '(default: %(default)s)')
+
+    p = command('demo', _demo, 'main job: the shipped sample BP bag through the model, '
+                'bag + figure + per-beat wave summary')
+    p.add_argument('--bag', default=str(Path(__file__).resolve().parents[1] / 'bags'
+                                        / 'representative'), help='BP bag (default: %(default)s)')
+    p.add_argument('--out', default='out/demo', help='output directory (default: %(default)s)')
+
+    p = command('model', _model, 'modal frequencies (Hz), damping ratios and DC gains of the '
+                'body model')
+    param_option(p)
+    p.add_argument('--json', action='store_true', help='one JSON object')
+
+    p = command('simulate', _simulate, 'BP -> force BCG -> limb BCG: write a bag with every '
+                'stream and the beat features, and a Fig. 3-like PNG')
+    p.add_argument('--bp', type=Path, help='BP bag to use (default: generate BP)')
+    p.add_argument('--topic', help='pressure topic in --bp (default: the only one)')
+    p.add_argument('--hr', type=float, default=72.0, help='heart rate, bpm (generated BP)')
+    p.add_argument('--sbp-mmhg', type=float, default=120.0, help='aortic systolic, mmHg')
+    p.add_argument('--dbp-mmhg', type=float, default=70.0, help='aortic diastolic, mmHg')
+    p.add_argument('--pwv', type=float, default=7.0, help='aortic pulse wave velocity, m/s')
+    p.add_argument('--ppa', type=float, default=1.2, help='pulse pressure amplification of P2')
+    p.add_argument('--duration', type=float, default=30.0, help='seconds of generated BP')
+    p.add_argument('--fs', type=float, default=1000.0, help='sample rate, Hz (generated BP)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (variability)')
+    p.add_argument('--no-variability', dest='variability', action='store_false',
+                   help='identical beats')
+    param_option(p)
+    out_options(p, 'out/simulated')
+    p.add_argument('--png', default='out/simulated.png', help='figure of one beat '
+                   '(default: %(default)s; empty to skip)')
+
+    p = command('features', _features, 'per-beat I/J/K (scale), J/K/L (wrist) and force waves '
+                'of a bag, and their summary (the limb BCG is simulated when the bag has BP only)')
+    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
+    p.add_argument('--namespace', default='', help='subject namespace, e.g. subject_03')
+    p.add_argument('--json', action='store_true', help='one JSON line per beat, then a summary')
+    p.add_argument('--png', help='draw the first valid beat with its waves marked')
+    param_option(p)
+
+    imp = sub.add_parser('import', help='recorded BP -> BP bag', description='recorded BP -> '
+                         'BP bag. From one site, P1 and P2 come from the travel model.')
+    isub = imp.add_subparsers(dest='format', required=True, metavar='FORMAT')
+    p = command('csv', _import, 'import a CSV file', isub)
+    p.add_argument('source', help='CSV file with a header row')
+    p.add_argument('--columns', default='p0', help='pressure column(s): one name, or three '
+                   'comma-separated for P0,P1,P2 (default: %(default)s)')
+    p.add_argument('--unit', help='pressure unit, mmHg, kPa or Pa (or in the header: "p0 [mmHg]")')
+    p.add_argument('--fs', type=float, help='sample rate, Hz, when there is no time column')
+    p.add_argument('--time-column', help='time column (s, or "t [ms]")')
+    p.add_argument('--resample', action='store_true', help='resample irregular timing '
+                   '(default: refuse it)')
+    p = command('wfdb', _import, 'import a PhysioNet WFDB record', isub)
+    p.add_argument('source', help='record path without extension')
+    p.add_argument('--channel', default='ABP', help='channel name or index, or three '
+                   'comma-separated (default: %(default)s)')
+    for p in (isub.choices['csv'], isub.choices['wfdb']):
+        p.add_argument('--pwv', type=float, default=7.0, help='travel model PWV, m/s')
+        p.add_argument('--ppa', type=float, default=1.2, help='travel model PPA')
+        out_options(p, None)
+
+    p = command('sample-bags', _sample_bags, 'rebuild the shipped sample BP bags (seeded)')
+    p.add_argument('--out', default='bags', help='directory (default: %(default)s)')
 
     p = command('info', _info, 'show the topics, types, message counts and time span of a bag')
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
@@ -119,9 +421,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--topic', action='append', help='only this topic (repeatable)')
     p.add_argument('--json', action='store_true', help='one JSON line per message')
     p.add_argument('--full', action='store_true', help='print whole arrays, not summaries')
-
-    p = command('demo', _demo, 'write a sample bag holding every bcg_msgs type, and show it')
-    p.add_argument('--out', default='out/demo', help='bag directory to write (default: %(default)s)')
     return parser
 
 
@@ -131,7 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return args.run(args)
-    except (bm.BagError, ValueError, FileNotFoundError) as exc:
+    except (bm.BagError, ValueError, FileNotFoundError, KeyError) as exc:
         print(f'bcg {args.command}: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # `bcg echo ... | head`

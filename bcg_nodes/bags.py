@@ -1,0 +1,174 @@
+"""Model data in bags: the graph's topic names, and writing / reading its streams.
+
+Topics (the same names the nodes publish on):
+
+=========================  =========================  =====================================
+topic                      type                       content
+=========================  =========================  =====================================
+``/bp/aortic``             bcg_msgs/PressureChunk     P0 inlet, P1 arch, P2 outlet (Pa)
+``/bcg/force``             bcg_msgs/ForceChunk        force BCG (N)
+``/bcg/force/ascending``   bcg_msgs/ForceChunk        ascending component −A_A(P0−P1) (N)
+``/bcg/force/descending``  bcg_msgs/ForceChunk        descending component A_D(P1−P2) (N)
+``/bcg/limb``              bcg_msgs/LimbBcgChunk      x5 (m), x2 (m), ẍ2 (m/s²)
+``/bcg/beats``             bcg_msgs/BeatFeatures      per-beat waves, intervals, amplitudes
+=========================  =========================  =====================================
+
+A bag may hold several subjects under namespaces (``/subject_01/bp/aortic`` ...); every
+function here takes the ``namespace``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import bcg_msgs_py as bm
+from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
+from bcg_nodes.core.onsets import FlaggedSpan
+from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
+
+PRESSURE = '/bp/aortic'
+FORCE = '/bcg/force'
+FORCE_ASCENDING = '/bcg/force/ascending'
+FORCE_DESCENDING = '/bcg/force/descending'
+LIMB = '/bcg/limb'
+BEATS = '/bcg/beats'
+
+__all__ = ['BEATS', 'FORCE', 'FORCE_ASCENDING', 'FORCE_DESCENDING', 'LIMB', 'PRESSURE',
+           'BagFeatures', 'bag_features', 'namespaces', 'write_features', 'write_pressure',
+           'write_simulation']
+
+
+def _ns(namespace: str, topic: str) -> str:
+    return f'/{namespace.strip("/")}{topic}' if namespace.strip('/') else topic
+
+
+def namespaces(path: str | Path) -> list[str]:
+    """The subject namespaces of a bag that hold a pressure stream ('' for the root)."""
+    out = []
+    for t in bm.bag_info(path).topics:
+        if t.msgtype == bm.PRESSURE_CHUNK and t.topic.endswith(PRESSURE):
+            out.append(t.topic[:-len(PRESSURE)].strip('/'))
+    return sorted(out)
+
+
+def write_pressure(writer: bm.BagWriter, p0: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+                   sample_rate: float, *, chunk_size: int = 50, start_ns: int = 0,
+                   namespace: str = '', frame_id: str = '') -> int:
+    """Write P0, P1, P2 (Pa) as a PressureChunk stream; returns the message count."""
+    return bm.write_stream(writer, _ns(namespace, PRESSURE), bm.PRESSURE_CHUNK,
+                           sample_rate=sample_rate, chunk_size=chunk_size, start_ns=start_ns,
+                           frame_id=frame_id or namespace,
+                           signals={'p0_inlet': p0, 'p1_arch': p1, 'p2_outlet': p2})
+
+
+def write_simulation(writer: bm.BagWriter, sim: Simulation, *, chunk_size: int = 50,
+                     start_ns: int = 0, namespace: str = '', frame_id: str = '',
+                     components: bool = True) -> int:
+    """Write every stream of a simulation (pressure, force and its components, limb BCG)."""
+    common = dict(sample_rate=sim.sample_rate, chunk_size=chunk_size, start_ns=start_ns,
+                  frame_id=frame_id or namespace)
+    n = write_pressure(writer, sim.p0, sim.p1, sim.p2, sim.sample_rate, chunk_size=chunk_size,
+                       start_ns=start_ns, namespace=namespace, frame_id=frame_id)
+    forces = [(FORCE, sim.force)]
+    if components:
+        forces += [(FORCE_ASCENDING, sim.force_ascending),
+                   (FORCE_DESCENDING, sim.force_descending)]
+    for topic, force in forces:
+        n += bm.write_stream(writer, _ns(namespace, topic), bm.FORCE_CHUNK,
+                             signals={'force': force}, **common)
+    n += bm.write_stream(writer, _ns(namespace, LIMB), bm.LIMB_BCG_CHUNK, signals={
+        'scale_displacement': sim.scale_displacement,
+        'wrist_displacement': sim.wrist_displacement,
+        'wrist_acceleration': sim.wrist_acceleration}, **common)
+    return n
+
+
+def write_features(writer: bm.BagWriter, records: Sequence[BeatRecord], *, start_ns: int = 0,
+                   namespace: str = '', frame_id: str = '') -> int:
+    """Write per-beat features as BeatFeatures, stamped at each beat's onset."""
+    for r in records:
+        stamp = start_ns + round(r.onset_time * 1e9)
+        writer.write(_ns(namespace, BEATS), bm.to_message(bm.BEAT_FEATURES, r, stamp_ns=stamp,
+                                                          frame_id=frame_id or namespace),
+                     stamp)
+    return len(records)
+
+
+@dataclass(frozen=True)
+class BagFeatures:
+    """Features of one subject's streams in a bag.
+
+    Attributes
+    ----------
+    namespace : str
+    sample_rate : float
+    records : list of BeatRecord
+    spans : list of FlaggedSpan
+        Flagged spans (stream sample indices), including gaps between stream segments.
+    simulated : bool
+        True when the limb BCG was computed here because the bag held only pressure.
+    stream : bcg_msgs_py.StreamReport
+        How the pressure stream was read (gaps, duplicates, rate changes).
+    segments : list of Simulation
+        The model run per contiguous pressure segment (when simulated), for plotting.
+    """
+
+    namespace: str
+    sample_rate: float
+    records: list[BeatRecord]
+    spans: list[FlaggedSpan]
+    simulated: bool
+    stream: bm.StreamReport
+    segments: list[Simulation]
+    start_ns: int
+
+
+def bag_features(path: str | Path, namespace: str = '',
+                 params: ModelParams = ModelParams()) -> BagFeatures:
+    """Per-beat features of the streams in a bag.
+
+    With a limb-BCG (and force) stream in the bag, those are analysed as recorded; with
+    pressure only, the model is run on each contiguous pressure segment first. Streams are
+    aligned by sample index.
+    """
+    pressure = bm.read_stream(path, bm.PRESSURE_CHUNK, _ns(namespace, PRESSURE))
+    topics = {t.topic for t in bm.bag_info(path).topics}
+    recorded = _ns(namespace, LIMB) in topics and _ns(namespace, FORCE) in topics
+    rates = {s.sample_rate for s in pressure.segments}
+    if len(rates) > 1:
+        raise bm.BagError(f'{path}: the pressure stream changes sample rate '
+                          f'({", ".join(f"{r:g}" for r in sorted(rates))} Hz); analyse each '
+                          'part separately')
+    fs = rates.pop()
+    analyzer = WaveAnalyzer(fs)
+    records: list[BeatRecord] = []
+    sims: list[Simulation] = []
+    if recorded:
+        for name, msgtype in ((LIMB, bm.LIMB_BCG_CHUNK), (FORCE, bm.FORCE_CHUNK)):
+            for seg in bm.read_stream(path, msgtype, _ns(namespace, name)).segments:
+                if msgtype == bm.LIMB_BCG_CHUNK:
+                    records += analyzer.add_limb(seg.first_sample_index,
+                                                 seg.signals['scale_displacement'],
+                                                 seg.signals['wrist_acceleration'])
+                else:
+                    records += analyzer.add_force(seg.first_sample_index, seg.signals['force'])
+        for seg in pressure.segments:
+            records += analyzer.add_pressure(seg.first_sample_index, seg.signals['p0_inlet'])
+    else:
+        for seg in pressure.segments:
+            sim = run_model(seg.signals['p0_inlet'], seg.signals['p1_arch'],
+                            seg.signals['p2_outlet'], fs, params)
+            sims.append(sim)
+            i = seg.first_sample_index
+            records += analyzer.add_limb(i, sim.scale_displacement, sim.wrist_acceleration)
+            records += analyzer.add_force(i, sim.force)
+            records += analyzer.add_pressure(i, sim.p0)
+    records += analyzer.flush()
+    start = pressure.segments[0]
+    start_ns = start.start_ns - round(start.first_sample_index / fs * 1e9)
+    return BagFeatures(namespace, fs, records, list(analyzer.spans), not recorded, pressure,
+                       sims, start_ns)

@@ -1,0 +1,50 @@
+"""The shipped sample bags (``bags/``), and how they are made (``bcg sample-bags``).
+
+* ``bags/representative`` — one subject, 150 s at 500 Hz: aortic P0 from the generator
+  (72 bpm, 118/64 mmHg at the root, typical beat-to-beat variability and breathing) and
+  P1, P2 from the travel model (PWV 9.5 m/s, PPA 1.15: the mean of the older cohort).
+* ``bags/cohort`` — 20 subjects (``/subject_01`` ... ``/subject_20``), 25 s each at
+  250 Hz, drawn from :data:`bcg_nodes.core.bp.OLDER_CARDIAC_SURGERY` with seed 2019.
+
+Pressure only (Pa, 50-sample chunks): the model and the analysis run on them. Everything
+is seeded, so the command rebuilds the same bags.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bcg_msgs_py as bm
+from bcg_nodes.bags import write_pressure
+from bcg_nodes.core import bp
+from bcg_nodes.core.units import mmhg_to_pa
+
+__all__ = ['REPRESENTATIVE_SUBJECT', 'write_cohort_bag', 'write_representative_bag']
+
+REPRESENTATIVE_SUBJECT = bp.Subject(
+    heart_rate_bpm=72.0, sbp=mmhg_to_pa(118.0), dbp=mmhg_to_pa(64.0),
+    travel=bp.TravelModel(pwv=9.5, ppa=1.15))
+SEED = 2019
+
+
+def write_representative_bag(path: Path, *, duration: float = 150.0, fs: float = 500.0,
+                             overwrite: bool = True) -> Path:
+    """Write the one-subject BP bag."""
+    waves = bp.simulate(REPRESENTATIVE_SUBJECT, fs, duration, first_onset=0.3,
+                        variability=bp.Variability.typical(), rng=SEED)
+    with bm.BagWriter(path, overwrite=overwrite) as writer:
+        write_pressure(writer, waves.p0, waves.p1, waves.p2, fs, frame_id='representative')
+    return path
+
+
+def write_cohort_bag(path: Path, *, n: int = 20, duration: float = 25.0, fs: float = 250.0,
+                     overwrite: bool = True) -> Path:
+    """Write the cohort BP bag, one namespace per subject."""
+    subjects = bp.generate_cohort(n, rng=SEED)
+    with bm.BagWriter(path, overwrite=overwrite) as writer:
+        for i, subject in enumerate(subjects, start=1):
+            waves = bp.simulate(subject, fs, duration, first_onset=0.3,
+                                variability=bp.Variability.typical(), rng=SEED + i)
+            write_pressure(writer, waves.p0, waves.p1, waves.p2, fs,
+                           namespace=f'subject_{i:02d}')
+    return path

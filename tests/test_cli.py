@@ -1,0 +1,159 @@
+"""The bcg command as a user runs it: real processes, real bags, exit codes, messages."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bcg_msgs_py as bm
+from bcg_nodes.samples import write_cohort_bag, write_representative_bag
+from msgsamples import cdr
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORD = ROOT.parent / 'shared' / 'data' / 'physionet' / '3975656_0015'
+MMHG = 133.322387415
+
+
+def bcg(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=300, cwd=cwd,
+                          env=dict(os.environ))
+
+
+def test_model_json_and_params():
+    done = bcg('model', '--json', '--param', 'k5=900e3')
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out['dc_gain_m_per_n']['scale_displacement'] == pytest.approx(1 / 900e3, rel=1e-9)
+    assert len(out['modes']) == 5
+    assert all(0 < m['damping_ratio'] < 1 for m in out['modes'])
+    assert bcg('model').stdout.count('Hz') >= 1
+
+
+@pytest.mark.parametrize('args, message', [
+    (('model', '--param', 'm2=-8'), 'm2'),
+    (('model', '--param', 'm9=1'), 'm9'),
+    (('model', '--param', 'k5'), 'NAME=VALUE'),
+    (('info', '/nonexistent/bag'), 'no such bag'),
+    (('features', '/nonexistent/bag'), 'no such bag'),
+])
+def test_bad_input_is_one_line_exit_1(args, message):
+    done = bcg(*args)
+    assert done.returncode == 1
+    assert message in done.stderr and 'Traceback' not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_usage_error_exit_2():
+    assert bcg('no-such-command').returncode == 2
+
+
+def test_simulate_writes_every_stream_and_a_figure(tmp_path):
+    bag, png = tmp_path / 'sim', tmp_path / 'beat.png'
+    done = bcg('simulate', '--duration', '12', '--fs', '500', '--out', bag, '--png', png)
+    assert done.returncode == 0, done.stderr
+    info = {t.topic: t for t in bm.bag_info(bag).topics}
+    assert set(info) == {'/bp/aortic', '/bcg/force', '/bcg/force/ascending',
+                         '/bcg/force/descending', '/bcg/limb', '/bcg/beats'}
+    assert info['/bcg/beats'].count >= 12
+    assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b'\x89PNG'
+    asc = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force/ascending').segments[0]
+    desc = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force/descending').segments[0]
+    force = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force').segments[0]
+    np.testing.assert_allclose(asc.signals['force'] + desc.signals['force'],
+                               force.signals['force'], rtol=0, atol=1e-12)
+    beats = list(bm.read_messages(bag, topics=['/bcg/beats']))
+    assert all(m.msg.scale.waves[1].label == 'J' for m in beats)
+
+
+def test_features_json_of_a_bp_only_bag(tmp_path):
+    done = bcg('features', ROOT / 'bags' / 'cohort', '--namespace', 'subject_03', '--json',
+               '--png', tmp_path / 'f.png')
+    assert done.returncode == 0, done.stderr
+    lines = [json.loads(line) for line in done.stdout.splitlines()]
+    beats, summary = lines[:-1], lines[-1]['summary']
+    assert len(beats) == summary['beats'] >= 20
+    assert lines[-1]['simulated'] is True
+    b = beats[3]['beat']
+    assert [w['label'] for w in b['scale']['waves']] == ['I', 'J', 'K']
+    assert [w['label'] for w in b['wrist']['waves']] == ['J', 'K', 'L']
+    assert summary['signals']['scale_displacement']['waves']['J']['presence'] == 1.0
+    ij = summary['signals']['scale_displacement']['pairs']['I-J']['interval_s']['mean']
+    assert 0.03 < ij < 0.12
+    assert (tmp_path / 'f.png').exists()
+
+
+def test_import_csv_to_bag_to_features(tmp_path):
+    fs = 250.0
+    from bcg_nodes.core import bp
+    waves = bp.simulate(bp.Subject(), fs, 20.0, first_onset=0.3)
+    csv = tmp_path / 'bp.csv'
+    t = np.arange(waves.n_samples) / fs
+    np.savetxt(csv, np.c_[t, waves.p0 / MMHG], delimiter=',', header='t,p0 [mmHg]',
+               comments='', fmt='%.9g')
+    bag = tmp_path / 'bp'
+    done = bcg('import', 'csv', csv, '--time-column', 't', '--out', bag)
+    assert done.returncode == 0, done.stderr
+    seg = bm.read_stream(bag, bm.PRESSURE_CHUNK).segments[0]
+    np.testing.assert_allclose(seg.signals['p0_inlet'], waves.p0, rtol=1e-8)
+    assert seg.sample_rate == pytest.approx(fs)
+    done = bcg('features', bag, '--json')
+    summary = json.loads(done.stdout.splitlines()[-1])['summary']
+    assert summary['valid_beats'] >= 20
+
+
+def test_import_csv_errors_name_the_line(tmp_path):
+    csv = tmp_path / 'bad.csv'
+    csv.write_text('t,p0\n0.0,80\n0.004,81\n0.002,82\n' + ''.join(
+        f'{0.004 * i:.3f},80\n' for i in range(3, 1000)))
+    done = bcg('import', 'csv', csv, '--time-column', 't', '--unit', 'mmHg', '--out',
+               tmp_path / 'b')
+    assert done.returncode == 1 and 'line 4' in done.stderr, done.stderr
+    done = bcg('import', 'csv', csv, '--time-column', 't', '--unit', 'furlongs', '--out',
+               tmp_path / 'b')
+    assert done.returncode == 1 and 'mmHg' in done.stderr
+
+
+@pytest.mark.skipif(not RECORD.with_suffix('.hea').exists(), reason='shared recording absent')
+def test_import_wfdb_real_record(tmp_path):
+    bag = tmp_path / 'rec'
+    done = bcg('import', 'wfdb', RECORD, '--channel', 'ABP', '--out', bag)
+    assert done.returncode == 0, done.stderr
+    assert 'flagged:     0.00' in done.stdout
+    info = bm.bag_info(bag)
+    assert info.topics[0].topic == '/bp/aortic'
+    assert info.duration_s == pytest.approx(300, abs=1)
+    done = bcg('import', 'wfdb', RECORD, '--channel', 'II', '--out', tmp_path / 'ecg')
+    assert done.returncode == 1 and "'II'" in done.stderr and 'mV' in done.stderr
+    done = bcg('features', bag, '--json')
+    assert done.returncode == 0, done.stderr
+    last = json.loads(done.stdout.splitlines()[-1])
+    assert any(s['end_s'] > 7.5 and s['start_s'] < 1 for s in last['flagged_spans'])
+    assert last['summary']['valid_beats'] > 250
+
+
+def test_shipped_sample_bags_are_what_the_command_makes(tmp_path):
+    total = sum(f.stat().st_size for f in (ROOT / 'bags').rglob('*') if f.is_file())
+    assert total < 5e6
+    for name, write in (('representative', write_representative_bag),
+                        ('cohort', write_cohort_bag)):
+        write(tmp_path / name)
+        ours = list(bm.read_messages(tmp_path / name))
+        shipped = list(bm.read_messages(ROOT / 'bags' / name))
+        assert len(ours) == len(shipped)
+        assert all(cdr(a.msg) == cdr(b.msg) and a.topic == b.topic
+                   for a, b in zip(ours, shipped))
+
+
+def test_demo_runs_on_the_shipped_bag(tmp_path):
+    done = bcg('demo', '--out', tmp_path / 'demo')
+    assert done.returncode == 0, done.stderr
+    assert 'scale_displacement' in done.stdout and 'interval (ms)' in done.stdout
+    assert (tmp_path / 'demo' / 'beat.png').exists()
+    assert bm.bag_info(tmp_path / 'demo' / 'simulated').message_count > 1000
