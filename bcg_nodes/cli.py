@@ -7,7 +7,7 @@ Subcommands::
                                               modal frequencies, damping, DC gains
     bcg simulate [--bp BAG | generator options] [--out BAG] [--png FILE]
                                               BP -> force -> limb BCG, bag + Fig. 3 PNG
-    bcg features BAG [--namespace NS] [--json] [--png FILE]
+    bcg features BAG [--namespace NS | --all-namespaces] [--json] [--png FILE]
                                               per-beat I/J/K and J/K/L waves, summary
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
@@ -155,10 +155,23 @@ _TABLE_UNITS = {'m': (1e6, 'µm'), 'm/s^2': (1e3, 'mm/s²'), 'N': (1.0, 'N')}
 
 
 def _features(args: argparse.Namespace) -> int:
-    from bcg_nodes.bags import bag_features
-    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.bags import bag_features, namespaces
+    from bcg_nodes.core.stats import summarise_beats, summarise_subjects
     from bcg_nodes.plots import plot_beat
 
+    if args.all_namespaces:
+        subjects = {}
+        for ns in namespaces(args.bag):
+            subjects[ns or '/'] = summarise_beats(bag_features(args.bag, ns,
+                                                               _params(args.param)).records)
+            print(f'{ns or "/"}: {subjects[ns or "/"]["valid_beats"]} valid beats',
+                  file=sys.stderr)
+        cohort = summarise_subjects(subjects)
+        if args.json:
+            print(json.dumps(_jsonable({'subjects': subjects, 'cohort': cohort})))
+        else:
+            _print_cohort(args.bag, cohort)
+        return EXIT_OK
     feats = bag_features(args.bag, args.namespace, _params(args.param))
     summary = summarise_beats(feats.records)
     if args.json:
@@ -188,6 +201,23 @@ def _features(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _print_cohort(bag: Path, cohort: dict) -> None:
+    print(f'bag: {bag}, {cohort["subjects"]} subjects: mean ± SE over subjects of each '
+          "subject's mean")
+    for name, sig in cohort['signals'].items():
+        scale, unit = _TABLE_UNITS[sig['unit']]
+        present = ', '.join(f'{k} {v["present_in"]}/{cohort["subjects"]}'
+                            for k, v in sig['waves'].items())
+        print(f'\n{name} (waves present in: {present})')
+        print(f'  {"pair":<5} {"interval (ms)":>16} {"|amplitude| (" + unit + ")":>22}  subjects')
+        for key, pair in sig['pairs'].items():
+            iv, am = pair['interval_s'], pair['amplitude']
+            if not iv['n']:
+                continue
+            print(f'  {key:<5} {iv["mean"] * 1e3:>9.1f} ± {(iv["se"] or 0) * 1e3:<4.1f}'
+                  f' {abs(am["mean"]) * scale:>14.3f} ± {(am["se"] or 0) * scale:<5.3f}  {iv["n"]}')
+
+
 def _print_summary(bag: Path, feats, summary: dict) -> None:
     print(f'bag: {bag}  ({"limb BCG simulated from BP" if feats.simulated else "recorded BCG"},'
           f' {feats.sample_rate:g} Hz)')
@@ -200,7 +230,7 @@ def _print_summary(bag: Path, feats, summary: dict) -> None:
         scale, unit = _TABLE_UNITS[sig['unit']]
         presence = ', '.join(f'{k} {v["presence"]:.0%}' for k, v in sig['waves'].items())
         print(f'\n{name} (waves present: {presence})')
-        print(f'  {"pair":<5} {"interval (ms)":>16} {"amplitude (" + unit + ")":>22}  beats')
+        print(f'  {"pair":<5} {"interval (ms)":>16} {"|amplitude| (" + unit + ")":>22}  beats')
         for key, pair in sig['pairs'].items():
             iv, am = pair['interval_s'], pair['amplitude']
             if not iv['n']:
@@ -209,7 +239,7 @@ def _print_summary(bag: Path, feats, summary: dict) -> None:
             se_iv = (iv['se'] or 0) * 1e3
             se_am = (am['se'] or 0) * scale
             print(f'  {key:<5} {iv["mean"] * 1e3:>9.1f} ± {se_iv:<4.1f}'
-                  f' {am["mean"] * scale:>14.3f} ± {se_am:<5.3f}  {iv["n"]}')
+                  f' {abs(am["mean"]) * scale:>14.3f} ± {se_am:<5.3f}  {iv["n"]}')
 
 
 # --- bcg import ----------------------------------------------------------------------------
@@ -384,6 +414,8 @@ def _parser() -> argparse.ArgumentParser:
                 'of a bag, and their summary (the limb BCG is simulated when the bag has BP only)')
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
     p.add_argument('--namespace', default='', help='subject namespace, e.g. subject_03')
+    p.add_argument('--all-namespaces', action='store_true', help='every subject in the bag, '
+                   'and mean ± SE over subjects')
     p.add_argument('--json', action='store_true', help='one JSON line per beat, then a summary')
     p.add_argument('--png', help='draw the first valid beat with its waves marked')
     param_option(p)

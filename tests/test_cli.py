@@ -89,6 +89,20 @@ def test_features_json_of_a_bp_only_bag(tmp_path):
     assert (tmp_path / 'f.png').exists()
 
 
+def test_features_over_a_cohort():
+    done = bcg('features', ROOT / 'bags' / 'cohort', '--all-namespaces', '--json')
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert len(out['subjects']) == 20 and out['cohort']['subjects'] == 20
+    scale = out['cohort']['signals']['scale_displacement']
+    assert scale['waves']['J']['present_in'] == 20
+    ij = scale['pairs']['I-J']['interval_s']
+    assert ij['n'] == 20 and 0 < ij['se'] < ij['mean']
+    per_subject = [s['signals']['scale_displacement']['pairs']['I-J']['interval_s']['mean']
+                   for s in out['subjects'].values()]
+    assert ij['mean'] == pytest.approx(np.mean(per_subject))
+
+
 def test_import_csv_to_bag_to_features(tmp_path):
     fs = 250.0
     from bcg_nodes.core import bp

@@ -81,7 +81,7 @@ class OnsetConfig:
     learn_s: float = 3.0
     upstroke_s: float = 0.20
     foot_search_s: float = 0.15
-    slope_window_s: float = 0.032
+    slope_window_s: float = 0.064
     min_pa: float = 20.0 * MMHG
     max_pa: float = 300.0 * MMHG
     flat_s: float = 0.30
