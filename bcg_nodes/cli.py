@@ -292,16 +292,19 @@ def _sample_bags(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    bag = Path(args.bag)
-    print(f'== the sample BP bag {bag} through the model ==')
-    code = _simulate(argparse.Namespace(
-        bp=bag, topic=None, param=[], out=out / 'simulated', overwrite=True, chunk=50,
-        png=out / 'beat.png'))
+    print(f'== the sample BP bag {args.bag} through the model ==')
+    code = _run(['simulate', '--bp', str(args.bag), '--out', str(out / 'simulated'),
+                 '--overwrite', '--png', str(out / 'beat.png')])
     if code:
         return code
     print('\n== per-beat waves ==')
-    return _features(argparse.Namespace(bag=out / 'simulated', namespace='', param=[],
-                                        json=False, png=None))
+    return _run(['features', str(out / 'simulated')])
+
+
+def _run(argv: Sequence[str]) -> int:
+    """Run another subcommand as if from the command line."""
+    args = _parser().parse_args(list(argv))
+    return args.run(args)
 
 
 # --- bcg info / echo -----------------------------------------------------------------------

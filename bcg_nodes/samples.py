@@ -12,6 +12,7 @@ is seeded, so the command rebuilds the same bags.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import bcg_msgs_py as bm
@@ -19,7 +20,8 @@ from bcg_nodes.bags import write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.units import mmhg_to_pa
 
-__all__ = ['REPRESENTATIVE_SUBJECT', 'write_cohort_bag', 'write_representative_bag']
+__all__ = ['REPRESENTATIVE_SUBJECT', 'shared_record', 'write_cohort_bag',
+           'write_representative_bag']
 
 REPRESENTATIVE_SUBJECT = bp.Subject(
     heart_rate_bpm=72.0, sbp=mmhg_to_pa(118.0), dbp=mmhg_to_pa(64.0),
@@ -48,3 +50,20 @@ def write_cohort_bag(path: Path, *, n: int = 20, duration: float = 25.0, fs: flo
             write_pressure(writer, waves.p0, waves.p1, waves.p2, fs,
                            namespace=f'subject_{i:02d}')
     return path
+
+
+def shared_record(name: str = '3975656_0015') -> Path | None:
+    """The real recording shipped beside the project (``../shared/data/physionet/NAME``).
+
+    Looked up in ``$LIMB_BCG_SHARED`` (a directory holding ``data/``), beside this checkout,
+    in ``/work/shared``, then in the copy under ``tests/data``. Returns the record path
+    without extension, or None.
+    """
+    repo = Path(__file__).resolve().parents[1]
+    roots = [os.environ.get('LIMB_BCG_SHARED', ''), str(repo.parent / 'shared'),
+             '/work/shared', str(repo / 'tests')]
+    for root in filter(None, roots):
+        record = Path(root) / 'data' / 'physionet' / name
+        if record.with_suffix('.hea').is_file():
+            return record
+    return None

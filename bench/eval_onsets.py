@@ -28,8 +28,9 @@ from bcg_nodes.core import bp  # noqa: E402
 from bcg_nodes.core.beats import segment_beats  # noqa: E402
 from bcg_nodes.core.onsets import detect_onsets  # noqa: E402
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG  # noqa: E402
+from bcg_nodes.samples import shared_record  # noqa: E402
 
-RECORD = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'physionet' / '3975656_0015'
+RECORD = shared_record()
 TOL = 0.020
 
 
@@ -77,7 +78,7 @@ def synthetic_cases() -> list[dict]:
 
 
 def real_record() -> dict | None:
-    if not RECORD.with_suffix('.hea').exists():
+    if RECORD is None:
         return None
     import wfdb
     from wfdb import processing
@@ -102,7 +103,7 @@ def real_record() -> dict | None:
     row = score(det, ref)
     counted = score(np.array([b.onset.time for b in beats if b.valid and clean(b.onset.time)]),
                     ref)
-    return {'counted_beats': counted,'record': RECORD.name, 'r_peaks': int(r.size), 'r_to_foot_median_ms': delay * 1e3,
+    return {'counted_beats': counted, 'record': RECORD.name, 'r_peaks': int(r.size), 'r_to_foot_median_ms': delay * 1e3,
             'r_to_foot_sd_ms': float(np.std(pat[np.abs(pat - delay) < TOL]) * 1e3),
             'flagged_spans_s': [(round(s.start / fs, 2), round(s.end / fs, 2), s.reason)
                                 for s in spans],

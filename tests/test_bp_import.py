@@ -12,8 +12,9 @@ from bcg_nodes.core import bp
 from bcg_nodes.core.bp_import import (MIN_DURATION, BPImportError, IrregularSamplingWarning,
                                       from_arrays, read_csv, read_wfdb)
 from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
+from bcg_nodes.samples import shared_record
 
-RECORD = Path('/work/shared/data/physionet/3975656_0015')
+RECORD = shared_record()
 FS = 250.0
 
 

@@ -13,10 +13,11 @@ import pytest
 
 import bcg_msgs_py as bm
 from bcg_nodes.samples import write_cohort_bag, write_representative_bag
+from bcg_nodes.samples import shared_record
 from msgsamples import cdr
 
 ROOT = Path(__file__).resolve().parents[1]
-RECORD = ROOT.parent / 'shared' / 'data' / 'physionet' / '3975656_0015'
+RECORD = shared_record()
 MMHG = 133.322387415
 
 
@@ -134,7 +135,7 @@ def test_import_csv_errors_name_the_line(tmp_path):
     assert done.returncode == 1 and 'mmHg' in done.stderr
 
 
-@pytest.mark.skipif(not RECORD.with_suffix('.hea').exists(), reason='shared recording absent')
+@pytest.mark.skipif(RECORD is None, reason='shared recording absent')
 def test_import_wfdb_real_record(tmp_path):
     bag = tmp_path / 'rec'
     done = bcg('import', 'wfdb', RECORD, '--channel', 'ABP', '--out', bag)

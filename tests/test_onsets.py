@@ -11,8 +11,9 @@ from bcg_nodes.core import bp
 from bcg_nodes.core.beats import BeatConfig, BeatSegmenter, segment_beats
 from bcg_nodes.core.onsets import OnsetConfig, OnsetDetector, detect_onsets
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
+from bcg_nodes.samples import shared_record
 
-RECORD = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'physionet' / '3975656_0015'
+RECORD = shared_record()
 TOLERANCE_S = 0.020   # Zong et al. 2003 judge onsets within 20 ms of the reference foot
 
 
@@ -173,7 +174,7 @@ def test_beats_reject_ectopic_and_noisy_beats():
     assert got + seg.flush()[0] == beats
 
 
-@pytest.mark.skipif(not RECORD.with_suffix('.hea').exists(), reason='shared recording absent')
+@pytest.mark.skipif(RECORD is None, reason='shared recording absent')
 def test_real_recording():
     import wfdb
     from wfdb import processing
