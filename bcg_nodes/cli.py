@@ -3,6 +3,7 @@
 Subcommands::
 
     bcg demo [--out DIR]                      main job: the sample bag through the model
+    bcg node NAME [--ros-args ...]            run one node as its own process
     bcg model [--param NAME=VALUE ...] [--json]
                                               modal frequencies, damping, DC gains
     bcg simulate [--bp BAG | generator options] [--out BAG] [--png FILE]
@@ -301,6 +302,13 @@ def _demo(args: argparse.Namespace) -> int:
     return _run(['features', str(out / 'simulated')])
 
 
+def _node(args: argparse.Namespace) -> int:
+    from bcg_nodes.harness import node_class
+    from bcg_nodes.nodes.runner import run_node
+
+    return run_node(node_class(args.name), args.ros_args)
+
+
 def _run(argv: Sequence[str]) -> int:
     """Run another subcommand as if from the command line."""
     args = _parser().parse_args(list(argv))
@@ -388,6 +396,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--bag', default=str(Path(__file__).resolve().parents[1] / 'bags'
                                         / 'representative'), help='BP bag (default: %(default)s)')
     p.add_argument('--out', default='out/demo', help='output directory (default: %(default)s)')
+
+    p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
+    p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',
+                                    'monitor'], help='node')
+    p.add_argument('ros_args', nargs=argparse.REMAINDER,
+                   help='--ros-args -p name:=value -r from:=to ... (ROS 2 syntax)')
 
     p = command('model', _model, 'modal frequencies (Hz), damping ratios and DC gains of the '
                 'body model')

@@ -1,0 +1,253 @@
+"""Build any subset of the graph in one process, feed it, run it, get what it published.
+
+For tests and scripts; no launch system::
+
+    with Graph(params={'bp_playback': {'bag': 'bags/representative', 'rate': 0.0}}) as g:
+        result = g.run()                      # until the end of the bag
+    beats = result.messages['/bcg/beats']
+
+Every node runs on one executor (``SingleThreadedExecutor``, or rclpy's
+``EventsExecutor`` with ``executor='events'``; never ``MultiThreadedExecutor``, which
+is unusable with these wheels, DESIGN.md). A collector node subscribes to the graph's topics
+and keeps every message it receives (rclpy messages, in arrival order). :meth:`Graph.feed`
+publishes arrays as pressure chunks when there is no playback node.
+
+With ``bp_playback`` at ``rate`` 0 and no ``pace_topics`` given, the harness paces it on
+the last chunk stream of the graph, so nothing is dropped however fast it runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import time
+from collections import defaultdict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import bcg_msgs_py as bm
+from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE
+
+__all__ = ['Graph', 'NODES', 'PIPELINE', 'Result']
+
+NODES = {
+    'bp_playback': 'bcg_nodes.nodes.playback:PlaybackNode',
+    'aorta': 'bcg_nodes.nodes.aorta_node:AortaNode',
+    'body': 'bcg_nodes.nodes.body_node:BodyNode',
+    'wave_analysis': 'bcg_nodes.nodes.wave_analysis_node:WaveAnalysisNode',
+    'recorder': 'bcg_nodes.nodes.recorder:RecorderNode',
+    'monitor': 'bcg_nodes.nodes.monitor:MonitorNode',
+}
+"""Node name -> 'module:class'."""
+PIPELINE = ('bp_playback', 'aorta', 'body', 'wave_analysis')
+_TYPES = {PRESSURE: 'PressureChunk', FORCE: 'ForceChunk', LIMB: 'LimbBcgChunk',
+          BEATS: 'BeatFeatures'}
+
+
+def node_class(name: str) -> type:
+    """The class of a graph node by name (see :data:`NODES`)."""
+    if name not in NODES:
+        raise KeyError(f'unknown node {name!r}; nodes: {", ".join(NODES)}')
+    module, cls = NODES[name].split(':')
+    return getattr(importlib.import_module(module), cls)
+
+
+@dataclass
+class Result:
+    """What a run produced: messages by topic (arrival order), the nodes, wall time (s)."""
+
+    messages: dict[str, list[Any]]
+    nodes: dict[str, Any]
+    wall_s: float
+
+    def chunks(self, topic: str) -> bm.StreamReport:
+        """The chunk stream received on ``topic``, joined by sample index."""
+        msgs = [m for m in self.messages.get(topic, []) if len(
+            next(iter(bm.chunk_arrays(m).values())))]
+        msgtype = {PRESSURE: bm.PRESSURE_CHUNK, FORCE: bm.FORCE_CHUNK,
+                   LIMB: bm.LIMB_BCG_CHUNK}.get(topic, bm.FORCE_CHUNK)
+        return bm.join_chunks(msgs, topic=topic, msgtype=msgtype)
+
+
+class Graph:
+    """A graph of limb-bcg nodes in this process.
+
+    Parameters
+    ----------
+    nodes : sequence of str
+        Which nodes (:data:`NODES` names); default the pipeline playback -> aorta -> body ->
+        wave_analysis.
+    params : mapping
+        Per node name, its ROS parameters (``{'body': {'k5': 900e3}}``).
+    collect : sequence of str
+        Topics the collector keeps (default: pressure, force, limb, beats).
+    executor : str
+        ``'single'`` (default) or ``'events'``.
+    domain_id : int, optional
+        DDS domain; default ``$ROS_DOMAIN_ID``. Discovery stays on loopback unless the
+        environment says otherwise.
+    """
+
+    def __init__(self, nodes: Sequence[str] = PIPELINE,
+                 params: Mapping[str, Mapping[str, Any]] | None = None, *,
+                 collect: Sequence[str] = (PRESSURE, FORCE, LIMB, BEATS),
+                 executor: str = 'single', domain_id: int | None = None) -> None:
+        from bcg_nodes.cli import ensure_local_discovery
+        ensure_local_discovery()
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        params = {k: dict(v) for k, v in (params or {}).items()}
+        unknown = sorted(set(params) - set(nodes))
+        if unknown:
+            raise ValueError(f'parameters for nodes not in the graph: {", ".join(unknown)}')
+        if 'bp_playback' in nodes and params.get('bp_playback', {}).get('rate', 1.0) == 0:
+            last = next((t for n, t in (('body', LIMB), ('aorta', FORCE)) if n in nodes), None)
+            if last and not params['bp_playback'].get('pace_topics'):
+                params['bp_playback']['pace_topics'] = [last]
+        if 'bp_playback' in nodes:   # start once the in-process consumers are connected
+            consumers = (PRESSURE in collect) + sum(n in nodes for n in (
+                'aorta', 'wave_analysis', 'recorder', 'monitor'))
+            params.setdefault('bp_playback', {}).setdefault('wait_for_subscribers', consumers)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id if domain_id is not None
+                   else int(os.environ.get('ROS_DOMAIN_ID', '0')))
+        if executor == 'events':
+            from rclpy.experimental import EventsExecutor
+            self.executor = EventsExecutor(context=self.context)
+        elif executor == 'single':
+            self.executor = SingleThreadedExecutor(context=self.context)
+        else:
+            raise ValueError(f"executor must be 'single' or 'events', got {executor!r}")
+        self.nodes: dict[str, Any] = {}
+        try:
+            for name in nodes:
+                overrides = [Parameter(k, value=v) for k, v in params.get(name, {}).items()]
+                self.nodes[name] = node_class(name)(context=self.context,
+                                                    parameter_overrides=overrides)
+        except Exception:
+            self.close()
+            raise
+        self._collector = Node('bcg_harness', context=self.context)
+        self.messages: dict[str, list[Any]] = defaultdict(list)
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        classes = importlib.import_module('bcg_msgs.msg')
+        for topic in collect:
+            cls = getattr(classes, _TYPES.get(topic, 'PressureChunk'))
+            self._collector.create_subscription(
+                cls, topic, lambda m, t=topic: self.messages[t].append(m), qos)
+        self._feeder = self._collector.create_publisher(classes.PressureChunk, PRESSURE, qos)
+        for node in (*self.nodes.values(), self._collector):
+            self.executor.add_node(node)
+
+    # -- driving --------------------------------------------------------------------------
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float = 60.0) -> bool:
+        """Spin until ``condition()`` is true or ``timeout`` s pass; returns the condition."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return condition()
+
+    def wait_for_connections(self, timeout: float = 10.0) -> bool:
+        """Spin until every collected topic with a publisher in the graph is matched."""
+        def matched() -> bool:
+            return all(self._collector.count_publishers(t) > 0 for t in self._expected())
+        return self.spin_until(matched, timeout)
+
+    def _expected(self) -> list[str]:
+        produced = {'bp_playback': [PRESSURE], 'aorta': [FORCE], 'body': [LIMB],
+                    'wave_analysis': [BEATS]}
+        return [t for n in self.nodes for t in produced.get(n, [])]
+
+    def feed(self, p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, sample_rate: float, *,
+             chunk_size: int = 50, first_sample_index: int = 0, start_ns: int = 0,
+             end: bool = True, ahead_s: float = 5.0) -> int:
+        """Publish pressure arrays (Pa) as chunks on /bp/aortic, paced on the graph's last
+        chunk stream so nothing is dropped; ``end`` adds the end-of-stream marker."""
+        from bcg_nodes.nodes.common import chunk_message
+        self.spin_until(lambda: self._collector.count_subscribers(PRESSURE) > 1, 10.0)
+        last = LIMB if 'body' in self.nodes else FORCE if 'aorta' in self.nodes else PRESSURE
+        n, sent = len(p0), 0
+        for offset in range(0, n, chunk_size):
+            def caught_up() -> bool:
+                got = self.messages.get(last, [])
+                done = max((int(m.first_sample_index) + len(next(iter(
+                    bm.chunk_arrays(m).values()))) for m in got[-3:]), default=first_sample_index)
+                return offset + first_sample_index - done <= ahead_s * sample_rate
+            self.spin_until(caught_up, 30.0)
+            self._feeder.publish(chunk_message(
+                bm.PRESSURE_CHUNK, stamp_ns=start_ns + round(offset / sample_rate * 1e9),
+                sample_rate=sample_rate, first_sample_index=first_sample_index + offset,
+                p0_inlet=p0[offset:offset + chunk_size], p1_arch=p1[offset:offset + chunk_size],
+                p2_outlet=p2[offset:offset + chunk_size]))
+            sent += 1
+            self.executor.spin_once(timeout_sec=0)
+        if end:
+            self._feeder.publish(chunk_message(
+                bm.PRESSURE_CHUNK, stamp_ns=start_ns + round(n / sample_rate * 1e9),
+                sample_rate=sample_rate, first_sample_index=first_sample_index + n,
+                p0_inlet=np.empty(0), p1_arch=np.empty(0), p2_outlet=np.empty(0)))
+        return sent
+
+    def ended(self) -> bool:
+        """Every node has seen the end of the stream and the collector has its outputs."""
+        n = self.nodes
+        checks = []
+        if 'bp_playback' in n:
+            checks.append(n['bp_playback'].finished)
+        if 'aorta' in n:
+            checks.append(n['aorta'].counters['pressure_end_markers'] > 0)
+        if 'body' in n:
+            checks.append(n['body'].counters['force_end_markers'] > 0)
+            checks.append(any(len(m.scale_displacement) == 0 for m in self.messages[LIMB][-2:]))
+        if 'wave_analysis' in n:
+            w = n['wave_analysis']
+            checks.append(w.counters['ends_of_stream'] > 0
+                          and len(self.messages[BEATS]) >= w.counters['beats'])
+        return all(checks)
+
+    def run(self, *, beats: int | None = None, end_of_stream: bool = True,
+            timeout: float = 120.0, until: Callable[[], bool] | None = None) -> Result:
+        """Spin until ``until()``, ``beats`` beats collected, or the end of the stream."""
+        t0 = time.monotonic()
+        self.wait_for_connections()
+
+        def done() -> bool:
+            if until is not None and until():
+                return True
+            if beats is not None and len(self.messages[BEATS]) >= beats:
+                return True
+            return end_of_stream and beats is None and until is None and self.ended()
+        if not self.spin_until(done, timeout):
+            raise TimeoutError(f'the graph did not finish within {timeout:g} s; counters: '
+                               + '; '.join(f'{k}: {dict(v.counters)}'
+                                           for k, v in self.nodes.items()))
+        return Result(dict(self.messages), dict(self.nodes), time.monotonic() - t0)
+
+    def close(self) -> None:
+        """Destroy the nodes and shut the graph's context down."""
+        for node in getattr(self, 'nodes', {}).values():
+            finish = getattr(node, 'finish', None)
+            if finish is not None and type(node).__name__ == 'RecorderNode':
+                finish()
+        if hasattr(self, 'executor'):
+            self.executor.shutdown()
+        for node in (*getattr(self, 'nodes', {}).values(), getattr(self, '_collector', None)):
+            if node is not None:
+                node.destroy_node()
+        self.context.try_shutdown()
+
+    def __enter__(self) -> Graph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

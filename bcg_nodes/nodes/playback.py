@@ -1,0 +1,265 @@
+"""bp_playback: publish a recorded BP bag's pressure chunks, keeping their timing.
+
+Reads ``bag`` (a rosbag2 directory or an ``.mcap`` file) lazily, message by message, so
+memory stays flat whatever the bag's length, and publishes its PressureChunk stream on
+``output_topic`` (``/bp/aortic``; the bag topic is chosen with ``topic``).
+
+* ``rate``: 1.0 = real time, any factor > 0 scales it; **0 = as fast as the graph
+  consumes**: playback runs at most ``max_ahead_s`` of data ahead of the sample indices it
+  sees on ``pace_topics`` (e.g. ``/bcg/limb``, the last chunk stream of the graph), so with
+  subscriber queues of ``qos_depth`` messages nothing is dropped. With no pace topics, rate 0
+  publishes one chunk per executor turn.
+* ``chunk_size``: re-chunk to this many samples (0 = as recorded); a gap in the recorded
+  indices is kept (the partial chunk before it is published as is).
+* ``start_offset_s``: skip this much of the bag's start (s of data).
+* ``loop``: play again from the start; sample indices and stamps keep increasing across
+  passes so downstream sees one continuous stream.
+* ``wait_for_subscribers``: start only once this many subscribers are connected.
+* ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, like
+  ``ros2 bag play --clock``, for nodes running with ``use_sim_time``.
+
+At the end (without ``loop``) an empty chunk marks the end of the stream (downstream
+flushes) and the node reports ``finished`` in diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+import bcg_msgs_py as bm
+from bcg_nodes.nodes.common import BcgNode, Param, chunk_message, non_negative
+
+__all__ = ['PlaybackNode', 'main']
+
+_SIGNALS = bm.chunk_signal_names(bm.PRESSURE_CHUNK)
+
+
+class _Chunk:
+    """One chunk to publish: first index, stamp, rate, frame, arrays."""
+
+    __slots__ = ('first', 'stamp_ns', 'rate', 'frame', 'arrays')
+
+    def __init__(self, first: int, stamp_ns: int, rate: float, frame: str,
+                 arrays: dict[str, np.ndarray]) -> None:
+        self.first, self.stamp_ns, self.rate, self.frame, self.arrays = \
+            first, stamp_ns, rate, frame, arrays
+
+    @property
+    def n(self) -> int:
+        return len(self.arrays['p0_inlet'])
+
+
+def rechunk(chunks: Iterator[_Chunk], size: int) -> Iterator[_Chunk]:
+    """Re-cut a chunk stream into ``size``-sample chunks (0: unchanged), keeping gaps."""
+    if size <= 0:
+        yield from chunks
+        return
+    pending: _Chunk | None = None
+    for c in chunks:
+        if pending is not None and (c.first != pending.first + pending.n or c.rate != pending.rate):
+            yield pending                       # a gap or a rate change: keep it visible
+            pending = None
+        if pending is None:
+            pending = _Chunk(c.first, c.stamp_ns, c.rate, c.frame, c.arrays)
+        else:
+            pending.arrays = {k: np.concatenate([pending.arrays[k], c.arrays[k]])
+                              for k in _SIGNALS}
+        while pending.n >= size:
+            head = {k: v[:size] for k, v in pending.arrays.items()}
+            yield _Chunk(pending.first, pending.stamp_ns, pending.rate, pending.frame, head)
+            rest = {k: v[size:] for k, v in pending.arrays.items()}
+            pending = _Chunk(pending.first + size, pending.stamp_ns + round(size / pending.rate
+                                                                             * 1e9),
+                             pending.rate, pending.frame, rest)
+    if pending is not None and pending.n:
+        yield pending
+
+
+class PlaybackNode(BcgNode):
+    """Thin adapter: bag -> re-chunked, timed PressureChunk messages (+ /clock)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('bp_playback', [
+            Param('bag', '', 'BP bag to play: rosbag2 directory or .mcap file',
+                  lambda v: None if v else 'must name a bag (rosbag2 directory or .mcap)',
+                  read_only=True),
+            Param('topic', '', 'PressureChunk topic in the bag (default: the only one)',
+                  read_only=True),
+            Param('output_topic', '/bp/aortic', 'topic to publish on', read_only=True),
+            Param('rate', 1.0, 'playback rate: 1.0 real time, 0 = as fast as the graph consumes',
+                  non_negative),
+            Param('loop', False, 'play again from the start at the end'),
+            Param('start_offset_s', 0.0, 'skip this much of the bag start (s)', non_negative,
+                  read_only=True),
+            Param('chunk_size', 0, 'samples per published chunk (0 = as recorded)',
+                  lambda v: None if v >= 0 else f'must be >= 0, got {v}', read_only=True),
+            Param('publish_clock', True, 'publish /clock at the data time'),
+            Param('pace_topics', [''], 'rate 0: chunk topics whose sample indices pace playback',
+                  read_only=True),
+            Param('wait_for_subscribers', 0, 'do not start before the output topic has this '
+                  'many subscribers (volatile topics lose what is sent before they connect)',
+                  lambda v: None if v >= 0 else f'must be >= 0, got {v}'),
+            Param('max_ahead_s', 5.0, 'rate 0: most data (s) published ahead of the pace topics',
+                  lambda v: None if v > 0 else f'must be > 0, got {v}'),
+        ], **kwargs)
+        from bcg_msgs.msg import PressureChunk
+        from rosgraph_msgs.msg import Clock
+        self._path = self.param('bag')
+        self._topic = self.param('topic') or None
+        info = bm.bag_info(self._path)          # fails here, clearly, for a bad bag
+        wanted = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK and
+                  (self._topic is None or t.topic == self._topic)]
+        if not wanted:
+            raise ValueError(f'{self._path} has no PressureChunk topic'
+                             f'{" " + self._topic if self._topic else ""}; it holds: '
+                             f'{", ".join(t.topic for t in info.topics) or "nothing"}')
+        if self._topic is None and len(wanted) > 1:
+            raise ValueError(f'{self._path} holds several PressureChunk topics '
+                             f'({", ".join(t.topic for t in wanted)}); set the topic parameter')
+        self._topic = wanted[0].topic
+        self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
+        self._clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self._Clock = Clock
+        self._pace: dict[str, int] = {}
+        self._pace_subs: dict[str, Any] = {}
+        self._index_offset = 0
+        self._stamp_offset = 0
+        self._passes = 0
+        self._source = self._open()
+        self._next: _Chunk | None = next(self._source, None)
+        self._t0: tuple[float, int] | None = None       # (wall s, data ns) at the start
+        self.finished = False
+        self.done = False
+        self._timer = self.create_timer(0.001, self._tick)
+
+    # -- source ---------------------------------------------------------------------------
+
+    def _open(self) -> Iterator[_Chunk]:
+        offset_ns = round(self.param('start_offset_s') * 1e9)
+
+        def raw() -> Iterator[_Chunk]:
+            start = None
+            for item in bm.read_messages(self._path, topics=[self._topic]):
+                m = item.msg
+                rate = float(m.sample_rate)
+                arrays = {k: np.asarray(getattr(m, k), dtype=np.float64) for k in _SIGNALS}
+                stamp = bm.stamp_to_ns(m.header.stamp)
+                first = int(m.first_sample_index)
+                start = stamp if start is None else start
+                skip = max(0, math.ceil((start + offset_ns - stamp) * rate / 1e9))
+                if skip >= len(arrays['p0_inlet']):
+                    continue
+                if skip:
+                    arrays = {k: v[skip:] for k, v in arrays.items()}
+                    stamp += round(skip / rate * 1e9)
+                    first += skip
+                yield _Chunk(first + self._index_offset, stamp + self._stamp_offset, rate,
+                             m.header.frame_id, arrays)
+        return rechunk(raw(), self.param('chunk_size'))
+
+    # -- pacing ---------------------------------------------------------------------------
+
+    def _watch_pace_topics(self) -> None:
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.param('pace_topics'):
+            if not topic or topic in self._pace_subs or topic not in types:
+                continue
+            name = types[topic][0]
+            pkg, _, cls = name.split('/')
+            import importlib
+            msg_class = getattr(importlib.import_module(f'{pkg}.msg'), cls)
+            self._pace.setdefault(topic, -1)
+            self._pace_subs[topic] = self.create_subscription(
+                msg_class, topic, lambda m, t=topic: self._on_pace(t, m), self.qos())
+
+    def _on_pace(self, topic: str, msg: Any) -> None:
+        n = len(next(iter(bm.chunk_arrays(msg).values())))
+        end = int(msg.first_sample_index) + n
+        self._pace[topic] = max(self._pace.get(topic, -1), end)
+
+    def _may_publish(self, chunk: _Chunk) -> bool:
+        rate = self.param('rate')
+        if rate > 0:
+            wall, data = self._t0
+            return (chunk.stamp_ns - data) / 1e9 / rate <= time.monotonic() - wall
+        pace = [t for t in self.param('pace_topics') if t]
+        if not pace:
+            return True
+        if len(self._pace) < len(pace):
+            self._watch_pace_topics()
+        floor = min(self._pace.get(t, -1) for t in pace)
+        start = self._first_index if floor < 0 else floor
+        return chunk.first - start <= self.param('max_ahead_s') * chunk.rate
+
+    # -- publishing -----------------------------------------------------------------------
+
+    def _tick(self) -> None:
+        if self.finished:
+            return
+        if self._t0 is None and self._pub.get_subscription_count() < \
+                self.param('wait_for_subscribers'):
+            return
+        if self._t0 is None and self._next is not None:
+            self._t0 = (time.monotonic(), self._next.stamp_ns)
+            self._first_index = self._next.first
+        budget = 1 if self.param('rate') == 0 and not [t for t in self.param('pace_topics')
+                                                       if t] else 1000
+        while self._next is not None and budget and self._may_publish(self._next):
+            self._publish(self._next)
+            budget -= 1
+            self._next = next(self._source, None)
+            if self._next is None and self.param('loop'):
+                self._passes += 1
+                self._index_offset = (self._last.first + self._last.n) - self._bag_first
+                self._stamp_offset = self._last.stamp_ns + round(self._last.n / self._last.rate
+                                                                 * 1e9) - self._bag_stamp
+                self._source = self._open()
+                self._next = next(self._source, None)
+        if self._next is None and not self.param('loop'):
+            last = self._last
+            end = last.first + last.n
+            self._pub.publish(chunk_message(
+                bm.PRESSURE_CHUNK, stamp_ns=last.stamp_ns + round(last.n / last.rate * 1e9),
+                sample_rate=last.rate, first_sample_index=end, frame_id=last.frame,
+                **{k: np.empty(0) for k in _SIGNALS}))
+            self.finished = self.done = True
+            self.set_health(self.health[0], 'finished')
+
+    def _publish(self, c: _Chunk) -> None:
+        if not hasattr(self, '_bag_first'):
+            self._bag_first, self._bag_stamp = c.first, c.stamp_ns
+        if self.param('publish_clock'):
+            clock = self._Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(c.stamp_ns, 1_000_000_000)
+            self._clock_pub.publish(clock)
+        self._pub.publish(chunk_message(bm.PRESSURE_CHUNK, stamp_ns=c.stamp_ns,
+                                        sample_rate=c.rate, first_sample_index=c.first,
+                                        frame_id=c.frame, **c.arrays))
+        self._last = c
+        self.counters['chunks'] += 1
+        self.counters['samples'] += c.n
+
+    def destroy_node(self) -> None:
+        self._source.close()            # closes the bag reader
+        super().destroy_node()
+
+    def diagnostic_values(self) -> dict[str, str]:
+        values = super().diagnostic_values()
+        values.update(bag=str(self._path), topic=str(self._topic), passes=str(self._passes),
+                      finished=str(self.finished).lower())
+        return values
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from bcg_nodes.nodes.runner import run_node
+    return run_node(PlaybackNode, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
