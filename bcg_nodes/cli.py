@@ -3,6 +3,8 @@
 Subcommands::
 
     bcg demo [--out DIR]                      main job: the sample bag through the model
+    bcg replay BAG [--record OUT_DIR] [--rate R]
+                                              the whole graph in one process on a BP bag
     bcg node NAME [--ros-args ...]            run one node as its own process
     bcg model [--param NAME=VALUE ...] [--json]
                                               modal frequencies, damping, DC gains
@@ -219,9 +221,9 @@ def _print_cohort(bag: Path, cohort: dict) -> None:
                   f' {abs(am["mean"]) * scale:>14.3f} ± {(am["se"] or 0) * scale:<5.3f}  {iv["n"]}')
 
 
-def _print_summary(bag: Path, feats, summary: dict) -> None:
-    print(f'bag: {bag}  ({"limb BCG simulated from BP" if feats.simulated else "recorded BCG"},'
-          f' {feats.sample_rate:g} Hz)')
+def _print_summary(bag: Path, feats, summary: dict, source: str = '') -> None:
+    source = source or ('limb BCG simulated from BP' if feats.simulated else 'recorded BCG')
+    print(f'bag: {bag}  ({source}, {feats.sample_rate:g} Hz)')
     print(f'beats: {summary["beats"]} ({summary["valid_beats"]} valid), heart rate '
           f'{summary["heart_rate_bpm"]["mean"] or float("nan"):.1f} bpm')
     for span in feats.spans:
@@ -300,6 +302,89 @@ def _demo(args: argparse.Namespace) -> int:
         return code
     print('\n== per-beat waves ==')
     return _run(['features', str(out / 'simulated')])
+
+
+def _replay(args: argparse.Namespace) -> int:
+    import time
+
+    from bcg_nodes.bags import BEATS
+    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.harness import PIPELINE, Graph
+
+    info = bm.bag_info(args.bag)
+    pressure = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK]
+    total = sum(t.count for t in pressure) or 1
+    params: dict[str, dict[str, Any]] = {
+        'bp_playback': {'bag': str(args.bag), 'rate': args.rate, 'chunk_size': args.chunk,
+                        **({'topic': args.topic} if args.topic else {})}}
+    nodes = list(PIPELINE)
+    record = None
+    if args.record:
+        record = Path(args.record) / 'bag'
+        nodes.append('recorder')
+        params['recorder'] = {'output': str(record), 'overwrite': True}
+    t0 = time.monotonic()
+    with Graph(nodes, params) as graph:
+        playback = graph.nodes['bp_playback']
+        last = [0.0]
+
+        def progress() -> bool:
+            now = time.monotonic()
+            if now - last[0] >= 1.0:
+                last[0] = now
+                done = playback.counters['chunks']
+                print(f'\rreplay: {done} chunks played ({done / total:.0%} of the bag), '
+                      f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s',
+                      end='', file=sys.stderr, flush=True)
+            return False
+        result = graph.run(until=lambda: progress() or graph.ended(), timeout=args.timeout)
+        if record is not None:
+            graph.nodes['recorder'].finish()
+    print(file=sys.stderr)
+    if args.png or record is not None:
+        png = _replay_figure(result, Path(args.png) if args.png else record.parent / 'beat.png')
+        if png:
+            print(f'wrote {png}')
+    beats = result.messages.get(BEATS, [])
+    summary = summarise_beats(beats)
+    print(f'replayed {args.bag}: {playback.counters["samples"]} samples in '
+          f'{playback.counters["chunks"]} chunks, {result.wall_s:.1f} s wall')
+    if record is not None:
+        rec = bm.bag_info(record)
+        print(f'recorded {record}: {rec.message_count} messages on {len(rec.topics)} topics')
+    if args.json:
+        print(json.dumps(_jsonable({'summary': summary})))
+    else:
+        feats = argparse.Namespace(simulated=False, sample_rate=float(
+            result.messages['/bp/aortic'][0].sample_rate), spans=[])
+        _print_summary(Path(args.bag), feats, summary, 'limb BCG from the ROS graph')
+    return EXIT_OK
+
+
+def _replay_figure(result: Any, path: Path) -> Path | None:
+    """Fig. 3-like PNG of the first valid beat, from the streams the graph published."""
+    from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE
+    from bcg_nodes.core.pipeline import Simulation
+    from bcg_nodes.plots import plot_beat
+
+    streams = {t: result.chunks(t) for t in (PRESSURE, FORCE, LIMB)}
+    if any(len(s.segments) != 1 for s in streams.values()):
+        return None                        # gaps: no single time base to draw on
+    p, f, limb = (streams[t].segments[0] for t in (PRESSURE, FORCE, LIMB))
+    n = min(p.n_samples, f.n_samples, limb.n_samples)
+    beat = next((b for b in result.messages.get(BEATS, []) if b.valid), None)
+    if beat is None or not (p.first_sample_index == f.first_sample_index
+                            == limb.first_sample_index):
+        return None
+    nan = np.full(n, np.nan)
+    sim = Simulation(p.sample_rate, *(p.signals[k][:n] for k in ('p0_inlet', 'p1_arch',
+                                                                 'p2_outlet')),
+                     f.signals['force'][:n], nan, nan, limb.signals['scale_displacement'][:n],
+                     limb.signals['wrist_displacement'][:n],
+                     limb.signals['wrist_acceleration'][:n])
+    onset = beat.onset_time * p.sample_rate - p.first_sample_index
+    return plot_beat(sim, onset, onset + beat.duration * p.sample_rate, path, record=beat,
+                     title=f'beat {beat.beat_index}, from the ROS graph')
 
 
 def _node(args: argparse.Namespace) -> int:
@@ -396,6 +481,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--bag', default=str(Path(__file__).resolve().parents[1] / 'bags'
                                         / 'representative'), help='BP bag (default: %(default)s)')
     p.add_argument('--out', default='out/demo', help='output directory (default: %(default)s)')
+
+    p = command('replay', _replay, 'run the whole graph in one process on a BP bag, record '
+                'every topic, print the beat-feature summary')
+    p.add_argument('bag', type=Path, help='BP bag (rosbag2 directory or .mcap)')
+    p.add_argument('--record', help='directory to record every topic into (OUT/bag)')
+    p.add_argument('--rate', type=float, default=0.0, help='playback rate: 1.0 real time, '
+                   '0 = as fast as the graph consumes (default)')
+    p.add_argument('--chunk', type=int, default=0, help='re-chunk to this many samples '
+                   '(default: as recorded)')
+    p.add_argument('--topic', help='pressure topic in the bag (default: the only one)')
+    p.add_argument('--json', action='store_true', help='the summary as JSON')
+    p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
+    p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
 
     p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
     p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',

@@ -5,6 +5,8 @@ package reaches them through symlinks so there is one copy of the code. Outside 
 project installs with the top-level pyproject.toml (scripts/setup.sh).
 """
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'limb_bcg'
@@ -16,6 +18,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,6 +30,12 @@ setup(
     entry_points={
         'console_scripts': [
             'bcg = bcg_nodes.cli:main',
+            'bp_playback = bcg_nodes.nodes.playback:main',
+            'aorta = bcg_nodes.nodes.aorta_node:main',
+            'body = bcg_nodes.nodes.body_node:main',
+            'wave_analysis = bcg_nodes.nodes.wave_analysis_node:main',
+            'recorder = bcg_nodes.nodes.recorder:main',
+            'monitor = bcg_nodes.nodes.monitor:main',
         ],
     },
 )

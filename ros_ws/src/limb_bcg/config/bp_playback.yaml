@@ -1,0 +1,16 @@
+# bp_playback: publish a recorded BP bag's PressureChunk stream (see bcg_nodes/nodes/playback.py)
+bp_playback:
+  ros__parameters:
+    bag: ""                 # rosbag2 directory or .mcap file (required)
+    topic: ""               # PressureChunk topic in the bag ("" = the only one)
+    output_topic: /bp/aortic
+    rate: 1.0               # 1.0 = real time; 0 = as fast as the graph consumes (paced)
+    loop: false
+    start_offset_s: 0.0     # s of the bag's start to skip
+    chunk_size: 0           # samples per message, 0 = as recorded
+    publish_clock: true     # /clock at the data time (for use_sim_time)
+    pace_topics: [/bcg/limb]  # rate 0: stay at most max_ahead_s ahead of these streams
+    max_ahead_s: 5.0
+    wait_for_subscribers: 0
+    qos_reliability: reliable
+    qos_depth: 1000
