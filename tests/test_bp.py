@@ -9,7 +9,7 @@ import pytest
 from scipy import signal
 
 from bcg_nodes.core import bp
-from bcg_nodes.core.units import (PA_PER_MMHG, UnknownUnitError, from_pa, mmhg_to_pa,
+from bcg_nodes.core.units import (UnknownUnitError, from_pa, mmhg_to_pa,
                                   pa_to_mmhg, pressure_unit, to_pa)
 
 

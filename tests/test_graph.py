@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ import pytest
 from rclpy.parameter import Parameter
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE, write_pressure
+from bcg_nodes.bags import BEATS, FORCE, LIMB, write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph

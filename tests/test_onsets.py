@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,7 +138,7 @@ def test_all_bad_stream_and_empty_chunks():
 
 
 def test_config_is_validated():
-    with pytest.raises(ValueError, match='threshold_fraction must be finite and > 0'):
+    with pytest.raises(ValueError, match='OnsetConfig.threshold_fraction = -1.0 is not allowed: it must be finite and > 0'):
         OnsetConfig(threshold_fraction=-1.0)
     with pytest.raises(ValueError, match='sample_rate must be finite and >= 64'):
         OnsetDetector(50.0)

@@ -20,10 +20,10 @@ descending aorta ~20.6 mm, i.e. A = pi d^2 / 4 = 5.6 cm^2 and 3.3 cm^2 (rounded)
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import numpy as np
+from .checks import positive
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -71,15 +71,7 @@ class AortaParams:
 
 
 def _check_area(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"AortaParams.{name} = {value!r} is not allowed: give an area in m^2")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(
-            f"AortaParams.{name} = {v!r} is not allowed: an aortic area must be finite and "
-            f"> 0, in m^2 (e.g. 5.6e-4 for 5.6 cm^2)"
-        )
-    return v
+    return positive("AortaParams", name, value, "m^2", "; e.g. 5.6e-4 for 5.6 cm^2")
 
 
 def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:

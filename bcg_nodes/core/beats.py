@@ -22,6 +22,7 @@ import numpy as np
 from scipy import signal
 
 from bcg_nodes.core.onsets import FlaggedSpan, Onset, OnsetConfig, OnsetDetector
+from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
 __all__ = ['Beat', 'BeatConfig', 'BeatSegmenter', 'segment_beats']
@@ -57,9 +58,7 @@ class BeatConfig:
     history: int = 8
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'BeatConfig.{name} must be finite and > 0, got {value!r}')
+        positive_fields(self)
         if self.min_period_s >= self.max_period_s or self.min_pulse_pa >= self.max_pulse_pa:
             raise ValueError('BeatConfig: each minimum must be below its maximum')
 

@@ -26,11 +26,11 @@ The state vector is ``z = [x1..x5, v1..v5]`` (shape ``(10,)``).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
+from .checks import positive
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -162,18 +162,7 @@ class BodyParams:
 
 def _check_positive(name: str, value: Any) -> float:
     unit = {"m": "kg", "c": "N*s/m", "k": "N/m"}[name[0]]
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(
-            f"BodyParams.{name} = {value!r} is not allowed: it must be a real number "
-            f"(finite, > 0, in {unit})"
-        )
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(
-            f"BodyParams.{name} = {v!r} is not allowed: every mass, damping and stiffness "
-            f"must be finite and > 0 ({name} is in {unit})"
-        )
-    return v
+    return positive("BodyParams", name, value, unit)
 
 
 def mass_matrix(params: BodyParams) -> NDArray[np.float64]:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
 __all__ = ['FlaggedSpan', 'Onset', 'OnsetConfig', 'OnsetDetector', 'detect_onsets']
@@ -91,9 +92,7 @@ class OnsetConfig:
     buffer_s: float = 4.0
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f'OnsetConfig.{name} must be finite and > 0, got {value!r}')
+        positive_fields(self)
         if self.latency_s < self.upstroke_s + self.slope_window_s:
             raise ValueError('OnsetConfig.latency_s must cover upstroke_s + slope_window_s')
         if self.latency_s <= self.flat_s:
