@@ -6,6 +6,7 @@ Subcommands::
     bcg replay BAG [--record OUT_DIR] [--rate R]
                                               the whole graph in one process on a BP bag
     bcg node NAME [--ros-args ...]            run one node as its own process
+    bcg monitor [--json] [--ros-args ...]     live view of the graph's topics
     bcg model [--param NAME=VALUE ...] [--json]
                                               modal frequencies, damping, DC gains
     bcg simulate [--bp BAG | generator options] [--out BAG] [--png FILE]
@@ -387,6 +388,12 @@ def _replay_figure(result: Any, path: Path) -> Path | None:
                      title=f'beat {beat.beat_index}, from the ROS graph')
 
 
+def _monitor(args: argparse.Namespace) -> int:
+    from bcg_nodes.nodes.monitor import monitor_main
+
+    return monitor_main((['--json'] if args.json else []) + list(args.ros_args))
+
+
 def _node(args: argparse.Namespace) -> int:
     from bcg_nodes.harness import node_class
     from bcg_nodes.nodes.runner import run_node
@@ -494,6 +501,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='the summary as JSON')
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
     p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
+
+    p = command('monitor', _monitor, 'live view of the graph: rates, latency, gaps and drops, '
+                'the last beat, node health (Ctrl-C stops)')
+    p.add_argument('--json', action='store_true', help='one JSON line per refresh')
+    p.add_argument('ros_args', nargs=argparse.REMAINDER, help='--ros-args -p window_s:=5.0 ...')
 
     p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
     p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',

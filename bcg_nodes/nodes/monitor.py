@@ -1,0 +1,317 @@
+"""The ``monitor`` node: a live view of the graph's topics, beats and node statuses.
+
+Run it::
+
+    python -m bcg_nodes.nodes.monitor                      # table, refreshed in place
+    python -m bcg_nodes.nodes.monitor --json               # one JSON line per refresh
+    python -m bcg_nodes.nodes.monitor --ros-args -p json:=true -p window_s:=10.0 \\
+        -p topics:="['/bp/aortic', '/bcg/limb', '/diagnostics']"
+
+Per topic it shows the message and sample rates and the latency (header stamp to receive
+time on the node clock, p50 / p99) over a sliding window, the gaps, missing samples,
+duplicates and reordered chunks found from ``first_sample_index``, the last beat of each
+``BeatFeatures`` topic, and the last ``/diagnostics`` status of every node. The statistics
+live in :mod:`bcg_nodes.monitoring`; this module only subscribes, decodes and prints.
+
+Parameters (besides the common ``qos_*``, see :mod:`bcg_nodes.nodes.common`):
+
+``topics`` (string array, read-only, default ``['*']``)
+    The topics to watch. ``'*'`` stands for every topic of a ``bcg_msgs`` type found in the
+    graph (looked up every 0.5 s) and ``/diagnostics``. Other entries name topics, of any type
+    the project's typestore and rclpy both know; the bag-convention names
+    (:mod:`bcg_nodes.bags`, also under a namespace) are subscribed at once, others when they
+    appear in the graph.
+``window_s`` (5.0 s)
+    Sliding window of rates and latencies.
+``refresh_s`` (1.0 s, steady time)
+    Display period.
+``json`` (false)
+    One JSON line per refresh on stdout instead of the table.
+
+Times are on the node clock. With a bag player publishing ``/clock``, run the monitor (like the
+other nodes) with ``-p use_sim_time:=true``: the chunks carry the bag's stamps, so against
+wall time their latency would be the distance between the two epochs.
+
+Decoding: subscriptions are ``raw=True`` and the CDR bytes are decoded with the rosbags
+typestore of :mod:`bcg_msgs_py`. That gives the serialized size for the byte rate, one decode
+path for every type (the same dataclasses the bag tools read), and is cheaper than rclpy's
+own conversion: a 500-sample PressureChunk decodes in about 6 µs (rosbags, numpy views)
+against 35 µs (``rclpy.serialization.deserialize_message``), measured here. The rclpy message
+class is still imported: it provides the type support of the subscription.
+
+QoS: ``self.qos()`` (depth ``qos_depth``). With ``qos_reliability`` ``reliable`` (the
+default) a topic is subscribed reliable -- so that gaps and drops reported are the stream's,
+not the monitor's -- unless one of its publishers is best effort (a reliable subscriber would
+get nothing from it); then, as with ``qos_reliability`` ``best_effort``, it is subscribed best
+effort, which connects to publishers of either kind. A topic switches to best effort when such
+a publisher appears.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Mapping, Sequence
+from typing import Any, TextIO
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rclpy.utilities import remove_ros_args
+
+import bcg_msgs_py as bm
+from bcg_nodes import bags
+from bcg_nodes.monitoring import GraphMonitor, format_table, to_json_line
+from bcg_nodes.nodes.common import OK, BcgNode, Param, finite_positive
+
+__all__ = ['DIAGNOSTICS', 'MonitorNode', 'main', 'monitor_main']
+
+DIAGNOSTICS = '/diagnostics'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+DISCOVERY_PERIOD_S = 0.5
+"""How often the graph is searched for new topics and publishers (s, steady time)."""
+
+# the bag-convention topic names and their types (bcg_nodes.bags)
+_CONVENTION = {
+    bags.PRESSURE: bm.PRESSURE_CHUNK, bags.FORCE: bm.FORCE_CHUNK,
+    bags.FORCE_ASCENDING: bm.FORCE_CHUNK, bags.FORCE_DESCENDING: bm.FORCE_CHUNK,
+    bags.LIMB: bm.LIMB_BCG_CHUNK, bags.BEATS: bm.BEAT_FEATURES, DIAGNOSTICS: DIAGNOSTIC_ARRAY,
+}
+_CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
+
+
+def _topic_list(value: Any) -> str | None:
+    if isinstance(value, list) and value and all(isinstance(v, str) and v.strip()
+                                                 for v in value):
+        return None
+    return f"must be a non-empty list of topic names or '*', got {value!r}"
+
+
+def _convention_type(topic: str) -> str | None:
+    """The type a topic has by the bag convention (``/ns/bp/aortic`` too), else None."""
+    for name, msgtype in _CONVENTION.items():
+        if topic == name or (name != DIAGNOSTICS and topic.endswith(name)):
+            return msgtype
+    return None
+
+
+class MonitorNode(BcgNode):
+    """Watches topics and keeps their statistics; prints them every ``refresh_s``.
+
+    Parameters
+    ----------
+    output : text stream, optional
+        Where each refresh is written (``sys.stdout`` from :func:`monitor_main`): the table,
+        refreshed in place with ANSI codes when the stream is a terminal, as plain text
+        otherwise, or one JSON line when ``json`` is true. None (the default) prints nothing;
+        :meth:`snapshot` still works.
+    **kwargs
+        Passed to :class:`~bcg_nodes.nodes.common.BcgNode` / :class:`rclpy.node.Node`.
+    """
+
+    def __init__(self, *, output: TextIO | None = None, **kwargs: Any) -> None:
+        super().__init__('monitor', (
+            Param('topics', ['*'], "topics to watch; '*' = every topic of a bcg_msgs type "
+                  'in the graph, and /diagnostics', _topic_list, read_only=True),
+            Param('window_s', 5.0, 'sliding window of rates and latencies (s)',
+                  finite_positive),
+            Param('refresh_s', 1.0, 'display period (s, steady time)', finite_positive),
+            Param('json', False, 'print one JSON line per refresh instead of the table'),
+        ), **kwargs)
+        self._output = output
+        self._tty = bool(output is not None and getattr(output, 'isatty', lambda: False)())
+        self._first_frame = True
+        self._store = bm.typestore()
+        self.monitor = GraphMonitor(self.param('window_s'))
+        """The statistics (:class:`bcg_nodes.monitoring.GraphMonitor`)."""
+        self._subs: dict[str, tuple[Subscription, str]] = {}  # topic -> (subscription, qos)
+        self._skipped: set[tuple[str, str]] = set()  # (topic, type) that cannot be watched
+        entries = self.param('topics')
+        self._auto = '*' in entries
+        self._explicit = {self.resolve_topic_name(t) for t in entries if t != '*'}
+        upfront = {DIAGNOSTICS} if self._auto else set()
+        for topic in sorted(self._explicit | upfront):
+            msgtype = _convention_type(topic)
+            if msgtype:
+                self._watch(topic, msgtype)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self.discover,
+                                                  clock=steady)
+        self._refresh_timer = self.create_timer(self.param('refresh_s'), self.refresh,
+                                                clock=steady)
+        self.discover()
+
+    # -- subscriptions ---------------------------------------------------------------------
+
+    def discover(self) -> None:
+        """Subscribe to new matching topics; move topics with best-effort publishers to BE."""
+        for topic, types in self.get_topic_names_and_types():
+            if self._auto and topic not in self._explicit:
+                wanted = [t for t in types if t in bm.MSG_TYPES
+                          or (topic == DIAGNOSTICS and t == DIAGNOSTIC_ARRAY)]
+            elif topic in self._explicit:
+                wanted = [t for t in types if t in self._store.types]
+            else:
+                continue
+            if wanted:
+                self._watch(topic, wanted[0])
+
+    def _reliability(self, topic: str) -> str:
+        if self.param('qos_reliability') == 'best_effort':
+            return 'best_effort'
+        for info in self.get_publishers_info_by_topic(topic):
+            if info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT:
+                return 'best_effort'
+        return 'reliable'
+
+    def _watch(self, topic: str, msgtype: str) -> None:
+        """Subscribe to a topic (again, best effort, when a best-effort publisher appeared)."""
+        current = self._subs.get(topic)
+        if (topic, msgtype) in self._skipped or (current and current[1] == 'best_effort'):
+            return
+        qos_name = self._reliability(topic)
+        if current and current[1] == qos_name:
+            return
+        try:
+            pkg, kind, name = msgtype.split('/')
+            cls = getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self._skipped.add((topic, msgtype))
+            self.get_logger().warning(f'not watching {topic}: no rclpy type {msgtype} ({exc})')
+            return
+        stats = self.monitor.topics.get(topic)
+        if stats is not None and stats.msgtype != msgtype:
+            self._skipped.add((topic, msgtype))
+            self.get_logger().warning(f'not watching {topic} as {msgtype}: already '
+                                      f'watched as {stats.msgtype}')
+            return
+        profile: QoSProfile = self.qos()
+        if qos_name == 'best_effort':
+            profile.reliability = ReliabilityPolicy.BEST_EFFORT
+        if current:
+            self.destroy_subscription(current[0])
+        sub = self.create_subscription(
+            cls, topic, lambda data, t=topic, m=msgtype: self._on_message(t, m, data),
+            profile, raw=True)
+        self._subs[topic] = (sub, qos_name)
+        self.monitor.watch(topic, msgtype, chunks=msgtype in bm.CHUNK_TYPES, qos=qos_name)
+        self.counters['subscriptions'] += 1
+        self.set_health(OK, f'watching {len(self._subs)} topics')
+
+    def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
+        now = self.get_clock().now().nanoseconds
+        self.counters['messages'] += 1
+        try:
+            msg = self._store.deserialize_cdr(data, msgtype)
+        except Exception as exc:  # noqa: BLE001 - a bad message must not stop the monitor
+            self.counters['messages_undecodable'] += 1
+            self.get_logger().warning(f'{topic}: cannot decode {msgtype}: {exc}',
+                                      throttle_duration_sec=5.0)
+            return
+        header = getattr(msg, 'header', None)
+        stamp = bm.stamp_to_ns(header.stamp) if hasattr(header, 'stamp') else None
+        if msgtype in bm.CHUNK_TYPES:
+            self.monitor.add(topic, now, stamp_ns=stamp, nbytes=len(data),
+                             first_sample_index=msg.first_sample_index,
+                             samples=len(getattr(msg, bm.chunk_signal_names(msgtype)[0])),
+                             sample_rate=msg.sample_rate)
+            return
+        self.monitor.add(topic, now, stamp_ns=stamp, nbytes=len(data))
+        if msgtype == bm.BEAT_FEATURES:
+            self.monitor.add_beat(topic, now, msg)
+        elif msgtype == DIAGNOSTIC_ARRAY:
+            self.monitor.add_diagnostics(now, msg)
+
+    # -- output ----------------------------------------------------------------------------
+
+    def snapshot(self) -> dict[str, Any]:
+        """The current statistics as plain data (see :meth:`GraphMonitor.snapshot`), now on
+        the node clock; ``node`` names this node."""
+        return {'node': self.get_fully_qualified_name(),
+                **self.monitor.snapshot(self.get_clock().now().nanoseconds)}
+
+    def refresh(self) -> None:
+        """Write one refresh to ``output`` (nothing when it is None)."""
+        if self._output is None:
+            return
+        snap = self.snapshot()
+        if self.param('json'):
+            text = to_json_line(snap) + '\n'
+        elif self._tty:
+            text = (_CLEAR if self._first_frame else '') + _HOME + ''.join(
+                line + _EOL + '\n' for line in format_table(snap).split('\n')) + _EOS
+            self._first_frame = False
+        else:
+            text = format_table(snap) + '\n\n'
+        self._output.write(text)
+        self._output.flush()
+
+    # -- parameters and diagnostics ----------------------------------------------------------
+
+    def on_parameters(self, changed: Mapping[str, Any]) -> None:
+        """Apply a new ``window_s`` or ``refresh_s`` at once."""
+        if 'window_s' in changed:
+            self.monitor.window_s = float(changed['window_s'])
+        if 'refresh_s' in changed:
+            self.destroy_timer(self._refresh_timer)
+            self._refresh_timer = self.create_timer(
+                float(changed['refresh_s']), self.refresh,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def diagnostic_values(self) -> dict[str, str]:
+        """The counters and the number of watched topics."""
+        return {**super().diagnostic_values(), 'topics': str(len(self._subs))}
+
+
+def monitor_main(argv: Sequence[str] | None = None) -> int:
+    """Run the monitor until Ctrl-C, printing to stdout; returns the exit code.
+
+    ``argv`` are the arguments after the program name (``sys.argv[1:]`` when None): the
+    monitor's own (``--json``) and ROS arguments after ``--ros-args``. Exit codes: 0 after
+    Ctrl-C (or SIGTERM, or a closed stdout); 2 for wrong usage or a bad parameter value.
+    """
+    from bcg_nodes.cli import ensure_local_discovery
+    ensure_local_discovery()
+    args = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog='python -m bcg_nodes.nodes.monitor',
+        description='Live view of the limb-bcg topics: rates, latency, gaps, last beat, '
+                    'node statuses.',
+        epilog="ROS arguments follow --ros-args, e.g. -p window_s:=10.0 "
+               "-p topics:=\"['/bp/aortic']\" -p qos_reliability:=best_effort")
+    parser.add_argument('--json', action='store_true',
+                        help='one JSON line per refresh (same as -p json:=true)')
+    opts = parser.parse_args(remove_ros_args(args))
+    rclpy.init(args=args)
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = MonitorNode(output=sys.stdout, parameter_overrides=[Parameter('json', value=True)]
+                           if opts.json else None)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BrokenPipeError:  # `... --json | head`
+        sys.stderr.close()
+    except (ValueError, ParameterException) as exc:  # a bad parameter value or type
+        print(f'monitor: error: {str(exc).removeprefix("monitor: ")}', file=sys.stderr)
+        return 2
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+main = monitor_main
+"""The console-script entry (``monitor`` in ros_ws/src/limb_bcg/setup.py), like the other nodes'."""
+
+if __name__ == '__main__':
+    sys.exit(monitor_main())
