@@ -15,6 +15,7 @@ Subcommands::
                                               per-beat I/J/K and J/K/L waves, summary
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
+    bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
     bcg sample-bags [--out DIR]               rebuild the shipped sample bags
     bcg info BAG [--json]                     topics, types, counts and time span of a bag
     bcg echo BAG [--topic T ...] [--json]     print the messages of a bag (arrays summarised)
@@ -394,6 +395,16 @@ def _monitor(args: argparse.Namespace) -> int:
     return monitor_main((['--json'] if args.json else []) + list(args.ros_args))
 
 
+def _paper(args: argparse.Namespace) -> int:
+    from bcg_nodes import paper
+
+    paper.run(args.out, n_subjects=args.subjects, duration=args.duration, fs=args.fs,
+              seed=args.seed)
+    print(f'wrote {Path(args.out) / "report.md"}, {Path(args.out) / "results.json"} and the '
+          'figures')
+    return EXIT_OK
+
+
 def _node(args: argparse.Namespace) -> int:
     from bcg_nodes.harness import node_class
     from bcg_nodes.nodes.runner import run_node
@@ -506,6 +517,13 @@ def _parser() -> argparse.ArgumentParser:
                 'the last beat, node health (Ctrl-C stops)')
     p.add_argument('--json', action='store_true', help='one JSON line per refresh')
     p.add_argument('ros_args', nargs=argparse.REMAINDER, help='--ros-args -p window_s:=5.0 ...')
+
+    p = command('paper', _paper, "reproduce the paper's analyses: report.md, results.json, PNGs")
+    p.add_argument('--out', default='out/paper', help='directory (default: %(default)s)')
+    p.add_argument('--subjects', type=int, default=20, help='cohort size (default: 20)')
+    p.add_argument('--duration', type=float, default=30.0, help='s of BP per subject')
+    p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz')
+    p.add_argument('--seed', type=int, default=2019, help='cohort seed')
 
     p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
     p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',

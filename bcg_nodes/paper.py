@@ -1,0 +1,599 @@
+"""Reproduce the paper's analyses: ``bcg paper --out DIR`` writes report.md, results.json, PNGs.
+
+Each analysis is a function of a :class:`Study` (the BP cohort and the model parameters)
+returning a JSON-ready dict; :func:`run` calls them in the paper's order, shows progress,
+and writes the report with every result beside the paper's (``PAPER``), differences named
+with numbers. The BP is generated (the paper's patients are not public), so figures are
+expected to match in kind and order of magnitude, not to the digit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bcg_nodes.core import bp  # noqa: E402
+from bcg_nodes.core.analysis import BeatRecord, analyse  # noqa: E402
+from bcg_nodes.core.body import BodyParams  # noqa: E402
+from bcg_nodes.core.onsets import detect_onsets  # noqa: E402
+from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model  # noqa: E402
+from bcg_nodes.core.stats import mean_se, summarise_beats, summarise_subjects  # noqa: E402
+from bcg_nodes.core.streaming import simulate as body_response  # noqa: E402
+
+__all__ = ['PAPER', 'SteadyBeat', 'Study', 'make_study', 'run', 'steady_beat']
+
+PAPER = {
+    'presence_pct': 95.0,
+    'sensitivity': {'scale': ('m2', 'c14', 'k5'), 'wrist': ('m2', 'c14', 'k12')},
+    'table2': {   # mean, SE: intervals ms, scale amplitudes µm, wrist amplitudes mm/s^2
+        'experiment': {'scale I-J ms': (88, 2), 'scale J-K ms': (88, 3),
+                       'scale I-J um': (1.72, 0.18), 'scale J-K um': (1.65, 0.20),
+                       'wrist J-K ms': (62, 3), 'wrist K-L ms': (80, 3),
+                       'wrist J-K mm/s2': (73, 7), 'wrist K-L mm/s2': (52, 4)},
+        'model': {'scale I-J ms': (70, 3), 'scale J-K ms': (92, 6),
+                  'scale I-J um': (1.63, 0.20), 'scale J-K um': (1.97, 0.15),
+                  'wrist J-K ms': (62, 2), 'wrist K-L ms': (70, 3),
+                  'wrist J-K mm/s2': (75, 11), 'wrist K-L mm/s2': (64, 8),
+                  'force I-J ms': (66, 3), 'force J-K ms': (96, 6)}},
+    # Fig. 5: sign of d(feature)/d(PWV or PPA) the paper states (+1 up, -1 down)
+    'pwv': {'scale I-J ms': -1, 'scale I-K ms': -1, 'wrist J-K ms': -1, 'wrist J-L ms': -1,
+            'scale I amplitude': -1, 'scale J amplitude': -1, 'wrist J amplitude': -1},
+    'ppa': {'scale J-K um': +1, 'wrist K-L mm/s2': +1},
+    # Fig. 4: which aortic gradient makes which wave
+    'decomposition': {'scale I (fall)': 'ascending', 'scale J-K (down-stroke)': 'descending',
+                      'wrist J': 'ascending', 'wrist L': 'descending', 'wrist K': 'both'},
+    'table3': {'P1 onset': ('scale I', 'wrist J'), 'P2 onset': ('scale J', 'wrist K'),
+               'P2 systole': ('scale K', 'wrist L')},
+}
+
+# feature name -> (signal field, pair or wave, quantity, scale to the reported unit)
+FEATURES = {
+    'scale I-J ms': ('scale', ('I', 'J'), 'interval', 1e3),
+    'scale J-K ms': ('scale', ('J', 'K'), 'interval', 1e3),
+    'scale I-J um': ('scale', ('I', 'J'), 'amplitude', 1e6),
+    'scale J-K um': ('scale', ('J', 'K'), 'amplitude', 1e6),
+    'wrist J-K ms': ('wrist', ('J', 'K'), 'interval', 1e3),
+    'wrist K-L ms': ('wrist', ('K', 'L'), 'interval', 1e3),
+    'wrist J-K mm/s2': ('wrist', ('J', 'K'), 'amplitude', 1e3),
+    'wrist K-L mm/s2': ('wrist', ('K', 'L'), 'amplitude', 1e3),
+    'force I-J ms': ('force', ('I', 'J'), 'interval', 1e3),
+    'force J-K ms': ('force', ('J', 'K'), 'interval', 1e3),
+}
+
+
+def feature(record: BeatRecord, name: str, baseline: dict[str, float] | None = None) -> float:
+    """A named feature of one beat in its reported unit (magnitudes for amplitudes).
+
+    Single-wave amplitudes ('scale I amplitude') are measured from ``baseline[signal]``,
+    the signal's value at the beat onset (0 when not given).
+    """
+    if name in FEATURES:
+        sig, (a, b), what, scale = FEATURES[name]
+        pair = getattr(record, sig).pair(a, b)
+        value = getattr(pair, what) * scale
+        return abs(value) if what == 'amplitude' else value
+    sig, rest = name.split(' ', 1)
+    if rest.endswith('amplitude'):          # 'scale I amplitude': |wave - value at onset|
+        wave = getattr(record, sig).wave(rest.split()[0])
+        base = (baseline or {}).get(sig, 0.0)
+        return abs(wave.amplitude - base) if wave.found else math.nan
+    a, b = rest.split()[0].split('-')       # 'scale I-K ms'
+    s = getattr(record, sig)
+    wa, wb = s.wave(a), s.wave(b)
+    return (wb.time_after_onset - wa.time_after_onset) * 1e3 if wa.found and wb.found \
+        else math.nan
+
+
+# --- the study: cohort and parameters ------------------------------------------------------
+
+@dataclass
+class Study:
+    """The BP cohort the analyses run on, and the model parameters."""
+
+    fs: float
+    subjects: tuple[bp.Subject, ...]
+    waves: list[bp.AorticWaves]
+    representative: bp.AorticWaves
+    params: ModelParams = field(default_factory=ModelParams)
+    seed: int = 2019
+    duration: float = 30.0
+
+
+def make_study(n: int = 20, *, fs: float = 500.0, duration: float = 30.0,
+               seed: int = 2019) -> Study:
+    """A seeded cohort (``OLDER_CARDIAC_SURGERY``) with beat-to-beat variability."""
+    subjects = bp.generate_cohort(n, rng=seed)
+    waves = [bp.simulate(s, fs, duration, first_onset=0.3, variability=bp.Variability.typical(),
+                         rng=seed + i) for i, s in enumerate(subjects, 1)]
+    rep = bp.representative_waves(waves, n_samples=None)
+    return Study(fs, subjects, waves, rep, seed=seed, duration=duration)
+
+
+@dataclass(frozen=True)
+class SteadyBeat:
+    """The steady-state beat: its features, the simulation, its onset index, and the
+    signals' values at the onset (``{'scale': .., 'wrist': .., 'force': ..}``)."""
+
+    record: BeatRecord
+    sim: Simulation
+    onset: float
+    baseline: dict[str, float]
+
+    def feature(self, name: str) -> float:
+        return feature(self.record, name, self.baseline)
+
+
+def steady_beat(rep: bp.AorticWaves, params: ModelParams = ModelParams(), repeats: int = 8
+                ) -> SteadyBeat:
+    """The steady-state beat of a periodic representative wave through the model.
+
+    The beat is repeated ``repeats`` times; the second-to-last complete beat is returned.
+    """
+    tile = [np.tile(getattr(rep, k), repeats) for k in ('p0', 'p1', 'p2')]
+    sim = run_model(*tile, rep.fs, params)
+    records, _ = analyse(rep.fs, sim.p0, sim.scale_displacement, sim.wrist_acceleration,
+                         sim.force)
+    valid = [r for r in records if r.valid]
+    if len(valid) < 2:
+        raise RuntimeError('the representative beat gave no steady-state beat')
+    r = valid[-2]
+    onset = r.onset_time * rep.fs
+    k = int(round(onset))
+    return SteadyBeat(r, sim, onset, {'scale': float(sim.scale_displacement[k]),
+                                      'wrist': float(sim.wrist_acceleration[k]),
+                                      'force': float(sim.force[k])})
+
+
+def cohort_records(study: Study, params: ModelParams) -> dict[str, list[BeatRecord]]:
+    """Per subject, the beat records of its whole simulated recording."""
+    out = {}
+    for i, w in enumerate(study.waves, 1):
+        records, _ = run_model(w.p0, w.p1, w.p2, w.fs, params).features()
+        out[f'subject_{i:02d}'] = records
+    return out
+
+
+def _table2(per_subject: dict[str, list[BeatRecord]]) -> dict[str, dict[str, float]]:
+    rows = {}
+    for name in FEATURES:
+        means = [np.nanmean([feature(r, name) for r in recs if r.valid] or [math.nan])
+                 for recs in per_subject.values()]
+        m = mean_se(means)
+        rows[name] = {'mean': m.mean, 'se': m.se, 'subjects': m.n}
+    return rows
+
+
+# --- the analyses ----------------------------------------------------------------------------
+
+def presence(study: Study, out: Path) -> dict[str, Any]:
+    """1. Pre-calibration presence of the primary waves over the cohort (paper: 95 %)."""
+    per = cohort_records(study, study.params)
+    subjects = {k: summarise_beats(v) for k, v in per.items()}
+    cohort = summarise_subjects(subjects)
+    waves = {sig: {label: w['present_in'] for label, w in d['waves'].items()}
+             for sig, d in cohort['signals'].items()}
+    complete = sum(all(subjects[s]['signals'][sig]['waves'][w]['presence'] >= 0.5
+                       for sig in ('scale_displacement', 'wrist_acceleration')
+                       for w in subjects[s]['signals'][sig]['waves'])
+                   for s in subjects)
+    beats = sum(s['valid_beats'] for s in subjects.values())
+    found = {sig: {label: sum(subjects[s]['signals'][sig]['waves'][label]['found']
+                              for s in subjects) for label in d}
+             for sig, d in waves.items()}
+    return {'subjects': len(subjects), 'subjects_with_all_primary_waves': complete,
+            'presence_pct': 100.0 * complete / len(subjects), 'present_in_subjects': waves,
+            'valid_beats': beats, 'found_in_beats': found,
+            'paper_presence_pct': PAPER['presence_pct'],
+            'parameters': 'Table 1 values (the paper does not print its pre-calibration ones)'}
+
+
+def sensitivity(study: Study, out: Path) -> dict[str, Any]:
+    """2. Sensitivity functions (eq. 3), ranking against the paper's."""
+    from bcg_nodes.core import sensitivity as sens
+    result = sens.compare_with_paper(study.params.body)
+    sens.plot_sensitivities(study.params.body, out / 'sensitivity.png')
+    result['figure'] = 'sensitivity.png'
+    return result
+
+
+def time_domain(study: Study, out: Path, change: float = 0.2) -> dict[str, Any]:
+    """3. Every body parameter ±20 %: changes of the steady-beat intervals and amplitudes."""
+    names = [n for n in FEATURES if not n.startswith('force')]
+    base = steady_beat(study.representative, study.params)
+    base_values = {n: base.feature(n) for n in names}
+    rows = {}
+    for p in BodyParams.names():
+        row = {}
+        for sign in (-1, +1):
+            body = study.params.body.replace(**{p: getattr(study.params.body, p)
+                                                * (1 + sign * change)})
+            beat = steady_beat(study.representative, ModelParams(body, study.params.aorta))
+            row[f'{sign * change:+.0%}'] = {n: 100.0 * (beat.feature(n) - base_values[n])
+                                            / base_values[n] for n in names}
+        rows[p] = row
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6), sharey=True)
+    for ax, key in zip(axes, (f'{-change:+.0%}', f'{change:+.0%}')):
+        grid = np.array([[rows[p][key][n] for n in names] for p in rows])
+        lim = np.nanmax(np.abs(grid)) or 1.0
+        im = ax.imshow(grid, cmap='RdBu_r', vmin=-lim, vmax=lim, aspect='auto')
+        ax.set_xticks(range(len(names)), names, rotation=60, ha='right', fontsize=8)
+        ax.set_yticks(range(len(rows)), list(rows))
+        ax.set_title(f'parameter {key}: change of feature (%)')
+        fig.colorbar(im, ax=ax, label='change (%)')
+    fig.tight_layout()
+    fig.savefig(out / 'time_domain.png', dpi=100)
+    plt.close(fig)
+    largest = {n: max(rows, key=lambda p: max(abs(rows[p][k][n]) for k in rows[p]))
+               for n in names}
+    return {'change': change, 'nominal': base_values, 'percent_change': rows,
+            'most_influential': largest, 'figure': 'time_domain.png'}
+
+
+def calibration(study: Study, out: Path) -> dict[str, Any]:
+    """4. Calibrate c14, c5, k5 against the Table 2 experimental amplitudes (eq. 4)."""
+    from bcg_nodes.core import calibration as cal
+    result = cal.calibrate(study.representative, study.representative.fs,
+                           params=study.params.body)
+    cal.plot_convergence(result, out / 'calibration.png')
+    summary = cal.summary(result) if hasattr(cal, 'summary') else {
+        'j_before': result.j_before, 'j_after': result.j_after,
+        'success': bool(result.success), 'message': str(result.message),
+        'params': {k: getattr(result.params, k) for k in ('c14', 'c5', 'k5')},
+        'iterations': len(result.history)}
+    summary['figure'] = 'calibration.png'
+    summary['_params'] = result.params
+    return summary
+
+
+def table2(study: Study, out: Path, calibrated: BodyParams) -> dict[str, Any]:
+    """5. Table 2 after calibration (and before), mean ± SE over the cohort."""
+    before = _table2(cohort_records(study, study.params))
+    after = _table2(cohort_records(study, ModelParams(calibrated, study.params.aorta)))
+    return {'before_calibration': before, 'after_calibration': after,
+            'paper_experiment': PAPER['table2']['experiment'],
+            'paper_model': PAPER['table2']['model']}
+
+
+def decomposition(study: Study, out: Path, params: ModelParams) -> dict[str, Any]:
+    """6. Ascending and descending components of every signal (Fig. 4), superposition."""
+    beat = steady_beat(study.representative, params)
+    rec, sim, onset = beat.record, beat.sim, beat.onset
+    fs = sim.sample_rate
+    asc = body_response(sim.force_ascending, fs, params.body)
+    desc = body_response(sim.force_descending, fs, params.body)
+    parts = {
+        'force': (sim.force, sim.force_ascending, sim.force_descending),
+        'scale_displacement': (sim.scale_displacement, asc.x5, desc.x5),
+        'wrist_displacement': (sim.wrist_displacement, asc.x2, desc.x2),
+        'wrist_acceleration': (sim.wrist_acceleration, asc.a2, desc.a2)}
+    errors = {k: float(np.max(np.abs(t - a - d)) / np.max(np.abs(t)))
+              for k, (t, a, d) in parts.items()}
+    k0 = int(round(onset))
+
+    def share(sig: str, t_from: float | None, t_to: float) -> float:
+        """Fraction of a deflection (from onset or a wave to a wave) made by the ascending part."""
+        total, a, _ = parts[sig]
+        i0 = k0 if t_from is None else int(round(onset + t_from * fs))
+        i1 = int(round(onset + t_to * fs))
+        d_total = total[i1] - total[i0]
+        return float((a[i1] - a[i0]) / d_total) if d_total else math.nan
+
+    s, w = rec.scale, rec.wrist
+    shares = {
+        'scale I (fall)': share('scale_displacement', None, s.wave('I').time_after_onset),
+        'scale J-K (down-stroke)': share('scale_displacement', s.wave('J').time_after_onset,
+                                         s.wave('K').time_after_onset),
+        'wrist J': share('wrist_acceleration', None, w.wave('J').time_after_onset),
+        'wrist K': share('wrist_acceleration', None, w.wave('K').time_after_onset),
+        'wrist L': share('wrist_acceleration', None, w.wave('L').time_after_onset)}
+
+    def verdict(key: str, asc_share: float) -> tuple[str, bool]:
+        ours = 'ascending' if asc_share > 0.65 else 'descending' if asc_share < 0.35 else 'both'
+        return ours, ours == PAPER['decomposition'][key]
+    table = {k: {'ascending_share': v, 'ours': verdict(k, v)[0],
+                 'paper': PAPER['decomposition'][k], 'agrees': verdict(k, v)[1]}
+             for k, v in shares.items()}
+    lo, hi = int(onset - 0.05 * fs), int(onset + rec.duration * fs)
+    t = (np.arange(lo, hi) - onset) / fs * 1e3
+    fig, axes = plt.subplots(4, 1, figsize=(7, 10), sharex=True)
+    units = {'force': ('N', 1), 'scale_displacement': ('µm', 1e6),
+             'wrist_displacement': ('µm', 1e6), 'wrist_acceleration': ('mm/s²', 1e3)}
+    for ax, (name, (tot, a, d)) in zip(axes, parts.items()):
+        unit, k = units[name]
+        ax.plot(t, tot[lo:hi] * k, 'k', label='total')
+        ax.plot(t, a[lo:hi] * k, 'tab:blue', label='ascending (−A_A(P0−P1))')
+        ax.plot(t, d[lo:hi] * k, 'tab:orange', label='descending (A_D(P1−P2))')
+        ax.set_ylabel(f'{name.replace("_", " ")} ({unit})', fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel('time after beat onset (ms)')
+    fig.suptitle('decomposition of the representative beat (Fig. 4)')
+    fig.tight_layout()
+    fig.savefig(out / 'decomposition.png', dpi=100)
+    plt.close(fig)
+    return {'superposition_max_relative_error': errors, 'waves': table,
+            'figure': 'decomposition.png'}
+
+
+def pwv_ppa(study: Study, out: Path, params: ModelParams,
+            steps: tuple[float, ...] = (-0.2, -0.1, 0.0, 0.1, 0.2)) -> dict[str, Any]:
+    """7. PWV and PPA ±20 % (Fig. 5): feature trends and slope signs vs the paper."""
+    names = sorted(set(PAPER['pwv']) | set(PAPER['ppa']) | set(FEATURES) - {
+        'force I-J ms', 'force J-K ms'})
+    out_rows: dict[str, Any] = {}
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    for col, which in enumerate(('pwv', 'ppa')):
+        values = {n: [] for n in names}
+        for c in steps:
+            waves = bp.perturb(study.representative, **{f'{which}_change': c})
+            beat = steady_beat(waves, params)
+            for n in names:
+                values[n].append(beat.feature(n))
+        slopes = {n: float(np.polyfit(steps, v, 1)[0]) if np.all(np.isfinite(v)) else math.nan
+                  for n, v in values.items()}
+        table = {n: {'slope_per_unit': slopes[n],
+                     'ours': int(np.sign(slopes[n])) if math.isfinite(slopes[n]) else 0,
+                     'paper': PAPER[which].get(n),
+                     'agrees': (None if n not in PAPER[which] else
+                                bool(np.sign(slopes[n]) == PAPER[which][n]))}
+                 for n in names}
+        out_rows[which] = {'steps': list(steps), 'values': values, 'slopes': table}
+        for row, kind in enumerate(('ms', 'amp')):
+            ax = axes[row, col]
+            for n in names:
+                if (kind == 'ms') == n.endswith('ms'):
+                    v = np.asarray(values[n])
+                    ax.plot(np.asarray(steps) * 100, 100 * (v / v[len(v) // 2] - 1), 'o-',
+                            label=n, ms=3)
+            ax.set_xlabel(f'{which.upper()} change (%)')
+            ax.set_ylabel('feature change (%)')
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6)
+    fig.suptitle('PWV and PPA perturbations (Fig. 5)')
+    fig.tight_layout()
+    fig.savefig(out / 'pwv_ppa.png', dpi=100)
+    plt.close(fig)
+    out_rows['figure'] = 'pwv_ppa.png'
+    return out_rows
+
+
+def table3(study: Study, out: Path, params: ModelParams) -> dict[str, Any]:
+    """8. Timing of BP events vs BCG waves over the cohort (Table 3): differences, r."""
+    pairs = [('P1 onset', 'scale', 'I'), ('P1 onset', 'wrist', 'J'),
+             ('P2 onset', 'scale', 'J'), ('P2 onset', 'wrist', 'K'),
+             ('P2 systole', 'scale', 'K'), ('P2 systole', 'wrist', 'L')]
+    per_subject = {f'{e} - {s} {w}': [] for e, s, w in pairs}
+    event_means = {f'{e} - {s} {w}': [] for e, s, w in pairs}
+    wave_means = {f'{e} - {s} {w}': [] for e, s, w in pairs}
+    for waves in study.waves:
+        sim = run_model(waves.p0, waves.p1, waves.p2, waves.fs, params)
+        records, _ = sim.features()
+        fs = waves.fs
+        feet = {k: np.array([o.time for o in detect_onsets(getattr(sim, k), fs)[0]])
+                for k in ('p1', 'p2')}
+        diffs: dict[str, list[float]] = {k: [] for k in per_subject}
+        ev: dict[str, list[float]] = {k: [] for k in per_subject}
+        wv: dict[str, list[float]] = {k: [] for k in per_subject}
+        for r in records:
+            if not r.valid:
+                continue
+            t0 = r.onset_time
+            events = {}
+            for site in ('p1', 'p2'):
+                after = feet[site][(feet[site] > t0 - 0.02) & (feet[site] < t0 + 0.2)]
+                events[site] = after[0] if after.size else math.nan
+            if math.isfinite(events['p2']):
+                i = int(events['p2'] * fs)
+                seg = sim.p2[i:i + int(0.35 * fs)]
+                events['p2 systole'] = events['p2'] + int(np.argmax(seg)) / fs
+            else:
+                events['p2 systole'] = math.nan
+            lookup = {'P1 onset': events['p1'], 'P2 onset': events['p2'],
+                      'P2 systole': events['p2 systole']}
+            for e, s, w in pairs:
+                wave = getattr(r, s).wave(w)
+                if wave.found and math.isfinite(lookup[e]):
+                    key = f'{e} - {s} {w}'
+                    event_rel = lookup[e] - t0
+                    diffs[key].append((wave.time_after_onset - event_rel) * 1e3)
+                    ev[key].append(event_rel * 1e3)
+                    wv[key].append(wave.time_after_onset * 1e3)
+        for k in per_subject:
+            if diffs[k]:
+                per_subject[k].append(float(np.mean(diffs[k])))
+                event_means[k].append(float(np.mean(ev[k])))
+                wave_means[k].append(float(np.mean(wv[k])))
+    rows = {}
+    for k, v in per_subject.items():
+        a = np.asarray(v)
+        r = float(np.corrcoef(event_means[k], wave_means[k])[0, 1]) if len(v) > 2 else math.nan
+        rows[k] = {'wave_minus_event_ms_mean': float(a.mean()), 'sd_ms': float(a.std(ddof=1)),
+                   'subjects': int(a.size), 'r_event_vs_wave_time': r}
+    return {'pairs': rows, 'paper': {k: list(v) for k, v in PAPER['table3'].items()}}
+
+
+# --- report ----------------------------------------------------------------------------------
+
+def run(out: str | Path, *, n_subjects: int = 20, duration: float = 30.0, fs: float = 500.0,
+        seed: int = 2019, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run every analysis and write ``report.md``, ``results.json`` and the PNGs into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda m: print(m, file=sys.stderr, flush=True))
+    t0 = time.monotonic()
+    say(f'[0/8] generating the BP cohort: {n_subjects} subjects, {duration:g} s at {fs:g} Hz')
+    study = make_study(n_subjects, fs=fs, duration=duration, seed=seed)
+    results: dict[str, Any] = {'bp_source': {
+        'kind': 'generated', 'cohort': 'bcg_nodes.core.bp.OLDER_CARDIAC_SURGERY',
+        'subjects': n_subjects, 'duration_s': duration, 'sample_rate_hz': fs, 'seed': seed,
+        'representative_period_s': study.representative.duration}}
+    steps: list[tuple[str, Callable[[], dict[str, Any]]]] = [
+        ('presence', lambda: presence(study, out)),
+        ('sensitivity', lambda: sensitivity(study, out)),
+        ('time_domain', lambda: time_domain(study, out)),
+        ('calibration', lambda: calibration(study, out)),
+    ]
+    for i, (name, step) in enumerate(steps, 1):
+        say(f'[{i}/8] {name} ({time.monotonic() - t0:.0f} s)')
+        results[name] = step()
+    calibrated = results['calibration'].pop('_params')
+    cal_params = ModelParams(calibrated, study.params.aorta)
+    for i, (name, step) in enumerate([
+            ('table2', lambda: table2(study, out, calibrated)),
+            ('decomposition', lambda: decomposition(study, out, cal_params)),
+            ('pwv_ppa', lambda: pwv_ppa(study, out, cal_params)),
+            ('table3', lambda: table3(study, out, cal_params))], len(steps) + 1):
+        say(f'[{i}/8] {name} ({time.monotonic() - t0:.0f} s)')
+        results[name] = step()
+    results['parameters'] = {'body_table1': study.params.body.as_dict(),
+                             'body_calibrated': calibrated.as_dict(),
+                             'aorta': {'area_ascending_m2': study.params.aorta.area_ascending,
+                                       'area_descending_m2': study.params.aorta.area_descending}}
+    results['runtime_s'] = time.monotonic() - t0
+    (out / 'results.json').write_text(json.dumps(_clean(results), indent=1))
+    (out / 'report.md').write_text(report(results))
+    say(f'done in {results["runtime_s"]:.0f} s: {out / "report.md"}')
+    return results
+
+
+def _clean(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    return v
+
+
+def _f(v: Any, digits: int = 1) -> str:
+    return '—' if v is None or (isinstance(v, float) and not math.isfinite(v)) \
+        else f'{v:.{digits}f}'
+
+
+def report(r: dict[str, Any]) -> str:
+    """The markdown report of :func:`run`'s results."""
+    src = r['bp_source']
+    p = r['presence']
+    lines = [
+        '# limb-bcg: the paper\'s analyses reproduced',
+        '',
+        'Yousefian et al., *Physiological Association between Limb Ballistocardiogram and '
+        'Arterial Blood Pressure Waveforms*, Sci Rep 2019.',
+        '',
+        '## BP source and parameters',
+        '',
+        f'- BP: **generated**, not the paper\'s 20 cardiac-surgery patients (not public): '
+        f'{src["subjects"]} subjects from `{src["cohort"]}` (seed {src["seed"]}), '
+        f'{src["duration_s"]:g} s each at {src["sample_rate_hz"]:g} Hz, beat-to-beat '
+        'variability and breathing; P1 and P2 from the travel model (arch 0.12 m, bifurcation '
+        '0.46 m from the root, each subject\'s PWV and PPA). Representative waves: the '
+        f'onset-aligned ensemble average (period {src["representative_period_s"]:.3f} s).',
+        f'- Aorta (eq. 1): A_A = {r["parameters"]["aorta"]["area_ascending_m2"]:.2e} m², '
+        f'A_D = {r["parameters"]["aorta"]["area_descending_m2"]:.2e} m² (Davis et al. 2014; '
+        'the paper\'s ref. 40 does not print them).',
+        '- Body: Table 1 values (the paper\'s pre-calibration nominal values are not printed, '
+        'so "pre-calibration" here means Table 1); topology, force on m1, outputs x5, x2, ẍ2 as '
+        'in DESIGN.md. Discretised with the cubic-spline-hold modal method (0.22 % / 0.07° up to '
+        '0.25·fs).',
+        '- Waves: detector windows as in `bcg_nodes/core/waves.py`; amplitudes of pairs are '
+        'wave-to-wave magnitudes; a single wave\'s amplitude is |value − value at the onset|.',
+        '',
+        '## 1. Pre-calibration presence',
+        '',
+        f'All primary waves (scale I, J, K; wrist J, K, L) present in '
+        f'**{p["subjects_with_all_primary_waves"]}/{p["subjects"]} subjects '
+        f'({p["presence_pct"]:.0f} %)**; paper: {p["paper_presence_pct"]:.0f} % (one subject '
+        'missed K / K, L). Present per wave (subjects):',
+        '',
+        '| signal | ' + ' | '.join(['wave', 'subjects', 'beats found']) + ' |',
+        '|---|---|---|---|']
+    for sig, waves in p['present_in_subjects'].items():
+        for w, n in waves.items():
+            lines.append(f'| {sig} | {w} | {n}/{p["subjects"]} | '
+                         f'{p["found_in_beats"][sig][w]}/{p["valid_beats"]} |')
+    s = r['sensitivity']
+    lines += ['', '## 2. Sensitivity functions (eq. 3)', '',
+              f'![sensitivity]({s["figure"]})', '',
+              'Analytic derivatives of H_s (x5/F) and H_w (ẍ2/F) for all 17 parameters '
+              '(checked against finite differences in `tests/test_sensitivity.py`). Metric: '
+              'the relative RMS change of the typical BCG waveform per unit relative change of '
+              'the parameter, over 0.5–25 Hz, weighted by the BCG\'s energy spectrum (and, '
+              'for comparison, the flat band average of |S|).', '',
+              '```json', json.dumps(_clean({k: v for k, v in s.items() if k != 'figure'}),
+                                    indent=1)[:6000], '```']
+    td = r['time_domain']
+    lines += ['', '## 3. Time-domain confirmation (every parameter ±20 %)', '',
+              f'![time domain]({td["figure"]})', '',
+              '| parameter | ' + ' | '.join(td['nominal']) + ' |',
+              '|---|' + '---|' * len(td['nominal'])]
+    for prm, row in td['percent_change'].items():
+        cells = [f'{_f(row["-20%"][n])} / {_f(row["+20%"][n])}' for n in td['nominal']]
+        lines.append(f'| {prm} | ' + ' | '.join(cells) + ' |')
+    lines += ['', '(change in % for −20 % / +20 % of the parameter; nominal values: '
+              + ', '.join(f'{n} {_f(v, 2)}' for n, v in td['nominal'].items()) + ')', '',
+              'Largest effect per feature: ' + ', '.join(
+                  f'{n}: {p_}' for n, p_ in td['most_influential'].items()) + '.']
+    c = r['calibration']
+    lines += ['', '## 4. Calibration (eq. 4)', '', f'![calibration]({c["figure"]})', '',
+              '```json', json.dumps(_clean({k: v for k, v in c.items() if k != 'figure'}),
+                                    indent=1)[:4000], '```']
+    t2 = r['table2']
+    lines += ['', '## 5. Table 2 after calibration (mean ± SE over subjects)', '',
+              '| feature | paper experiment | paper model | ours, Table 1 | ours, calibrated |',
+              '|---|---|---|---|---|']
+    for n in FEATURES:
+        e = t2['paper_experiment'].get(n)
+        m = t2['paper_model'].get(n)
+        b, a = t2['before_calibration'][n], t2['after_calibration'][n]
+        cell = lambda x: f'{x[0]} ± {x[1]}' if x else ''  # noqa: E731
+        lines.append(f'| {n} | {cell(e)} | {cell(m)} | {_f(b["mean"], 2)} ± {_f(b["se"], 2)} | '
+                     f'{_f(a["mean"], 2)} ± {_f(a["se"], 2)} |')
+    lines += ['', 'Differences from the paper\'s model row (ours calibrated − paper): ' + ', '.join(
+        f'{n} {t2["after_calibration"][n]["mean"] - t2["paper_model"][n][0]:+.2f}'
+        for n in FEATURES if n in t2['paper_model']
+        and t2['after_calibration'][n]['mean'] is not None) + '.']
+    d = r['decomposition']
+    lines += ['', '## 6. Decomposition (Fig. 4)', '', f'![decomposition]({d["figure"]})', '',
+              'Superposition (total − ascending − descending, max relative): ' + ', '.join(
+                  f'{k} {v:.1e}' for k, v in d['superposition_max_relative_error'].items()) + '.',
+              '', '| wave | ascending share | ours | paper | agrees |', '|---|---|---|---|---|']
+    for k, v in d['waves'].items():
+        lines.append(f'| {k} | {_f(v["ascending_share"], 2)} | {v["ours"]} | {v["paper"]} | '
+                     f'{"yes" if v["agrees"] else "**no**"} |')
+    pp = r['pwv_ppa']
+    lines += ['', '## 7. PWV and PPA (Fig. 5, ±20 %)', '', f'![pwv ppa]({pp["figure"]})', '',
+              '| perturbation | feature | slope (unit per +100 %) | ours | paper | agrees |',
+              '|---|---|---|---|---|---|']
+    for which in ('pwv', 'ppa'):
+        for n, v in pp[which]['slopes'].items():
+            if v['paper'] is None:
+                continue
+            lines.append(f'| {which.upper()} | {n} | {_f(v["slope_per_unit"], 3)} | '
+                         f'{"+" if v["ours"] > 0 else "−"} | {"+" if v["paper"] > 0 else "−"} | '
+                         f'{"agrees" if v["agrees"] else "**disagrees**"} |')
+    t3 = r['table3']
+    lines += ['', '## 8. Table 3: BP events and BCG waves', '',
+              '| BP event → wave | wave − event (ms), mean ± SD over subjects | r (event vs '
+              'wave time, across subjects) |', '|---|---|---|']
+    for k, v in t3['pairs'].items():
+        lines.append(f'| {k} | {_f(v["wave_minus_event_ms_mean"])} ± {_f(v["sd_ms"])} | '
+                     f'{_f(v["r_event_vs_wave_time"], 2)} |')
+    lines += ['', f'Runtime {r["runtime_s"]:.0f} s.', '']
+    return '\n'.join(lines)
