@@ -7,7 +7,7 @@ setup:
 	@scripts/setup.sh
 
 demo: setup
-	.venv/bin/bcg demo --out out/demo
+	.venv/bin/bcg replay bags/representative --record out/replay
 
 test: setup
 	.venv/bin/python -m pytest

@@ -17,6 +17,8 @@ Subcommands::
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
     bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
     bcg sample-bags [--out DIR]               rebuild the shipped sample bags
+    bcg record --out DIR [--topics ...]       record topics into a crash-safe MCAP bag
+    bcg bag repair BAG [--out OUT]            recover a bag left by a killed recorder
     bcg info BAG [--json]                     topics, types, counts and time span of a bag
     bcg echo BAG [--topic T ...] [--json]     print the messages of a bag (arrays summarised)
 
@@ -389,12 +391,6 @@ def _replay_figure(result: Any, path: Path) -> Path | None:
                      title=f'beat {beat.beat_index}, from the ROS graph')
 
 
-def _monitor(args: argparse.Namespace) -> int:
-    from bcg_nodes.nodes.monitor import monitor_main
-
-    return monitor_main((['--json'] if args.json else []) + list(args.ros_args))
-
-
 def _paper(args: argparse.Namespace) -> int:
     from bcg_nodes import paper
 
@@ -476,8 +472,8 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     def command(name: str, run: Callable[[argparse.Namespace], int], help_: str,
-                parent: Any = sub) -> argparse.ArgumentParser:
-        p = parent.add_parser(name, help=help_, description=help_)
+                parent: Any = sub, passthrough: bool = False) -> argparse.ArgumentParser:
+        p = parent.add_parser(name, help=help_, description=help_, add_help=not passthrough)
         p.set_defaults(run=run)
         return p
 
@@ -513,10 +509,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
     p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
 
-    p = command('monitor', _monitor, 'live view of the graph: rates, latency, gaps and drops, '
-                'the last beat, node health (Ctrl-C stops)')
-    p.add_argument('--json', action='store_true', help='one JSON line per refresh')
-    p.add_argument('ros_args', nargs=argparse.REMAINDER, help='--ros-args -p window_s:=5.0 ...')
+    p = command('monitor', _passthrough_monitor, 'live view of the graph: rates, latency, gaps and '
+                'drops, the last beat, node health (Ctrl-C stops)', passthrough=True)
+    p.add_argument('args', nargs=argparse.REMAINDER, help='[--json] [--ros-args -p window_s:=5.0 ...]')
 
     p = command('paper', _paper, "reproduce the paper's analyses: report.md, results.json, PNGs")
     p.add_argument('--out', default='out/paper', help='directory (default: %(default)s)')
@@ -524,6 +519,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=float, default=30.0, help='s of BP per subject')
     p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz')
     p.add_argument('--seed', type=int, default=2019, help='cohort seed')
+
+    p = command('record', _passthrough_record, 'record topics into an MCAP bag (crash-safe; Ctrl-C closes '
+                'it): bcg record --out DIR [--topics T ...] [--regex R]', passthrough=True)
+    p.add_argument('args', nargs=argparse.REMAINDER, help='recorder options (--help for them)')
+    bag = sub.add_parser('bag', help='bag tools', description='bag tools')
+    bsub = bag.add_subparsers(dest='tool', required=True, metavar='TOOL')
+    p = command('repair', _passthrough_repair, 'make a bag left by a killed recorder readable again: '
+                'bcg bag repair BAG [--out OUT]', bsub, passthrough=True)
+    p.add_argument('args', nargs=argparse.REMAINDER, help='BAG [--out OUT]')
 
     p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
     p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',
@@ -601,9 +605,33 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _passthrough_record(argv: list[str]) -> int:
+    from bcg_nodes.nodes.recorder import record_main
+    return record_main(argv)
+
+
+def _passthrough_repair(argv: list[str]) -> int:
+    from bcg_nodes.recording import repair_main
+    return repair_main(argv)
+
+
+def _passthrough_monitor(argv: list[str]) -> int:
+    from bcg_nodes.nodes.monitor import monitor_main
+    return monitor_main(argv)
+
+
+_PASSTHROUGH = {('record',): (1, _passthrough_record), ('bag', 'repair'): (2, _passthrough_repair),
+                ('monitor',): (1, _passthrough_monitor)}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``bcg`` command line; returns the exit code."""
     ensure_local_discovery()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    passthrough = _PASSTHROUGH.get(tuple(argv[:2])) or _PASSTHROUGH.get(tuple(argv[:1]))
+    if passthrough is not None:         # these parse their own options (and --ros-args)
+        depth, run = passthrough
+        return run(argv[depth:])
     args = _parser().parse_args(argv)
     try:
         return args.run(args)

@@ -172,3 +172,29 @@ def test_demo_runs_on_the_shipped_bag(tmp_path):
     assert 'scale_displacement' in done.stdout and 'interval (ms)' in done.stdout
     assert (tmp_path / 'demo' / 'beat.png').exists()
     assert bm.bag_info(tmp_path / 'demo' / 'simulated').message_count > 1000
+
+
+def test_replay_records_every_topic_and_matches_offline(tmp_path):
+    """The main job: the graph in one process, every topic recorded, same beats as offline."""
+    from bcg_nodes.bags import bag_features
+    done = bcg('replay', ROOT / 'bags' / 'representative', '--record', tmp_path / 'out')
+    assert done.returncode == 0, done.stderr
+    assert 'interval (ms)' in done.stdout and 'limb BCG from the ROS graph' in done.stdout
+    bag = tmp_path / 'out' / 'bag'
+    topics = {t.topic: t for t in bm.bag_info(bag).topics}
+    for topic in ('/bp/aortic', '/bcg/force', '/bcg/force/ascending', '/bcg/force/descending',
+                  '/bcg/limb', '/bcg/beats', '/diagnostics', '/clock'):
+        assert topic in topics, sorted(topics)
+    offline = bag_features(ROOT / 'bags' / 'representative')
+    recorded = [m.msg for m in bm.read_messages(bag, topics=['/bcg/beats'])]
+    assert len(recorded) == len(offline.records) == topics['/bcg/beats'].count
+    for msg, rec in zip(recorded, offline.records):
+        assert msg.beat_index == rec.beat_index and msg.valid == rec.valid
+        for sig in ('scale', 'wrist', 'force'):
+            for w, r in zip(getattr(msg, sig).pairs, getattr(rec, sig).pairs):
+                assert w.interval == pytest.approx(r.interval, rel=1e-9, abs=1e-12)
+                assert w.amplitude == pytest.approx(r.amplitude, rel=1e-9, abs=1e-15)
+    assert (tmp_path / 'out' / 'beat.png').exists()
+    # every pressure sample went through: the recorded limb stream is complete
+    limb = bm.read_stream(bag, bm.LIMB_BCG_CHUNK, '/bcg/limb')
+    assert limb.gaps == [] and limb.n_samples == 75000
