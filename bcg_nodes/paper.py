@@ -77,7 +77,8 @@ def feature(record: BeatRecord, name: str, baseline: dict[str, float] | None = N
     """A named feature of one beat in its reported unit (magnitudes for amplitudes).
 
     Single-wave amplitudes ('scale I amplitude') are measured from ``baseline[signal]``,
-    the signal's value at the beat onset (0 when not given).
+    the signal's value at the beat onset (0 when not given), in µm (scale), mm/s^2 (wrist)
+    or N (force).
     """
     if name in FEATURES:
         sig, (a, b), what, scale = FEATURES[name]
@@ -88,7 +89,8 @@ def feature(record: BeatRecord, name: str, baseline: dict[str, float] | None = N
     if rest.endswith('amplitude'):          # 'scale I amplitude': |wave - value at onset|
         wave = getattr(record, sig).wave(rest.split()[0])
         base = (baseline or {}).get(sig, 0.0)
-        return abs(wave.amplitude - base) if wave.found else math.nan
+        scale = {'scale': 1e6, 'wrist': 1e3, 'force': 1.0}[sig]   # µm, mm/s^2, N
+        return abs(wave.amplitude - base) * scale if wave.found else math.nan
     a, b = rest.split()[0].split('-')       # 'scale I-K ms'
     s = getattr(record, sig)
     wa, wb = s.wave(a), s.wave(b)
@@ -168,8 +170,10 @@ def cohort_records(study: Study, params: ModelParams) -> dict[str, list[BeatReco
 def _table2(per_subject: dict[str, list[BeatRecord]]) -> dict[str, dict[str, float]]:
     rows = {}
     for name in FEATURES:
-        means = [np.nanmean([feature(r, name) for r in recs if r.valid] or [math.nan])
-                 for recs in per_subject.values()]
+        means = []
+        for recs in per_subject.values():      # a subject without the wave adds no mean
+            values = [v for v in (feature(r, name) for r in recs if r.valid) if math.isfinite(v)]
+            means.append(float(np.mean(values)) if values else math.nan)
         m = mean_se(means)
         rows[name] = {'mean': m.mean, 'se': m.se, 'subjects': m.n}
     return rows
@@ -247,13 +251,20 @@ def calibration(study: Study, out: Path) -> dict[str, Any]:
     result = cal.calibrate(study.representative, study.representative.fs,
                            params=study.params.body)
     cal.plot_convergence(result, out / 'calibration.png')
-    summary = cal.summary(result) if hasattr(cal, 'summary') else {
-        'j_before': result.j_before, 'j_after': result.j_after,
-        'success': bool(result.success), 'message': str(result.message),
-        'params': {k: getattr(result.params, k) for k in ('c14', 'c5', 'k5')},
-        'iterations': len(result.history)}
-    summary['figure'] = 'calibration.png'
-    summary['_params'] = result.params
+    summary = {
+        'method': result.method, 'free': list(result.free), 'j_before': result.j_before,
+        'j_after': result.j_after, 'success': bool(result.success),
+        'message': str(result.message), 'iterations': result.n_iterations,
+        'evaluations': result.n_evaluations, 'at_bound': list(result.at_bound),
+        'bounds': {k: list(v) for k, v in result.bounds.items()},
+        'params_before': {k: getattr(result.initial, k) for k in result.free},
+        'params_after': {k: getattr(result.params, k) for k in result.free},
+        'targets': result.targets.terms(),
+        'amplitudes_before': {k: result.amplitudes_before[k] for k in result.targets.terms()},
+        'amplitudes_after': {k: result.amplitudes_after[k] for k in result.targets.terms()},
+        'history_j': [h['j'] if isinstance(h, dict) else getattr(h, 'j', None)
+                      for h in result.history],
+        'text': result.summary(), 'figure': 'calibration.png', '_params': result.params}
     return summary
 
 
@@ -532,12 +543,27 @@ def report(r: dict[str, Any]) -> str:
     lines += ['', '## 2. Sensitivity functions (eq. 3)', '',
               f'![sensitivity]({s["figure"]})', '',
               'Analytic derivatives of H_s (x5/F) and H_w (ẍ2/F) for all 17 parameters '
-              '(checked against finite differences in `tests/test_sensitivity.py`). Metric: '
-              'the relative RMS change of the typical BCG waveform per unit relative change of '
-              'the parameter, over 0.5–25 Hz, weighted by the BCG\'s energy spectrum (and, '
-              'for comparison, the flat band average of |S|).', '',
-              '```json', json.dumps(_clean({k: v for k, v in s.items() if k != 'figure'}),
-                                    indent=1)[:6000], '```']
+              '(checked against finite differences in `tests/test_sensitivity.py`). Metric '
+              '(`bcg` weighting): the relative RMS change of the typical BCG waveform per unit '
+              'relative change of the parameter over 0.5-25 Hz, i.e. |S| weighted by the BCG\'s '
+              'energy spectrum |H F|²; `flat`: the unweighted band average of |S|. ' + s['note'],
+              '', '| output | group | paper | ours (bcg) | top 3 (bcg metric) | agrees | '
+              'ours (flat) | agrees |', '|---|---|---|---|---|---|---|---|']
+    for out_name, label in (('x5', 'scale x5'), ('a2', 'wrist ẍ2')):
+        o = s[out_name]
+        for g in ('mass', 'damping', 'stiffness'):
+            top = ', '.join(f'{n} {v:.2f}' for n, v in o['bcg']['top3'][g])
+            flat = o.get('flat', {})
+            lines.append(f'| {label} | {g} | {o["paper"][g]} | {o["bcg"]["ours"][g]} | {top} | '
+                         f'{"yes" if o["bcg"]["agree"][g] else "**no**"} | '
+                         f'{flat.get("ours", {}).get(g, "")} | '
+                         f'{"yes" if flat.get("agree", {}).get(g) else "**no**"} |')
+    lines += ['', 'Scan over c14, c5, k5 at ' + ', '.join(f'{f:g}x' for f in s['scan_factors'])
+              + ' (stand-in for the unprinted nominal values), share of combinations where the '
+              "paper's pick is ours: " + '; '.join(
+                  f'{o}: ' + ', '.join(f'{g} {v:.0%}' for g, v in
+                                       s[o]['bcg']['scan_paper_pick_is_top'].items())
+                  for o in ('x5', 'a2')) + '.']
     td = r['time_domain']
     lines += ['', '## 3. Time-domain confirmation (every parameter ±20 %)', '',
               f'![time domain]({td["figure"]})', '',
@@ -552,8 +578,26 @@ def report(r: dict[str, Any]) -> str:
                   f'{n}: {p_}' for n, p_ in td['most_influential'].items()) + '.']
     c = r['calibration']
     lines += ['', '## 4. Calibration (eq. 4)', '', f'![calibration]({c["figure"]})', '',
-              '```json', json.dumps(_clean({k: v for k, v in c.items() if k != 'figure'}),
-                                    indent=1)[:4000], '```']
+              f'Free parameters {", ".join(c["free"])} (log-space bounds '
+              + ', '.join(f'{k} {v[0]:.4g}-{v[1]:.4g}' for k, v in c['bounds'].items())
+              + f'), {c["method"]}: J {c["j_before"]:.4g} → **{c["j_after"]:.4g}** in '
+              f'{c["iterations"]} iterations ({c["evaluations"]} evaluations), '
+              f'success = {c["success"]}. Targets: Table 2 experimental wave-to-wave '
+              'amplitudes (scale µm, wrist mm/s²), on the representative beat.', '',
+              '| parameter | before | after | ratio |', '|---|---|---|---|']
+    for k in c['free']:
+        a, b = c['params_before'][k], c['params_after'][k]
+        flag = ' (at bound)' if k in c['at_bound'] else ''
+        lines.append(f'| {k} | {a:.5g} | {b:.5g} | {b / a:.3f}{flag} |')
+    lines += ['', '| amplitude | target | before | after |', '|---|---|---|---|']
+    for k, t in c['targets'].items():
+        lines.append(f'| {k} | {t:.4g} | {c["amplitudes_before"][k]:.4g} | '
+                     f'{c["amplitudes_after"][k]:.4g} |')
+    if c['at_bound']:
+        lines += ['', f'**Difference**: {", ".join(c["at_bound"])} ended at its bound: J keeps '
+                  'falling beyond it, so that value is set by the bound, not by the data (the '
+                  'paper reports calibrated values without bounds; its Table 1 has c5 = '
+                  '722 N·s/m).']
     t2 = r['table2']
     lines += ['', '## 5. Table 2 after calibration (mean ± SE over subjects)', '',
               '| feature | paper experiment | paper model | ours, Table 1 | ours, calibrated |',
@@ -585,7 +629,7 @@ def report(r: dict[str, Any]) -> str:
         for n, v in pp[which]['slopes'].items():
             if v['paper'] is None:
                 continue
-            lines.append(f'| {which.upper()} | {n} | {_f(v["slope_per_unit"], 3)} | '
+            lines.append(f'| {which.upper()} | {n} | {_f(v["slope_per_unit"], 2)} | '
                          f'{"+" if v["ours"] > 0 else "−"} | {"+" if v["paper"] > 0 else "−"} | '
                          f'{"agrees" if v["agrees"] else "**disagrees**"} |')
     t3 = r['table3']

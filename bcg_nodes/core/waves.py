@@ -16,12 +16,15 @@ rates to 180 bpm:
 ========================  ======  =================  =================  =================
 signal                    unit    1st wave (onset+)  2nd (after 1st)    3rd (after 2nd)
 ========================  ======  =================  =================  =================
-scale displacement x5     m       I valley 0-0.15    J peak 0.02-0.15   K valley 0.02-0.20
+scale displacement x5     m       I valley 0-0.15    J peak 0.02-0.15   K valley 0.02-0.15
 wrist acceleration ẍ2     m/s^2   J peak 0.02-0.15   K valley 0.02-0.12 L peak 0.02-0.15
 force BCG F               N       I valley 0-0.10    J peak 0.02-0.15   K valley 0.02-0.20
 ========================  ======  =================  =================  =================
 
-Windows never reach past the end of the beat.
+Windows never reach past the end of the beat. The scale K window stops 0.15 s after J: the
+scale BCG often has a second, late valley of similar depth about 0.2 s after J (the
+after-waves), and a longer window lets K jump between the two from beat to beat (seen in
+calibration as a jump of J, eq. 4); K is the valley that follows J.
 """
 
 from __future__ import annotations
@@ -87,7 +90,7 @@ class SignalSpec:
 
 SCALE = SignalSpec('scale_displacement', 'm', (
     WaveSpec('I', VALLEY, 0.0, 0.15), WaveSpec('J', PEAK, 0.02, 0.15),
-    WaveSpec('K', VALLEY, 0.02, 0.20)))
+    WaveSpec('K', VALLEY, 0.02, 0.15)))
 """Scale displacement x5: I (valley), J (peak), K (valley)."""
 WRIST = SignalSpec('wrist_acceleration', 'm/s^2', (
     WaveSpec('J', PEAK, 0.02, 0.15), WaveSpec('K', VALLEY, 0.02, 0.12),
