@@ -11,6 +11,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 import pytest  # noqa: E402
+import rclpy  # noqa: E402
 
 from msgsamples import make_samples  # noqa: E402
 
@@ -19,3 +20,13 @@ from msgsamples import make_samples  # noqa: E402
 def samples() -> dict[str, object]:
     """One filled rosbags message of every bcg_msgs type."""
     return make_samples()
+
+
+@pytest.fixture
+def context():
+    """A private rclpy context for one test (discovery on loopback), shut down after it."""
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    ctx.try_shutdown()

@@ -1,8 +1,9 @@
-"""Sample bcg_msgs messages with known content, and a content-equality helper."""
+"""Test helpers: sample bcg_msgs messages, content equality, spinning an executor."""
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -112,3 +113,33 @@ def cdr_padding(msg) -> set[int]:
     walk(msg, msg.__msgtype__)
     assert pos == len(cdr(msg)), 'padding walker out of step with the serializer'
     return pads
+
+
+def spin_until(executor, condition, timeout: float) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; returns it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return condition()
+
+
+def plain(value):
+    """A decoded mcap-ros2 object as plain Python, for comparison with as_mapping()."""
+    if hasattr(value, '__slots__'):
+        return {k: plain(getattr(value, k)) for k in value.__slots__}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    return value
+
+
+def same(a, b) -> bool:
+    """Deep equality of plain data where NaN equals NaN."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return a == b

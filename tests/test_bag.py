@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 import bcg_msgs_py as bm
-from msgsamples import cdr
+from msgsamples import cdr, plain, same
 
 TOPICS = {bm.PRESSURE_CHUNK: '/bp/aortic', bm.FORCE_CHUNK: '/bcg/force',
           bm.LIMB_BCG_CHUNK: '/bcg/limb', bm.WAVE: '/test/wave', bm.WAVE_PAIR: '/test/pair',
@@ -38,25 +37,6 @@ def _mcap_file(bag: Path) -> Path:
     return files[0]
 
 
-def _plain(value):
-    """Decoded mcap-ros2 object -> plain Python, for comparison with as_mapping()."""
-    if hasattr(value, '__slots__'):
-        return {k: _plain(getattr(value, k)) for k in value.__slots__}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, float) and math.isnan(a):
-        return isinstance(b, float) and math.isnan(b)
-    return a == b
-
-
 def test_layout_is_rosbag2_mcap(bag):
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9
@@ -77,7 +57,7 @@ def test_mcap_ros2_decodes_with_embedded_schemas_only(bag, samples):
             msgtype = schema.name.replace('/', '/msg/') if '/msg/' not in schema.name \
                 else schema.name
             assert channel.topic == TOPICS[msgtype]
-            assert _same(_plain(decoded), bm.as_mapping(samples[msgtype])), msgtype
+            assert same(plain(decoded), bm.as_mapping(samples[msgtype])), msgtype
             counts[msgtype] = counts.get(msgtype, 0) + 1
     assert counts == {t: REPEATS for t in TOPICS}
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -24,6 +23,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
+from msgsamples import spin_until
 from bcg_nodes.bags import BEATS, LIMB, PRESSURE
 from bcg_nodes.monitoring import (GraphMonitor, TopicStats, beat_summary, format_table,
                                   percentile, to_json_line)
@@ -207,24 +207,6 @@ def test_table_shows_topics_beat_and_statuses(samples):
 
 # --- the node over DDS ------------------------------------------------------------------
 
-@pytest.fixture
-def context():
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
-def _spin_until(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
-
-
 def _chunk(msgtype: str, node: Node, first: int, n: int = 50):
     stamp = node.get_clock().now().nanoseconds
     names = bm.chunk_signal_names(msgtype)
@@ -260,7 +242,7 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
     executor.add_node(talker)
     executor.add_node(monitor)
     try:
-        assert _spin_until(executor, lambda: all(p.get_subscription_count() >= 1
+        assert spin_until(executor, lambda: all(p.get_subscription_count() >= 1
                                                  for p in pubs.values()), timeout=10.0), \
             {t: p.get_subscription_count() for t, p in pubs.items()}
         beat = bm.to_rclpy(samples[bm.BEAT_FEATURES])
@@ -281,7 +263,7 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
             deadline = start + (k + 1) * period
             while (left := deadline - time.monotonic()) > 0:
                 executor.spin_once(timeout_sec=left)
-        assert _spin_until(executor, lambda: monitor.snapshot()['topics'][PRESSURE]['messages']
+        assert spin_until(executor, lambda: monitor.snapshot()['topics'][PRESSURE]['messages']
                            >= ticks and monitor.snapshot()['beats'].get(BEATS, {})
                            .get('beat_index') == 4, timeout=3.0)
         snap = monitor.snapshot()

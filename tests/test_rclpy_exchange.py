@@ -2,38 +2,16 @@
 
 from __future__ import annotations
 
-import os
-import time
 
-import pytest
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
-from msgsamples import cdr
+from msgsamples import cdr, spin_until
 
 TOPIC = {t: '/test/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
 COPIES = 5
-
-
-@pytest.fixture
-def context():
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
-def _spin_until(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
 
 
 def test_every_type_crosses_dds(context, samples):
@@ -55,15 +33,15 @@ def test_every_type_crosses_dds(context, samples):
         raw_cls = type(bm.to_rclpy(samples[bm.PRESSURE_CHUNK]))
         listener.create_subscription(raw_cls, TOPIC[bm.PRESSURE_CHUNK], raw_received.append,
                                      qos, raw=True)
-        assert _spin_until(executor, lambda: all(
+        assert spin_until(executor, lambda: all(
             p.get_subscription_count() >= 1 for p in publishers.values()), timeout=10.0), \
             'discovery on loopback did not match the publishers within 10 s'
-        assert _spin_until(executor, lambda: publishers[bm.PRESSURE_CHUNK]
+        assert spin_until(executor, lambda: publishers[bm.PRESSURE_CHUNK]
                            .get_subscription_count() >= 2, timeout=10.0)
         for _ in range(COPIES):
             for msgtype, publisher in publishers.items():
                 publisher.publish(bm.to_rclpy(samples[msgtype]))
-        assert _spin_until(executor, lambda: all(len(v) >= COPIES for v in received.values())
+        assert spin_until(executor, lambda: all(len(v) >= COPIES for v in received.values())
                            and len(raw_received) >= COPIES, timeout=10.0), \
             {t: len(v) for t, v in received.items()}
         for msgtype, msgs in received.items():

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import random
 import signal
@@ -22,7 +21,6 @@ import time
 from pathlib import Path
 
 import pytest
-import rclpy
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -37,7 +35,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 import bcg_msgs_py as bm
 from bcg_nodes.nodes.recorder import RecorderNode
 from bcg_nodes.recording import RecordingWriter, repair_bag, repair_main
-from msgsamples import cdr
+from msgsamples import cdr, plain, same, spin_until
 
 ROOT = Path(__file__).resolve().parents[1]
 TOPIC = {t: '/rec/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
@@ -47,43 +45,6 @@ STRING_TOPIC = '/rec/string'                # std_msgs/String: not ours, but kno
 UNKNOWN_TOPIC = '/rec/goals'                # nav_msgs/Goals: rclpy has it, the store has not
 OTHER_TOPIC = '/other/wave'                 # outside the regex
 COPIES = 3
-
-
-@pytest.fixture
-def context():
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-
-
-def _spin_until(executor, condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
-
-
-def _plain(value):
-    """Decoded mcap-ros2 object -> plain Python, for comparison with as_mapping()."""
-    if hasattr(value, '__slots__'):
-        return {k: _plain(getattr(value, k)) for k in value.__slots__}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, float) and math.isnan(a):
-        return isinstance(b, float) and math.isnan(b)
-    return a == b
 
 
 def _mcap(bag: Path) -> Path:
@@ -137,7 +98,7 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
     try:
         want_subs = {t: 1 for t in pubs}
         want_subs[TOPIC[bm.WAVE]] = 2
-        assert _spin_until(executor, lambda: all(
+        assert spin_until(executor, lambda: all(
             pubs[t].get_subscription_count() >= n for t, n in want_subs.items())
             and string_pub.get_subscription_count() >= 1
             and latched_pub.get_subscription_count() >= 1
@@ -152,7 +113,7 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
         expect_all = {t: COPIES for t in pubs if t.startswith('/rec/')}
         expect_all.update({STRING_TOPIC: COPIES, LATCHED_TOPIC: 1})
         expect_chosen = {TOPIC[bm.WAVE]: COPIES, OTHER_TOPIC: COPIES}
-        assert _spin_until(executor, lambda: everything.counts == expect_all
+        assert spin_until(executor, lambda: everything.counts == expect_all
                            and chosen.counts == expect_chosen, timeout=10.0), \
             (everything.counts, chosen.counts)
         diag = everything.diagnostic_values()
@@ -217,7 +178,7 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
                 assert schema.name == 'std_msgs/msg/String'
             else:
                 assert schema.name == sent[channel.topic].__msgtype__
-                assert _same(_plain(decoded), bm.as_mapping(sent[channel.topic])), channel.topic
+                assert same(plain(decoded), bm.as_mapping(sent[channel.topic])), channel.topic
             n += 1
         assert n == sum(expect_all.values())
 
@@ -239,11 +200,11 @@ def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, sa
     pub = client_node.create_publisher(type(bm.to_rclpy(samples[bm.WAVE])), '/par/wave', 10)
     client = AsyncParameterClient(client_node, recorder.get_fully_qualified_name())
     try:
-        assert _spin_until(executor, client.services_are_ready, 10.0)
+        assert spin_until(executor, client.services_are_ready, 10.0)
 
         def set_one(name, value):
             future = client.set_parameters([Parameter(name, value=value)])
-            assert _spin_until(executor, future.done, 10.0)
+            assert spin_until(executor, future.done, 10.0)
             return future.result().results[0]
 
         for name, value, why in [('discovery_period_s', -1.0, 'finite number > 0'),
@@ -260,13 +221,13 @@ def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, sa
         assert set_one('flush_interval_s', 0.25).successful
         assert recorder.param('flush_interval_s') == 0.25
 
-        assert _spin_until(executor, lambda: pub.get_subscription_count() >= 1, 10.0)
+        assert spin_until(executor, lambda: pub.get_subscription_count() >= 1, 10.0)
         for _ in range(5):
             pub.publish(bm.to_rclpy(samples[bm.WAVE]))
-        assert _spin_until(executor, lambda: recorder.counts.get('/par/wave') == 5, 10.0)
+        assert spin_until(executor, lambda: recorder.counts.get('/par/wave') == 5, 10.0)
         # a selection change takes effect at once: the topic is dropped
         assert set_one('regex', '^/nothing/').successful
-        assert _spin_until(executor, lambda: pub.get_subscription_count() == 0, 5.0)
+        assert spin_until(executor, lambda: pub.get_subscription_count() == 0, 5.0)
     finally:
         recorder.close()
         executor.shutdown()
@@ -286,15 +247,15 @@ def test_bag_time_is_the_node_clock_under_sim_time(context, samples, tmp_path):
     pub = talker.create_publisher(type(bm.to_rclpy(samples[bm.WAVE])), '/sim/wave', 10)
     sim_ns = 4242 * 10**9 + 17
     try:
-        assert _spin_until(executor, lambda: clock.get_subscription_count() >= 1
+        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1
                            and pub.get_subscription_count() >= 1, 10.0)
         msg = ClockMsg()
         msg.clock.sec, msg.clock.nanosec = divmod(sim_ns, 10**9)
         clock.publish(msg)
-        assert _spin_until(executor, lambda: recorder.get_clock().now().nanoseconds == sim_ns,
+        assert spin_until(executor, lambda: recorder.get_clock().now().nanoseconds == sim_ns,
                            10.0)
         pub.publish(bm.to_rclpy(samples[bm.WAVE]))
-        assert _spin_until(executor, lambda: recorder.counts.get('/sim/wave') == 1, 10.0)
+        assert spin_until(executor, lambda: recorder.counts.get('/sim/wave') == 1, 10.0)
     finally:
         recorder.close()
         executor.shutdown()
