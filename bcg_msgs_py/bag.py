@@ -193,7 +193,39 @@ def _open(path: str | Path) -> AnyReader:
     except Exception as exc:  # rosbags raises several error types for unreadable input
         raise BagError(f'{path} cannot be read as a bag: {exc}. If a recorder was killed '
                        'while writing it, repair it first (bcg bag repair)') from exc
+    try:
+        for conn in reader.connections:
+            _check_schema(path, conn)
+    except BagError:
+        reader.close()
+        raise
     return reader
+
+
+def _fields(text: str, msgtype: str) -> list[tuple[str, Any]]:
+    """Field names and types of the top-level message of a ros2msg schema text."""
+    from rosbags.typesys import get_types_from_msg
+    own = text.split('\n' + '=' * 80)[0]
+    return list(get_types_from_msg(own, msgtype)[msgtype][1])
+
+
+def _check_schema(path: Path, conn: Any) -> None:
+    """A bag topic that names one of our types must carry our definition of it."""
+    from bcg_msgs_py.typestore import MSG_TYPES
+    if conn.msgtype not in MSG_TYPES or conn.msgdef is None or not conn.msgdef.data:
+        return
+    ours = [(name, spec) for name, spec in typestore().fielddefs[conn.msgtype][1]]
+    try:
+        theirs = _fields(conn.msgdef.data, conn.msgtype)
+    except Exception as exc:  # an unparsable schema is as foreign as a different one
+        raise BagError(f'{path}: topic {conn.topic} declares {conn.msgtype} with a schema that '
+                       f'does not parse ({exc})') from exc
+    if [n for n, _ in theirs] != [n for n, _ in ours] or [
+            str(t) for _, t in theirs] != [str(t) for _, t in ours]:
+        raise BagError(f'{path}: topic {conn.topic} declares {conn.msgtype} with fields '
+                       f'{", ".join(n for n, _ in theirs)}, not this project\'s '
+                       f'{", ".join(n for n, _ in ours)}: it was written with another '
+                       'definition of the type and cannot be read as one')
 
 
 def bag_info(path: str | Path) -> BagInfo:
@@ -247,12 +279,23 @@ def read_messages(path: str | Path, topics: Sequence[str] | None = None, *,
             if not conns:
                 raise BagError(f'{path} has no topic of type {", ".join(sorted(wanted))}; '
                                f'it holds: {listing}')
-        for conn, log_time, raw in reader.messages(connections=conns):
+        count = 0
+        messages = reader.messages(connections=conns)
+        while True:
+            try:
+                conn, log_time, raw = next(messages)
+            except StopIteration:
+                break
+            except Exception as exc:  # a corrupt chunk: say where, never a bare traceback
+                raise BagError(f'{path}: cannot read past message {count} ({exc}); the bag is '
+                               'damaged: bcg bag repair recovers the messages before the '
+                               'damage') from exc
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:  # a corrupt message: say which, never a bare traceback
                 raise BagError(f'{path}: message on {conn.topic} at {log_time} ns does not '
                                f'decode as {conn.msgtype}: {exc}') from exc
+            count += 1
             yield BagMessage(conn.topic, conn.msgtype, log_time, msg)
     finally:
         reader.close()
