@@ -19,7 +19,6 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import analyse
 from bcg_nodes.core.pipeline import run_model
