@@ -1,0 +1,124 @@
+"""Soak: hours of 1 kHz BP through the ROS graph as fast as it goes (not part of CI).
+
+Usage: .venv/bin/python bench/soak.py [--hours 24] [--fs 1000] [--chunk 100] [--json]
+
+Generates a continuous aortic pressure stream block by block (one beat schedule for the whole
+run, so blocks join without a seam; P1 and P2 as P0 delayed along the aorta, P2's pulse
+amplified about the beat's diastolic level), feeds it to aorta -> body -> wave_analysis in one
+process (paced on the limb stream, so nothing may drop), and checks at the end:
+
+* messages lost: every pressure sample comes out as limb BCG (sample indices complete);
+* memory: peak RSS after each hour of data; growth over the run < 10 MB;
+* features: one BeatFeatures per complete generated beat (one whose successor's foot and
+  upstroke lie in the stream), all valid.
+
+Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
+
+from bcg_nodes.bags import BEATS, LIMB  # noqa: E402
+from bcg_nodes.core import bp  # noqa: E402
+from bcg_nodes.core.units import mmhg_to_pa  # noqa: E402
+from bcg_nodes.harness import Graph  # noqa: E402
+
+
+def rss_mb() -> float:
+    """Peak resident set size of this process so far (MB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--hours', type=float, default=24.0)
+    parser.add_argument('--fs', type=float, default=1000.0)
+    parser.add_argument('--chunk', type=int, default=100)
+    parser.add_argument('--block-s', type=float, default=60.0, help='generation block (s)')
+    parser.add_argument('--json', action='store_true')
+    args = parser.parse_args(argv)
+    fs, total_s = args.fs, args.hours * 3600.0
+    schedule = bp.beat_schedule(0.0, total_s, heart_rate_bpm=72.0, sbp=mmhg_to_pa(120),
+                                dbp=mmhg_to_pa(70), variability=bp.Variability.typical(),
+                                rng=24, first_onset=0.3)
+    shape = bp.BeatShape()
+    travel = bp.TravelModel()
+    d1, d2 = travel.delays
+    beats_in = int(np.sum((schedule.onset_times >= 0) & (schedule.onset_times < total_s)))
+    n_total = int(round(total_s * fs))
+    block = int(round(args.block_s * fs))
+    memory = []
+    t0 = time.monotonic()
+    with Graph(nodes=('aorta', 'body', 'wave_analysis'), collect=(LIMB, BEATS)) as graph:
+        graph.wait_for_connections()
+        limb_seen = {'samples': 0}
+        graph.wait_for_connections()
+        for start in range(0, n_total, block):
+            t = np.arange(start, min(start + block, n_total)) / fs
+            p0 = bp.evaluate_p0(t, schedule, shape)
+            p1 = bp.evaluate_p0(t - d1, schedule, shape)
+            raw2 = bp.evaluate_p0(t - d2, schedule, shape)
+            base = np.interp(t - d2, schedule.onset_times, schedule.foot_pressure)
+            p2 = base + travel.ppa * (raw2 - base)
+            graph.feed(p0, p1, p2, fs, chunk_size=args.chunk, first_sample_index=start,
+                       start_ns=round(start / fs * 1e9), end=start + block >= n_total)
+            graph.messages.pop(LIMB, None)              # keep the collector's memory flat
+            done_s = (start + t.size) / fs
+            memory.append((done_s / 3600.0, rss_mb()))
+            wall = time.monotonic() - t0
+            print(f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
+                  f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
+                  f'{len(graph.messages.get(BEATS, []))} beats', end='', file=sys.stderr,
+                  flush=True)
+        graph.run(timeout=600)
+        body = graph.nodes['body'].counters
+        wave = graph.nodes['wave_analysis'].counters
+        beats = graph.messages.get(BEATS, [])
+        limb_seen['samples'] = body['limb_samples']
+    print(file=sys.stderr)
+    wall = time.monotonic() - t0
+    warm = memory[len(memory) // 10]                   # after the first tenth (warm-up)
+    growth = memory[-1][1] - warm[1]
+    onsets = sorted(b.onset_time for b in beats)
+    ref = schedule.onset_times[(schedule.onset_times >= 0) & (schedule.onset_times < total_s)]
+    # a beat is complete when its successor's foot and upstroke (0.2 s) are in the stream
+    complete = ref[:-1][ref[1:] <= total_s - 0.2]
+    missing = [float(t) for t in complete if not onsets or
+               np.min(np.abs(np.asarray(onsets) - t)) > 0.03]
+    result = {
+        'hours': args.hours, 'sample_rate_hz': fs, 'chunk': args.chunk, 'wall_s': wall,
+        'real_time_factor': total_s / wall, 'samples_in': n_total,
+        'limb_samples_out': limb_seen['samples'],
+        'messages_lost': int(n_total - limb_seen['samples']),
+        'gaps_seen': int(body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps']),
+        'beats_generated': beats_in, 'complete_beats': int(complete.size),
+        'features': len(beats),
+        'valid_features': int(sum(b.valid for b in beats)),
+        'beats_not_found_s': missing[:20],
+        'rss_mb': {'start': memory[0][1], 'after_warm_up': warm[1], 'end': memory[-1][1]},
+        'rss_growth_mb': growth,
+        'pass': bool(n_total == limb_seen['samples'] and len(beats) == complete.size
+                     and not missing and growth < 10.0)}
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print(f'{k:>18}: {v}')
+    return 0 if result['pass'] else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
