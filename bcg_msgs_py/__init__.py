@@ -10,7 +10,8 @@ which need the built ``bcg_msgs`` rclpy package.
 """
 
 from bcg_msgs_py.bag import BagError, BagInfo, BagMessage, BagWriter, TopicInfo, bag_info, read_messages
-from bcg_msgs_py.convert import (as_mapping, chunk_arrays, chunk_signal_names, from_rclpy,
+from bcg_msgs_py.convert import (Chunk, as_mapping, chunk_arrays, chunk_from_cdr, chunk_signal_names,
+                                 chunk_to_cdr, from_rclpy, record_to_cdr,
                                  make_chunk, make_header, stamp_to_ns, to_message,
                                  to_rclpy)
 from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
@@ -21,9 +22,11 @@ from bcg_msgs_py.typestore import (BEAT_FEATURES, CHUNK_TYPES, FORCE_CHUNK, LIMB
 __all__ = [
     'BEAT_FEATURES', 'CHUNK_TYPES', 'FORCE_CHUNK', 'LIMB_BCG_CHUNK', 'MSG_TYPES',
     'PRESSURE_CHUNK', 'SIGNAL_WAVES', 'WAVE', 'WAVE_PAIR',
-    'BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'Segment', 'StreamReport', 'TopicInfo',
-    'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_signal_names', 'from_rclpy', 'join_chunks',
+    'BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'Chunk', 'Segment', 'StreamReport', 'TopicInfo',
+    'as_mapping', 'bag_info', 'chunk_arrays', 'chunk_from_cdr', 'chunk_signal_names',
+    'chunk_to_cdr', 'from_rclpy', 'join_chunks',
     'make_chunk',
-    'make_header', 'msg_dir', 'msg_text', 'read_messages', 'read_stream', 'stamp_to_ns',
+    'make_header', 'msg_dir', 'msg_text', 'read_messages', 'read_stream', 'record_to_cdr',
+    'stamp_to_ns',
     'to_message', 'to_rclpy', 'typestore', 'write_stream',
 ]

@@ -21,6 +21,7 @@ import array
 import functools
 import importlib
 import math
+import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -31,12 +32,16 @@ from rosbags.interfaces import Nodetype
 from bcg_msgs_py.typestore import CHUNK_TYPES, typestore
 
 __all__ = [
+    'Chunk',
     'as_mapping',
     'chunk_arrays',
+    'chunk_from_cdr',
+    'chunk_to_cdr',
     'chunk_signal_names',
     'from_rclpy',
     'make_chunk',
     'make_header',
+    'record_to_cdr',
     'stamp_to_ns',
     'to_message',
     'to_rclpy',
@@ -151,11 +156,137 @@ def chunk_arrays(msg: Any) -> dict[str, np.ndarray]:
     For rclpy messages the arrays are views of the message's buffers (no copy); for rosbags
     dataclasses they are the message's own arrays. Copy before modifying.
     """
+    if type(msg) is Chunk:
+        return dict(msg.arrays)
     msgtype = _msgtype_of(msg)
     return {name: np.frombuffer(getattr(msg, name), dtype=np.float64)
             if isinstance(getattr(msg, name), array.array)
             else np.asarray(getattr(msg, name), dtype=np.float64)
             for name in chunk_signal_names(msgtype)}
+
+
+# --- chunks <-> CDR bytes, directly (the nodes' fast path) ---------------------------------
+
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, sec: int, nanosec: int) -> None:
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ('stamp', 'frame_id')
+
+    def __init__(self, stamp: _Stamp, frame_id: str) -> None:
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class Chunk:
+    """A chunk message decoded from CDR bytes by :func:`chunk_from_cdr`.
+
+    Reads like a message of either flavour (``header.stamp.sec``, ``header.frame_id``,
+    ``sample_rate``, ``first_sample_index``, one attribute per sample field) and has
+    ``msgtype``, ``stamp_ns`` and ``arrays`` (field name -> float64 array, read-only views of
+    the bytes). :func:`chunk_arrays` accepts it.
+    """
+
+    __slots__ = ('__msgtype__', 'header', 'stamp_ns', 'sample_rate', 'first_sample_index',
+                 'arrays')
+
+    def __init__(self, msgtype: str, stamp_ns: int, frame_id: str, sample_rate: float,
+                 first_sample_index: int, arrays: dict[str, np.ndarray]) -> None:
+        self.__msgtype__ = msgtype
+        self.stamp_ns = stamp_ns
+        self.header = _Header(_Stamp(*divmod(stamp_ns, _NS)), frame_id)
+        self.sample_rate = sample_rate
+        self.first_sample_index = first_sample_index
+        self.arrays = arrays
+
+    @property
+    def msgtype(self) -> str:
+        return self.__msgtype__
+
+    def __len__(self) -> int:
+        return len(next(iter(self.arrays.values())))
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return object.__getattribute__(self, 'arrays')[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+_HEAD = struct.Struct('<4siII')        # encapsulation, stamp sec, nanosec, frame_id length
+_RATE_INDEX = struct.Struct('<dQ')
+_ENCAPSULATION = b'\x00\x01\x00\x00'   # CDR, little endian
+
+
+def chunk_to_cdr(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
+                 frame_id: str = '', **signals: np.ndarray) -> bytes:
+    """The CDR bytes of a chunk message (what ``Publisher.publish`` accepts and a raw
+    subscription delivers), straight from float64 arrays: byte for byte what rosbags'
+    ``serialize_cdr`` gives for the same message (padding zero). For the nodes' hot path:
+    ``stamp_ns``, ``sample_rate`` and ``first_sample_index`` are trusted (see
+    :func:`make_chunk` for the checked way); the arrays must be the type's sample fields,
+    of equal length."""
+    names = chunk_signal_names(msgtype)
+    if len(signals) != len(names):
+        raise ValueError(f'{msgtype} takes the sample fields {", ".join(names)}, got '
+                         f'{", ".join(signals)}')
+    frame = frame_id.encode() + b'\x00'
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    parts = [_HEAD.pack(_ENCAPSULATION, sec, nanosec, len(frame)), frame]
+    offset = 12 + len(frame)                       # CDR offsets count from after the 4 bytes
+    pad = -offset % 8
+    parts.append(b'\x00' * pad + _RATE_INDEX.pack(float(sample_rate), int(first_sample_index)))
+    offset += pad + 16
+    n = None
+    for name in names:
+        a = signals[name]
+        if type(a) is not np.ndarray or a.dtype != np.float64:
+            a = np.asarray(a, dtype=np.float64)
+        if n is None:
+            n = a.size
+        elif a.size != n:
+            raise ValueError(f'{msgtype} sample arrays must have equal lengths, got '
+                             f'{ {k: np.size(v) for k, v in signals.items()} }')
+        if n:
+            pad = -(offset + 4) % 8
+            parts.append(struct.pack('<I', n) + b'\x00' * pad)
+            parts.append(a.tobytes())
+            offset += 4 + pad + 8 * n
+        else:
+            parts.append(b'\x00\x00\x00\x00')
+            offset += 4
+    return b''.join(parts)
+
+
+def chunk_from_cdr(msgtype: str, data: bytes) -> Chunk:
+    """Decode the CDR bytes of a chunk message (e.g. from a raw subscription) into a
+    :class:`Chunk`; the arrays are read-only views of ``data``."""
+    if data[1] != 1:                                 # not little-endian CDR: the general way
+        msg = typestore().deserialize_cdr(data, msgtype)
+        return Chunk(msgtype, stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                     float(msg.sample_rate), int(msg.first_sample_index),
+                     {k: np.asarray(getattr(msg, k), dtype=np.float64)
+                      for k in chunk_signal_names(msgtype)})
+    _, sec, nanosec, length = _HEAD.unpack_from(data, 0)
+    frame = data[16:15 + length].decode() if length > 1 else ''
+    offset = 12 + length
+    offset += -offset % 8
+    rate, first = _RATE_INDEX.unpack_from(data, 4 + offset)
+    offset += 16
+    arrays = {}
+    for name in chunk_signal_names(msgtype):
+        (n,) = struct.unpack_from('<I', data, 4 + offset)
+        offset += 4
+        if n:
+            offset += -offset % 8
+            arrays[name] = np.frombuffer(data, np.float64, n, 4 + offset)
+            offset += 8 * n
+        else:
+            arrays[name] = np.empty(0)
+    return Chunk(msgtype, sec * _NS + nanosec, frame, rate, first, arrays)
 
 
 # --- any record with the fields' names -> message ------------------------------------------
@@ -194,6 +325,92 @@ def to_message(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '
         else:
             kwargs[name] = [_SCALAR[spec[0][1][0]](v) for v in item]
     return store.types[msgtype](**kwargs)
+
+
+# --- any record with the fields' names -> CDR bytes, directly ----------------------------------
+
+_CDR_BASE = {'bool': ('<?', 1, bool), 'int8': ('<b', 1, int), 'uint8': ('<B', 1, int),
+             'char': ('<B', 1, int), 'byte': ('<B', 1, int), 'octet': ('<B', 1, int),
+             'int16': ('<h', 2, int), 'uint16': ('<H', 2, int),
+             'int32': ('<i', 4, int), 'uint32': ('<I', 4, int),
+             'int64': ('<q', 8, int), 'uint64': ('<Q', 8, int),
+             'float32': ('<f', 4, float), 'float64': ('<d', 8, float)}
+
+
+def record_to_cdr(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '') -> bytes:
+    """The CDR bytes of ``to_message(msgtype, value, stamp_ns=..., frame_id=...)`` (as
+    rosbags' ``serialize_cdr`` writes them, padding zero), without building the message: one
+    pass over the record with a writer compiled once per type. For publishing per-beat
+    records from a node (``Publisher.publish`` takes bytes)."""
+    out = bytearray(b'\x00\x01\x00\x00')
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    _cdr_writer(msgtype)(out, value, (sec, nanosec, str(frame_id)))
+    return bytes(out)
+
+
+def _align(out: bytearray, size: int) -> None:
+    pad = -(len(out) - 4) % size
+    if pad:
+        out += b'\x00' * pad
+
+
+def _write_string(out: bytearray, text: str) -> None:
+    data = text.encode() + b'\x00'
+    _align(out, 4)
+    out += struct.pack('<I', len(data))
+    out += data
+
+
+@functools.cache
+def _cdr_writer(msgtype: str) -> Callable[[bytearray, Any, tuple[int, int, str]], None]:
+    store = typestore()
+    steps = []
+    for name, (kind, spec) in store.fielddefs[msgtype][1]:
+        if kind == Nodetype.NAME and spec == 'std_msgs/msg/Header':
+            def header(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
+                _align(out, 4)
+                out += struct.pack('<iI', stamp[0], stamp[1])
+                _write_string(out, stamp[2])
+            steps.append((name, header, True))
+        elif kind == Nodetype.BASE and spec[0] in ('string', 'wstring'):
+            steps.append((name, lambda out, v, st: _write_string(out, str(v)), False))
+        elif kind == Nodetype.BASE:
+            fmt, size, cast = _CDR_BASE[spec[0]]
+
+            def base(out: bytearray, v: Any, st: Any, fmt=fmt, size=size, cast=cast) -> None:
+                _align(out, size)
+                out += struct.pack(fmt, cast(v))
+            steps.append((name, base, False))
+        elif kind == Nodetype.NAME:
+            steps.append((name, lambda out, v, st, t=spec: _cdr_writer(t)(out, v, st), False))
+        elif kind == Nodetype.SEQUENCE and spec[0][0] == Nodetype.NAME:
+            def seq(out: bytearray, v: Any, st: Any, t=spec[0][1]) -> None:
+                items = list(v)
+                _align(out, 4)
+                out += struct.pack('<I', len(items))
+                write = _cdr_writer(t)
+                for item in items:
+                    write(out, item, st)
+            steps.append((name, seq, False))
+        else:                               # sequences of numbers / strings: the general way
+            steps = None
+            break
+    if steps is None:
+        def general(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
+            raise TypeError(f'{msgtype}: record_to_cdr handles headers, scalars, strings, '
+                            'nested messages and sequences of messages')
+        return general
+
+    def write(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
+        for name, step, is_header in steps:
+            if is_header:
+                step(out, None, stamp)
+                continue
+            if not hasattr(value, name):
+                raise AttributeError(f'{type(value).__name__} has no field {name!r} of '
+                                     f'{msgtype}')
+            step(out, getattr(value, name), stamp)
+    return write
 
 
 # --- rosbags dataclass <-> rclpy message --------------------------------------------------

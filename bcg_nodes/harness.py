@@ -138,6 +138,7 @@ class Graph:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         classes = importlib.import_module('bcg_msgs.msg')
+        self._collected = tuple(collect)
         for topic in collect:
             cls = getattr(classes, _TYPES.get(topic, 'PressureChunk'))
             self._collector.create_subscription(
@@ -208,7 +209,9 @@ class Graph:
             checks.append(n['aorta'].counters['pressure_end_markers'] > 0)
         if 'body' in n:
             checks.append(n['body'].counters['force_end_markers'] > 0)
-            checks.append(any(len(m.scale_displacement) == 0 for m in self.messages[LIMB][-2:]))
+            if LIMB in self._collected:
+                checks.append(any(len(m.scale_displacement) == 0
+                                  for m in self.messages[LIMB][-2:]))
         if 'wave_analysis' in n:
             w = n['wave_analysis']
             checks.append(w.counters['ends_of_stream'] > 0

@@ -23,6 +23,7 @@ from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import analyse
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
+from bcg_nodes.harness import Graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / 'bags' / 'representative'
@@ -148,6 +149,11 @@ def test_duplicates_and_out_of_order_stamps_offline(tmp_path):
     last = json.loads(done.stdout.splitlines()[-1])
     assert last['stream']['duplicate_chunks'] == 12
     assert last['summary']['valid_beats'] >= 60
+    # live replay plays them in log-time order: late and repeated chunks are dropped by the
+    # nodes (counted), and playback does not wait for samples that will never come
+    done = bcg('replay', tmp_path / 'dups', timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert 'beats:' in done.stdout
 
 
 # --- bad samples ---------------------------------------------------------------------------
@@ -223,3 +229,139 @@ def test_clean_reference_counts(clean_waves):
     records, spans = analyse(FS, sim.p0, sim.scale_displacement, sim.wrist_acceleration,
                              sim.force)
     assert spans == [] and all(r.valid for r in records) and len(records) >= 68
+
+
+# --- stream faults on the live graph -------------------------------------------------------
+
+def _waves(seconds: float = 24.0, fs: float = FS):
+    return bp.simulate(bp.Subject(), fs, seconds, first_onset=0.3,
+                       variability=bp.Variability.typical(), rng=21)
+
+
+def _chunk(waves, lo: int, hi: int, *, fs: float = FS, index: int | None = None,
+           stamp_ns: int | None = None):
+    from bcg_nodes.nodes.common import chunk_message
+    return chunk_message(bm.PRESSURE_CHUNK,
+                         stamp_ns=round(lo / fs * 1e9) if stamp_ns is None else stamp_ns,
+                         sample_rate=fs, first_sample_index=lo if index is None else index,
+                         p0_inlet=waves.p0[lo:hi], p1_arch=waves.p1[lo:hi],
+                         p2_outlet=waves.p2[lo:hi])
+
+
+def _end(index: int, fs: float = FS):
+    from bcg_nodes.nodes.common import chunk_message
+    return chunk_message(bm.PRESSURE_CHUNK, stamp_ns=round(index / fs * 1e9), sample_rate=fs,
+                         first_sample_index=index, p0_inlet=np.empty(0), p1_arch=np.empty(0),
+                         p2_outlet=np.empty(0))
+
+
+def _publish_all(graph, msgs, per_step: int = 1) -> None:
+    from bcg_nodes.bags import PRESSURE
+    graph.wait_for_connections()
+    graph.spin_until(lambda: graph._collector.count_subscribers(PRESSURE) > 1, 10.0)
+    for k, m in enumerate(msgs):
+        graph._feeder.publish(m)
+        for _ in range(per_step):
+            graph.executor.spin_once(timeout_sec=0.001)
+
+
+def test_duplicated_and_reordered_chunks_are_dropped_and_counted():
+    """Live nodes keep the stream position: a repeated chunk is dropped (counted); a chunk
+    that arrives after a later one is late, dropped and counted, and its samples are a
+    counted gap downstream. Nothing is processed twice; no NaN."""
+    waves = _waves()
+    n = 50
+    order = list(range(0, waves.n_samples, n))
+    msgs = [_chunk(waves, i, i + n) for i in order]
+    msgs.insert(100, _chunk(waves, order[99], order[99] + n))        # a duplicate
+    msgs[200], msgs[201] = msgs[201], msgs[200]                      # a swapped pair
+    msgs.append(_end(waves.n_samples))
+    from bcg_nodes.bags import LIMB
+    with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
+        _publish_all(g, msgs)
+        result = g.run(timeout=60)
+        aorta = g.nodes['aorta'].counters
+    assert aorta['pressure_repeated_samples'] == 2 * n               # the duplicate + the late
+    assert aorta['pressure_gaps'] == 1 and aorta['pressure_missing_samples'] == n
+    limb = result.chunks(LIMB)
+    assert [g_[1] for g_ in limb.gaps] == [n] and limb.duplicate_chunks == 0
+    for seg in limb.segments:
+        assert np.isfinite(seg.signals['scale_displacement']).all()
+
+
+def test_sample_rate_change_mid_stream():
+    """At a new rate the body filter is re-discretised carrying its state and the analysis
+    restarts; beats go on being found at the new rate."""
+    slow, fast = _waves(20.0, 500.0), _waves(20.0, 1000.0)
+    msgs = [_chunk(slow, i, i + 50) for i in range(0, slow.n_samples, 50)]
+    base = slow.n_samples
+    msgs += [_chunk(fast, i, i + 100, fs=1000.0, index=base + i,
+                    stamp_ns=round((20.0 + i / 1000.0) * 1e9))
+             for i in range(0, fast.n_samples, 100)]
+    msgs.append(_end(base + fast.n_samples, 1000.0))
+    from bcg_nodes.bags import BEATS, LIMB
+    with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
+        _publish_all(g, msgs)
+        result = g.run(timeout=60)
+        assert g.nodes['body'].counters['force_rate_changes'] == 1
+    rates = {float(m.sample_rate) for m in result.messages[LIMB] if len(m.scale_displacement)}
+    assert rates == {500.0, 1000.0}
+    limb = result.chunks(LIMB)
+    assert limb.n_samples == base + fast.n_samples and limb.gaps == []
+    for seg in limb.segments:
+        assert np.isfinite(seg.signals['wrist_acceleration']).all()
+    late = [b for b in result.messages[BEATS] if b.onset_sample_index > base + 3000 and b.valid]
+    assert len(late) >= 12
+    # times stay true across the change: stamp and onset_time of a beat at the new rate
+    beat = late[5]
+    t = 20.0 + (beat.onset_sample_index - base) / 1000.0
+    assert bm.stamp_to_ns(beat.header.stamp) / 1e9 == pytest.approx(t, abs=0.002)
+    assert beat.onset_time == pytest.approx(t, abs=0.002)
+
+
+def test_clock_jump_in_sim_time_does_not_change_processing():
+    """Processing is driven by sample indices: a /clock jump changes clocks, not outputs."""
+    from rosgraph_msgs.msg import Clock
+    from bcg_nodes.bags import LIMB
+    waves = _waves(12.0)
+    msgs = [_chunk(waves, i, i + 50) for i in range(0, waves.n_samples, 50)]
+    msgs.append(_end(waves.n_samples))
+    params = {name: {'use_sim_time': True} for name in ('aorta', 'body', 'wave_analysis')}
+    with Graph(nodes=('aorta', 'body', 'wave_analysis'), params=params) as g:
+        clock_pub = g._collector.create_publisher(Clock, '/clock', 10)
+        g.wait_for_connections()
+        half = len(msgs) // 2
+        _publish_all(g, msgs[:half])
+        jump = Clock()
+        jump.clock.sec = 10_000                                     # a jump of hours
+        clock_pub.publish(jump)
+        g.spin_until(lambda: g.nodes['body'].get_clock().now().nanoseconds > 9e12, 5.0)
+        _publish_all(g, msgs[half:])
+        result = g.run(timeout=60)
+        assert g.nodes['body'].get_clock().now().nanoseconds >= 10_000 * 10**9
+    seg = result.chunks(LIMB).segments[0]
+    sim = run_model(waves.p0, waves.p1, waves.p2, FS)
+    np.testing.assert_allclose(seg.signals['scale_displacement'], sim.scale_displacement,
+                               rtol=0, atol=1e-12 * np.max(np.abs(sim.scale_displacement)))
+
+
+def test_publisher_restart_starts_a_new_stream():
+    """A player restarted from the start (indices back to 0, stamps later than anything seen)
+    is a new stream: nodes restart their state (counted), nothing of it is dropped."""
+    from bcg_nodes.bags import BEATS, LIMB
+    waves = _waves(12.0)
+    first = [_chunk(waves, i, i + 50) for i in range(0, 4000, 50)]
+    later = 30 * 10**9
+    again = [_chunk(waves, i, i + 50, stamp_ns=later + round(i / FS * 1e9))
+             for i in range(0, waves.n_samples, 50)]
+    with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
+        _publish_all(g, first + again + [_end(waves.n_samples)])
+        result = g.run(timeout=60)
+        for name in ('aorta', 'body', 'wave_analysis'):
+            assert sum(v for k, v in g.nodes[name].counters.items()
+                       if k.endswith('restarts')) >= 1, name
+    limb = [m for m in result.messages[LIMB] if len(m.scale_displacement)]
+    restarted = [m for m in limb if bm.stamp_to_ns(m.header.stamp) >= later]
+    assert sum(len(m.scale_displacement) for m in restarted) == waves.n_samples
+    beats = [b for b in result.messages[BEATS] if bm.stamp_to_ns(b.header.stamp) >= later]
+    assert sum(b.valid for b in beats) >= 10

@@ -57,6 +57,9 @@ class BeatRecord:
     force: SignalResult
 
 
+_TRIM_AT = 512
+
+
 class _IndexedBuffer:
     """Samples of one signal by stream index, with the gaps seen (never filled)."""
 
@@ -78,8 +81,8 @@ class _IndexedBuffer:
             first = self.end
         if first > self.end:
             self.gaps.append((self.end, first))
-            self.data = np.r_[self.data, np.full(first - self.end, np.nan)]
-        self.data = np.r_[self.data, x]
+            self.data = np.concatenate((self.data, np.full(first - self.end, np.nan)))
+        self.data = np.concatenate((self.data, x))
 
     def covers(self, hi: int) -> bool:
         return self.started and self.end >= hi
@@ -94,7 +97,8 @@ class _IndexedBuffer:
 
     def trim(self, keep_from: int) -> None:
         drop = keep_from - self.base
-        if drop > 0:
+        if drop >= _TRIM_AT:       # drop in steps (each is a copy); what is kept is never used
+            # before keep_from, so keeping up to _TRIM_AT more samples changes nothing
             self.data = self.data[drop:]
             self.base = keep_from
             self.gaps = [(a, b) for a, b in self.gaps if b > keep_from]
@@ -162,6 +166,13 @@ class WaveAnalyzer:
         self._p_end = first_sample_index + p0.size
         self._take(*self._segmenter.process(p0))
         return self._emit()
+
+    def restart_signal(self, stream: str) -> None:
+        """Forget the buffered samples of one BCG stream ('limb' or 'force') whose publisher
+        restarted: its next samples start a new index range."""
+        names = {'limb': ('scale_displacement', 'wrist_acceleration'), 'force': ('force',)}
+        for name in names[stream]:
+            self._buffers[name] = _IndexedBuffer()
 
     def add_limb(self, first_sample_index: int, scale_displacement: np.ndarray,
                  wrist_acceleration: np.ndarray) -> list[BeatRecord]:

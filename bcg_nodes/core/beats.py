@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from bcg_nodes.core.onsets import FlaggedSpan, Onset, OnsetConfig, OnsetDetector
+from bcg_nodes.core.onsets import FlaggedSpan, Onset, OnsetConfig, OnsetDetector, savgol
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
@@ -134,7 +134,7 @@ class BeatSegmenter:
     def process(self, p0: np.ndarray) -> tuple[list[Beat], list[FlaggedSpan]]:
         """Feed a chunk of pressure samples (Pa, shape (n,)); return what became final."""
         x = np.asarray(p0, dtype=np.float64).ravel()
-        self._buf = np.r_[self._buf, x]
+        self._buf = np.concatenate((self._buf, x))
         return self._take(*self._onsets.process(x))
 
     def flush(self) -> tuple[list[Beat], list[FlaggedSpan]]:
@@ -194,7 +194,7 @@ class BeatSegmenter:
                       f'{cfg.min_pulse_pa / MMHG:.0f}-{cfg.max_pulse_pa / MMHG:.0f} mmHg')
         else:
             n = min(seg.size - (1 - seg.size % 2), max(5, round(0.04 * fs) | 1))
-            smooth = signal.savgol_filter(seg, n, 2) if n >= 5 else seg
+            smooth = savgol(seg, n, 2) if n >= 5 else seg
             peaks, _ = signal.find_peaks(smooth, prominence=cfg.peak_prominence * pulse)
             if peaks.size > cfg.max_peaks:
                 reason = f'{peaks.size} pressure peaks in one beat (oscillation or noise)'

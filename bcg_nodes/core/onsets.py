@@ -28,6 +28,7 @@ period (``learn_s``, 3 s) before the first detection; memory is bounded by ``buf
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -37,7 +38,7 @@ from scipy import signal
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
-__all__ = ['FlaggedSpan', 'Onset', 'OnsetConfig', 'OnsetDetector', 'detect_onsets']
+__all__ = ['FlaggedSpan', 'Onset', 'OnsetConfig', 'OnsetDetector', 'detect_onsets', 'savgol']
 
 
 @dataclass(frozen=True)
@@ -225,22 +226,25 @@ class OnsetDetector:
 
     def _append(self, x: np.ndarray) -> None:
         cfg = self.config
-        finite = np.isfinite(x)
-        x = np.where(finite, x, np.nan)
-        reason = np.zeros(x.size, np.int8)
-        with np.errstate(invalid='ignore'):
-            reason[(x < cfg.min_pa) | (x > cfg.max_pa)] = 2
-        reason[~finite] = 1
+        lo, hi = (float(x.min()), float(x.max())) if x.size else (math.nan, math.nan)
+        clean = lo >= cfg.min_pa and hi <= cfg.max_pa     # all finite and in range (NaN: no)
+        if clean:
+            reason = np.zeros(x.size, np.int8)
+        else:
+            finite = np.isfinite(x)
+            x = np.where(finite, x, np.nan)
+            reason = np.zeros(x.size, np.int8)
+            with np.errstate(invalid='ignore'):
+                reason[(x < cfg.min_pa) | (x > cfg.max_pa)] = 2
+            reason[~finite] = 1
         # flat lines: a run of flat_s whose range stays below flat_tolerance_pa (a flush,
         # saturation, a stuck transducer); windows reach back into the buffer, and a flat
         # window is marked whole (never behind the look-ahead: flat_s < latency_s)
-        self._raw = np.r_[self._raw, x]
-        self._reason = np.r_[self._reason, reason]
+        self._raw = np.concatenate((self._raw, x))
+        self._reason = np.concatenate((self._reason, reason))
         tail = self._raw[max(0, self._raw.size - x.size - self._flat_n + 1):]
         if tail.size >= self._flat_n:
-            windows = np.lib.stride_tricks.sliding_window_view(tail, self._flat_n)
-            with np.errstate(invalid='ignore'):
-                flat = np.flatnonzero(np.ptp(windows, axis=1) < cfg.flat_tolerance_pa)
+            flat = _flat_windows(tail, self._flat_n, cfg.flat_tolerance_pa)
             if flat.size:
                 start = self._raw.size - tail.size
                 mark = np.zeros(tail.size + 1, np.int64)
@@ -249,6 +253,17 @@ class OnsetDetector:
                 covered = np.cumsum(mark[:-1]) > 0
                 seg = self._reason[start:]
                 seg[covered & (seg == 0)] = 3
+        if clean and self._zi is not None:   # the usual chunk: nothing to hold or flag
+            self._last_good = float(x[-1])
+            low, self._zi = _sosfilt(self._sos, x, self._zi)
+            du = np.empty(x.size)
+            du[0] = low[0] - self._last_low
+            np.subtract(low[1:], low[:-1], out=du[1:])
+            np.clip(du, 0.0, None, out=du)
+            self._last_low = float(low[-1])
+            self._add_ssf(du)
+            self._n += x.size
+            return
         # low-pass and slope sum, holding the last good value through bad samples; leading
         # bad samples take the first good value (they are flagged, so it only keeps the
         # filter quiet). lfilter/sosfilt with carried state make this chunking-exact.
@@ -264,12 +279,18 @@ class OnsetDetector:
         if self._zi is None:
             du = np.zeros(x.size)
         else:
-            low, self._zi = signal.sosfilt(self._sos, held, zi=self._zi)
-            du = np.clip(np.diff(np.r_[self._last_low, low]), 0.0, None)
+            low, self._zi = _sosfilt(self._sos, held, self._zi)
+            du = np.clip(np.diff(np.concatenate(([self._last_low], low))), 0.0, None)
             self._last_low = float(low[-1])
-        ssf, self._ssf_zi = signal.lfilter(self._ones, 1.0, du, zi=self._ssf_zi)
-        self._ssf = np.r_[self._ssf, ssf]
+        self._add_ssf(du)
         self._n += x.size
+
+    def _add_ssf(self, du: np.ndarray) -> None:
+        # the moving sum, as lfilter(ones, 1.0, du, zi) computes it (its FIR path)
+        full = np.convolve(self._ones, du)
+        full[:self._w - 1] += self._ssf_zi
+        ssf, self._ssf_zi = full[:du.size], full[du.size:]
+        self._ssf = np.concatenate((self._ssf, ssf))
 
     # -- detection ------------------------------------------------------------------------
 
@@ -293,10 +314,12 @@ class OnsetDetector:
             lo = max(self._scan, b + 1)
             if lo >= horizon:
                 break
-            thr = self.config.threshold_fraction * float(np.median(self._peaks))
-            s = self._ssf[lo - 1 - b:horizon - b]
-            up = np.flatnonzero((s[1:] > thr) & (s[:-1] <= thr))
+            thr = self.config.threshold_fraction * _median(self._peaks)
             stale = self._last_event + relearn_n      # no beat for this long: learn again
+            # a crossing at or after `stale` counts as none: search no further (this keeps
+            # each search bounded on long inputs)
+            s = self._ssf[lo - 1 - b:min(horizon, stale + 1) - b]
+            up = np.flatnonzero((s[1:] > thr) & (s[:-1] <= thr))
             if up.size == 0 or lo + int(up[0]) >= stale:
                 if stale <= horizon:
                     self._peaks, self._learn_at = [], stale - self._learn_n
@@ -323,14 +346,13 @@ class OnsetDetector:
         if self._reason[start - b:end - b].any():
             return None
         peak = float(self._ssf[cross - b:end - b].max())
-        if peak < cfg.min_pulse_fraction * float(np.median(self._peaks)):
+        if peak < cfg.min_pulse_fraction * _median(self._peaks):
             return None
         raw = self._raw[start - b:end - b]
         if raw.size < self._slope_n + 2:
             return None
-        slope = signal.savgol_filter(raw, self._slope_n, 2, deriv=1, delta=1.0 / fs,
-                                     mode='interp')
-        smooth = signal.savgol_filter(raw, self._slope_n, 2, mode='interp')
+        slope = savgol(raw, self._slope_n, 2, deriv=1, delta=1.0 / fs)
+        smooth = savgol(raw, self._slope_n, 2)
         top = cross - start + int(np.argmax(smooth[cross - start:]))  # end of the upstroke
         k = int(np.argmax(slope[:top + 1]))                           # steepest point
         if slope[k] <= 0:
@@ -346,13 +368,19 @@ class OnsetDetector:
         """Flagged spans that ended before ``horizon`` (all of them when ``final``)."""
         b, lo = self._base, self._spans_upto
         hi = self._n if final else max(lo, horizon)
-        codes = self._reason[lo - b:hi - b].tolist()
+        codes = self._reason[lo - b:hi - b]
         spans: list[FlaggedSpan] = []
-        for i, code in enumerate(codes, start=lo):
-            if code != self._open_code:
-                if self._open_code:
-                    spans.append(FlaggedSpan(self._open_start, i, _REASONS[self._open_code]))
-                self._open_code, self._open_start = code, i
+        if not self._open_code and not final and not codes.any():   # nothing flagged
+            self._spans_upto = hi
+            return spans
+        # the indices where the artefact code changes (vs the one still open before lo)
+        changes = np.flatnonzero(codes != np.concatenate(([self._open_code], codes[:-1]))) \
+            if codes.size else []
+        for i in list(changes):
+            code = int(codes[i])
+            if self._open_code:
+                spans.append(FlaggedSpan(self._open_start, lo + i, _REASONS[self._open_code]))
+            self._open_code, self._open_start = code, lo + i
         if final and self._open_code:
             spans.append(FlaggedSpan(self._open_start, hi, _REASONS[self._open_code]))
             self._open_code = 0
@@ -368,6 +396,110 @@ class OnsetDetector:
             self._raw, self._ssf = self._raw[drop:], self._ssf[drop:]
             self._reason = self._reason[drop:]
             self._base += drop
+
+
+@functools.lru_cache(maxsize=64)
+def _savgol_operator(window: int, polyorder: int, deriv: int, delta: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Savitzky-Golay coefficients (scipy's) and the linear maps that give the
+    ``window // 2`` edge values of mode 'interp' (the fitted polynomial's value or
+    derivative) from the first / last ``window`` samples."""
+    from scipy.ndimage import convolve1d  # noqa: F401  (imported once, here)
+    coeffs = signal.savgol_coeffs(window, polyorder, deriv=deriv, delta=delta)
+    t = np.arange(window, dtype=np.float64)
+    fit = np.linalg.pinv(np.vander(t, polyorder + 1, increasing=True))  # x -> coefficients
+    half = window // 2
+
+    def evaluate(points: np.ndarray) -> np.ndarray:   # coefficients -> deriv-th derivative
+        powers = np.arange(polyorder + 1)
+        factor = np.ones(polyorder + 1)
+        for d in range(deriv):
+            factor = factor * np.maximum(powers - d, 0)
+        expo = np.maximum(powers - deriv, 0)
+        return factor * points[:, None] ** expo / delta ** deriv
+
+    head = evaluate(t[:half]) @ fit
+    tail = evaluate(t[window - half:]) @ fit
+    for a in (coeffs, head, tail):
+        a.setflags(write=False)
+    return coeffs, head, tail
+
+
+def savgol(x: np.ndarray, window: int, polyorder: int, deriv: int = 0,
+           delta: float = 1.0) -> np.ndarray:
+    """``scipy.signal.savgol_filter(x, window, polyorder, deriv, delta, mode='interp')`` for
+    a 1-D float64 ``x``: the same interior (scipy's coefficients and convolution), the
+    edges from the same least-squares polynomial by a cached linear map (to rounding,
+    ~1e-15 relative) instead of a polyfit per call."""
+    from scipy.ndimage import convolve1d
+    x = np.asarray(x, dtype=np.float64)
+    if window > x.size:
+        raise ValueError("If mode is 'interp', window_length must be less than or equal to "
+                         "the size of x.")
+    coeffs, head, tail = _savgol_operator(int(window), int(polyorder), int(deriv),
+                                          float(delta))
+    y = convolve1d(x, coeffs, mode='constant')
+    half = window // 2
+    if half:
+        y[:half] = head @ x[:window]
+        y[x.size - half:] = tail @ x[x.size - window:]
+    return y
+
+
+def _median(values: list[float]) -> float:
+    """``float(np.median(values))`` for a short list, without numpy's overhead (the same
+    value: the middle one, or the mean of the two middle ones computed as (a + b) / 2)."""
+    v = sorted(values)
+    n = len(v)
+    if n % 2:
+        return float(v[n // 2])
+    return (float(v[n // 2 - 1]) + float(v[n // 2])) / 2.0   # np.mean of the two
+
+
+def _flat_windows(x: np.ndarray, n: int, tolerance: float) -> np.ndarray:
+    """Start indices of the windows of ``n`` samples of ``x`` whose range (max - min) is
+    below ``tolerance`` (a window holding NaN is not flat): the indices where
+    ``np.ptp(sliding_window_view(x, n), axis=1) < tolerance``. Windows are taken in groups
+    of n // 2 starts; a group is skipped at once when the span all its windows share already
+    has a range of at least ``tolerance`` (the usual case: a pulse)."""
+    count = x.size - n + 1
+    group = max(1, n // 2)
+    found = []
+    for g in range(0, count, group):
+        m = min(group, count - g)
+        with np.errstate(invalid='ignore'):
+            shared = x[g + m - 1:g + n]
+            if float(shared.max()) - float(shared.min()) >= tolerance:
+                continue
+            found.append(g + np.flatnonzero(_window_range(x[g:g + m + n - 1], n) < tolerance))
+    return np.concatenate(found) if found else np.empty(0, np.int64)
+
+
+def _window_range(x: np.ndarray, n: int) -> np.ndarray:
+    """max - min of every window of ``n`` consecutive samples (NaN if one is NaN), as
+    ``np.ptp(sliding_window_view(x, n), axis=1)``."""
+    windows = np.lib.stride_tricks.as_strided(x, (x.size - n + 1, n), (x.strides[0],) * 2,
+                                              writeable=False)
+    with np.errstate(invalid='ignore'):
+        return windows.max(axis=1) - windows.min(axis=1)
+
+
+try:                                   # scipy's compiled second-order-section loop
+    from scipy.signal._sosfilt import _sosfilt as _sosfilt_kernel
+except ImportError:                    # pragma: no cover - another scipy layout
+    _sosfilt_kernel = None
+
+
+def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``scipy.signal.sosfilt(sos, x, zi=zi)`` for float64 1-D ``x`` and ``zi`` of shape
+    (sections, 2), calling its compiled kernel the same way (bit-identical) without the
+    argument handling that costs tens of microseconds per short chunk."""
+    if _sosfilt_kernel is None:
+        return signal.sosfilt(sos, x, zi=zi)
+    y = np.array(x, np.float64, order='C').reshape(1, -1)
+    z = np.array(zi, np.float64, order='C').reshape(1, -1, 2)
+    _sosfilt_kernel(sos, y, z)
+    return y[0], z[0]
 
 
 def _hold_last(x: np.ndarray, last: float | None) -> np.ndarray:

@@ -20,10 +20,12 @@ sampling interval, in modal coordinates:
    ``expm``). Equaliser and hold fold into one 10-tap drive kernel per mode. The
    output is :math:`y(t_n) = C z(t_n) + D u(t_n)`. The DC gain is exact.
 
-The recursion runs in ``scipy.signal.lfilter`` (``zi = lambda q[n-1]``) for long runs and
-as a blocked matrix scan for runs up to 512 samples (see ``_Modal``); the state carried
-between chunks is the **physical** state ``z(t_n) = [x1..x5, v1..v5]`` (m, m/s) of the
-continuous model at the last emitted sample, :attr:`StreamingBodyFilter.state`.
+The recursion and the output map are linear, so they run as matrix products (``_Modal``):
+a chunk of up to 64 outputs is one matrix applied to the modal state and the inputs; longer
+runs go in blocks of 16 outputs (one product over all blocks), with the state carried across
+blocks by a matrix of powers of ``lambda^16`` (up to 32 blocks) or in groups of 16 blocks,
+sequentially from group to group. The physical state ``z(t_n) = [x1..x5, v1..v5]`` (m, m/s)
+of the continuous model at the last emitted sample is :attr:`StreamingBodyFilter.state`.
 
 Latency
 -------
@@ -87,12 +89,14 @@ state is then unchanged. Memory is constant in the stream length.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg
 import scipy.signal
+from scipy.signal._sigtools import _linear_filter  # lfilter's kernel, without its checks
 from numpy.typing import ArrayLike, NDArray
 
 from .body import DISPLACEMENTS, OUTPUTS, BodyParams, state_space
@@ -340,20 +344,38 @@ class StreamOutput:
         return int(self.x5.size)
 
 
-_SCAN_BLOCK = 16  # short runs: blocks of 16 samples ...
-_SCAN_BLOCKS = 32  # ... up to 32 blocks (512 samples) in two batched matmuls
-_RUN_BLOCK = 8192  # long inputs are processed in blocks of this many outputs (cache)
+_DIRECT = 64  # runs up to this many outputs: one matrix from (state, inputs) to outputs
+_BLOCK = 16  # longer runs: blocks of 16 outputs, all blocks in one matrix product ...
+_SCAN_BLOCKS = 32  # ... the state across up to 32 blocks by a matrix; beyond, in groups
+_GROUP = 16  # of 16 blocks (a matrix within, the sequential recursion across groups)
+_RUN_BLOCK = 16384  # long inputs are processed in runs of this many outputs (cache)
 
 
 class _Modal:
     """Streaming representation of a :class:`Discretisation` (one mode per conjugate pair).
 
-    The modal recursion ``q[n] = lambda q[n-1] + r[n]`` runs in ``scipy.signal.lfilter``
-    (``zi = lambda q[n-1]``) for runs longer than 512 samples. Shorter runs (the usual
-    streaming chunk) use a two-level blocked scan for all modes at once: lower-triangular
-    Toeplitz matrices of powers of ``lambda`` within blocks of 16 samples and across up to
-    32 blocks (two batched matmuls instead of one ~17 us scipy call per mode). Both
-    evaluate the same stable recursion and agree to rounding (~1e-15 relative).
+    The modal recursion ``q[n] = lambda q[n-1] + r[n]`` (``r[n]`` = the 10 inputs around
+    ``n`` times ``drive``) and the output map ``y[n] = Re(C q[n]) + D u(t_n)`` are linear,
+    so the outputs ``0 .. j`` after a known state (the *anchor*) are one real matrix applied
+    to ``[q, u[-5] .. u[j+4]]``, and so is the state after them. These matrices are built
+    once, exactly (powers ``lambda^k = exp(k p T)``), for up to 64 outputs:
+
+    * a run of up to 64 outputs (the usual streaming chunk) is two matrix-vector products,
+      and the anchor moves to its end;
+    * a longer run is cut into blocks of 16 outputs from the anchor: every block's end
+      drive from its 25 inputs is one matrix product over all blocks; the state across
+      blocks (``q <- lambda^16 q + e``) is a matrix of powers for up to 32 blocks, else it
+      goes in groups of 16 blocks (a matrix within a group, the sequential recursion --
+      lfilter's kernel, one value per group and mode -- from group to group); then every
+      block's outputs come from its inputs and starting state (one product per output).
+      The anchor moves to the last block (or group) boundary and the outputs after it are
+      recomputed by the next run, so successive long runs follow one grid of blocks: they
+      compute the same blocks as one long run.
+
+    All of it is BLAS work over the stable modal recursion; any cut of a signal into runs
+    gives the one-shot outputs to rounding (~1e-15 relative; bit for bit where the BLAS
+    kernels' rows do not depend on the matrix sizes). States are complex, one per mode; the
+    matrices take them as interleaved (Re, Im) pairs.
     """
 
     def __init__(self, disc: Discretisation) -> None:
@@ -362,31 +384,78 @@ class _Modal:
         rep = np.flatnonzero(disc.poles.imag >= 0.0)
         weight = np.where(disc.poles[rep].imag > 0.0, 2.0, 1.0)
         self.disc = disc
-        self.lam = disc.eigenvalues[rep]
-        nm = self.lam.size
-        d = disc.drive[:, rep]
-        # interleaved (Re, Im) columns so that (windows @ drive).view(complex) is r
-        self.drive = np.empty((_WINDOW, 2 * nm))
-        self.drive[:, 0::2] = d.real
-        self.drive[:, 1::2] = d.imag
-        out = disc.output_matrix[:, rep] * weight
-        self.out_re = np.ascontiguousarray(out.real)
-        self.out_im = np.ascontiguousarray(out.imag)
+        a = disc.poles[rep] * (1.0 / disc.fs)            # p T
+        self.lam = np.exp(a)
+        nm = self.nm = self.lam.size
+        drive = disc.drive[:, rep]                       # (10, nm) complex
+        out = disc.output_matrix[:, rep] * weight        # (p, nm)
+        p = self.n_out = out.shape[0]
         basis = disc.modal_basis[:, rep] * weight
         self.basis_re = np.ascontiguousarray(basis.real)
         self.basis_im = np.ascontiguousarray(basis.imag)
         self.inverse = np.ascontiguousarray(disc.modal_inverse[rep])
-        self.feedthrough = disc.feedthrough if np.any(disc.feedthrough) else None
-        b, nb = _SCAN_BLOCK, _SCAN_BLOCKS
-        lag = np.arange(b)[:, None] - np.arange(b)[None, :]
-        powers = self.lam[:, None] ** np.arange(b + 1)  # lambda^0..lambda^b
-        inner = np.where(lag >= 0, powers[:, np.maximum(lag, 0)], 0.0)  # (nm, b, b)
-        self.scan_inner = np.ascontiguousarray(inner.transpose(0, 2, 1))
-        self.scan_step = np.ascontiguousarray(powers[:, 1:])  # lambda^(a+1), a < b
-        lag = np.arange(nb)[:, None] - np.arange(nb)[None, :]
-        outer_pow = powers[:, b, None] ** np.arange(nb + 1)  # lambda^(b k)
-        self.scan_outer = np.where(lag >= 0, outer_pow[:, np.maximum(lag, 0)], 0.0)
-        self.scan_outer_step = np.ascontiguousarray(outer_pow[:, 1:])
+        feed = disc.feedthrough if np.any(disc.feedthrough) else None
+
+        big = _DIRECT
+        width = big + _WINDOW - 1                        # inputs seen by `big` outputs
+        # g[j, t]: drive of input t into q after output j, from q = 0 (complex, per mode)
+        g = np.zeros((big, width, nm), dtype=complex)
+        for j in range(big):
+            if j:
+                g[j] = self.lam * g[j - 1]
+            g[j, j:j + _WINDOW] += drive
+        powers = np.exp(np.arange(1, big + 1)[:, None] * a)   # lambda^(j+1), (big, nm)
+        h = np.einsum('ci,jti->jct', out, g).real        # output j from the inputs
+        if feed is not None:
+            for j in range(big):
+                h[j, :, j:j + _WINDOW] += np.outer(feed, disc.feed_kernel)
+        s = out[None] * powers[:, None, :]               # (big, p, nm): from the anchor q
+        k = 2 * nm + width
+        # direct[j] @ [q (interleaved), inputs]: the p outputs at j
+        self.direct = np.zeros((big, p, k))
+        self.direct[:, :, 0:2 * nm:2] = s.real
+        self.direct[:, :, 1:2 * nm:2] = -s.imag
+        self.direct[:, :, 2 * nm:] = h
+        self.direct2 = self.direct.reshape(big * p, k)   # rows: (output j, channel)
+        # advance[j] @ [q, inputs]: q (interleaved) after output j
+        self.advance = np.zeros((big, 2 * nm, k))
+        i = np.arange(nm)
+        self.advance[:, 2 * i, 2 * i] = powers.real
+        self.advance[:, 2 * i, 2 * i + 1] = -powers.imag
+        self.advance[:, 2 * i + 1, 2 * i] = powers.imag
+        self.advance[:, 2 * i + 1, 2 * i + 1] = powers.real
+        self.advance[:, 0:2 * nm:2, 2 * nm:] = g.real.transpose(0, 2, 1)
+        self.advance[:, 1:2 * nm:2, 2 * nm:] = g.imag.transpose(0, 2, 1)
+        # blocks of B outputs from the block's B + 9 inputs (window w) and its starting
+        # state: the end drive of the block (2 nm) from w, then the outputs (p x B) from
+        # [w, starting state]
+        b = _BLOCK
+        span = b + _WINDOW - 1
+        self.block_drive = np.ascontiguousarray(
+            self.advance[b - 1, :, 2 * nm:2 * nm + span].T)           # (B + 9, 2 nm)
+        from_inputs = h[:b, :, :span].transpose(2, 1, 0).reshape(span, p * b)
+        from_state = self.direct[:b, :, :2 * nm].transpose(2, 1, 0).reshape(2 * nm, p * b)
+        both = np.concatenate([from_inputs, from_state])          # (B + 9 + 2 nm, p B)
+        self.block_out = np.ascontiguousarray(both.reshape(-1, p, b).transpose(1, 0, 2))
+        mu = np.exp(b * a)                               # lambda^B
+        lag = np.arange(_SCAN_BLOCKS)[:, None] - np.arange(_SCAN_BLOCKS)[None, :]
+        mu_pow = np.exp(np.maximum(lag, 0)[None] * b * a[:, None, None])
+        self.scan = np.where(lag[None] >= 0, mu_pow, 0.0)           # (nm, K, K)
+        self.scan_first = np.exp(np.arange(1, _SCAN_BLOCKS + 1)[None, :] * b * a[:, None])
+        g_ = _GROUP
+        self.group_first = np.ascontiguousarray(self.scan_first[:, None, :g_])  # mu^(r+1)
+        # local (Re, Im interleaved, blocks of a group) @ group_scan_real = the states after
+        # each block of the group from a zero start: T[r, j] = mu^(r - j), r >= j
+        t = self.scan[:, :g_, :g_]                       # (nm, r, j)
+        real = np.zeros((nm, 2 * g_, 2 * g_))
+        real[:, 0::2, 0::2] = t.real.transpose(0, 2, 1)  # [j re, r re]
+        real[:, 0::2, 1::2] = t.imag.transpose(0, 2, 1)  # [j re, r im]
+        real[:, 1::2, 0::2] = -t.imag.transpose(0, 2, 1)
+        real[:, 1::2, 1::2] = t.real.transpose(0, 2, 1)
+        self.group_scan_real = real
+        self.group_step = np.exp(g_ * b * a)             # lambda^(B G)
+        self._lf_b = np.array([1.0 + 0.0j])
+        self._lf_a = [np.array([1.0 + 0.0j, -m]) for m in self.group_step]
 
     def to_state(self, q: NDArray[np.complex128]) -> NDArray[np.float64]:
         return self.basis_re @ q.real - self.basis_im @ q.imag
@@ -394,49 +463,107 @@ class _Modal:
     def to_modes(self, z: NDArray[np.float64]) -> NDArray[np.complex128]:
         return self.inverse @ z
 
+    def _vector(self, q: NDArray[np.complex128], buf: NDArray[np.float64]
+                ) -> NDArray[np.float64]:
+        v = np.zeros(self.direct.shape[2])
+        v[:2 * self.nm] = np.ascontiguousarray(q).view(np.float64)
+        v[2 * self.nm:2 * self.nm + buf.size] = buf
+        return v
+
+    def advanced(self, q: NDArray[np.complex128], buf: NDArray[np.float64],
+                 m: int) -> NDArray[np.complex128]:
+        """The state ``m`` (>= 1) outputs after the anchor state ``q``; ``buf`` = inputs
+        from the anchor on (at least m + 9)."""
+        while m > _DIRECT:
+            q = (self.advance[_DIRECT - 1] @ self._vector(q, buf[:_DIRECT + _WINDOW - 1])
+                 ).view(complex)
+            buf, m = buf[_DIRECT:], m - _DIRECT
+        return (self.advance[m - 1] @ self._vector(q, buf[:m + _WINDOW - 1])).view(complex)
+
     def run(
-        self, windows: NDArray[np.float64], q_last: NDArray[np.complex128]
-    ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-        """Outputs (p, n) for input windows (n, 10) (n <= _RUN_BLOCK), and the last q."""
-        n = windows.shape[0]
-        r = (np.ascontiguousarray(windows) @ self.drive).view(complex).T  # (nm, n)
-        if n <= _SCAN_BLOCK * _SCAN_BLOCKS:
-            q = self._scan(r, q_last)
+        self, buf: NDArray[np.float64], q: NDArray[np.complex128], since: int,
+        out: NDArray[np.float64] | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.complex128], int]:
+        """Outputs ``since .. n-1`` after the anchor state ``q`` for the inputs ``buf``
+        (``n + 9`` samples: output ``j`` uses ``buf[j:j + 10]``), as (p, n - since); the new
+        anchor state and how many outputs after the old anchor it lies. ``out`` (p, n), when
+        given with ``since`` 0 and ``n`` a multiple of 16, receives the outputs."""
+        n = buf.size - _WINDOW + 1
+        if n <= _DIRECT:
+            v = self._vector(q, buf)
+            y = self.direct2[since * self.n_out:n * self.n_out] @ v   # (n - since) x p
+            return y.reshape(n - since, self.n_out).T, (self.advance[n - 1] @ v).view(complex), n
+        b, nm, p = _BLOCK, self.nm, self.n_out
+        span = b + _WINDOW - 1
+        nb = -(-n // b)                                  # blocks, the last maybe partial
+        full = n // b
+        # per block: [its B + 9 inputs, its starting state (filled in below)]; the blocks
+        # whose inputs are all there straight from buf, the last one or two zero-padded
+        rows = np.empty((nb, span + 2 * nm))
+        whole_rows = min(nb, (buf.size - span) // b + 1)
+        rows[:whole_rows, :span] = np.lib.stride_tricks.as_strided(
+            buf, (whole_rows, span), (b * buf.strides[0], buf.strides[0]), writeable=False)
+        if whole_rows < nb:
+            rest = np.zeros((nb - whole_rows) * b + _WINDOW - 1)
+            tail_in = buf[whole_rows * b:]
+            rest[:tail_in.size] = tail_in
+            rows[whole_rows:, :span] = np.lib.stride_tricks.as_strided(
+                rest, (nb - whole_rows, span), (b * rest.strides[0], rest.strides[0]),
+                writeable=False)
+        e = (rows[:, :span] @ self.block_drive).view(complex)   # (nb, nm) end drives
+        starts = rows[:, span:].view(complex)            # q before each block
+        starts[0] = q
+        if full <= _SCAN_BLOCKS:                         # q after blocks 0 .. full-1
+            ends = (self.scan[:, :full, :full] @ e[:full].T[:, :, None])[:, :, 0]
+            ends = (ends + self.scan_first[:, :full] * q[:, None]).T
+            starts[1:] = ends[:nb - 1]
+            anchor, shift = ends[full - 1].copy(), full * b
         else:
-            q = np.empty(r.shape, dtype=complex)
-            for i in range(self.lam.size):
-                q[i], _ = scipy.signal.lfilter(
-                    [1.0], [1.0, -self.lam[i]], r[i], zi=[self.lam[i] * q_last[i]]
-                )
-        y = self.out_re @ q.real - self.out_im @ q.imag
-        if self.feedthrough is not None:
-            y += np.outer(self.feedthrough, windows @ self.disc.feed_kernel)
-        return y, q[:, -1].copy()
+            # groups of G blocks on the grid from the anchor: a matrix within a group from
+            # a zero start, the sequential recursion from group to group (exact on the
+            # grid), then each block's state = within-group part + lambda^(B (r+1)) start
+            g_ = _GROUP
+            ng = -(-nb // g_)
+            whole = full // g_                           # complete groups
+            local = np.zeros((nm, ng * g_), dtype=complex)
+            local[:, :full] = e[:full].T
+            # (mode, group, block in group): the within-group states, one real matrix
+            # product per mode with the groups as rows (so a group's result does not
+            # depend on how many groups the run holds)
+            local = (local.view(np.float64).reshape(nm, ng, 2 * g_) @ self.group_scan_real
+                     ).view(complex)
+            group_start = np.empty((nm, ng), dtype=complex)
+            group_end = np.empty((nm, ng), dtype=complex)
+            for i in range(nm):
+                group_end[i], _ = _linear_filter(self._lf_b, self._lf_a[i], local[i, :, g_ - 1],
+                                                 -1, np.array([self.group_step[i] * q[i]]))
+            group_start[:, 0] = q
+            group_start[:, 1:] = group_end[:, :ng - 1]
+            block_end = local + self.group_first * group_start[:, :, None]  # (nm, ng, G)
+            block_end = block_end.reshape(nm, ng * g_).T
+            starts[1:] = block_end[:nb - 1]
+            anchor, shift = group_end[:, whole - 1].copy(), whole * g_ * b
+        if out is not None and since == 0 and n == nb * b:
+            y = out.reshape(p, nb, b)                    # written in place
+        else:
+            y = np.empty((p, nb, b))                     # each output: (blocks, B)
+        for c in range(p):
+            np.matmul(rows, self.block_out[c], out=y[c])
+        return y.reshape(p, nb * b)[:, since:n], anchor, shift
 
-    def _scan(
-        self, r: NDArray[np.complex128], q_last: NDArray[np.complex128]
-    ) -> NDArray[np.complex128]:
-        """q[:, n] = lambda q[:, n-1] + r[:, n] for n < 512, blocked (see class docstring)."""
-        nm, n = r.shape
-        b = _SCAN_BLOCK
-        nb = -(-n // b)
-        padded = np.zeros((nm, nb * b), dtype=complex)
-        padded[:, :n] = r
-        local = np.matmul(padded.reshape(nm, nb, b), self.scan_inner)  # zero-start blocks
-        ends = np.matmul(self.scan_outer[:, :nb, :nb], local[:, :, -1, None])[..., 0]
-        ends += self.scan_outer_step[:, :nb] * q_last[:, None]  # q at each block's end
-        before = np.concatenate([q_last[:, None], ends[:, :-1]], axis=1)
-        q = local + self.scan_step[:, None, :] * before[:, :, None]
-        return q.reshape(nm, nb * b)[:, :n]
+
+@functools.lru_cache(maxsize=32)
+def _modal_cached(params: BodyParams, fs: float, outputs: tuple[str, ...]) -> _Modal:
+    return _Modal(discretise(params, fs, outputs))
 
 
-def _windows(buf: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Read-only view (len(buf) - 9, 10) of consecutive input windows."""
-    n = buf.size - _WINDOW + 1
-    stride = buf.strides[0]
-    return np.lib.stride_tricks.as_strided(
-        buf, shape=(n, _WINDOW), strides=(stride, stride), writeable=False
-    )
+def _modal(params: BodyParams | None, fs: float, outputs: Sequence[str]) -> _Modal:
+    """The streaming form of the model at ``fs`` (built once per parameters, rate, outputs:
+    its matrices are read-only)."""
+    params = BodyParams() if params is None else params
+    if not isinstance(params, BodyParams):
+        raise TypeError(f"params must be a BodyParams, got {type(params).__name__}")
+    return _modal_cached(params, _check_fs(fs), tuple(outputs))
 
 
 @dataclasses.dataclass
@@ -499,7 +626,7 @@ class StreamingBodyFilter:
         self._transition = transition
         self._displacements = bool(displacements)
         self._outputs = OUTPUTS + (DISPLACEMENTS if self._displacements else ())
-        self._tracks = [_Track(_Modal(discretise(params, fs, self._outputs)), np.zeros(0))]
+        self._tracks = [_Track(_modal(params, fs, self._outputs), np.zeros(0))]
         self.reset(state)
 
     # -- properties ---------------------------------------------------------------------
@@ -526,7 +653,7 @@ class StreamingBodyFilter:
     @property
     def pending(self) -> int:
         """Input samples received whose outputs are not yet emitted (0..4)."""
-        return self._tail.size - _HISTORY
+        return self._tail.size - _HISTORY - self._since
 
     @property
     def in_transition(self) -> bool:
@@ -540,7 +667,9 @@ class StreamingBodyFilter:
         During a crossfade this is the state of the newest model.
         """
         track = self._tracks[-1]
-        return track.modal.to_state(track.q)
+        q = track.q if not self._since else track.modal.advanced(track.q, self._tail,
+                                                                 self._since)
+        return track.modal.to_state(q)
 
     # -- stream control -------------------------------------------------------------------
     def reset(self, state: ArrayLike | None = None) -> None:
@@ -556,10 +685,20 @@ class StreamingBodyFilter:
             )
         modal = self._tracks[-1].modal
         self._tracks = [_Track(modal, modal.to_modes(z))]
-        self._tail = np.zeros(_HISTORY)
+        self._keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * self.fs) + 1)
+        self._tail = np.zeros(_HISTORY)   # inputs from 5 before the anchor on
+        self._since = 0                   # outputs emitted after the anchor
         self._recent = np.zeros(0)
         self._n_in = 0
         self._n_out = 0
+
+    def _reanchor(self) -> None:
+        """Move every track's anchor to the last emitted output."""
+        if self._since:
+            for track in self._tracks:
+                track.q = track.modal.advanced(track.q, self._tail, self._since)
+            self._tail = self._tail[self._since:].copy()
+            self._since = 0
 
     def set_params(self, params: BodyParams) -> None:
         """Switch parameters mid-stream, for every output not yet emitted.
@@ -570,8 +709,9 @@ class StreamingBodyFilter:
         """
         if not isinstance(params, BodyParams):
             raise TypeError(f"params must be a BodyParams, got {type(params).__name__}")
+        self._reanchor()
         z = self.state
-        modal = _Modal(discretise(params, self.fs, self._outputs))
+        modal = _modal(params, self.fs, self._outputs)
         track = _Track(modal, modal.to_modes(z), fade=0.0)
         if self._transition == 0.0:
             self._tracks = [dataclasses.replace(track, fade=None)]
@@ -591,7 +731,7 @@ class StreamingBodyFilter:
         old_fs = self.fs
         for track in self._tracks:
             z = track.modal.to_state(track.q)
-            track.modal = _Modal(discretise(track.modal.disc.params, fs, self._outputs))
+            track.modal = _modal(track.modal.disc.params, fs, self._outputs)
             track.q = track.modal.to_modes(z)
         t_new = -np.arange(_HISTORY - 1, -1, -1) / fs
         if self._recent.size:
@@ -600,10 +740,14 @@ class StreamingBodyFilter:
         else:
             self._tail = np.zeros(_HISTORY)
         self._recent = self._tail.copy()
+        self._keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * fs) + 1)
         self._n_in = self._n_out = 0
         return tail
 
     def flush(self) -> StreamOutput:
+        return self._flush(None)
+
+    def _flush(self, dest: NDArray[np.float64] | None) -> StreamOutput:
         """Emit the pending outputs, assuming the force holds its last value afterwards.
 
         The filter stays usable: a later :meth:`process` continues from the carried state
@@ -612,12 +756,16 @@ class StreamingBodyFilter:
         pending = self.pending
         if pending == 0:
             return self._pack(np.zeros((len(self._outputs), 0)))
-        padded = np.concatenate([self._tail, np.full(LATENCY, self._tail[-1])])
-        y = self._emit(_windows(padded))
-        self._tail = self._tail[-_HISTORY:].copy()
+        real = self._tail[-_HISTORY:].copy()
+        y = self._emit(np.concatenate([self._tail, np.full(LATENCY, self._tail[-1])]), dest)
+        self._reanchor()
+        self._tail = real
         return y
 
     def process(self, chunk: ArrayLike) -> StreamOutput:
+        return self._process(chunk, None)
+
+    def _process(self, chunk: ArrayLike, dest: NDArray[np.float64] | None) -> StreamOutput:
         """Filter the next chunk of force samples (N on m1, 1-D, any length).
 
         Returns the outputs that became complete (input index minus :data:`LATENCY`).
@@ -630,25 +778,29 @@ class StreamingBodyFilter:
         """
         u = self._check_chunk(chunk)
         self._n_in += u.size
-        keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * self.fs) + 1)
+        keep = self._keep
         if u.size >= keep:
             self._recent = u[-keep:].copy()
         elif u.size:
             self._recent = np.concatenate([self._recent, u])[-keep:]
+        if u.size > 2 * _RUN_BLOCK:
+            return self._emit_long(u, dest)
         buf = np.concatenate([self._tail, u])
-        n_ready = buf.size - _WINDOW + 1
-        if n_ready <= 0:
+        if buf.size - _WINDOW + 1 <= self._since:
             self._tail = buf
             return self._pack(np.zeros((len(self._outputs), 0)))
-        y = self._emit(_windows(buf))
-        self._tail = buf[n_ready:].copy()
-        return y
+        return self._emit(buf, dest)
 
     # -- internals ------------------------------------------------------------------------
     def _check_chunk(self, chunk: ArrayLike) -> NDArray[np.float64]:
-        if np.iscomplexobj(chunk):
+        if type(chunk) is np.ndarray and chunk.dtype == np.float64 and chunk.ndim == 1:
+            if math.isfinite(chunk @ chunk):   # the usual case: all finite, one pass
+                return chunk
+            u = chunk
+        elif np.iscomplexobj(chunk):
             raise ValueError("force chunk is complex: give real force samples in N")
-        u = np.asarray(chunk, dtype=np.float64)
+        else:
+            u = np.asarray(chunk, dtype=np.float64)
         if u.ndim != 1:
             raise ValueError(
                 f"force chunk must be 1-D (samples in N), got shape {u.shape}; "
@@ -664,20 +816,68 @@ class StreamingBodyFilter:
             )
         return u
 
-    def _emit(self, windows: NDArray[np.float64]) -> StreamOutput:
-        n = windows.shape[0]
-        y = np.empty((len(self._outputs), n))
-        for s in range(0, n, _RUN_BLOCK):
-            y[:, s : s + _RUN_BLOCK] = self._run(windows[s : s + _RUN_BLOCK])
-        return self._pack(y)
+    def _emit(self, buf: NDArray[np.float64], dest: NDArray[np.float64] | None = None
+              ) -> StreamOutput:
+        """The outputs not yet emitted for ``buf`` (the inputs from 5 before the anchor on),
+        written into ``dest`` (p, n) when given; keeps what the next call needs."""
+        since = self._since
+        n_new = buf.size - _WINDOW + 1 - since
+        out = dest
+        if out is None and n_new + since > _RUN_BLOCK:
+            out = np.empty((len(self._outputs), n_new))
+        done = 0
+        while buf.size - _WINDOW + 1 > since:
+            piece = buf[: _RUN_BLOCK + _WINDOW - 1]
+            target = None
+            if out is not None and len(self._tracks) == 1:
+                target = out[:, done:done + piece.size - _WINDOW + 1]
+            y, shift = self._run(piece, since, target)
+            if out is None:                              # one run: its array as it is
+                out = y
+            elif target is None or not np.may_share_memory(y, target):
+                out[:, done:done + y.shape[1]] = y
+            done += y.shape[1]
+            since = piece.size - _WINDOW + 1 - shift
+            buf = buf[shift:]
+        self._tail = buf.copy()
+        self._since = since
+        return self._pack(out)
 
-    def _run(self, windows: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Advance every track over the windows; blend crossfades; drop finished ones."""
+    def _emit_long(self, u: NDArray[np.float64], dest: NDArray[np.float64] | None
+                   ) -> StreamOutput:
+        """:meth:`_emit` of ``[tail, u]`` for a long ``u`` without copying it: the first
+        run from a joined copy, then views of ``u`` (the anchor has moved into it)."""
+        tail = self._tail
+        p = len(self._outputs)
+        n_new = tail.size + u.size - _WINDOW + 1 - self._since
+        out = np.empty((p, n_new)) if dest is None else dest
+        head = np.concatenate([tail, u[: _RUN_BLOCK + _WINDOW - 1 - tail.size]])
+        first = self._emit(head, out[:, : head.size - _WINDOW + 1 - self._since])
+        done = len(first)
+        # the anchor is now `consumed` samples into [tail, u]; self._tail holds the rest of
+        # head, which is u[consumed - tail.size:head.size - tail.size]
+        consumed = head.size - self._tail.size
+        rest = u[consumed - tail.size:]
+        self._tail = rest[:0]
+        last = self._emit(rest, out[:, done:])
+        del last
+        return self._pack_range(out, n_new)
+
+    def _pack_range(self, out: NDArray[np.float64], n: int) -> StreamOutput:
+        """The StreamOutput of ``out`` (p, n) whose pieces were already counted."""
+        self._n_out -= n
+        return self._pack(out)
+
+    def _run(self, buf: NDArray[np.float64], since: int,
+             out: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], int]:
+        """Advance every track over the inputs; blend crossfades; drop finished ones."""
         base = self._tracks[0]
-        y, base.q = base.modal.run(windows, base.q)
-        n = windows.shape[0]
+        y, base.q, shift = base.modal.run(buf, base.q, since, out)
+        n = y.shape[1]
+        if len(self._tracks) > 1:
+            y = y.copy()
         for track in self._tracks[1:]:
-            y_new, track.q = track.modal.run(windows, track.q)
+            y_new, track.q, _ = track.modal.run(buf, track.q, since)
             assert track.fade is not None
             t = track.fade + np.arange(1, n + 1) / self.fs
             w = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / self._transition, 0.0, 1.0))
@@ -687,7 +887,7 @@ class StreamingBodyFilter:
         if done:
             self._tracks = self._tracks[done[-1] :]
             self._tracks[0].fade = None
-        return y
+        return y, shift
 
     def _pack(self, y: NDArray[np.float64]) -> StreamOutput:
         start = self._n_out
@@ -727,14 +927,10 @@ def simulate(
         ``len(force)`` samples of each output, aligned with the input.
     """
     filt = StreamingBodyFilter(fs, params, displacements=displacements, state=state)
-    head = filt.process(force)
-    tail = filt.flush()
-    x = None if head.x is None else np.concatenate([head.x, tail.x])
-    return StreamOutput(
-        x5=np.concatenate([head.x5, tail.x5]),
-        x2=np.concatenate([head.x2, tail.x2]),
-        a2=np.concatenate([head.a2, tail.a2]),
-        x=x,
-        fs=filt.fs,
-        start=0,
-    )
+    force = np.asarray(force, dtype=np.float64) if not np.iscomplexobj(force) else force
+    n = np.size(force)
+    y = np.empty((len(filt._outputs), n))            # process() then flush(), in place
+    head = filt._process(force, y[:, :max(0, n - LATENCY)])
+    filt._flush(y[:, len(head):])
+    return StreamOutput(x5=y[0], x2=y[1], a2=y[2],
+                        x=y[3:8].T.copy() if displacements else None, fs=filt.fs, start=0)

@@ -13,6 +13,7 @@ forwarded.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -20,8 +21,8 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.core.aorta import AortaParams, ascending_component, descending_component
-from bcg_nodes.nodes.common import WARN, BcgNode, ChunkInput, Param, chunk_message, \
+from bcg_nodes.core.aorta import AortaParams
+from bcg_nodes.nodes.common import WARN, BcgNode, ChunkInput, Param, chunk_bytes, \
     finite_positive
 
 __all__ = ['AortaNode', 'main']
@@ -52,40 +53,53 @@ class AortaNode(BcgNode):
                            'descending': self.create_publisher(ForceChunk, out + '/descending',
                                                                qos)}
         self._input = ChunkInput(self.counters, 'pressure')
-        self.create_subscription(PressureChunk, self.param('input_topic'), self._on_pressure, qos)
+        # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
+        self.create_subscription(PressureChunk, self.param('input_topic'), self._on_raw, qos,
+                                 raw=True)
+
+    def _on_raw(self, data: bytes) -> None:
+        self._on_pressure(bm.chunk_from_cdr(bm.PRESSURE_CHUNK, data))
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         self.areas = AortaParams(self.param('area_ascending'), self.param('area_descending'))
 
     def _on_pressure(self, msg: Any) -> None:
+        """One pressure chunk (a message of either flavour or a decoded Chunk)."""
         first, p, event = self._input.accept(msg)
         if event == 'repeat':
             return
         fs, frame = float(msg.sample_rate), msg.header.frame_id
         if event == 'end':
-            end = chunk_message(bm.FORCE_CHUNK, stamp_ns=bm.stamp_to_ns(msg.header.stamp),
-                                sample_rate=fs, first_sample_index=first, frame_id=frame,
-                                force=np.empty(0))
+            end = chunk_bytes(bm.FORCE_CHUNK, stamp_ns=bm.stamp_to_ns(msg.header.stamp),
+                              sample_rate=fs, first_sample_index=first, frame_id=frame,
+                              force=np.empty(0))
             for pub in (self._pub, *self._parts.values()):
                 pub.publish(end)
             return
         p0, p1, p2 = p['p0_inlet'], p['p1_arch'], p['p2_outlet']
-        good = np.isfinite(p0) & np.isfinite(p1) & np.isfinite(p2)
-        if not good.all():
-            self.counters['skipped_samples'] += int((~good).sum())
-            self.set_health(WARN, 'non-finite pressure samples skipped (gaps in the force '
-                            'stream)')
-        for lo, hi in _runs(good):
+        if math.isfinite(p0.sum() + p1.sum() + p2.sum()):   # the usual case, one pass
+            runs = [(0, len(p0))]
+        else:
+            good = np.isfinite(p0) & np.isfinite(p1) & np.isfinite(p2)
+            if not good.all():
+                self.counters['skipped_samples'] += int((~good).sum())
+                self.set_health(WARN, 'non-finite pressure samples skipped (gaps in the force '
+                                'stream)')
+            runs = _runs(good)
+        a_asc, a_desc = self.areas.area_ascending, self.areas.area_descending
+        for lo, hi in runs:
             i = first + lo
-            asc = ascending_component(p0[lo:hi], p1[lo:hi], self.areas)
-            desc = descending_component(p1[lo:hi], p2[lo:hi], self.areas)
+            # eq. 1 as in bcg_nodes.core.aorta (same operations: bit-identical), the samples
+            # already known finite
+            asc = -(a_asc * (p0[lo:hi] - p1[lo:hi]))
+            desc = a_desc * (p1[lo:hi] - p2[lo:hi])
             stamp = self._input.stamp_ns(i)
             outputs = [(self._pub, asc + desc)]
             if self._parts:
                 outputs += [(self._parts['ascending'], asc), (self._parts['descending'], desc)]
             for pub, force in outputs:
-                pub.publish(chunk_message(bm.FORCE_CHUNK, stamp_ns=stamp, sample_rate=fs,
-                                          first_sample_index=i, frame_id=frame, force=force))
+                pub.publish(chunk_bytes(bm.FORCE_CHUNK, stamp_ns=stamp, sample_rate=fs,
+                                        first_sample_index=i, frame_id=frame, force=force))
             self.counters['force_samples'] += hi - lo
 
 

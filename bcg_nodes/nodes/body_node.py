@@ -12,7 +12,9 @@ Policies (documented, tested):
   published, then the filter restarts at rest at the first sample after the gap. The gap
   stays a gap downstream (the limb stream's indices jump the same way); counted in
   diagnostics. The first ~0.5 s after a gap carry the start-up transient.
-* **repeated samples** (duplicate or overlapping chunks): dropped, counted.
+* **repeated samples** (duplicate or overlapping chunks, late chunks): dropped, counted.
+* **publisher restart** (indices back behind the stream position with later stamps): like a
+  gap — flushed, restarted at rest, counted as ``force_restarts``.
 * **sample-rate change**: the filter is re-discretised at the new rate carrying the
   physical state (:meth:`StreamingBodyFilter.set_sample_rate`); the old-rate outputs still
   pending are published first.
@@ -34,7 +36,7 @@ import numpy as np
 import bcg_msgs_py as bm
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.streaming import StreamingBodyFilter, StreamOutput
-from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param, chunk_message
+from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param, chunk_bytes
 
 __all__ = ['BodyNode', 'main']
 
@@ -67,8 +69,13 @@ class BodyNode(BcgNode):
         self._next_out = 0           # stream index of the next output sample
         self._frame = ''
         self._pub = self.create_publisher(LimbBcgChunk, self.param('output_topic'), self.qos())
-        self.create_subscription(ForceChunk, self.param('input_topic'), self._on_force,
-                                 self.qos())
+        # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
+        self.create_subscription(ForceChunk, self.param('input_topic'), self._on_raw,
+                                 self.qos(), raw=True)
+        self._empty = {k: np.empty(0) for k in bm.chunk_signal_names(bm.LIMB_BCG_CHUNK)}
+
+    def _on_raw(self, data: bytes) -> None:
+        self._on_force(bm.chunk_from_cdr(bm.FORCE_CHUNK, data))
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         body = {k: v for k, v in changed.items() if k in BodyParams.names()}
@@ -78,6 +85,8 @@ class BodyNode(BcgNode):
                 self._filter.set_params(self._body)
 
     def _on_force(self, msg: Any) -> None:
+        """One force chunk (a message of either flavour or a decoded Chunk)."""
+        before = (self._input.origin_ns, self._input.sample_rate)   # the stream so far
         first, arrays, event = self._input.accept(msg)
         fs = float(msg.sample_rate)
         self._frame = msg.header.frame_id
@@ -86,20 +95,19 @@ class BodyNode(BcgNode):
         if event == 'end':
             if self._filter is not None:
                 self._publish(self._filter.flush())
-            self._pub.publish(chunk_message(
+            self._pub.publish(chunk_bytes(
                 bm.LIMB_BCG_CHUNK, stamp_ns=bm.stamp_to_ns(msg.header.stamp), sample_rate=fs,
-                first_sample_index=first, frame_id=self._frame,
-                **{k: np.empty(0) for k in bm.chunk_signal_names(bm.LIMB_BCG_CHUNK)}))
+                first_sample_index=first, frame_id=self._frame, **self._empty))
             return
         if self._filter is None:
             self._filter = StreamingBodyFilter(fs, self._body)
             self._next_out = first
-        elif event == 'gap':
-            self._publish(self._filter.flush())
+        elif event in ('gap', 'restart'):
+            self._publish(self._filter.flush(), before)
             self._filter.reset()
             self._next_out = first
         elif event == 'rate':
-            self._publish(self._filter.set_sample_rate(fs))
+            self._publish(self._filter.set_sample_rate(fs), before)
         try:
             out = self._filter.process(arrays['force'])
         except ValueError as exc:          # non-finite force: say so, keep running
@@ -108,14 +116,21 @@ class BodyNode(BcgNode):
             return
         self._publish(out)
 
-    def _publish(self, out: StreamOutput) -> None:
+    def _publish(self, out: StreamOutput,
+                 stream: tuple[int | None, float | None] | None = None) -> None:
+        """Publish filter output; ``stream`` = (origin stamp, rate) of the samples when they
+        belong to the stream before a restart or rate change (default: the current one)."""
         if len(out) == 0:
             return
         first = self._next_out
         self._next_out += len(out)
         self.counters['limb_samples'] += len(out)
-        self._pub.publish(chunk_message(
-            bm.LIMB_BCG_CHUNK, stamp_ns=self._input.stamp_ns(first), sample_rate=out.fs,
+        if stream is None or stream[0] is None:
+            stamp = self._input.stamp_ns(first)
+        else:
+            stamp = stream[0] + round(first / (stream[1] or out.fs) * 1e9)
+        self._pub.publish(chunk_bytes(
+            bm.LIMB_BCG_CHUNK, stamp_ns=stamp, sample_rate=out.fs,
             first_sample_index=first, frame_id=self._frame, scale_displacement=out.x5,
             wrist_displacement=out.x2, wrist_acceleration=out.a2))
 

@@ -25,6 +25,7 @@ flushes) and the node reports ``finished`` in diagnostics.
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -33,11 +34,17 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.nodes.common import BcgNode, Param, chunk_message, non_negative
+from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative
 
 __all__ = ['PlaybackNode', 'main']
 
+PACE_STALL_S = 1.0
+"""Rate 0: when the pace topics have not moved for this long (wall s) while playback waits,
+the samples they are missing are taken as dropped downstream (late or repeated chunks) and
+playback goes on."""
+
 _SIGNALS = bm.chunk_signal_names(bm.PRESSURE_CHUNK)
+_CLOCK = struct.Struct('<4siI')
 
 
 class _Chunk:
@@ -79,6 +86,31 @@ def rechunk(chunks: Iterator[_Chunk], size: int) -> Iterator[_Chunk]:
                              pending.rate, pending.frame, rest)
     if pending is not None and pending.n:
         yield pending
+
+
+def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
+    """The PressureChunk messages of ``topic`` in a bag, in log-time order, decoded straight
+    from their CDR bytes (lazily: one message at a time)."""
+    from bcg_msgs_py.bag import BagError, _open
+    reader = _open(path)
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        messages = reader.messages(connections=conns)
+        while True:
+            try:
+                conn, log_time, data = next(messages)
+            except StopIteration:
+                break
+            except Exception as exc:   # a damaged chunk: say so, never a bare traceback
+                raise BagError(f'{path}: the bag is damaged ({exc}); bcg bag repair '
+                               'recovers the messages before the damage') from exc
+            try:
+                yield bm.chunk_from_cdr(bm.PRESSURE_CHUNK, bytes(data))
+            except Exception as exc:   # a corrupt message: say which
+                raise BagError(f'{path}: message on {topic} at {log_time} ns does not decode '
+                               f'as {bm.PRESSURE_CHUNK}: {exc}') from exc
+    finally:
+        reader.close()
 
 
 class PlaybackNode(BcgNode):
@@ -126,7 +158,8 @@ class PlaybackNode(BcgNode):
         self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', 10)
         self._Clock = Clock
-        self._pace: dict[str, int] = {}
+        self._pace: dict[str, int] = {}       # samples seen on each pace topic
+        self._forgiven = 0                    # samples the graph dropped (see _may_publish)
         self._pace_subs: dict[str, Any] = {}
         self._index_offset = 0
         self._stamp_offset = 0
@@ -136,7 +169,20 @@ class PlaybackNode(BcgNode):
         self._t0: tuple[float, int] | None = None       # (wall s, data ns) at the start
         self.finished = False
         self.done = False
+        self._settings()
         self._timer = self.create_timer(0.001, self._tick)
+
+    def _settings(self) -> None:
+        """Parameter values read per chunk, cached (get_parameter costs microseconds)."""
+        self._rate = self.param('rate')
+        self._loop = self.param('loop')
+        self._publish_clock = self.param('publish_clock')
+        self._pace_list = [t for t in self.param('pace_topics') if t]
+        self._max_ahead_s = self.param('max_ahead_s')
+        self._wait_for = self.param('wait_for_subscribers')
+
+    def on_parameters(self, changed: Any) -> None:
+        self._settings()
 
     # -- source ---------------------------------------------------------------------------
 
@@ -145,11 +191,10 @@ class PlaybackNode(BcgNode):
 
         def raw() -> Iterator[_Chunk]:
             start = None
-            for item in bm.read_messages(self._path, topics=[self._topic]):
-                m = item.msg
+            for m in _read_chunks(self._path, self._topic):
                 rate = float(m.sample_rate)
-                arrays = {k: np.asarray(getattr(m, k), dtype=np.float64) for k in _SIGNALS}
-                stamp = bm.stamp_to_ns(m.header.stamp)
+                arrays = m.arrays
+                stamp = m.stamp_ns
                 first = int(m.first_sample_index)
                 start = stamp if start is None else start
                 skip = max(0, math.ceil((start + offset_ns - stamp) * rate / 1e9))
@@ -176,55 +221,64 @@ class PlaybackNode(BcgNode):
             msg_class = getattr(importlib.import_module(f'{pkg}.msg'), cls)
             self._pace.setdefault(topic, -1)
             self._pace_subs[topic] = self.create_subscription(
-                msg_class, topic, lambda m, t=topic: self._on_pace(t, m), self.qos())
+                msg_class, topic, lambda m, t=topic, k=name: self._on_pace(t, k, m), self.qos(),
+                raw=True)
 
-    def _on_pace(self, topic: str, msg: Any) -> None:
-        n = len(next(iter(bm.chunk_arrays(msg).values())))
-        end = int(msg.first_sample_index) + n
-        self._pace[topic] = max(self._pace.get(topic, -1), end)
+    def _on_pace(self, topic: str, msgtype: str, data: bytes) -> None:
+        msg = bm.chunk_from_cdr(msgtype, data)
+        self._pace[topic] = self._pace.get(topic, 0) + len(msg)     # samples come out
+        self._pace_moved = time.monotonic()
 
     def _may_publish(self, chunk: _Chunk) -> bool:
-        rate = self.param('rate')
+        rate = self._rate
         if rate > 0:
             wall, data = self._t0
             return (chunk.stamp_ns - data) / 1e9 / rate <= time.monotonic() - wall
-        pace = [t for t in self.param('pace_topics') if t]
+        pace = self._pace_list
         if not pace:
             return True
         if len(self._pace) < len(pace):
             self._watch_pace_topics()
-        floor = min(self._pace.get(t, -1) for t in pace)
-        start = self._first_index if floor < 0 else floor
-        return chunk.first - start <= self.param('max_ahead_s') * chunk.rate
+        # pace by sample counts, not indices, so gaps and jumps in the bag's indices do not
+        # stall it; samples the graph drops (late or repeated chunks) would, so when the pace
+        # topics have not moved for PACE_STALL_S the shortfall is forgiven (counted)
+        done = min(self._pace.get(t, 0) for t in pace) + self._forgiven
+        ahead = self.counters['samples'] - done
+        if ahead <= self._max_ahead_s * chunk.rate:
+            return True
+        if time.monotonic() - getattr(self, '_pace_moved', time.monotonic()) > PACE_STALL_S:
+            self._forgiven += ahead
+            self._pace_moved = time.monotonic()
+            self.counters['pace_stalls_forgiven'] += 1
+            return True
+        return False
 
     # -- publishing -----------------------------------------------------------------------
 
     def _tick(self) -> None:
         if self.finished:
             return
-        if self._t0 is None and self._pub.get_subscription_count() < \
-                self.param('wait_for_subscribers'):
+        if self._t0 is None and self._pub.get_subscription_count() < self._wait_for:
             return
         if self._t0 is None and self._next is not None:
             self._t0 = (time.monotonic(), self._next.stamp_ns)
             self._first_index = self._next.first
-        budget = 1 if self.param('rate') == 0 and not [t for t in self.param('pace_topics')
-                                                       if t] else 1000
+        budget = 1 if self._rate == 0 and not self._pace_list else 1000
         while self._next is not None and budget and self._may_publish(self._next):
             self._publish(self._next)
             budget -= 1
             self._next = next(self._source, None)
-            if self._next is None and self.param('loop'):
+            if self._next is None and self._loop:
                 self._passes += 1
                 self._index_offset = (self._last.first + self._last.n) - self._bag_first
                 self._stamp_offset = self._last.stamp_ns + round(self._last.n / self._last.rate
                                                                  * 1e9) - self._bag_stamp
                 self._source = self._open()
                 self._next = next(self._source, None)
-        if self._next is None and not self.param('loop'):
+        if self._next is None and not self._loop:
             last = self._last
             end = last.first + last.n
-            self._pub.publish(chunk_message(
+            self._pub.publish(chunk_bytes(
                 bm.PRESSURE_CHUNK, stamp_ns=last.stamp_ns + round(last.n / last.rate * 1e9),
                 sample_rate=last.rate, first_sample_index=end, frame_id=last.frame,
                 **{k: np.empty(0) for k in _SIGNALS}))
@@ -234,13 +288,12 @@ class PlaybackNode(BcgNode):
     def _publish(self, c: _Chunk) -> None:
         if not hasattr(self, '_bag_first'):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
-        if self.param('publish_clock'):
-            clock = self._Clock()
-            clock.clock.sec, clock.clock.nanosec = divmod(c.stamp_ns, 1_000_000_000)
-            self._clock_pub.publish(clock)
-        self._pub.publish(chunk_message(bm.PRESSURE_CHUNK, stamp_ns=c.stamp_ns,
-                                        sample_rate=c.rate, first_sample_index=c.first,
-                                        frame_id=c.frame, **c.arrays))
+        if self._publish_clock:     # rosgraph_msgs/Clock as CDR: header, sec, nanosec
+            self._clock_pub.publish(_CLOCK.pack(b'\x00\x01\x00\x00',
+                                                *divmod(c.stamp_ns, 1_000_000_000)))
+        self._pub.publish(chunk_bytes(bm.PRESSURE_CHUNK, stamp_ns=c.stamp_ns,
+                                      sample_rate=c.rate, first_sample_index=c.first,
+                                      frame_id=c.frame, **c.arrays))
         self._last = c
         self.counters['chunks'] += 1
         self.counters['samples'] += c.n
