@@ -16,6 +16,7 @@ Subcommands::
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
     bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
+    bcg bench [--json] [--quick]              benchmarks against floors measured in the run
     bcg sample-bags [--out DIR]               rebuild the shipped sample bags
     bcg record --out DIR [--topics ...]       record topics into a crash-safe MCAP bag
     bcg bag repair BAG [--out OUT]            recover a bag left by a killed recorder
@@ -529,6 +530,10 @@ def _parser() -> argparse.ArgumentParser:
                 'bcg bag repair BAG [--out OUT]', bsub, passthrough=True)
     p.add_argument('args', nargs=argparse.REMAINDER, help='BAG [--out OUT]')
 
+    p = command('bench', _passthrough_bench, 'benchmarks: speed and memory, each as a ratio '
+                'to its floor measured in the same run (--json, --quick)', passthrough=True)
+    p.add_argument('args', nargs=argparse.REMAINDER, help='[--json] [--quick]')
+
     p = command('node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
     p.add_argument('name', choices=['bp_playback', 'aorta', 'body', 'wave_analysis', 'recorder',
                                     'monitor'], help='node')
@@ -620,8 +625,13 @@ def _passthrough_monitor(argv: list[str]) -> int:
     return monitor_main(argv)
 
 
+def _passthrough_bench(argv: list[str]) -> int:
+    from bcg_nodes.bench import main as bench_main
+    return bench_main(argv)
+
+
 _PASSTHROUGH = {('record',): (1, _passthrough_record), ('bag', 'repair'): (2, _passthrough_repair),
-                ('monitor',): (1, _passthrough_monitor)}
+                ('monitor',): (1, _passthrough_monitor), ('bench',): (1, _passthrough_bench)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
