@@ -20,11 +20,12 @@ touch another's):
    end, p50 / p99, from each publication's wall time (a hook on ``Publisher.publish``), the
    pressure chunk's stamp mapped to wall time by the playback's start; from a beat's end
    (its next onset) to its features; CPU share per node (time inside its callbacks over
-   wall time).
+   wall time). The first 2 s of data are start-up and not counted. Run for the pipeline and
+   again with the recorder in the same process.
 4. **memory** — peak RSS (``VmHWM``) of a process that streams 10 minutes vs one that
    streams 6 hours of data through the core (aorta, body filter, wave analysis, in 500-sample
    chunks; the graph replays at a few hundred times real time, too slow for 6 h within the
-   time budget), and of the graph replaying 10 minutes vs one hour (from section 2).
+   time budget), and of the graph (with the recorder) replaying 10 minutes vs one hour.
 5. **processes** — the pipeline as one process per node over DDS (loopback) vs all in one
    process: replay throughput and live per-hop latency (arrival times at a probe node).
 
@@ -70,7 +71,7 @@ PLANS = {
                  proc_s=300.0, proc_latency_s=15.0, bag_s=3600.0),
     'quick': dict(core_s=120.0, repeat=3, graph_s={10: 10.0, 50: 30.0, 100: 60.0,
                                                    500: 120.0},
-                  latency_s=4.0, memory_short_s=60.0, memory_long_s=600.0,
+                  latency_s=5.0, memory_short_s=60.0, memory_long_s=600.0,
                   proc_s=20.0, proc_latency_s=4.0, bag_s=120.0),
 }
 TARGETS = {'filter_vs_floor': 0.5, 'graph_rtf': 300.0, 'graph_vs_passthrough': 0.7,
@@ -247,9 +248,11 @@ class Probe:
         self.record_publish = record_publish
 
     def install(self) -> None:
+        """Wrap Node.create_subscription / create_timer and Publisher.publish (once per
+        process, by :meth:`fresh`)."""
         from rclpy.node import Node
         from rclpy.publisher import Publisher
-        probe = self
+        probe = Probe           # the wrappers count into the current Probe.fresh()
         create_sub, create_timer = Node.create_subscription, Node.create_timer
         publish = Publisher.publish
 
@@ -262,12 +265,13 @@ class Probe:
                     return callback(msg)
                 finally:
                     dt = time.perf_counter() - t0
-                    probe.busy[name] += dt
-                    probe.received[(name, topic)] += 1
-                    if dt > probe.longest[name]:
-                        probe.longest[name] = dt
+                    p = probe._installed
+                    p.busy[name] += dt
+                    p.received[(name, topic)] += 1
+                    if dt > p.longest[name]:
+                        p.longest[name] = dt
                     if dt > 1e-3:
-                        probe.slow[f'{name} {topic}'] += 1
+                        p.slow[f'{name} {topic}'] += 1
             return create_sub(node, msg_type, topic, timed, *args, **kwargs)
 
         def timer(node, period, callback, *args, **kwargs):
@@ -279,23 +283,37 @@ class Probe:
                     return callback()
                 finally:
                     dt = time.perf_counter() - t0
-                    probe.busy[name] += dt
-                    if dt > probe.longest[name]:
-                        probe.longest[name] = dt
+                    p = probe._installed
+                    p.busy[name] += dt
+                    if dt > p.longest[name]:
+                        p.longest[name] = dt
                     if dt > 1e-3:
-                        probe.slow[f'{name} timer'] += 1
+                        p.slow[f'{name} timer'] += 1
             return create_timer(node, period, timed, *args, **kwargs)
 
         def counted_publish(pub, msg):
             topic = pub.topic_name
-            probe.published[topic] += 1
-            if probe.record_publish and topic in DATA_TOPICS and isinstance(msg, bytes):
-                probe.publish_times[topic].append((time.monotonic(), msg))
+            p = probe._installed
+            p.published[topic] += 1
+            if p.record_publish and topic in DATA_TOPICS and isinstance(msg, bytes):
+                p.publish_times[topic].append((time.monotonic(), msg))
             return publish(pub, msg)
 
         Node.create_subscription = create_subscription
         Node.create_timer = timer
         Publisher.publish = counted_publish
+
+    _installed: Probe | None = None
+
+    @classmethod
+    def fresh(cls, record_publish: bool = False) -> Probe:
+        """The process's probe (installed once), its counts cleared."""
+        if cls._installed is None:
+            cls._installed = cls(record_publish)
+            cls._installed.install()
+        probe = cls._installed
+        probe.__init__(record_publish)
+        return probe
 
     def lost(self, subscribers: Sequence[str] | None = None) -> dict[str, int]:
         """Published minus received, per (node, data topic) subscribed."""
@@ -519,8 +537,7 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
     recording into ``workdir``) or the pass-through graph ('passthrough', replaying the real
     run's recording of the same chunk size: run the real one first)."""
     ensure_environment()
-    probe = Probe()
-    probe.install()
+    probe = Probe.fresh()
     import rclpy
     from rclpy.experimental import EventsExecutor
 
@@ -636,10 +653,22 @@ def _publications(records: dict[str, list[tuple[float, bytes]]]
     return pub, stamps, beats
 
 
+WARMUP_S = 2.0   # live latency: the first 2 s of data are start-up (first calls), not counted
+
+
 def _hops(pub: dict[str, dict[int, float]], stamps: dict[int, int],
           beats: list[tuple[float, int]], wall_of: Callable[[int], float]) -> dict[str, Any]:
-    """Per-hop and end-to-end latencies (p50 / p99) from publication times."""
+    """Per-hop and end-to-end latencies (p50 / p99) from publication times, after the first
+    :data:`WARMUP_S` of data."""
     from bcg_nodes.core.streaming import LATENCY
+    if stamps:
+        start = min(stamps.values()) + round(WARMUP_S * 1e9)
+        keep = {k for k, v in stamps.items() if v >= start}
+        first_kept = min(keep, default=0)
+        pub = {PRESSURE: {k: t for k, t in pub[PRESSURE].items() if k in keep},
+               FORCE: {k: t for k, t in pub[FORCE].items() if k >= first_kept},
+               LIMB: {k: t for k, t in pub[LIMB].items() if k + LATENCY >= first_kept}}
+        beats = [(t, e) for t, e in beats if e >= start]
     playback = [t - wall_of(stamps[k]) for k, t in pub[PRESSURE].items()]
     aorta = [pub[FORCE][k] - t for k, t in pub[PRESSURE].items() if k in pub[FORCE]]
     body, end = [], []
@@ -662,8 +691,7 @@ def _hops(pub: dict[str, dict[int, float]], stamps: dict[int, int],
 def child_latency(seconds: float, bag: str, workdir: str, record: bool = True) -> dict:
     """The real graph live at rate 1.0, 50-sample chunks; publication-time hops."""
     ensure_environment()
-    probe = Probe(record_publish=True)
-    probe.install()
+    probe = Probe.fresh(record_publish=True)
     from bcg_nodes.harness import Graph
     out = Path(workdir) / 'rec_latency'
     params = {'bp_playback': {'bag': bag, 'rate': 1.0, 'chunk_size': 50,
@@ -741,8 +769,7 @@ def child_node(name: str, params: dict, record: str) -> int:
     its publications (wall time on CLOCK_MONOTONIC, shared by all processes) go to
     ``record`` (JSON) when it stops."""
     ensure_environment()
-    probe = Probe(record_publish=True)
-    probe.install()
+    probe = Probe.fresh(record_publish=True)
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
@@ -775,8 +802,7 @@ def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
     first (rate 1.0, 50-sample chunks, publication times in every process), then replay
     throughput (rate 0, paced on /bcg/limb) from where the live part stopped."""
     ensure_environment()
-    probe = Probe(record_publish=True)
-    probe.install()
+    probe = Probe.fresh(record_publish=True)
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
@@ -927,12 +953,13 @@ def run_all(mode: str, sections: Sequence[str], workdir: Path,
         rows = []
         for chunk in chunks:
             seconds = min(plan['graph_s'].get(chunk, 300.0), plan['bag_s'])
-            pair = {}
-            for kind in ('real', 'passthrough'):     # the floor replays the real run's bytes
-                _progress(f'graph: {kind}, chunk {chunk}, {seconds:g} s of data')
-                pair[kind] = _run_child(['--_child', 'graph', json.dumps(
-                    {'kind': kind, 'chunk': chunk, 'seconds': seconds, 'bag': bag_of(seconds),
-                     'workdir': str(workdir)})])
+            # the real graph, then (same process, after it) the pass-through graph that
+            # replays the real run's recorded bytes
+            _progress(f'graph: chunk {chunk}, {seconds:g} s of data, real then pass-through')
+            pair = _run_child(['--_child', 'graphpair', json.dumps(
+                {'chunk': chunk, 'seconds': seconds, 'bag': bag_of(seconds),
+                 'workdir': str(workdir)})])
+            for kind in ('real', 'passthrough'):
                 _progress(f'graph: {kind} chunk {chunk}: RTF {pair[kind]["rtf"]:.0f}, '
                           f'lost {pair[kind]["messages_lost"]}')
             real, floor = pair['real'], pair['passthrough']
@@ -951,14 +978,11 @@ def run_all(mode: str, sections: Sequence[str], workdir: Path,
                            'nodes': 'bp_playback, aorta, body, wave_analysis, recorder',
                            'rows': rows}
     if 'latency' in sections:
-        _progress(f'latency: live at rate 1.0 for {plan["latency_s"]:g} s, pipeline')
-        report['latency'] = _run_child(['--_child', 'latency', json.dumps(
-            {'seconds': plan['latency_s'], 'bag': bag, 'workdir': str(workdir),
-             'recorder': False})])
-        _progress(f'latency: live at rate 1.0 for {plan["latency_s"]:g} s, pipeline + recorder')
-        report['latency_with_recorder'] = _run_child(['--_child', 'latency', json.dumps(
-            {'seconds': plan['latency_s'], 'bag': bag, 'workdir': str(workdir),
-             'recorder': True})])
+        _progress(f'latency: live at rate 1.0 for {plan["latency_s"]:g} s, pipeline; then '
+                  'with the recorder')
+        both = _run_child(['--_child', 'latency2', json.dumps(
+            {'seconds': plan['latency_s'], 'bag': bag, 'workdir': str(workdir)})])
+        report['latency'], report['latency_with_recorder'] = both['pipeline'], both['recorder']
     if 'memory' in sections:
         mem = {}
         for key in ('memory_short_s', 'memory_long_s'):
@@ -972,10 +996,19 @@ def run_all(mode: str, sections: Sequence[str], workdir: Path,
                     'a fresh process per duration',
             'short': mem['short'], 'long': mem['long'], 'growth_mb': growth}
         rows = {r['chunk']: r for r in report.get('graph', {}).get('rows', [])}
-        if 500 in rows:
-            entry['graph_note'] = ('graph replay peak RSS per run (section graph, chunk 500): '
-                                   f'{rows[500]["seconds_of_data"]:g} s of data -> '
-                                   f'{rows[500]["peak_rss_mb"]:.1f} MB')
+        if 500 in rows:          # the graph too: a short replay vs the sweep's long one
+            seconds = plan['memory_short_s']
+            _progress(f'memory: graph replay of {seconds:g} s (chunk 500)')
+            short = _run_child(['--_child', 'graph', json.dumps(
+                {'kind': 'real', 'chunk': 500, 'seconds': seconds, 'bag': bag_of(seconds),
+                 'workdir': str(workdir)})])
+            entry['graph'] = {
+                'what': 'the graph with the recorder, chunk 500, a fresh process per run',
+                'short': {'seconds_of_data': short['seconds_of_data'],
+                          'peak_rss_mb': short['peak_rss_mb']},
+                'long': {'seconds_of_data': rows[500]['seconds_of_data'],
+                         'peak_rss_mb': rows[500]['peak_rss_mb']},
+                'growth_mb': rows[500]['peak_rss_mb'] - short['peak_rss_mb']}
         report['memory'] = entry
     if 'processes' in sections:
         chunk = 50
@@ -1033,6 +1066,10 @@ def verdict(report: dict[str, Any]) -> dict[str, Any]:
         out['memory_growth_mb'] = {'value': mem['growth_mb'],
                                    'target': TARGETS['memory_growth_mb'],
                                    'met': mem['growth_mb'] < TARGETS['memory_growth_mb']}
+        if 'graph' in mem:
+            g = mem['graph']['growth_mb']
+            out['graph_memory_growth_mb'] = {'value': g, 'target': TARGETS['memory_growth_mb'],
+                                             'met': g < TARGETS['memory_growth_mb']}
     return out
 
 
@@ -1095,8 +1132,12 @@ def format_report(r: dict[str, Any]) -> str:
                      f'{mem["short"]["peak_rss_mb"]:.1f} MB, {mem["long"]["seconds_of_data"]:g}'
                      f' s -> {mem["long"]["peak_rss_mb"]:.1f} MB peak RSS; growth '
                      f'{mem["growth_mb"]:+.1f} MB')
-        if 'graph_note' in mem:
-            lines.append(f'   {mem["graph_note"]}')
+        if 'graph' in mem:
+            g = mem['graph']
+            lines.append(f'   {g["what"]}: {g["short"]["seconds_of_data"]:g} s -> '
+                         f'{g["short"]["peak_rss_mb"]:.1f} MB, {g["long"]["seconds_of_data"]:g}'
+                         f' s -> {g["long"]["peak_rss_mb"]:.1f} MB; growth '
+                         f'{g["growth_mb"]:+.1f} MB')
     if 'processes' in r:
         p = r['processes']
         lines.append('')
@@ -1130,9 +1171,17 @@ def _fmt(v: Any) -> str:
 def _child(section: str, args: dict) -> dict:
     if section == 'core':
         return bench_core(args['seconds'], args['repeat'])
+    if section == 'graphpair':       # the real run, then its pass-through floor, one process
+        real = child_graph('real', args['chunk'], args['seconds'], args['bag'], args['workdir'])
+        floor = child_graph('passthrough', args['chunk'], args['seconds'], args['bag'],
+                            args['workdir'])
+        return {'real': real, 'passthrough': floor}
     if section == 'graph':
         return child_graph(args['kind'], args['chunk'], args['seconds'], args['bag'],
                            args['workdir'], args.get('recorder', True))
+    if section == 'latency2':
+        return {'pipeline': child_latency(args['seconds'], args['bag'], args['workdir'], False),
+                'recorder': child_latency(args['seconds'], args['bag'], args['workdir'], True)}
     if section == 'latency':
         return child_latency(args['seconds'], args['bag'], args['workdir'],
                              args.get('recorder', True))

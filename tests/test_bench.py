@@ -107,9 +107,13 @@ def test_quick_bench_json(tmp_path):
             published['/bcg/limb']
     for key in ('latency', 'latency_with_recorder'):
         lat = report[key]
-        for group in ('hops_ms', 'end_to_end_ms'):
-            for hop in lat[group].values():
-                assert hop['n'] > 0 and 0 <= hop['p50_ms'] <= hop['p99_ms'] <= hop['max_ms']
+        hops = {**lat['hops_ms'], **lat['end_to_end_ms']}
+        for name, hop in hops.items():
+            if hop['n'] == 0:               # a quick run may end before a beat is final
+                assert name.startswith('beat end')
+                continue
+            assert 0 <= hop['p50_ms'] <= hop['p99_ms'] <= hop['max_ms']
+        assert all(h['n'] > 0 for h in lat['hops_ms'].values())
         assert set(lat['cpu_share_by_node']) >= {'aorta', 'body', 'wave_analysis',
                                                  'bp_playback'}
     mem = report['memory']
@@ -117,12 +121,13 @@ def test_quick_bench_json(tmp_path):
         mem['short']['seconds_of_data']
     assert mem['growth_mb'] == pytest.approx(mem['long']['peak_rss_mb']
                                              - mem['short']['peak_rss_mb'])
+    assert mem['graph']['long']['seconds_of_data'] > mem['graph']['short']['seconds_of_data']
     proc_ = report['processes']
     assert proc_['rtf_multi'] > 0 and proc_['rtf_one'] > 0
     assert proc_['multi']['hops_ms']['aorta (pressure -> force published)']['n'] > 0
     verdict = report['verdict']
     assert verdict['messages_lost'] == {'value': 0, 'target': 0, 'met': True}
     for key in ('filter_vs_floor', 'graph_rtf', 'graph_vs_passthrough', 'hop_p99_ms',
-                'memory_growth_mb'):
+                'memory_growth_mb', 'graph_memory_growth_mb'):
         assert isinstance(verdict[key]['met'], bool)
     assert report['elapsed_s'] < 60
