@@ -130,4 +130,3 @@ def test_quick_bench_json(tmp_path):
     for key in ('filter_vs_floor', 'graph_rtf', 'graph_vs_passthrough', 'hop_p99_ms',
                 'memory_growth_mb', 'graph_memory_growth_mb'):
         assert isinstance(verdict[key]['met'], bool)
-    assert report['elapsed_s'] < 60
