@@ -841,7 +841,9 @@ def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
                 Parameter('chunk_size', value=50 if rate else chunk),
                 Parameter('start_offset_s', value=offset), Parameter('publish_clock', value=False),
                 Parameter('pace_topics', value=[LIMB]), Parameter('max_ahead_s', value=2.0),
-                Parameter('wait_for_subscribers', value=2)])
+                Parameter('wait_for_subscribers', value=2),
+                # the first pass waits for the graph between processes to connect
+                Parameter('start_settle_s', value=3.0 if rate else 0.0)])
             executor.add_node(play)
             _spin(executor, lambda: all(listener.count_publishers(t) >= 1
                                         for t in (FORCE, LIMB, BEATS)), 30.0)

@@ -14,7 +14,9 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
 * ``start_offset_s``: skip this much of the bag's start (s of data).
 * ``loop``: play again from the start; sample indices and stamps keep increasing across
   passes so downstream sees one continuous stream.
-* ``wait_for_subscribers``: start only once this many subscribers are connected.
+* ``wait_for_subscribers``: start only once this many subscribers are connected (and, when one
+  is in another process, ``start_settle_s`` (3 s) later, so that the graph between processes
+  is connected too).
 * ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, like
   ``ros2 bag play --clock``, for nodes running with ``use_sim_time``.
 
@@ -37,6 +39,12 @@ import bcg_msgs_py as bm
 from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative
 
 __all__ = ['PlaybackNode', 'main']
+
+START_SETTLE_S = 3.0
+"""Default ``start_settle_s``: with ``wait_for_subscribers`` and a subscriber in another
+process, start this long (wall s) after they are connected, so that the rest of the graph
+(node to node, across processes) is connected too before data flows: DDS discovery between
+processes took up to 1-3 s here, and volatile topics lose what is published before."""
 
 PACE_STALL_S = 1.0
 """Rate 0: when the pace topics have not moved for this long (wall s) while playback waits,
@@ -137,6 +145,9 @@ class PlaybackNode(BcgNode):
             Param('wait_for_subscribers', 0, 'do not start before the output topic has this '
                   'many subscribers (volatile topics lose what is sent before they connect)',
                   lambda v: None if v >= 0 else f'must be >= 0, got {v}'),
+            Param('start_settle_s', START_SETTLE_S, 'with wait_for_subscribers and a '
+                  'subscriber in another process: start this long (s) after they are '
+                  'connected, so the graph between processes is connected too', non_negative),
             Param('max_ahead_s', 5.0, 'rate 0: most data (s) published ahead of the pace topics',
                   lambda v: None if v > 0 else f'must be > 0, got {v}'),
         ], **kwargs)
@@ -170,6 +181,7 @@ class PlaybackNode(BcgNode):
         self.finished = False
         self.done = False
         self._settings()
+        self._settle_until: float | None = None     # start time once subscribers are there
         self._timer = self.create_timer(0.001, self._tick)
 
     def _settings(self) -> None:
@@ -229,6 +241,15 @@ class PlaybackNode(BcgNode):
         self._pace[topic] = self._pace.get(topic, 0) + len(msg)     # samples come out
         self._pace_moved = time.monotonic()
 
+    def _remote_subscribers(self) -> bool:
+        """Whether a subscriber of the output is in another process (another DDS
+        participant: the first 12 bytes of an endpoint GID name its participant)."""
+        topic = self._pub.topic_name
+        own = {bytes(i.endpoint_gid)[:12] for i in self.get_publishers_info_by_topic(topic)
+               if i.node_name == self.get_name()}
+        return any(bytes(i.endpoint_gid)[:12] not in own
+                   for i in self.get_subscriptions_info_by_topic(topic))
+
     def _may_publish(self, chunk: _Chunk) -> bool:
         rate = self._rate
         if rate > 0:
@@ -260,9 +281,16 @@ class PlaybackNode(BcgNode):
             return
         if self._t0 is None and self._pub.get_subscription_count() < self._wait_for:
             return
+        if self._t0 is None and self._wait_for:
+            if self._settle_until is None:
+                self._settle_until = time.monotonic() + (
+                    self.param('start_settle_s') if self._remote_subscribers() else 0.0)
+            if time.monotonic() < self._settle_until:
+                return
         if self._t0 is None and self._next is not None:
             self._t0 = (time.monotonic(), self._next.stamp_ns)
             self._first_index = self._next.first
+            self._pace_moved = self._t0[0]     # a pacing stall counts from the start too
         budget = 1 if self._rate == 0 and not self._pace_list else 1000
         while self._next is not None and budget and self._may_publish(self._next):
             self._publish(self._next)

@@ -12,5 +12,6 @@ bp_playback:
     pace_topics: [/bcg/limb]  # rate 0: stay at most max_ahead_s ahead of these streams
     max_ahead_s: 5.0
     wait_for_subscribers: 0
+    start_settle_s: 3.0     # a subscriber in another process: start this long after they connect
     qos_reliability: reliable
     qos_depth: 1000
