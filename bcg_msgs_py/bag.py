@@ -30,7 +30,7 @@ from rosbags.rosbag2 import WriterError
 from bcg_msgs_py.typestore import typestore
 
 __all__ = ['BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'TopicInfo', 'bag_info',
-           'read_messages']
+           'read_messages', 'read_raw']
 
 
 class BagError(Exception):
@@ -279,23 +279,43 @@ def read_messages(path: str | Path, topics: Sequence[str] | None = None, *,
             if not conns:
                 raise BagError(f'{path} has no topic of type {", ".join(sorted(wanted))}; '
                                f'it holds: {listing}')
-        count = 0
-        messages = reader.messages(connections=conns)
-        while True:
-            try:
-                conn, log_time, raw = next(messages)
-            except StopIteration:
-                break
-            except Exception as exc:  # a corrupt chunk: say where, never a bare traceback
-                raise BagError(f'{path}: cannot read past message {count} ({exc}); the bag is '
-                               'damaged: bcg bag repair recovers the messages before the '
-                               'damage') from exc
+        for conn, log_time, raw in _guarded(path, reader.messages(connections=conns)):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:  # a corrupt message: say which, never a bare traceback
                 raise BagError(f'{path}: message on {conn.topic} at {log_time} ns does not '
                                f'decode as {conn.msgtype}: {exc}') from exc
-            count += 1
             yield BagMessage(conn.topic, conn.msgtype, log_time, msg)
     finally:
         reader.close()
+
+
+def read_raw(path: str | Path, topic: str) -> Iterator[tuple[int, bytes]]:
+    """Yield ``(log_time_ns, CDR bytes)`` of one topic's messages, lazily, in log-time order.
+
+    For readers that decode the bytes themselves (the playback node); a damaged bag raises
+    :class:`BagError` like :func:`read_messages`.
+    """
+    reader = _open(path)
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for _conn, log_time, raw in _guarded(path, reader.messages(connections=conns)):
+            yield log_time, bytes(raw)
+    finally:
+        reader.close()
+
+
+def _guarded(path: str | Path, messages: Iterator[Any]) -> Iterator[Any]:
+    """A reader's message iterator, with a damaged chunk turned into one clear BagError."""
+    count = 0
+    while True:
+        try:
+            item = next(messages)
+        except StopIteration:
+            return
+        except Exception as exc:  # a corrupt chunk: say where, never a bare traceback
+            raise BagError(f'{path}: cannot read past message {count} ({exc}); the bag is '
+                           'damaged: bcg bag repair recovers the messages before the '
+                           'damage') from exc
+        count += 1
+        yield item

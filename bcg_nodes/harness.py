@@ -7,7 +7,7 @@ For tests and scripts; no launch system::
     beats = result.messages['/bcg/beats']
 
 Every node runs on one executor (``SingleThreadedExecutor``, or rclpy's
-``EventsExecutor`` with ``executor='events'``; never ``MultiThreadedExecutor``, which
+``EventsExecutor`` with ``executor='events'``; never rclpy's multi-threaded executor, which
 is unusable with these wheels, DESIGN.md). A collector node subscribes to the graph's topics
 and keeps every message it receives (rclpy messages, in arrival order). :meth:`Graph.feed`
 publishes arrays as pressure chunks when there is no playback node.

@@ -99,26 +99,13 @@ def rechunk(chunks: Iterator[_Chunk], size: int) -> Iterator[_Chunk]:
 def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
     """The PressureChunk messages of ``topic`` in a bag, in log-time order, decoded straight
     from their CDR bytes (lazily: one message at a time)."""
-    from bcg_msgs_py.bag import BagError, _open
-    reader = _open(path)
-    try:
-        conns = [c for c in reader.connections if c.topic == topic]
-        messages = reader.messages(connections=conns)
-        while True:
-            try:
-                conn, log_time, data = next(messages)
-            except StopIteration:
-                break
-            except Exception as exc:   # a damaged chunk: say so, never a bare traceback
-                raise BagError(f'{path}: the bag is damaged ({exc}); bcg bag repair '
-                               'recovers the messages before the damage') from exc
-            try:
-                yield bm.chunk_from_cdr(bm.PRESSURE_CHUNK, bytes(data))
-            except Exception as exc:   # a corrupt message: say which
-                raise BagError(f'{path}: message on {topic} at {log_time} ns does not decode '
-                               f'as {bm.PRESSURE_CHUNK}: {exc}') from exc
-    finally:
-        reader.close()
+    from bcg_msgs_py.bag import BagError, read_raw
+    for log_time, data in read_raw(path, topic):
+        try:
+            yield bm.chunk_from_cdr(bm.PRESSURE_CHUNK, data)
+        except Exception as exc:   # a corrupt message: say which
+            raise BagError(f'{path}: message on {topic} at {log_time} ns does not decode '
+                           f'as {bm.PRESSURE_CHUNK}: {exc}') from exc
 
 
 class PlaybackNode(BcgNode):
