@@ -27,7 +27,7 @@ import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
-from bcg_nodes.core.onsets import FlaggedSpan
+from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
 
 PRESSURE = '/bp/aortic'

@@ -189,7 +189,7 @@ def _features(args: argparse.Namespace) -> int:
         print(json.dumps(_jsonable({
             'summary': summary, 'simulated': feats.simulated, 'sample_rate_hz': feats.sample_rate,
             'flagged_spans': [{'start_s': s.start / feats.sample_rate,
-                               'end_s': s.end / feats.sample_rate, 'reason': s.reason}
+                               'end_s': s.stop / feats.sample_rate, 'reason': s.reason}
                               for s in feats.spans],
             'stream': {'gaps': feats.stream.gaps,
                        'duplicate_chunks': feats.stream.duplicate_chunks}})))
@@ -232,7 +232,7 @@ def _print_summary(bag: Path, feats, summary: dict, source: str = '') -> None:
     print(f'beats: {summary["beats"]} ({summary["valid_beats"]} valid), heart rate '
           f'{summary["heart_rate_bpm"]["mean"] or float("nan"):.1f} bpm')
     for span in feats.spans:
-        print(f'flagged: {span.start / feats.sample_rate:8.2f}-{span.end / feats.sample_rate:8.2f}'
+        print(f'flagged: {span.start / feats.sample_rate:8.2f}-{span.stop / feats.sample_rate:8.2f}'
               f' s  {span.reason}')
     for name, sig in summary['signals'].items():
         scale, unit = _TABLE_UNITS[sig['unit']]

@@ -93,7 +93,7 @@ def real_record() -> dict | None:
     got = np.array([o.time for o in onsets])
     pat = np.array([np.min((t - r)[(t - r) > 0.03]) for t in got if np.any((t - r) > 0.03)])
     delay = float(np.median(pat))
-    bad = [(s.start / fs - 0.5, s.end / fs + 0.5) for s in spans]
+    bad = [(s.start / fs - 0.5, s.stop / fs + 0.5) for s in spans]
 
     def clean(t: float) -> bool:
         return not any(a <= t <= b for a, b in bad)
@@ -105,7 +105,7 @@ def real_record() -> dict | None:
                     ref)
     return {'counted_beats': counted, 'record': RECORD.name, 'r_peaks': int(r.size), 'r_to_foot_median_ms': delay * 1e3,
             'r_to_foot_sd_ms': float(np.std(pat[np.abs(pat - delay) < TOL]) * 1e3),
-            'flagged_spans_s': [(round(s.start / fs, 2), round(s.end / fs, 2), s.reason)
+            'flagged_spans_s': [(round(s.start / fs, 2), round(s.stop / fs, 2), s.reason)
                                 for s in spans],
             'beats': len(beats), 'valid_beats': sum(b.valid for b in beats),
             'invalid_beats': [(round(b.onset.time, 2), b.reason) for b in beats if not b.valid],

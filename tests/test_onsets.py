@@ -107,11 +107,11 @@ def test_artefacts_are_flagged_not_counted():
     assert (40.0, 'pressure outside the physiological range') in reasons
     assert (50.0, 'non-finite samples') in reasons
     for s in spans:
-        assert not any(s.start - 0.2 * fs <= o.index <= s.end for o in onsets), s
+        assert not any(s.start - 0.2 * fs <= o.index <= s.stop for o in onsets), s
     # beats elsewhere are all found
     got = np.array([o.time for o in onsets])
     clean = [t for t in gen.onset_times if t > 3.5 and not any(
-        s.start / fs - 1.2 <= t <= s.end / fs + 0.2 for s in spans)]
+        s.start / fs - 1.2 <= t <= s.stop / fs + 0.2 for s in spans)]
     se, _, _ = match(got, np.array(clean))
     assert se == 1.0
 
@@ -134,7 +134,7 @@ def test_all_bad_stream_and_empty_chunks():
     onsets, spans = det.process(np.full(1000, np.nan))
     o2, s2 = det.flush()
     assert onsets + o2 == []
-    assert [(s.start, s.end, s.reason) for s in spans + s2] == [(0, 1000, 'non-finite samples')]
+    assert [(s.start, s.stop, s.reason) for s in spans + s2] == [(0, 1000, 'non-finite samples')]
 
 
 def test_config_is_validated():
@@ -183,7 +183,7 @@ def test_real_recording():
     abp = rec.p_signal[:, rec.sig_name.index('ABP')] * MMHG
     beats, spans = segment_beats(abp, fs)
     # the flush / zeroing artefact of the first ~8.6 s is flagged, and nothing counted there
-    flagged = sum(s.n_samples for s in spans if s.end <= 9 * fs)
+    flagged = sum(s.n_samples for s in spans if s.stop <= 9 * fs)
     assert flagged >= 8.0 * fs
     assert all(b.onset.time > 8.6 for b in beats)
     # the disturbance near 250 s: its beats are flagged invalid

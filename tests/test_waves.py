@@ -155,7 +155,7 @@ def test_gaps_mark_beats_invalid_or_restart():
     an.add_limb(0, out.x5, out.a2)
     recs = an.add_pressure(0, waves.p0[:10000]) + an.add_pressure(10500, waves.p0[10500:])
     recs += an.flush()
-    assert any(s.reason == 'gap in the pressure stream' and (s.start, s.end) == (10000, 10500)
+    assert any(s.reason == 'gap in the pressure stream' and (s.start, s.stop) == (10000, 10500)
                for s in an.spans)
     assert not any(r.onset_sample_index < 10500 < r.onset_sample_index + r.duration * FS
                    for r in recs)

@@ -20,7 +20,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from bcg_nodes.core.beats import Beat, BeatConfig, BeatSegmenter
-from bcg_nodes.core.onsets import FlaggedSpan, OnsetConfig
+from bcg_nodes.core.onsets import OnsetConfig
+from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.waves import SIGNALS, SignalResult, SignalSpec, detect_waves
 
 __all__ = ['BeatRecord', 'WaveAnalyzer', 'analyse']
@@ -200,7 +201,7 @@ class WaveAnalyzer:
     def _take(self, beats: list[Beat], spans: list[FlaggedSpan]) -> None:
         o = self._p_origin or 0
         self._queue += [_shift(b, o, self.sample_rate) for b in beats]
-        self.spans += [FlaggedSpan(s.start + o, s.end + o, s.reason) for s in spans]
+        self.spans += [replace(s, start=s.start + o, stop=s.stop + o) for s in spans]
 
     def _emit(self) -> list[BeatRecord]:
         out: list[BeatRecord] = []

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from bcg_nodes.core.onsets import FlaggedSpan, Onset, OnsetConfig, OnsetDetector, savgol
+from bcg_nodes.core.onsets import Onset, OnsetConfig, OnsetDetector, savgol
+from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
@@ -164,7 +165,7 @@ class BeatSegmenter:
         if drop:
             self._buf = self._buf[drop:]
             self._buf_base += drop
-        out_spans.sort(key=lambda s: (s.start, s.end))
+        out_spans.sort(key=lambda s: (s.start, s.stop))
         return beats, out_spans
 
     def _judge(self, onset: Onset, nxt: Onset) -> Beat:

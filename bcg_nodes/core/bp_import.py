@@ -62,6 +62,7 @@ from scipy import ndimage
 from bcg_nodes.core.bp import AorticWaves, TravelModel, diastolic_baseline, propagate
 from bcg_nodes.core.units import (PRESSURE_UNITS, UnknownUnitError, mmhg_to_pa, pa_to_mmhg,
                                   pressure_unit, to_pa)
+from bcg_nodes.core.spans import FlaggedSpan
 
 __all__ = [
     'MIN_DURATION',
@@ -96,34 +97,6 @@ class BPImportError(ValueError):
 
 class IrregularSamplingWarning(UserWarning):
     """A CSV with irregular time stamps was resampled onto a uniform grid."""
-
-
-@dataclass(frozen=True)
-class FlaggedSpan:
-    """Samples ``start <= n < stop`` where the record is not to be trusted.
-
-    Attributes
-    ----------
-    start, stop : int
-        First sample and one past the last.
-    reason : str
-        One of ``nan_interpolated``, ``nan_gap``, ``implausible_low``, ``implausible_high``,
-        ``no_pulsatility``, ``slew``, ``travel_warmup`` (see the module docstring).
-    channel : str
-        ``'p0'``, ``'p1'``, ``'p2'`` (the measured channel it was found in) or ``'all'``.
-    detail : str
-        Human-readable specifics (values in mmHg).
-    """
-
-    start: int
-    stop: int
-    reason: str
-    channel: str
-    detail: str
-
-    def seconds(self, fs: float, start_time: float = 0.0) -> tuple[float, float]:
-        """(start, end) of the span in s: ``start_time + start / fs``, ``... + stop / fs``."""
-        return start_time + self.start / fs, start_time + self.stop / fs
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ import numpy as np
 from scipy import signal
 
 from bcg_nodes.core.checks import positive_fields
+from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
 __all__ = ['FlaggedSpan', 'Onset', 'OnsetConfig', 'OnsetDetector', 'detect_onsets', 'savgol']
@@ -125,19 +126,6 @@ class Onset:
     time: float
     upstroke_index: int
     pulse_pa: float
-
-
-@dataclass(frozen=True)
-class FlaggedSpan:
-    """A span of samples flagged as artefact: ``[start, end)`` sample indices and the reason."""
-
-    start: int
-    end: int
-    reason: str
-
-    @property
-    def n_samples(self) -> int:
-        return self.end - self.start
 
 
 _REASONS = {1: 'non-finite samples', 2: 'pressure outside the physiological range',

@@ -15,7 +15,7 @@ import numpy as np
 from bcg_nodes.core.aorta import AortaParams, ascending_component, descending_component
 from bcg_nodes.core.analysis import BeatRecord, analyse
 from bcg_nodes.core.body import BodyParams
-from bcg_nodes.core.onsets import FlaggedSpan
+from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.streaming import simulate as body_response
 
 __all__ = ['ModelParams', 'Simulation', 'run_model']
