@@ -135,6 +135,7 @@ class Graph:
             raise
         self._collector = Node('bcg_harness', context=self.context)
         self.messages: dict[str, list[Any]] = defaultdict(list)
+        self.received: dict[str, int] = defaultdict(int)   # kept when messages are popped
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         classes = importlib.import_module('bcg_msgs.msg')
@@ -142,10 +143,14 @@ class Graph:
         for topic in collect:
             cls = getattr(classes, _TYPES.get(topic, 'PressureChunk'))
             self._collector.create_subscription(
-                cls, topic, lambda m, t=topic: self.messages[t].append(m), qos)
+                cls, topic, lambda m, t=topic: self._collect(t, m), qos)
         self._feeder = self._collector.create_publisher(classes.PressureChunk, PRESSURE, qos)
         for node in (*self.nodes.values(), self._collector):
             self.executor.add_node(node)
+
+    def _collect(self, topic: str, message: Any) -> None:
+        self.messages[topic].append(message)
+        self.received[topic] += 1
 
     # -- driving --------------------------------------------------------------------------
 
@@ -211,11 +216,11 @@ class Graph:
             checks.append(n['body'].counters['force_end_markers'] > 0)
             if LIMB in self._collected:
                 checks.append(any(len(m.scale_displacement) == 0
-                                  for m in self.messages[LIMB][-2:]))
+                                  for m in self.messages.get(LIMB, [])[-2:]))
         if 'wave_analysis' in n:
             w = n['wave_analysis']
             checks.append(w.counters['ends_of_stream'] > 0
-                          and len(self.messages[BEATS]) >= w.counters['beats'])
+                          and self.received[BEATS] >= w.counters['beats'])
         return all(checks)
 
     def run(self, *, beats: int | None = None, end_of_stream: bool = True,
@@ -227,7 +232,7 @@ class Graph:
         def done() -> bool:
             if until is not None and until():
                 return True
-            if beats is not None and len(self.messages[BEATS]) >= beats:
+            if beats is not None and self.received[BEATS] >= beats:
                 return True
             return end_of_stream and beats is None and until is None and self.ended()
         if not self.spin_until(done, timeout):

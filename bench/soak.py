@@ -42,6 +42,17 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def unmatched(reference: np.ndarray, found: np.ndarray, tolerance_s: float) -> list[float]:
+    """Reference times (s, sorted) with no found time (s, sorted) within ``tolerance_s``."""
+    if found.size == 0:
+        return reference.tolist()
+    i = np.clip(np.searchsorted(found, reference), 1, found.size - 1)
+    nearest = np.minimum(np.abs(found[i - 1] - reference), np.abs(found[i] - reference))
+    if found.size == 1:
+        nearest = np.abs(found[0] - reference)
+    return reference[nearest > tolerance_s].tolist()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--hours', type=float, default=24.0)
@@ -65,7 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     with Graph(nodes=('aorta', 'body', 'wave_analysis'), collect=(LIMB, BEATS)) as graph:
         graph.wait_for_connections()
         limb_seen = {'samples': 0}
-        graph.wait_for_connections()
+        onset_list: list[float] = []                    # 8 bytes a beat, not a message
+        valid_count = [0]
+
+        def take_beats() -> None:
+            for b in graph.messages.pop(BEATS, []):
+                onset_list.append(b.onset_time)
+                valid_count[0] += bool(b.valid)
         for start in range(0, n_total, block):
             t = np.arange(start, min(start + block, n_total)) / fs
             p0 = bp.evaluate_p0(t, schedule, shape)
@@ -75,29 +92,30 @@ def main(argv: list[str] | None = None) -> int:
             p2 = base + travel.ppa * (raw2 - base)
             graph.feed(p0, p1, p2, fs, chunk_size=args.chunk, first_sample_index=start,
                        start_ns=round(start / fs * 1e9), end=start + block >= n_total)
-            graph.messages.pop(LIMB, None)              # keep the collector's memory flat
+            if start + block < n_total:                 # keep the collector's memory flat
+                graph.messages.pop(LIMB, None)          # (the end marker stays for ended())
+            take_beats()
             done_s = (start + t.size) / fs
             memory.append((done_s / 3600.0, rss_mb()))
             wall = time.monotonic() - t0
             print(f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
                   f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
-                  f'{len(graph.messages.get(BEATS, []))} beats', end='', file=sys.stderr,
+                  f"{graph.nodes['wave_analysis'].counters['beats']} beats", end='', file=sys.stderr,
                   flush=True)
         graph.run(timeout=600)
+        take_beats()
         body = graph.nodes['body'].counters
         wave = graph.nodes['wave_analysis'].counters
-        beats = graph.messages.get(BEATS, [])
         limb_seen['samples'] = body['limb_samples']
     print(file=sys.stderr)
     wall = time.monotonic() - t0
     warm = memory[len(memory) // 10]                   # after the first tenth (warm-up)
     growth = memory[-1][1] - warm[1]
-    onsets = sorted(b.onset_time for b in beats)
+    onsets = np.sort(np.asarray(onset_list))
     ref = schedule.onset_times[(schedule.onset_times >= 0) & (schedule.onset_times < total_s)]
     # a beat is complete when its successor's foot and upstroke (0.2 s) are in the stream
     complete = ref[:-1][ref[1:] <= total_s - 0.2]
-    missing = [float(t) for t in complete if not onsets or
-               np.min(np.abs(np.asarray(onsets) - t)) > 0.03]
+    missing = unmatched(complete, onsets, tolerance_s=0.03)
     result = {
         'hours': args.hours, 'sample_rate_hz': fs, 'chunk': args.chunk, 'wall_s': wall,
         'real_time_factor': total_s / wall, 'samples_in': n_total,
@@ -105,12 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         'messages_lost': int(n_total - limb_seen['samples']),
         'gaps_seen': int(body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps']),
         'beats_generated': beats_in, 'complete_beats': int(complete.size),
-        'features': len(beats),
-        'valid_features': int(sum(b.valid for b in beats)),
+        'features': int(onsets.size),
+        'valid_features': int(valid_count[0]),
         'beats_not_found_s': missing[:20],
         'rss_mb': {'start': memory[0][1], 'after_warm_up': warm[1], 'end': memory[-1][1]},
         'rss_growth_mb': growth,
-        'pass': bool(n_total == limb_seen['samples'] and len(beats) == complete.size
+        'pass': bool(n_total == limb_seen['samples'] and onsets.size == complete.size
                      and not missing and growth < 10.0)}
     if args.json:
         print(json.dumps(result))
