@@ -74,10 +74,14 @@ def assert_same_beats(received, records, tol=1e-9):
                 assert g == w, (key, g, w)
 
 
-@pytest.mark.parametrize('chunk_size, rate', [(50, 0.0), (7, 0.0), (333, 0.0), (50, 8.0)])
-def test_graph_equals_offline_core(bp_bag, offline, chunk_size, rate):
+@pytest.mark.parametrize('chunk_size, rate, batch_s', [
+    (50, 0.0, 0.1), (7, 0.0, 0.1), (333, 0.0, 0.1), (50, 8.0, 0.1), (7, 0.0, 0.0),
+    (50, 0.0, 1.5)])
+def test_graph_equals_offline_core(bp_bag, offline, chunk_size, rate, batch_s):
+    """Any chunk size, rate and analysis batch: the offline core's samples and features."""
     sim, records = offline
-    params = {'bp_playback': {'bag': str(bp_bag), 'rate': rate, 'chunk_size': chunk_size}}
+    params = {'bp_playback': {'bag': str(bp_bag), 'rate': rate, 'chunk_size': chunk_size},
+              'wave_analysis': {'batch_s': batch_s}}
     with Graph(params=params) as g:
         result = g.run(timeout=120)
     limb = result.chunks(LIMB)

@@ -10,18 +10,30 @@ Gaps in any stream, repeated samples, flagged artefact spans: see the analyzer; 
 diagnostics (``flagged_spans``, ``invalid_beats``). A sample-rate change restarts the
 analysis. When all three streams have sent their end-of-stream marker (an empty chunk), the
 last beats are finished and published.
+
+Batching: chunks are held per stream and analysed together once every stream has brought
+``batch_s`` of new samples (or one stream 2 s, so a silent stream cannot stall the others),
+and before any gap, rate change, restart or end. The analysis is the same however the
+streams are cut (the analyzer works by sample index), so batching changes when beats come,
+not what they are: a feature message is at most ``batch_s`` later (the beat is final 0.40 s
+after its end anyway), and the per-call cost of the analysis is paid once per batch instead of
+once per chunk (at 10-sample chunks that is most of it). ``batch_s`` 0 analyses as soon as
+the three streams have each brought new samples. In one process the analysis then runs after
+the limb chunk of the cycle is published, never ahead of it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
-from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param
+from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param, non_negative
 
 __all__ = ['WaveAnalysisNode', 'main']
 
@@ -35,6 +47,8 @@ class WaveAnalysisNode(BcgNode):
             Param('limb_topic', '/bcg/limb', 'LimbBcgChunk topic', read_only=True),
             Param('force_topic', '/bcg/force', 'ForceChunk topic', read_only=True),
             Param('output_topic', '/bcg/beats', 'BeatFeatures topic', read_only=True),
+            Param('batch_s', 0.1, 'analyse once every stream has this much new data (s; 0: '
+                  'as soon as each has some); delays features by at most this', non_negative),
         ], **kwargs)
         from bcg_msgs.msg import BeatFeatures, ForceChunk, LimbBcgChunk, PressureChunk
         self._analyzer: WaveAnalyzer | None = None
@@ -42,9 +56,12 @@ class WaveAnalysisNode(BcgNode):
                         for name in ('pressure', 'limb', 'force')}
         self._ended: set[str] = set()
         self._stream_start_ns: int | None = None    # stamp of the stream's sample index 0
-        self._deferred: list[tuple[int, Any]] = []   # pressure chunks not yet analysed
-        self._deferred_n = 0
-        self._defer_max = 2000                       # samples (2 s at the stream's rate)
+        # chunks not yet analysed, per stream (contiguous: an event drains them first)
+        self._pending: dict[str, list[tuple[int, dict[str, Any]]]] = {
+            name: [] for name in self._inputs}
+        self._pending_n = dict.fromkeys(self._inputs, 0)
+        self._batch_n = 1                            # samples (batch_s at the stream's rate)
+        self._hold_max = 2000                        # samples (2 s at the stream's rate)
         self._frame = ''
         qos = self.qos()
         self._pub = self.create_publisher(BeatFeatures, self.param('output_topic'), qos)
@@ -58,16 +75,26 @@ class WaveAnalysisNode(BcgNode):
                 lambda data, s=stream, t=msgtype: self._on_chunk(s, bm.chunk_from_cdr(t, data)),
                 qos, raw=True)
 
+    def on_parameters(self, changed: Mapping[str, Any]) -> None:
+        if 'batch_s' in changed and self._analyzer is not None:
+            self._set_batch(self._analyzer.sample_rate)
+
+    def _set_batch(self, fs: float) -> None:
+        self._batch_n = max(1, round(self.param('batch_s') * fs))
+        self._hold_max = max(self._batch_n, round(2.0 * fs))
+
     def _on_chunk(self, stream: str, msg: Any) -> None:
         """One chunk of ``stream`` (a message of either flavour or a decoded Chunk)."""
         first, arrays, event = self._inputs[stream].accept(msg)
         if event == 'repeat':
             return
+        if event:                               # gap, rate, restart, end: what came before
+            self._publish(self._drain())        # it is analysed first
         if event == 'end':
             self._ended.add(stream)
             if self._ended == set(self._inputs):
                 if self._analyzer is not None:
-                    self._publish(self._drain() + self._analyzer.flush())
+                    self._publish(self._analyzer.flush())
                 self._ended.clear()
                 self.counters['ends_of_stream'] += 1
             return
@@ -78,40 +105,36 @@ class WaveAnalysisNode(BcgNode):
             self._stream_start_ns = self._inputs['pressure'].stamp_ns(0)   # time of index 0
         if self._analyzer is None or (event in ('rate', 'restart') and stream == 'pressure'):
             if self._analyzer is not None:
-                self._publish(self._drain() + self._analyzer.flush())
+                self._publish(self._analyzer.flush())
             self._analyzer = WaveAnalyzer(float(msg.sample_rate))
-            self._defer_max = max(1, round(2.0 * float(msg.sample_rate)))
-        a = self._analyzer
+            self._set_batch(float(msg.sample_rate))
         if event == 'restart' and stream != 'pressure':
-            a.restart_signal(stream)            # its old samples belong to the old stream
-        if stream == 'pressure':
-            # The beat analysis of a pressure chunk runs when the limb / force samples of it
-            # come (they follow it down the graph, and no beat can be finished before they
-            # cover it): so in one process the body's chunk is never queued behind a beat's
-            # analysis. Results are the same (the analyzer aligns streams by index).
-            p0 = arrays['p0_inlet']
-            self._deferred.append((first, p0))
-            self._deferred_n += len(p0)
-            behind = min(self._inputs['limb'].next_index or 0,
-                         self._inputs['force'].next_index or 0)
-            if behind < first + len(p0) and self._deferred_n < self._defer_max:
-                return
-            beats = self._drain()
-        elif stream == 'limb':
-            beats = self._drain()
-            beats += a.add_limb(first, arrays['scale_displacement'], arrays['wrist_acceleration'])
-        else:
-            beats = self._drain()
-            beats += a.add_force(first, arrays['force'])
-        self._publish(beats)
+            self._analyzer.restart_signal(stream)   # its old samples belong to the old stream
+        self._pending[stream].append((first, arrays))
+        self._pending_n[stream] += len(next(iter(arrays.values())))
+        n = self._pending_n.values()
+        if min(n) >= self._batch_n or max(n) >= self._hold_max:
+            self._publish(self._drain())
 
     def _drain(self) -> list[BeatRecord]:
-        """Feed the deferred pressure chunks to the analyzer, in order."""
+        """Feed the held chunks to the analyzer, one call per stream; the beats done."""
         beats: list[BeatRecord] = []
-        for first, p0 in self._deferred:
-            beats += self._analyzer.add_pressure(first, p0)
-        self._deferred.clear()
-        self._deferred_n = 0
+        a = self._analyzer
+        for stream, held in self._pending.items():
+            if not held:
+                continue
+            first = held[0][0]
+            joined = {k: held[0][1][k] if len(held) == 1 else
+                      np.concatenate([arrays[k] for _, arrays in held]) for k in held[0][1]}
+            if stream == 'pressure':
+                beats += a.add_pressure(first, joined['p0_inlet'])
+            elif stream == 'limb':
+                beats += a.add_limb(first, joined['scale_displacement'],
+                                    joined['wrist_acceleration'])
+            else:
+                beats += a.add_force(first, joined['force'])
+            held.clear()
+            self._pending_n[stream] = 0
         return beats
 
     def _publish(self, beats: list[BeatRecord]) -> None:
