@@ -232,13 +232,15 @@ class WaveAnalyzer:
                 reasons.append(f'gap in the {stream} stream at samples {gap[0]}-{gap[1]}')
             if lo < buf.base:
                 reasons.append(f'the {stream} stream starts after this beat begins')
-                x = np.r_[np.full(buf.base - lo, np.nan), buf.window(buf.base, hi)]
+                x = np.concatenate((np.full(buf.base - lo, np.nan), buf.window(buf.base, hi)))
                 gap = (lo, buf.base)
             else:
                 x = buf.window(lo, hi)
-            if gap is None and not np.isfinite(x).all():
-                reasons.append(f'non-finite {stream} samples')
-            results[field] = detect_waves(np.nan_to_num(x), self.sample_rate,
+            if not math.isfinite(x @ x):         # the usual beat: all finite, one pass
+                if gap is None and not np.isfinite(x).all():
+                    reasons.append(f'non-finite {stream} samples')
+                x = np.nan_to_num(x)
+            results[field] = detect_waves(x, self.sample_rate,
                                           beat.onset.index - lo, self.specs[field],
                                           end=beat.end_index - lo)
         return BeatRecord(beat.number, beat.onset.sample_index, beat.onset.time, beat.duration_s,

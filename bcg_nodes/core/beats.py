@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from bcg_nodes.core.onsets import Onset, OnsetConfig, OnsetDetector, savgol
+from bcg_nodes.core.onsets import Onset, OnsetConfig, OnsetDetector, _median, savgol
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
@@ -182,7 +182,7 @@ class BeatSegmenter:
         diastolic = float(around.min())          # end-diastolic minimum at the foot
         systolic = float(seg.max())
         pulse = systolic - diastolic
-        median = float(np.median(self._periods)) if self._periods else None
+        median = _median(self._periods) if self._periods else None
         reason = ''
         if not cfg.min_period_s <= period <= cfg.max_period_s:
             reason = (f'beat duration {period:.2f} s outside '

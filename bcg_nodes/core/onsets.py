@@ -346,7 +346,7 @@ class OnsetDetector:
         if slope[k] <= 0:
             return None
         j = int(np.argmin(smooth[:k + 1]))                            # minimum before it
-        foot = float(np.clip(k + (smooth[j] - smooth[k]) / slope[k] * fs, j, k))
+        foot = min(float(k), max(float(j), k + float((smooth[j] - smooth[k]) / slope[k] * fs)))
         self._peaks = (self._peaks + [peak])[-8:]
         index = start + foot
         return Onset(index, int(round(index)), index / fs, start + k,
@@ -416,9 +416,9 @@ def _savgol_operator(window: int, polyorder: int, deriv: int, delta: float
 def savgol(x: np.ndarray, window: int, polyorder: int, deriv: int = 0,
            delta: float = 1.0) -> np.ndarray:
     """``scipy.signal.savgol_filter(x, window, polyorder, deriv, delta, mode='interp')`` for
-    a 1-D float64 ``x``: the same interior (scipy's coefficients and convolution), the
-    edges from the same least-squares polynomial by a cached linear map (to rounding,
-    ~1e-15 relative) instead of a polyfit per call."""
+    a 1-D float64 ``x``, to rounding (~1e-15 relative): scipy's coefficients, the interior
+    by direct convolution, the edges from the same least-squares polynomial by a cached
+    linear map instead of a polyfit per call."""
     from scipy.ndimage import convolve1d
     x = np.asarray(x, dtype=np.float64)
     if window > x.size:
@@ -426,8 +426,12 @@ def savgol(x: np.ndarray, window: int, polyorder: int, deriv: int = 0,
                          "the size of x.")
     coeffs, head, tail = _savgol_operator(int(window), int(polyorder), int(deriv),
                                           float(delta))
-    y = convolve1d(x, coeffs, mode='constant')
     half = window // 2
+    if window % 2:                   # the interior by numpy's direct convolution (cheaper
+        y = np.empty(x.size)         # per call than ndimage's; equal to rounding)
+        y[half:x.size - half] = np.convolve(x, coeffs, 'valid')
+    else:
+        y = convolve1d(x, coeffs, mode='constant')
     if half:
         y[:half] = head @ x[:window]
         y[x.size - half:] = tail @ x[x.size - window:]

@@ -688,7 +688,8 @@ class StreamingBodyFilter:
         self._keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * self.fs) + 1)
         self._tail = np.zeros(_HISTORY)   # inputs from 5 before the anchor on
         self._since = 0                   # outputs emitted after the anchor
-        self._recent = np.zeros(0)
+        self._recent_parts: list[NDArray[np.float64]] = []   # the last inputs (>= _keep)
+        self._recent_n = 0
         self._n_in = 0
         self._n_out = 0
 
@@ -734,12 +735,13 @@ class StreamingBodyFilter:
             track.modal = _modal(track.modal.disc.params, fs, self._outputs)
             track.q = track.modal.to_modes(z)
         t_new = -np.arange(_HISTORY - 1, -1, -1) / fs
-        if self._recent.size:
-            t_old = (np.arange(self._recent.size) - (self._recent.size - 1)) / old_fs
-            self._tail = np.interp(t_new, t_old, self._recent)
+        recent = self._recent()
+        if recent.size:
+            t_old = (np.arange(recent.size) - (recent.size - 1)) / old_fs
+            self._tail = np.interp(t_new, t_old, recent)
         else:
             self._tail = np.zeros(_HISTORY)
-        self._recent = self._tail.copy()
+        self._recent_parts, self._recent_n = [self._tail.copy()], self._tail.size
         self._keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * fs) + 1)
         self._n_in = self._n_out = 0
         return tail
@@ -778,20 +780,55 @@ class StreamingBodyFilter:
         """
         u = self._check_chunk(chunk)
         self._n_in += u.size
-        keep = self._keep
-        if u.size >= keep:
-            self._recent = u[-keep:].copy()
-        elif u.size:
-            self._recent = np.concatenate([self._recent, u])[-keep:]
         if u.size > 2 * _RUN_BLOCK:
+            self._remember(u[-self._keep:].copy())
             return self._emit_long(u, dest)
+        n = self._tail.size + u.size - _WINDOW + 1     # outputs after the anchor
+        if dest is None and self._since < n <= _DIRECT and len(self._tracks) == 1:
+            return self._emit_short(u, n)
         buf = np.concatenate([self._tail, u])
-        if buf.size - _WINDOW + 1 <= self._since:
+        self._remember(buf[self._tail.size:])
+        if n <= self._since:
             self._tail = buf
             return self._pack(np.zeros((len(self._outputs), 0)))
         return self._emit(buf, dest)
 
     # -- internals ------------------------------------------------------------------------
+    def _emit_short(self, u: NDArray[np.float64], n: int) -> StreamOutput:
+        """The usual streaming chunk, at most 64 outputs after the anchor and one model:
+        :meth:`_Modal.run`'s direct case (the same products, so the same numbers), built
+        straight into one vector ``[q, tail, u, zeros]``; the anchor moves to its end."""
+        track = self._tracks[0]
+        modal = track.modal
+        nm2, t, p, since = 2 * modal.nm, self._tail.size, modal.n_out, self._since
+        v = np.zeros(modal.direct.shape[2])
+        v[:nm2] = track.q.view(np.float64)
+        v[nm2:nm2 + t] = self._tail
+        end = nm2 + t + u.size
+        v[nm2 + t:end] = u
+        self._remember(v[nm2 + t:end])
+        y = (modal.direct2[since * p:n * p] @ v).reshape(n - since, p).T
+        track.q = (modal.advance[n - 1] @ v).view(complex)
+        self._tail = v[nm2 + n:end].copy()
+        self._since = 0
+        return self._pack(y)
+
+    def _remember(self, x: NDArray[np.float64]) -> None:
+        """Keep the last :attr:`_keep` inputs (for a sample-rate change); ``x`` is ours."""
+        if x.size >= self._keep:
+            self._recent_parts, self._recent_n = [x], x.size
+            return
+        self._recent_parts.append(x)
+        self._recent_n += x.size
+        while self._recent_n - self._recent_parts[0].size >= self._keep:
+            self._recent_n -= self._recent_parts.pop(0).size
+
+    def _recent(self) -> NDArray[np.float64]:
+        """The last :attr:`_keep` inputs (fewer at the stream start)."""
+        if not self._recent_parts:
+            return np.zeros(0)
+        return np.concatenate(self._recent_parts)[-self._keep:]
+
     def _check_chunk(self, chunk: ArrayLike) -> NDArray[np.float64]:
         if type(chunk) is np.ndarray and chunk.dtype == np.float64 and chunk.ndim == 1:
             if math.isfinite(chunk @ chunk):   # the usual case: all finite, one pass

@@ -200,16 +200,18 @@ def _extremum(x: np.ndarray, lo: int, hi: int, polarity: int) -> tuple[float, fl
     lo, hi = max(lo, 1), min(hi, x.size - 2)
     if hi < lo:
         return None
-    s = polarity * x[lo - 1:hi + 2]
+    s = x[lo - 1:hi + 2] if polarity > 0 else -x[lo - 1:hi + 2]
     mid = s[1:-1]
     is_turn = (mid > s[:-2]) & (mid >= s[2:])
-    if not is_turn.any():
+    # the largest turning value, first one on ties (as argmax over the turns alone)
+    k = int(np.argmax(np.where(is_turn, mid, -np.inf)))
+    if not is_turn[k]:
         return None
-    k = int(np.flatnonzero(is_turn)[np.argmax(mid[is_turn])]) + lo
-    a, b, c = x[k - 1], x[k], x[k + 1]
+    k += lo
+    a, b, c = float(x[k - 1]), float(x[k]), float(x[k + 1])
     denom = a - 2 * b + c
-    shift = 0.0 if denom == 0 else float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5))
-    return k + shift, float(b - 0.25 * (a - c) * shift)
+    shift = 0.0 if denom == 0 else min(0.5, max(-0.5, 0.5 * (a - c) / denom))
+    return k + shift, b - 0.25 * (a - c) * shift
 
 
 def _missing(w: WaveSpec, reason: str) -> WaveResult:
