@@ -81,3 +81,36 @@ def _mark(ax: plt.Axes, waves: Sequence, scale: float) -> None:
         ax.annotate(w.label, (t, y), textcoords='offset points',
                     xytext=(0, 7 if w.polarity > 0 else -13), ha='center', color='tab:red',
                     fontweight='bold')
+
+
+def plot_soak(hours: Sequence[float], rss_mb: Sequence[float], features: Sequence[int],
+              path: str | Path, *, title: str = 'soak') -> Path:
+    """Peak RSS (MB) and beat features against hours of data replayed (one point per block).
+
+    Parameters
+    ----------
+    hours : sequence of float
+        Data replayed so far (h), one entry per generation block.
+    rss_mb : sequence of float
+        Peak resident set size of the process at that point (MB).
+    features : sequence of int
+        BeatFeatures messages received so far.
+    path : str or Path
+        PNG written here.
+    """
+    fig, (ax_mem, ax_beats) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    ax_mem.plot(hours, rss_mb, lw=1.2)
+    ax_mem.set_ylabel('peak RSS (MB)')
+    lo = min(rss_mb) if len(rss_mb) else 0.0
+    ax_mem.set_ylim(lo - 5, max(max(rss_mb, default=lo), lo + 20) + 5)
+    ax_mem.grid(alpha=0.3)
+    ax_beats.plot(hours, features, lw=1.2, color='tab:green')
+    ax_beats.set_ylabel('features (beats)')
+    ax_beats.set_xlabel('data replayed (h at 1 kHz)')
+    ax_beats.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

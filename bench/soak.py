@@ -1,6 +1,7 @@
 """Soak: hours of 1 kHz BP through the ROS graph as fast as it goes (not part of CI).
 
 Usage: .venv/bin/python bench/soak.py [--hours 24] [--fs 1000] [--chunk 100] [--json]
+                                      [--plot soak.png]
 
 Generates a continuous aortic pressure stream block by block (one beat schedule for the whole
 run, so blocks join without a seam; P1 and P2 as P0 delayed along the aorta, P2's pulse
@@ -12,7 +13,8 @@ process (paced on the limb stream, so nothing may drop), and checks at the end:
 * features: one BeatFeatures per complete generated beat (one whose successor's foot and
   upstroke lie in the stream), all valid.
 
-Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json).
+Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json, which
+also holds the RSS / feature series); ``--plot`` draws peak RSS and features against hours.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--chunk', type=int, default=100)
     parser.add_argument('--block-s', type=float, default=60.0, help='generation block (s)')
     parser.add_argument('--json', action='store_true')
+    parser.add_argument('--plot', type=Path, help='PNG of peak RSS and features over the run')
     args = parser.parse_args(argv)
     fs, total_s = args.fs, args.hours * 3600.0
     schedule = bp.beat_schedule(0.0, total_s, heart_rate_bpm=72.0, sbp=mmhg_to_pa(120),
@@ -96,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                 graph.messages.pop(LIMB, None)          # (the end marker stays for ended())
             take_beats()
             done_s = (start + t.size) / fs
-            memory.append((done_s / 3600.0, rss_mb()))
+            memory.append((done_s / 3600.0, rss_mb(), len(onset_list)))
             wall = time.monotonic() - t0
             print(f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
                   f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
@@ -128,13 +131,24 @@ def main(argv: list[str] | None = None) -> int:
         'beats_not_found_s': missing[:20],
         'rss_mb': {'start': memory[0][1], 'after_warm_up': warm[1], 'end': memory[-1][1]},
         'rss_growth_mb': growth,
+        'series': {'hours': [round(m[0], 4) for m in memory],
+                   'peak_rss_mb': [round(m[1], 2) for m in memory],
+                   'features': [m[2] for m in memory]},
         'pass': bool(n_total == limb_seen['samples'] and onsets.size == complete.size
                      and not missing and growth < 10.0)}
+    if args.plot:
+        from bcg_nodes.plots import plot_soak
+        plot_soak(*result['series'].values(), args.plot, title=(
+            f"soak: {args.hours:g} h of {fs:g} Hz BP, {result['messages_lost']} samples lost, "
+            f"{result['features']}/{result['complete_beats']} beats, RSS "
+            f"{growth:+.1f} MB after warm-up"))
+        print(f'plot: {args.plot}', file=sys.stderr)
     if args.json:
         print(json.dumps(result))
     else:
         for k, v in result.items():
-            print(f'{k:>18}: {v}')
+            if k != 'series':
+                print(f'{k:>18}: {v}')
     return 0 if result['pass'] else 1
 
 
