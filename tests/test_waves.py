@@ -160,3 +160,5 @@ def test_gaps_mark_beats_invalid_or_restart():
     assert not any(r.onset_sample_index < 10500 < r.onset_sample_index + r.duration * FS
                    for r in recs)
     assert max(r.onset_time for r in recs) > 25
+    # beat numbers go on over the gap: one number per beat, in order
+    assert [r.beat_index for r in recs] == list(range(len(recs)))

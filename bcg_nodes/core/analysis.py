@@ -141,6 +141,8 @@ class WaveAnalyzer:
         self._p_end = 0
         self._buffers = {name: _IndexedBuffer() for name in _SOURCES.values()}
         self._queue: list[Beat] = []
+        self._beats_seen = 0                      # beats numbered so far (over gaps too)
+        self._number_offset = 0                   # added to the segmenter's numbers
         self.spans: list[FlaggedSpan] = []       # flagged spans so far (stream indices)
 
     @property
@@ -162,7 +164,8 @@ class WaveAnalyzer:
             self._take(*self._segmenter.flush())
             self.spans.append(FlaggedSpan(self._p_end, first_sample_index,
                                           'gap in the pressure stream'))
-            self._segmenter.reset()
+            self._segmenter.reset()               # its numbers start at 0 again: continue
+            self._number_offset = self._beats_seen  # ours after the ones before the gap
             self._p_origin = first_sample_index
         self._p_end = first_sample_index + p0.size
         self._take(*self._segmenter.process(p0))
@@ -200,6 +203,9 @@ class WaveAnalyzer:
 
     def _take(self, beats: list[Beat], spans: list[FlaggedSpan]) -> None:
         o = self._p_origin or 0
+        if self._number_offset:
+            beats = [replace(b, number=b.number + self._number_offset) for b in beats]
+        self._beats_seen += len(beats)
         self._queue += [_shift(b, o, self.sample_rate) for b in beats]
         self.spans += [replace(s, start=s.start + o, stop=s.stop + o) for s in spans]
 

@@ -3,7 +3,9 @@
 # of the aortic-root pressure P0).
 
 std_msgs/Header header        # stamp = time of the beat onset; frame_id = subject / source id
-uint64 beat_index             # beats since the stream began (0-based)
+uint64 beat_index             # beats since the analysis began (0-based; continues over gaps;
+                              # a restarted analysis node starts at 0 again: onset_sample_index
+                              # identifies a beat across restarts)
 uint64 onset_sample_index     # sample index of the beat onset in the pressure stream
 float64 onset_time            # beat onset (s since the stream's first sample)
 float64 duration              # onset to next onset (s)
