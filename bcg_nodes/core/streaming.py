@@ -454,8 +454,20 @@ class _Modal:
         real[:, 1::2, 1::2] = t.real.transpose(0, 2, 1)
         self.group_scan_real = real
         self.group_step = np.exp(g_ * b * a)             # lambda^(B G)
+        self._stacked: dict[int, NDArray[np.float64]] = {}
         self._lf_b = np.array([1.0 + 0.0j])
         self._lf_a = [np.array([1.0 + 0.0j, -m]) for m in self.group_step]
+
+    def stacked(self, n: int) -> NDArray[np.float64] | None:
+        """``[direct2[:n p]; advance[n - 1]]``: outputs 0 .. n-1 after the anchor and the state
+        after them in one product. Built on first use for up to 4 run lengths (a stream of
+        fixed-size chunks uses one); None for others (memory stays bounded)."""
+        m = self._stacked.get(n)
+        if m is None and len(self._stacked) < 4:
+            m = np.concatenate([self.direct2[:n * self.n_out], self.advance[n - 1]])
+            m.setflags(write=False)
+            self._stacked[n] = m
+        return m
 
     def to_state(self, q: NDArray[np.complex128]) -> NDArray[np.float64]:
         return self.basis_re @ q.real - self.basis_im @ q.imag
@@ -807,8 +819,14 @@ class StreamingBodyFilter:
         end = nm2 + t + u.size
         v[nm2 + t:end] = u
         self._remember(v[nm2 + t:end])
-        y = (modal.direct2[since * p:n * p] @ v).reshape(n - since, p).T
-        track.q = (modal.advance[n - 1] @ v).view(complex)
+        both = None if since else modal.stacked(n)
+        if both is None:
+            y = (modal.direct2[since * p:n * p] @ v).reshape(n - since, p).T
+            track.q = (modal.advance[n - 1] @ v).view(complex)
+        else:                         # the usual case: one product for outputs and state
+            w = both @ v
+            y = w[:n * p].reshape(n, p).T
+            track.q = w[n * p:].view(complex)
         self._tail = v[nm2 + n:end].copy()
         self._since = 0
         return self._pack(y)
