@@ -8,10 +8,12 @@ run, so blocks join without a seam; P1 and P2 as P0 delayed along the aorta, P2'
 amplified about the beat's diastolic level), feeds it to aorta -> body -> wave_analysis in one
 process (paced on the limb stream, so nothing may drop), and checks at the end:
 
-* messages lost: every pressure sample comes out as limb BCG (sample indices complete);
+* messages lost: every pressure sample comes out as limb BCG (sample indices complete), and
+  the wave analysis takes in every pressure, force and limb sample (no gap in any stream);
 * memory: peak RSS after each hour of data; growth over the run < 10 MB;
 * features: one BeatFeatures per complete generated beat (one whose successor's foot and
-  upstroke lie in the stream), all valid.
+  upstroke lie in the stream), all valid, none that matches no generated beat (a beat whose
+  successor's foot lies in the last 0.2 s may or may not be found: counted apart).
 
 Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json, which
 also holds the RSS / feature series); ``--plot`` draws peak RSS and features against hours.
@@ -118,24 +120,33 @@ def main(argv: list[str] | None = None) -> int:
     ref = schedule.onset_times[(schedule.onset_times >= 0) & (schedule.onset_times < total_s)]
     # a beat is complete when its successor's foot and upstroke (0.2 s) are in the stream
     complete = ref[:-1][ref[1:] <= total_s - 0.2]
+    tail = ref[:-1][ref[1:] > total_s - 0.2]            # successor's upstroke cut: either way
     missing = unmatched(complete, onsets, tolerance_s=0.03)
+    spurious = unmatched(onsets, np.sort(np.concatenate([complete, tail])), tolerance_s=0.03)
     result = {
         'hours': args.hours, 'sample_rate_hz': fs, 'chunk': args.chunk, 'wall_s': wall,
         'real_time_factor': total_s / wall, 'samples_in': n_total,
         'limb_samples_out': limb_seen['samples'],
         'messages_lost': int(n_total - limb_seen['samples']),
-        'gaps_seen': int(body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps']),
+        'gaps_seen': int(body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps']
+                         + wave['force_gaps']),
+        'wave_analysis_samples_in': {k: int(wave[f'{k}_samples'])
+                                     for k in ('pressure', 'limb', 'force')},
         'beats_generated': beats_in, 'complete_beats': int(complete.size),
         'features': int(onsets.size),
         'valid_features': int(valid_count[0]),
         'beats_not_found_s': missing[:20],
+        'features_matching_no_beat_s': spurious[:20],
+        'tail_beats_found': int(onsets.size - complete.size + len(missing) - len(spurious)),
         'rss_mb': {'start': memory[0][1], 'after_warm_up': warm[1], 'end': memory[-1][1]},
         'rss_growth_mb': growth,
         'series': {'hours': [round(m[0], 4) for m in memory],
                    'peak_rss_mb': [round(m[1], 2) for m in memory],
                    'features': [m[2] for m in memory]},
-        'pass': bool(n_total == limb_seen['samples'] and onsets.size == complete.size
-                     and not missing and growth < 10.0)}
+        'pass': bool(n_total == limb_seen['samples'] and not missing and not spurious
+                     and all(wave[f'{k}_samples'] == n_total for k in ('pressure', 'limb', 'force'))
+                     and complete.size <= onsets.size <= complete.size + tail.size
+                     and valid_count[0] == onsets.size and growth < 10.0)}
     if args.plot:
         from bcg_nodes.plots import plot_soak
         plot_soak(*result['series'].values(), args.plot, title=(

@@ -455,12 +455,18 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
     assert len(beats) == len(expected) == len(records)       # the pressure never stopped
     for msg, rec in zip(beats, expected):
         assert_same_beat(msg, rec)
-    # beats over the missing samples are invalid, the gap named; all others valid
+    # beats over the missing samples are invalid, the gap named; those starting within
+    # SETTLE_S after it are invalid as 'settling' (the body filter restarted at rest: the
+    # analyzer's settle_s); all others valid
     touching = [b for b in beats if span(b)[0] < f and span(b)[1] > s]
     assert touching and all(not b.valid and 'gap in the' in b.invalid_reason
                             for b in touching), [(b.onset_sample_index, b.invalid_reason)
                                                  for b in touching]
-    assert all(b.valid for b in beats if b not in touching)
+    settling = [b for b in beats if b not in touching
+                and f <= b.onset_sample_index < f + SETTLE_S * FS]
+    assert settling and all(not b.valid and 'limb BCG settling after the gap'
+                            in b.invalid_reason for b in settling)
+    assert all(b.valid for b in beats if b not in touching and b not in settling)
     # before the gap: the uninterrupted run's beats exactly (those not reading the flushed
     # 4-sample look-ahead of a stopped filter)
     for msg, rec in zip(beats, records):
@@ -468,7 +474,8 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
         assert msg.onset_sample_index == rec.onset_sample_index
         if span(msg)[1] <= s - 4:
             assert_same_beat(msg, rec)
-    # after the restart: valid; after the transient within the tolerances of the docstring
+    # after the restart: invalid while settling, then valid; the numbers after the transient
+    # within the tolerances of the docstring (and bounded within it)
     after = [(m, r) for m, r in zip(beats, records) if m.onset_sample_index >= f]
     assert len(after) >= 40
     first_dev = deviation(*after[0])
@@ -478,10 +485,11 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
                if m.onset_sample_index >= f + SETTLE_S * FS]
     assert max(dt for dt, _ in settled) <= TIME_TOL_S
     assert max(da for _, da in settled) <= AMPLITUDE_TOL
-    # even in the transient the beats stay close (valid, and bounded)
+    # even in the transient (flagged invalid) the beats stay close
     assert max(dt for dt, _ in transient) <= TRANSIENT_TIME_TOL_S
     assert max(da for _, da in transient) <= TRANSIENT_AMPLITUDE_TOL
-    ctx.update(beats=len(beats), invalid=len(touching), valid=sum(b.valid for b in beats),
+    ctx.update(beats=len(beats), invalid=len(touching), settling=len(settling),
+               valid=sum(b.valid for b in beats),
                valid_after_restart=len(after),
                first_beat_after_restart=f'{first_dev[0] * 1e3:.3f} ms / {first_dev[1]:.2%}',
                transient_max=f'{max(dt for dt, _ in transient) * 1e3:.3f} ms / '

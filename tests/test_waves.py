@@ -145,10 +145,24 @@ def test_gaps_mark_beats_invalid_or_restart():
     an.add_limb(12400, out.x5[12400:], out.a2[12400:])
     records = an.add_pressure(0, waves.p0) + an.flush()
     bad = [r for r in records if not r.valid]
-    assert bad and all('gap in the scale_displacement stream at samples 12000-12400'
-                       in r.invalid_reason for r in bad)
-    for r in bad:
+    over = [r for r in bad if 'gap in the scale_displacement stream at samples 12000-12400'
+            in r.invalid_reason]
+    for r in over:
         assert r.onset_sample_index < 12400 + 3 and r.onset_sample_index + r.duration * FS > 11990
+    # the beats starting in the 3 s after the gap: settling (the analyzer cannot tell lost
+    # messages from a restarted body filter, so it assumes the restart)
+    settling = [r for r in bad if r not in over]
+    assert over and settling and all(
+        'limb BCG settling after the gap at samples 12000-12400' in r.invalid_reason and
+        12400 <= r.onset_sample_index < 12400 + 3 * FS for r in settling)
+    assert all(r.valid for r in records if r.onset_sample_index >= 12400 + 3 * FS)
+    an0 = WaveAnalyzer(FS, settle_s=0.0)                       # settle_s 0: gap beats only
+    an0.add_force(0, force)
+    an0.add_limb(0, out.x5[:12000], out.a2[:12000])
+    an0.add_limb(12400, out.x5[12400:], out.a2[12400:])
+    assert [r for r in an0.add_pressure(0, waves.p0) + an0.flush() if not r.valid] == over
+    with pytest.raises(ValueError, match='settle_s'):
+        WaveAnalyzer(FS, settle_s=-1.0)
     # a gap in the pressure stream: flagged span, beats resume after it
     an = WaveAnalyzer(FS)
     an.add_force(0, force)

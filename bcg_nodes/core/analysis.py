@@ -9,6 +9,13 @@ Gaps: a jump forward in a stream's index is a gap. In the pressure stream it end
 in progress (the beat detector restarts after the gap; the gap is returned as a flagged
 span). In a BCG stream, a beat that overlaps the gap is emitted with ``valid = False`` and
 the gap named as the reason. Samples are never filled in.
+
+Settling: after a gap in the limb BCG stream (or a restart of its publisher) the body filter
+that produces it starts again at rest, so for a while its output is the true response plus
+a decaying free response (the slowest mode, 2.35 Hz with damping 0.12, decays as e^-1.77t:
+3.6 % on amplitudes in the first second, 0.03 % after 3 s). Beats that start within
+``settle_s`` (3 s) after such a point are emitted with ``valid = False``, the reason naming
+it. (A stream's very start is the same, but the beat detector learns for its first 3 s.)
 """
 
 from __future__ import annotations
@@ -64,11 +71,14 @@ _TRIM_AT = 512
 class _IndexedBuffer:
     """Samples of one signal by stream index, with the gaps seen (never filled)."""
 
-    def __init__(self) -> None:
+    def __init__(self, keep_gaps_n: int = 0, restarted: bool = False) -> None:
         self.base = 0            # index of data[0]
         self.data = np.empty(0)
         self.started = False
         self.gaps: list[tuple[int, int]] = []   # [start, end) of missing samples
+        self.keep_gaps_n = keep_gaps_n          # gaps are kept this long after their end
+        self.restarted = restarted              # a publisher restart began this buffer
+        self.first = 0                          # stream index of the first sample
 
     @property
     def end(self) -> int:
@@ -76,7 +86,7 @@ class _IndexedBuffer:
 
     def add(self, first: int, x: np.ndarray) -> None:
         if not self.started:
-            self.base, self.started = first, True
+            self.base, self.started, self.first = first, True, first
         if first < self.end:                      # repeated samples: keep the first copy
             x = x[self.end - first:]
             first = self.end
@@ -96,13 +106,19 @@ class _IndexedBuffer:
     def gap_in(self, lo: int, hi: int) -> tuple[int, int] | None:
         return next(((a, b) for a, b in self.gaps if a < hi and b > lo), None)
 
+    def resumed_before(self, lo: int, n: int) -> tuple[int, int] | None:
+        """The gap (or restart: ``(first, first)``) whose end lies in ``(lo - n, lo]``."""
+        if self.restarted and self.first <= lo < self.first + n:
+            return self.first, self.first
+        return next(((a, b) for a, b in self.gaps if b <= lo < b + n), None)
+
     def trim(self, keep_from: int) -> None:
         drop = keep_from - self.base
         if drop >= _TRIM_AT:       # drop in steps (each is a copy); what is kept is never used
             # before keep_from, so keeping up to _TRIM_AT more samples changes nothing
             self.data = self.data[drop:]
             self.base = keep_from
-            self.gaps = [(a, b) for a, b in self.gaps if b > keep_from]
+            self.gaps = [(a, b) for a, b in self.gaps if b + self.keep_gaps_n > keep_from]
 
 
 class WaveAnalyzer:
@@ -117,6 +133,9 @@ class WaveAnalyzer:
         :data:`bcg_nodes.core.waves.SIGNALS`.
     beat_config, onset_config : optional
         Beat segmentation settings.
+    settle_s : float, optional
+        Beats starting less than this (s, default 3) after a gap in the limb BCG stream or
+        a restart of it are invalid: the body filter restarts at rest (module docstring).
 
     Feed :meth:`add_pressure`, :meth:`add_limb` and :meth:`add_force` in any order; each
     returns the beats that became complete. :meth:`flush` at the end of the streams.
@@ -124,7 +143,9 @@ class WaveAnalyzer:
 
     def __init__(self, sample_rate: float, specs: Mapping[str, SignalSpec] = SIGNALS,
                  beat_config: BeatConfig = BeatConfig(),
-                 onset_config: OnsetConfig = OnsetConfig()) -> None:
+                 onset_config: OnsetConfig = OnsetConfig(), settle_s: float = 3.0) -> None:
+        if not (math.isfinite(settle_s) and settle_s >= 0):
+            raise ValueError(f'settle_s = {settle_s!r} s: give a time >= 0 (0: no settling)')
         missing = sorted(set(_SOURCES) - set(specs))
         if missing:
             raise ValueError(f'specs needs a SignalSpec for {", ".join(missing)}')
@@ -132,6 +153,7 @@ class WaveAnalyzer:
         self.specs = dict(specs)
         self._segmenter = BeatSegmenter(sample_rate, beat_config, onset_config)
         self._margin = 2                          # samples around a beat for the parabola
+        self._settle_n = round(settle_s * self.sample_rate)
         self.reset()
 
     def reset(self) -> None:
@@ -139,7 +161,7 @@ class WaveAnalyzer:
         self._segmenter.reset()
         self._p_origin: int | None = None         # stream index of the segmenter's sample 0
         self._p_end = 0
-        self._buffers = {name: _IndexedBuffer() for name in _SOURCES.values()}
+        self._buffers = {name: _IndexedBuffer(self._settle_n) for name in _SOURCES.values()}
         self._queue: list[Beat] = []
         self._beats_seen = 0                      # beats numbered so far (over gaps too)
         self._number_offset = 0                   # added to the segmenter's numbers
@@ -176,7 +198,9 @@ class WaveAnalyzer:
         restarted: its next samples start a new index range."""
         names = {'limb': ('scale_displacement', 'wrist_acceleration'), 'force': ('force',)}
         for name in names[stream]:
-            self._buffers[name] = _IndexedBuffer()
+            # a limb BCG that had started comes from a body filter restarted at rest
+            restarted = stream == 'limb' and self._buffers[name].started
+            self._buffers[name] = _IndexedBuffer(self._settle_n, restarted=restarted)
 
     def add_limb(self, first_sample_index: int, scale_displacement: np.ndarray,
                  wrist_acceleration: np.ndarray) -> list[BeatRecord]:
@@ -230,6 +254,16 @@ class WaveAnalyzer:
 
     def _analyse(self, beat: Beat, lo: int, hi: int) -> BeatRecord:
         reasons = [] if beat.valid else [beat.reason]
+        start = beat.onset.sample_index
+        resumed = self._buffers['scale_displacement'].resumed_before(start, self._settle_n)
+        if resumed is not None and resumed[0] == resumed[1] and \
+                resumed[0] <= (self._p_origin or 0):
+            resumed = None      # restarted with (or before) the pressure: a stream's start
+        if resumed is not None:
+            where = (f'the gap at samples {resumed[0]}-{resumed[1]}' if resumed[1] > resumed[0]
+                     else f'its restart at sample {resumed[0]}')
+            reasons.append(f'limb BCG settling after {where} (the body filter restarts at '
+                           f'rest; {self._settle_n / self.sample_rate:g} s)')
         results = {}
         for field, stream in _SOURCES.items():
             buf = self._buffers[stream]
