@@ -107,8 +107,14 @@ def main(argv: list[str] | None = None) -> int:
                   f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
                   f"{graph.nodes['wave_analysis'].counters['beats']} beats", end='', file=sys.stderr,
                   flush=True)
-        graph.run(timeout=600)
+        try:
+            graph.run(timeout=600)
+            finished = True
+        except TimeoutError as exc:                     # report what came, do not crash
+            print(f'\nsoak: {exc}', file=sys.stderr)
+            finished = False
         take_beats()
+        received = dict(graph.received)
         body = graph.nodes['body'].counters
         wave = graph.nodes['wave_analysis'].counters
         limb_seen['samples'] = body['limb_samples']
@@ -125,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     spurious = unmatched(onsets, np.sort(np.concatenate([complete, tail])), tolerance_s=0.03)
     result = {
         'hours': args.hours, 'sample_rate_hz': fs, 'chunk': args.chunk, 'wall_s': wall,
+        'finished': finished, 'collector_received': received,
         'real_time_factor': total_s / wall, 'samples_in': n_total,
         'limb_samples_out': limb_seen['samples'],
         'messages_lost': int(n_total - limb_seen['samples']),
@@ -143,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         'series': {'hours': [round(m[0], 4) for m in memory],
                    'peak_rss_mb': [round(m[1], 2) for m in memory],
                    'features': [m[2] for m in memory]},
-        'pass': bool(n_total == limb_seen['samples'] and not missing and not spurious
+        'pass': bool(finished and n_total == limb_seen['samples'] and not missing and not spurious
                      and all(wave[f'{k}_samples'] == n_total for k in ('pressure', 'limb', 'force'))
                      and complete.size <= onsets.size <= complete.size + tail.size
                      and valid_count[0] == onsets.size and growth < 10.0)}
