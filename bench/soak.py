@@ -65,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--block-s', type=float, default=60.0, help='generation block (s)')
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--plot', type=Path, help='PNG of peak RSS and features over the run')
+    parser.add_argument('--batch-s', type=float, help="wave_analysis batch_s (default: the node's)")
+    parser.add_argument('--executor', choices=('single', 'events'), default='events',
+                        help='the graph\'s executor (single: see the README, Reliability)')
+    parser.add_argument('--end-timeout', type=float, default=600.0,
+                        help='s to wait for the end of the stream after the last block')
     args = parser.parse_args(argv)
     fs, total_s = args.fs, args.hours * 3600.0
     schedule = bp.beat_schedule(0.0, total_s, heart_rate_bpm=72.0, sbp=mmhg_to_pa(120),
@@ -78,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     block = int(round(args.block_s * fs))
     memory = []
     t0 = time.monotonic()
-    with Graph(nodes=('aorta', 'body', 'wave_analysis'), collect=(LIMB, BEATS)) as graph:
+    params = {} if args.batch_s is None else {'wave_analysis': {'batch_s': args.batch_s}}
+    with Graph(nodes=('aorta', 'body', 'wave_analysis'), collect=(LIMB, BEATS), params=params,
+               executor=args.executor) as graph:
         graph.wait_for_connections()
         limb_seen = {'samples': 0}
         onset_list: list[float] = []                    # 8 bytes a beat, not a message
@@ -108,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{graph.nodes['wave_analysis'].counters['beats']} beats", end='', file=sys.stderr,
                   flush=True)
         try:
-            graph.run(timeout=600)
+            graph.run(timeout=args.end_timeout)
             finished = True
         except TimeoutError as exc:                     # report what came, do not crash
             print(f'\nsoak: {exc}', file=sys.stderr)
