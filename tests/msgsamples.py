@@ -143,3 +143,34 @@ def same(a, b) -> bool:
     if isinstance(a, float) and math.isnan(a):
         return isinstance(b, float) and math.isnan(b)
     return a == b
+
+
+def numbers(mapping, prefix=''):
+    """Flatten a message mapping to {path: value} for numeric comparison."""
+    out = {}
+    for k, v in mapping.items():
+        if isinstance(v, dict):
+            out.update(numbers(v, f'{prefix}{k}.'))
+        elif isinstance(v, list):
+            for i, x in enumerate(v):
+                out.update(numbers(x, f'{prefix}{k}[{i}].') if isinstance(x, dict)
+                           else {f'{prefix}{k}[{i}]': x})
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def assert_same_beat(msg, record, *, tol=1e-9, skip=()):
+    """A received BeatFeatures equals a core BeatRecord (floats to ``tol`` relative)."""
+    got = numbers(bm.as_mapping(msg))
+    want = numbers(bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, record)))
+    for key in ('header.stamp.sec', 'header.stamp.nanosec', 'header.frame_id', *skip):
+        got.pop(key), want.pop(key)
+    assert got.keys() == want.keys()
+    for key, w in want.items():
+        g = got[key]
+        if isinstance(w, float):
+            assert (math.isnan(g) and math.isnan(w)) or abs(g - w) <= tol * max(1, abs(w)), \
+                (msg.onset_sample_index, key, g, w)
+        else:
+            assert g == w, (msg.onset_sample_index, key, g, w)

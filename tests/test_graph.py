@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -18,6 +17,7 @@ from bcg_nodes.bags import BEATS, FORCE, LIMB, write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
+from msgsamples import assert_same_beat
 
 FS = 500.0
 
@@ -41,37 +41,10 @@ def offline(bp_bag):
     return sim, records
 
 
-def numbers(mapping, prefix=''):
-    """Flatten a message mapping to {path: value} for numeric comparison."""
-    out = {}
-    for k, v in mapping.items():
-        if isinstance(v, dict):
-            out.update(numbers(v, f'{prefix}{k}.'))
-        elif isinstance(v, list):
-            for i, x in enumerate(v):
-                out.update(numbers(x, f'{prefix}{k}[{i}].') if isinstance(x, dict)
-                           else {f'{prefix}{k}[{i}]': x})
-        else:
-            out[prefix + k] = v
-    return out
-
-
 def assert_same_beats(received, records, tol=1e-9):
     assert len(received) == len(records)
     for msg, rec in zip(received, records):
-        got = numbers(bm.as_mapping(msg))
-        want = numbers(bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, rec)))
-        got.pop('header.stamp.sec'), got.pop('header.stamp.nanosec'), got.pop('header.frame_id')
-        for key in ('header.stamp.sec', 'header.stamp.nanosec', 'header.frame_id'):
-            want.pop(key)
-        assert got.keys() == want.keys()
-        for key, w in want.items():
-            g = got[key]
-            if isinstance(w, float):
-                assert (math.isnan(g) and math.isnan(w)) or abs(g - w) <= tol * max(1, abs(w)), \
-                    (key, g, w)
-            else:
-                assert g == w, (key, g, w)
+        assert_same_beat(msg, rec, tol=tol)
 
 
 @pytest.mark.parametrize('chunk_size, rate, batch_s', [
@@ -150,7 +123,8 @@ def test_gap_nan_and_parameter_policies(offline):
     # after each limb gap the body filter restarts at rest: 3 s of beats flagged as settling
     settling = [b for b in beats if b not in touching and any(
         end <= b.onset_sample_index < end + 3 * FS for end in (3010, 6500))]
-    assert settling and all(not b.valid and 'settling' in b.invalid_reason for b in settling)
+    assert settling and all(not b.valid and 'settling' in b.invalid_reason for b in settling), \
+        [(b.onset_sample_index, b.valid, b.invalid_reason) for b in settling]
     assert all(b.valid for b in beats if b not in touching and b not in settling
                and b.onset_sample_index >= 3010)
     assert sum(b.valid for b in beats) >= 9

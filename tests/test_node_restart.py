@@ -67,6 +67,7 @@ from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
+from msgsamples import assert_same_beat
 
 FS = 500.0
 SECONDS = 72.0
@@ -115,36 +116,6 @@ def analyse_streams(p0_segments, limb_segments, force_segments, fs=FS):
         for i in range(0, p0.size, CHUNK):
             records += a.add_pressure(lo + i, p0[i:i + CHUNK])
     return records + a.flush()
-
-
-def numbers(mapping, prefix=''):
-    out = {}
-    for k, v in mapping.items():
-        if isinstance(v, dict):
-            out.update(numbers(v, f'{prefix}{k}.'))
-        elif isinstance(v, list):
-            for i, x in enumerate(v):
-                out.update(numbers(x, f'{prefix}{k}[{i}].') if isinstance(x, dict)
-                           else {f'{prefix}{k}[{i}]': x})
-        else:
-            out[prefix + k] = v
-    return out
-
-
-def assert_same_beat(msg, record, *, tol=1e-9, skip=()):
-    """A received BeatFeatures equals a core BeatRecord (floats to ``tol`` relative)."""
-    got = numbers(bm.as_mapping(msg))
-    want = numbers(bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, record)))
-    for key in ('header.stamp.sec', 'header.stamp.nanosec', 'header.frame_id', *skip):
-        got.pop(key), want.pop(key)
-    assert got.keys() == want.keys()
-    for key, w in want.items():
-        g = got[key]
-        if isinstance(w, float):
-            assert (math.isnan(g) and math.isnan(w)) or abs(g - w) <= tol * max(1, abs(w)), \
-                (msg.onset_sample_index, key, g, w)
-        else:
-            assert g == w, (msg.onset_sample_index, key, g, w)
 
 
 def deviation(msg, record):
