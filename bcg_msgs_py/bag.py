@@ -24,13 +24,20 @@ from pathlib import Path
 from typing import Any
 
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.rosbag2 import WriterError
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
 from bcg_msgs_py.typestore import typestore
 
-__all__ = ['BagError', 'BagInfo', 'BagMessage', 'BagWriter', 'TopicInfo', 'bag_info',
-           'read_messages', 'read_raw']
+__all__ = [
+    'BagError',
+    'BagInfo',
+    'BagMessage',
+    'BagWriter',
+    'TopicInfo',
+    'bag_info',
+    'read_messages',
+    'read_raw',
+]
 
 
 class BagError(Exception):
@@ -114,8 +121,10 @@ class BagWriter:
         self.path = Path(path)
         if self.path.exists():
             if not overwrite:
-                raise BagError(f'{self.path} already exists; choose another path or pass '
-                               'overwrite=True (--overwrite) to replace it')
+                raise BagError(
+                    f'{self.path} already exists; choose another path or pass '
+                    'overwrite=True (--overwrite) to replace it'
+                )
             if not (self.path / 'metadata.yaml').is_file() and any(self.path.iterdir()):
                 raise BagError(f'{self.path} exists and is not a bag; refusing to replace it')
             shutil.rmtree(self.path)
@@ -137,7 +146,8 @@ class BagWriter:
             raise BagError(f'unknown message type {msgtype!r} for topic {topic}')
         try:
             self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=self._store)
+                topic, msgtype, typestore=self._store
+            )
         except WriterError as exc:
             raise BagError(f'cannot add topic {topic} to {self.path}: {exc}') from exc
         self._types[topic] = msgtype
@@ -150,13 +160,14 @@ class BagWriter:
         """
         if topic not in self._connections:
             if isinstance(msg, (bytes, bytearray, memoryview)):
-                raise BagError(f'topic {topic} has no type yet: call add_topic() before '
-                               'writing serialized bytes to it')
+                raise BagError(
+                    f'topic {topic} has no type yet: call add_topic() before '
+                    'writing serialized bytes to it'
+                )
             self.add_topic(topic, msg.__msgtype__)
         if not isinstance(msg, (bytes, bytearray, memoryview)):
             if msg.__msgtype__ != self._types[topic]:
-                raise BagError(f'topic {topic} holds {self._types[topic]}, '
-                               f'got a {msg.__msgtype__}')
+                raise BagError(f'topic {topic} holds {self._types[topic]}, got a {msg.__msgtype__}')
             msg = self._store.serialize_cdr(msg, self._types[topic])
         self._writer.write(self._connections[topic], int(log_time_ns), bytes(msg))
 
@@ -185,14 +196,18 @@ def _open(path: str | Path) -> AnyReader:
         with path.open('rb') as f:
             magic = f.read(8)
         if magic != b'\x89MCAP0\r\n':
-            raise BagError(f'{path} is not an MCAP file (it starts with {magic[:8]!r}); '
-                           'give a rosbag2 bag directory or an .mcap file')
+            raise BagError(
+                f'{path} is not an MCAP file (it starts with {magic[:8]!r}); '
+                'give a rosbag2 bag directory or an .mcap file'
+            )
     reader = AnyReader([path], default_typestore=typestore())
     try:
         reader.open()
     except Exception as exc:  # rosbags raises several error types for unreadable input
-        raise BagError(f'{path} cannot be read as a bag: {exc}. If a recorder was killed '
-                       'while writing it, repair it first (bcg bag repair)') from exc
+        raise BagError(
+            f'{path} cannot be read as a bag: {exc}. If a recorder was killed '
+            'while writing it, repair it first (bcg bag repair)'
+        ) from exc
     try:
         for conn in reader.connections:
             _check_schema(path, conn)
@@ -205,6 +220,7 @@ def _open(path: str | Path) -> AnyReader:
 def _fields(text: str, msgtype: str) -> list[tuple[str, Any]]:
     """Field names and types of the top-level message of a ros2msg schema text."""
     from rosbags.typesys import get_types_from_msg
+
     own = text.split('\n' + '=' * 80)[0]
     return list(get_types_from_msg(own, msgtype)[msgtype][1])
 
@@ -212,20 +228,26 @@ def _fields(text: str, msgtype: str) -> list[tuple[str, Any]]:
 def _check_schema(path: Path, conn: Any) -> None:
     """A bag topic that names one of our types must carry our definition of it."""
     from bcg_msgs_py.typestore import MSG_TYPES
+
     if conn.msgtype not in MSG_TYPES or conn.msgdef is None or not conn.msgdef.data:
         return
     ours = [(name, spec) for name, spec in typestore().fielddefs[conn.msgtype][1]]
     try:
         theirs = _fields(conn.msgdef.data, conn.msgtype)
     except Exception as exc:  # an unparsable schema is as foreign as a different one
-        raise BagError(f'{path}: topic {conn.topic} declares {conn.msgtype} with a schema that '
-                       f'does not parse ({exc})') from exc
-    if [n for n, _ in theirs] != [n for n, _ in ours] or [
-            str(t) for _, t in theirs] != [str(t) for _, t in ours]:
-        raise BagError(f'{path}: topic {conn.topic} declares {conn.msgtype} with fields '
-                       f'{", ".join(n for n, _ in theirs)}, not this project\'s '
-                       f'{", ".join(n for n, _ in ours)}: it was written with another '
-                       'definition of the type and cannot be read as one')
+        raise BagError(
+            f'{path}: topic {conn.topic} declares {conn.msgtype} with a schema that '
+            f'does not parse ({exc})'
+        ) from exc
+    if [n for n, _ in theirs] != [n for n, _ in ours] or [str(t) for _, t in theirs] != [
+        str(t) for _, t in ours
+    ]:
+        raise BagError(
+            f'{path}: topic {conn.topic} declares {conn.msgtype} with fields '
+            f"{', '.join(n for n, _ in theirs)}, not this project's "
+            f'{", ".join(n for n, _ in ours)}: it was written with another '
+            'definition of the type and cannot be read as one'
+        )
 
 
 def bag_info(path: str | Path) -> BagInfo:
@@ -238,14 +260,17 @@ def bag_info(path: str | Path) -> BagInfo:
             counts[key] = counts.get(key, 0) + conn.msgcount
         topics = tuple(TopicInfo(t, m, n) for (t, m), n in sorted(counts.items()))
         total = sum(counts.values())
-        start, end = (reader.start_time, reader.end_time - 1) if total else (0, 0)  # end_time is exclusive
+        start, end = (
+            (reader.start_time, reader.end_time - 1) if total else (0, 0)
+        )  # end_time is exclusive
         return BagInfo(Path(path), topics, total, start, end)
     finally:
         reader.close()
 
 
-def read_messages(path: str | Path, topics: Sequence[str] | None = None, *,
-                  msgtypes: Iterable[str] | None = None) -> Iterator[BagMessage]:
+def read_messages(
+    path: str | Path, topics: Sequence[str] | None = None, *, msgtypes: Iterable[str] | None = None
+) -> Iterator[BagMessage]:
     """Yield the messages of a bag in log-time order, deserialized to rosbags dataclasses.
 
     Parameters
@@ -277,14 +302,17 @@ def read_messages(path: str | Path, topics: Sequence[str] | None = None, *,
             wanted = set(msgtypes)
             conns = [c for c in conns if c.msgtype in wanted]
             if not conns:
-                raise BagError(f'{path} has no topic of type {", ".join(sorted(wanted))}; '
-                               f'it holds: {listing}')
+                raise BagError(
+                    f'{path} has no topic of type {", ".join(sorted(wanted))}; it holds: {listing}'
+                )
         for conn, log_time, raw in _guarded(path, reader.messages(connections=conns)):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:  # a corrupt message: say which, never a bare traceback
-                raise BagError(f'{path}: message on {conn.topic} at {log_time} ns does not '
-                               f'decode as {conn.msgtype}: {exc}') from exc
+                raise BagError(
+                    f'{path}: message on {conn.topic} at {log_time} ns does not '
+                    f'decode as {conn.msgtype}: {exc}'
+                ) from exc
             yield BagMessage(conn.topic, conn.msgtype, log_time, msg)
     finally:
         reader.close()
@@ -314,8 +342,10 @@ def _guarded(path: str | Path, messages: Iterator[Any]) -> Iterator[Any]:
         except StopIteration:
             return
         except Exception as exc:  # a corrupt chunk: say where, never a bare traceback
-            raise BagError(f'{path}: cannot read past message {count} ({exc}); the bag is '
-                           'damaged: bcg bag repair recovers the messages before the '
-                           'damage') from exc
+            raise BagError(
+                f'{path}: cannot read past message {count} ({exc}); the bag is '
+                'damaged: bcg bag repair recovers the messages before the '
+                'damage'
+            ) from exc
         count += 1
         yield item

@@ -51,18 +51,25 @@ _NS = 1_000_000_000
 
 # ROS numeric base type -> (array.array typecode, numpy dtype)
 _NUMERIC = {
-    'float64': ('d', np.float64), 'float32': ('f', np.float32),
-    'int8': ('b', np.int8), 'uint8': ('B', np.uint8),
-    'int16': ('h', np.int16), 'uint16': ('H', np.uint16),
-    'int32': ('i', np.int32), 'uint32': ('I', np.uint32),
-    'int64': ('q', np.int64), 'uint64': ('Q', np.uint64),
+    'float64': ('d', np.float64),
+    'float32': ('f', np.float32),
+    'int8': ('b', np.int8),
+    'uint8': ('B', np.uint8),
+    'int16': ('h', np.int16),
+    'uint16': ('H', np.uint16),
+    'int32': ('i', np.int32),
+    'uint32': ('I', np.uint32),
+    'int64': ('q', np.int64),
+    'uint64': ('Q', np.uint64),
 }
 _SCALAR = {name: (float if name.startswith('float') else int) for name in _NUMERIC}
-_SCALAR.update({'bool': bool, 'string': str, 'wstring': str, 'char': int, 'byte': bytes,
-                'octet': bytes})
+_SCALAR.update(
+    {'bool': bool, 'string': str, 'wstring': str, 'char': int, 'byte': bytes, 'octet': bytes}
+)
 
 
 # --- headers and stamps -------------------------------------------------------------------
+
 
 def stamp_to_ns(stamp: Any) -> int:
     """Return a ``builtin_interfaces/Time`` (either flavour) as integer nanoseconds."""
@@ -72,16 +79,18 @@ def stamp_to_ns(stamp: Any) -> int:
 def make_header(stamp_ns: int, frame_id: str = '') -> Any:
     """Return a rosbags ``std_msgs/msg/Header`` for a stamp in integer nanoseconds (>= 0)."""
     if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)) or stamp_ns < 0:
-        raise ValueError(f'stamp_ns must be a non-negative integer number of nanoseconds, '
-                         f'got {stamp_ns!r}')
+        raise ValueError(
+            f'stamp_ns must be a non-negative integer number of nanoseconds, got {stamp_ns!r}'
+        )
     types = typestore().types
     sec, nanosec = divmod(int(stamp_ns), _NS)
     return types['std_msgs/msg/Header'](
-        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
-        frame_id=str(frame_id))
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=str(frame_id)
+    )
 
 
 # --- sampled-signal chunks ----------------------------------------------------------------
+
 
 @functools.cache
 def chunk_signal_names(msgtype: str) -> tuple[str, ...]:
@@ -93,12 +102,22 @@ def chunk_signal_names(msgtype: str) -> tuple[str, ...]:
     if msgtype not in CHUNK_TYPES:
         raise KeyError(f'{msgtype!r} is not a chunk type; chunk types: {", ".join(CHUNK_TYPES)}')
     fields = typestore().fielddefs[msgtype][1]
-    return tuple(name for name, (kind, spec) in fields
-                 if kind == Nodetype.SEQUENCE and spec[0] == (Nodetype.BASE, ('float64', 0)))
+    return tuple(
+        name
+        for name, (kind, spec) in fields
+        if kind == Nodetype.SEQUENCE and spec[0] == (Nodetype.BASE, ('float64', 0))
+    )
 
 
-def make_chunk(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
-               frame_id: str = '', **signals: ArrayLike) -> Any:
+def make_chunk(
+    msgtype: str,
+    *,
+    stamp_ns: int,
+    sample_rate: float,
+    first_sample_index: int,
+    frame_id: str = '',
+    **signals: ArrayLike,
+) -> Any:
     """Build a chunk message (rosbags dataclass) from numpy arrays.
 
     Parameters
@@ -127,14 +146,22 @@ def make_chunk(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_
     missing = [n for n in names if n not in signals]
     unknown = [n for n in signals if n not in names]
     if missing or unknown:
-        raise ValueError(f'{msgtype} takes the sample fields {", ".join(names)}; '
-                         f'missing: {", ".join(missing) or "none"}, '
-                         f'unknown: {", ".join(unknown) or "none"}')
-    if not (isinstance(sample_rate, (int, float, np.number)) and math.isfinite(sample_rate)
-            and sample_rate > 0):
+        raise ValueError(
+            f'{msgtype} takes the sample fields {", ".join(names)}; '
+            f'missing: {", ".join(missing) or "none"}, '
+            f'unknown: {", ".join(unknown) or "none"}'
+        )
+    if not (
+        isinstance(sample_rate, (int, float, np.number))
+        and math.isfinite(sample_rate)
+        and sample_rate > 0
+    ):
         raise ValueError(f'sample_rate must be a finite number > 0 Hz, got {sample_rate!r}')
-    if (isinstance(first_sample_index, bool)
-            or not isinstance(first_sample_index, (int, np.integer)) or first_sample_index < 0):
+    if (
+        isinstance(first_sample_index, bool)
+        or not isinstance(first_sample_index, (int, np.integer))
+        or first_sample_index < 0
+    ):
         raise ValueError(f'first_sample_index must be an integer >= 0, got {first_sample_index!r}')
     arrays = {}
     for name in names:
@@ -146,8 +173,11 @@ def make_chunk(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_
     if len(set(lengths.values())) > 1:
         raise ValueError(f'{msgtype} sample arrays must have equal lengths, got {lengths}')
     return typestore().types[msgtype](
-        header=make_header(stamp_ns, frame_id), sample_rate=float(sample_rate),
-        first_sample_index=int(first_sample_index), **arrays)
+        header=make_header(stamp_ns, frame_id),
+        sample_rate=float(sample_rate),
+        first_sample_index=int(first_sample_index),
+        **arrays,
+    )
 
 
 def chunk_arrays(msg: Any) -> dict[str, np.ndarray]:
@@ -159,13 +189,16 @@ def chunk_arrays(msg: Any) -> dict[str, np.ndarray]:
     if type(msg) is Chunk:
         return dict(msg.arrays)
     msgtype = _msgtype_of(msg)
-    return {name: np.frombuffer(getattr(msg, name), dtype=np.float64)
-            if isinstance(getattr(msg, name), array.array)
-            else np.asarray(getattr(msg, name), dtype=np.float64)
-            for name in chunk_signal_names(msgtype)}
+    return {
+        name: np.frombuffer(getattr(msg, name), dtype=np.float64)
+        if isinstance(getattr(msg, name), array.array)
+        else np.asarray(getattr(msg, name), dtype=np.float64)
+        for name in chunk_signal_names(msgtype)
+    }
 
 
 # --- chunks <-> CDR bytes, directly (the nodes' fast path) ---------------------------------
+
 
 class _Stamp:
     __slots__ = ('sec', 'nanosec')
@@ -190,11 +223,17 @@ class Chunk:
     the bytes). :func:`chunk_arrays` accepts it.
     """
 
-    __slots__ = ('__msgtype__', 'header', 'stamp_ns', 'sample_rate', 'first_sample_index',
-                 'arrays')
+    __slots__ = ('__msgtype__', 'header', 'stamp_ns', 'sample_rate', 'first_sample_index', 'arrays')
 
-    def __init__(self, msgtype: str, stamp_ns: int, frame_id: str, sample_rate: float,
-                 first_sample_index: int, arrays: dict[str, np.ndarray]) -> None:
+    def __init__(
+        self,
+        msgtype: str,
+        stamp_ns: int,
+        frame_id: str,
+        sample_rate: float,
+        first_sample_index: int,
+        arrays: dict[str, np.ndarray],
+    ) -> None:
         self.__msgtype__ = msgtype
         self.stamp_ns = stamp_ns
         self.header = _Header(_Stamp(*divmod(stamp_ns, _NS)), frame_id)
@@ -216,13 +255,20 @@ class Chunk:
             raise AttributeError(name) from None
 
 
-_HEAD = struct.Struct('<4siII')        # encapsulation, stamp sec, nanosec, frame_id length
+_HEAD = struct.Struct('<4siII')  # encapsulation, stamp sec, nanosec, frame_id length
 _RATE_INDEX = struct.Struct('<dQ')
-_ENCAPSULATION = b'\x00\x01\x00\x00'   # CDR, little endian
+_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 
 
-def chunk_to_cdr(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
-                 frame_id: str = '', **signals: np.ndarray) -> bytes:
+def chunk_to_cdr(
+    msgtype: str,
+    *,
+    stamp_ns: int,
+    sample_rate: float,
+    first_sample_index: int,
+    frame_id: str = '',
+    **signals: np.ndarray,
+) -> bytes:
     """The CDR bytes of a chunk message (what ``Publisher.publish`` accepts and a raw
     subscription delivers), straight from float64 arrays: byte for byte what rosbags'
     ``serialize_cdr`` gives for the same message (padding zero). For the nodes' hot path:
@@ -231,12 +277,13 @@ def chunk_to_cdr(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sampl
     of equal length."""
     names = chunk_signal_names(msgtype)
     if len(signals) != len(names):
-        raise ValueError(f'{msgtype} takes the sample fields {", ".join(names)}, got '
-                         f'{", ".join(signals)}')
+        raise ValueError(
+            f'{msgtype} takes the sample fields {", ".join(names)}, got {", ".join(signals)}'
+        )
     frame = frame_id.encode() + b'\x00'
     sec, nanosec = divmod(int(stamp_ns), _NS)
     parts = [_HEAD.pack(_ENCAPSULATION, sec, nanosec, len(frame)), frame]
-    offset = 12 + len(frame)                       # CDR offsets count from after the 4 bytes
+    offset = 12 + len(frame)  # CDR offsets count from after the 4 bytes
     pad = -offset % 8
     parts.append(b'\x00' * pad + _RATE_INDEX.pack(float(sample_rate), int(first_sample_index)))
     offset += pad + 16
@@ -248,8 +295,10 @@ def chunk_to_cdr(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sampl
         if n is None:
             n = a.size
         elif a.size != n:
-            raise ValueError(f'{msgtype} sample arrays must have equal lengths, got '
-                             f'{ {k: np.size(v) for k, v in signals.items()} }')
+            raise ValueError(
+                f'{msgtype} sample arrays must have equal lengths, got '
+                f'{ {k: np.size(v) for k, v in signals.items()} }'
+            )
         if n:
             pad = -(offset + 4) % 8
             parts.append(struct.pack('<I', n) + b'\x00' * pad)
@@ -264,14 +313,18 @@ def chunk_to_cdr(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sampl
 def chunk_from_cdr(msgtype: str, data: bytes) -> Chunk:
     """Decode the CDR bytes of a chunk message (e.g. from a raw subscription) into a
     :class:`Chunk`; the arrays are read-only views of ``data``."""
-    if data[1] != 1:                                 # not little-endian CDR: the general way
+    if data[1] != 1:  # not little-endian CDR: the general way
         msg = typestore().deserialize_cdr(data, msgtype)
-        return Chunk(msgtype, stamp_to_ns(msg.header.stamp), msg.header.frame_id,
-                     float(msg.sample_rate), int(msg.first_sample_index),
-                     {k: np.asarray(getattr(msg, k), dtype=np.float64)
-                      for k in chunk_signal_names(msgtype)})
+        return Chunk(
+            msgtype,
+            stamp_to_ns(msg.header.stamp),
+            msg.header.frame_id,
+            float(msg.sample_rate),
+            int(msg.first_sample_index),
+            {k: np.asarray(getattr(msg, k), dtype=np.float64) for k in chunk_signal_names(msgtype)},
+        )
     _, sec, nanosec, length = _HEAD.unpack_from(data, 0)
-    frame = data[16:15 + length].decode() if length > 1 else ''
+    frame = data[16 : 15 + length].decode() if length > 1 else ''
     offset = 12 + length
     offset += -offset % 8
     rate, first = _RATE_INDEX.unpack_from(data, 4 + offset)
@@ -290,6 +343,7 @@ def chunk_from_cdr(msgtype: str, data: bytes) -> Chunk:
 
 
 # --- any record with the fields' names -> message ------------------------------------------
+
 
 def to_message(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '') -> Any:
     """Build a rosbags message from any object whose attributes are named as its fields.
@@ -318,8 +372,9 @@ def to_message(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '
         elif kind == Nodetype.NAME:
             kwargs[name] = to_message(spec, item, stamp_ns=stamp_ns, frame_id=frame_id)
         elif spec[0][0] == Nodetype.NAME:
-            kwargs[name] = [to_message(spec[0][1], v, stamp_ns=stamp_ns, frame_id=frame_id)
-                            for v in item]
+            kwargs[name] = [
+                to_message(spec[0][1], v, stamp_ns=stamp_ns, frame_id=frame_id) for v in item
+            ]
         elif spec[0][1][0] in _NUMERIC:
             kwargs[name] = np.asarray(item, dtype=_NUMERIC[spec[0][1][0]][1])
         else:
@@ -329,12 +384,22 @@ def to_message(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '
 
 # --- any record with the fields' names -> CDR bytes, directly ----------------------------------
 
-_CDR_BASE = {'bool': ('<?', 1, bool), 'int8': ('<b', 1, int), 'uint8': ('<B', 1, int),
-             'char': ('<B', 1, int), 'byte': ('<B', 1, int), 'octet': ('<B', 1, int),
-             'int16': ('<h', 2, int), 'uint16': ('<H', 2, int),
-             'int32': ('<i', 4, int), 'uint32': ('<I', 4, int),
-             'int64': ('<q', 8, int), 'uint64': ('<Q', 8, int),
-             'float32': ('<f', 4, float), 'float64': ('<d', 8, float)}
+_CDR_BASE = {
+    'bool': ('<?', 1, bool),
+    'int8': ('<b', 1, int),
+    'uint8': ('<B', 1, int),
+    'char': ('<B', 1, int),
+    'byte': ('<B', 1, int),
+    'octet': ('<B', 1, int),
+    'int16': ('<h', 2, int),
+    'uint16': ('<H', 2, int),
+    'int32': ('<i', 4, int),
+    'uint32': ('<I', 4, int),
+    'int64': ('<q', 8, int),
+    'uint64': ('<Q', 8, int),
+    'float32': ('<f', 4, float),
+    'float64': ('<d', 8, float),
+}
 
 
 def record_to_cdr(msgtype: str, value: Any, *, stamp_ns: int = 0, frame_id: str = '') -> bytes:
@@ -367,10 +432,12 @@ def _cdr_writer(msgtype: str) -> Callable[[bytearray, Any, tuple[int, int, str]]
     steps = []
     for name, (kind, spec) in store.fielddefs[msgtype][1]:
         if kind == Nodetype.NAME and spec == 'std_msgs/msg/Header':
+
             def header(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
                 _align(out, 4)
                 out += struct.pack('<iI', stamp[0], stamp[1])
                 _write_string(out, stamp[2])
+
             steps.append((name, header, True))
         elif kind == Nodetype.BASE and spec[0] in ('string', 'wstring'):
             steps.append((name, lambda out, v, st: _write_string(out, str(v)), False))
@@ -380,10 +447,12 @@ def _cdr_writer(msgtype: str) -> Callable[[bytearray, Any, tuple[int, int, str]]
             def base(out: bytearray, v: Any, st: Any, fmt=fmt, size=size, cast=cast) -> None:
                 _align(out, size)
                 out += struct.pack(fmt, cast(v))
+
             steps.append((name, base, False))
         elif kind == Nodetype.NAME:
             steps.append((name, lambda out, v, st, t=spec: _cdr_writer(t)(out, v, st), False))
         elif kind == Nodetype.SEQUENCE and spec[0][0] == Nodetype.NAME:
+
             def seq(out: bytearray, v: Any, st: Any, t=spec[0][1]) -> None:
                 items = list(v)
                 _align(out, 4)
@@ -391,14 +460,19 @@ def _cdr_writer(msgtype: str) -> Callable[[bytearray, Any, tuple[int, int, str]]
                 write = _cdr_writer(t)
                 for item in items:
                     write(out, item, st)
+
             steps.append((name, seq, False))
-        else:                               # sequences of numbers / strings: the general way
+        else:  # sequences of numbers / strings: the general way
             steps = None
             break
     if steps is None:
+
         def general(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
-            raise TypeError(f'{msgtype}: record_to_cdr handles headers, scalars, strings, '
-                            'nested messages and sequences of messages')
+            raise TypeError(
+                f'{msgtype}: record_to_cdr handles headers, scalars, strings, '
+                'nested messages and sequences of messages'
+            )
+
         return general
 
     def write(out: bytearray, value: Any, stamp: tuple[int, int, str]) -> None:
@@ -407,13 +481,14 @@ def _cdr_writer(msgtype: str) -> Callable[[bytearray, Any, tuple[int, int, str]]
                 step(out, None, stamp)
                 continue
             if not hasattr(value, name):
-                raise AttributeError(f'{type(value).__name__} has no field {name!r} of '
-                                     f'{msgtype}')
+                raise AttributeError(f'{type(value).__name__} has no field {name!r} of {msgtype}')
             step(out, getattr(value, name), stamp)
+
     return write
 
 
 # --- rosbags dataclass <-> rclpy message --------------------------------------------------
+
 
 def to_rclpy(msg: Any) -> Any:
     """Convert a rosbags dataclass of any registered type to the equal rclpy message.
@@ -448,8 +523,10 @@ def _rclpy_class(msgtype: str) -> type:
     try:
         return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
     except ImportError as exc:
-        raise ImportError(f'rclpy message package {pkg!r} is not importable ({exc}); '
-                          'run scripts/setup.sh to build bcg_msgs into the venv') from exc
+        raise ImportError(
+            f'rclpy message package {pkg!r} is not importable ({exc}); '
+            'run scripts/setup.sh to build bcg_msgs into the venv'
+        ) from exc
 
 
 @functools.cache
@@ -459,18 +536,23 @@ def _converter(msgtype: str, target: str) -> Callable[[Any], Any]:
     if msgtype not in store.fielddefs:
         raise KeyError(f'{msgtype!r} is not in the typestore')
     make = _rclpy_class(msgtype) if target == 'rclpy' else store.types[msgtype]
-    steps = [(name, _field_converter(kind, spec, target))
-             for name, (kind, spec) in store.fielddefs[msgtype][1]]
+    steps = [
+        (name, _field_converter(kind, spec, target))
+        for name, (kind, spec) in store.fielddefs[msgtype][1]
+    ]
 
     if target == 'rclpy':
+
         def convert(value: Any) -> Any:
             out = make()
             for name, conv in steps:
                 setattr(out, name, conv(getattr(value, name)))
             return out
     else:
+
         def convert(value: Any) -> Any:
             return make(**{name: conv(getattr(value, name)) for name, conv in steps})
+
     return convert
 
 
@@ -491,7 +573,8 @@ def _field_converter(kind: Nodetype, spec: Any, target: str) -> Callable[[Any], 
     if kind == Nodetype.ARRAY:  # rclpy holds fixed-size numeric arrays as numpy
         return lambda seq, d=dtype: np.asarray(seq, dtype=d)
     return lambda seq, c=typecode, d=dtype: array.array(
-        c, np.ascontiguousarray(seq, dtype=d).tobytes())
+        c, np.ascontiguousarray(seq, dtype=d).tobytes()
+    )
 
 
 def as_mapping(msg: Any) -> dict[str, Any]:
@@ -512,4 +595,3 @@ def as_mapping(msg: Any) -> dict[str, Any]:
         else:
             out[name] = np.asarray(value).tolist()
     return out
-

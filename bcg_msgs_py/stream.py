@@ -93,9 +93,18 @@ class StreamReport:
         return sum(s.n_samples for s in self.segments)
 
 
-def write_stream(writer: BagWriter, topic: str, msgtype: str, *, sample_rate: float,
-                 signals: Mapping[str, np.ndarray], chunk_size: int, start_ns: int = 0,
-                 first_sample_index: int = 0, frame_id: str = '') -> int:
+def write_stream(
+    writer: BagWriter,
+    topic: str,
+    msgtype: str,
+    *,
+    sample_rate: float,
+    signals: Mapping[str, np.ndarray],
+    chunk_size: int,
+    start_ns: int = 0,
+    first_sample_index: int = 0,
+    frame_id: str = '',
+) -> int:
     """Cut equal-length arrays into chunk messages of ``chunk_size`` samples and write them.
 
     Each chunk is stamped (and logged) at the time of its first sample,
@@ -110,9 +119,14 @@ def write_stream(writer: BagWriter, topic: str, msgtype: str, *, sample_rate: fl
     count = 0
     for offset in range(0, n, chunk_size):
         stamp = start_ns + round(offset / sample_rate * 1e9)
-        msg = make_chunk(msgtype, stamp_ns=stamp, sample_rate=sample_rate,
-                         first_sample_index=first_sample_index + offset, frame_id=frame_id,
-                         **{k: v[offset:offset + chunk_size] for k, v in arrays.items()})
+        msg = make_chunk(
+            msgtype,
+            stamp_ns=stamp,
+            sample_rate=sample_rate,
+            first_sample_index=first_sample_index + offset,
+            frame_id=frame_id,
+            **{k: v[offset : offset + chunk_size] for k, v in arrays.items()},
+        )
         writer.write(topic, msg, stamp)
         count += 1
     return count
@@ -132,8 +146,10 @@ def read_stream(path: str | Path, msgtype: str, topic: str | None = None) -> Str
     if topic is None:
         topics = [t.topic for t in bag_info(path).topics if t.msgtype == msgtype]
         if len(topics) > 1:
-            raise BagError(f'{path} holds several {msgtype} topics ({", ".join(topics)}); '
-                           'choose one with --topic')
+            raise BagError(
+                f'{path} holds several {msgtype} topics ({", ".join(topics)}); '
+                'choose one with --topic'
+            )
         messages: Iterable[Any] = read_messages(path, msgtypes=[msgtype])
     else:
         messages = read_messages(path, topics=[topic])
@@ -169,7 +185,7 @@ def join_chunks(chunks: Iterable[Any], *, topic: str = '', msgtype: str = '') ->
                 continue
             if first < end:
                 report['overlapping_samples'] += end - first
-                arrays = {k: v[end - first:] for k, v in arrays.items()}
+                arrays = {k: v[end - first :] for k, v in arrays.items()}
                 first = end
             if first == end:
                 seg.append(arrays)
@@ -180,7 +196,8 @@ def join_chunks(chunks: Iterable[Any], *, topic: str = '', msgtype: str = '') ->
         if seg is not None:
             segments.append(seg.close())
         stamp = stamp_to_ns(msg.header.stamp) + round(
-            (first - int(msg.first_sample_index)) / rate * 1e9)
+            (first - int(msg.first_sample_index)) / rate * 1e9
+        )
         seg = _OpenSegment(rate, first, stamp, msg.header.frame_id)
         seg.append(arrays)
     if seg is not None:

@@ -36,8 +36,15 @@ BEAT_FEATURES = 'bcg_msgs/msg/BeatFeatures'
 
 CHUNK_TYPES = (PRESSURE_CHUNK, FORCE_CHUNK, LIMB_BCG_CHUNK)
 """The sampled-signal chunk types: header, sample_rate, first_sample_index, float64 arrays."""
-MSG_TYPES = (PRESSURE_CHUNK, FORCE_CHUNK, LIMB_BCG_CHUNK, WAVE, WAVE_PAIR, SIGNAL_WAVES,
-             BEAT_FEATURES)
+MSG_TYPES = (
+    PRESSURE_CHUNK,
+    FORCE_CHUNK,
+    LIMB_BCG_CHUNK,
+    WAVE,
+    WAVE_PAIR,
+    SIGNAL_WAVES,
+    BEAT_FEATURES,
+)
 """Every bcg_msgs type."""
 
 
@@ -65,7 +72,8 @@ def msg_dir() -> Path:
     tried = ', '.join(str(p) for p in candidates)
     raise FileNotFoundError(
         f'bcg_msgs .msg definitions not found (tried {tried}); run from a limb-bcg checkout, '
-        'install bcg_msgs, or set BCG_MSGS_DIR to its msg directory')
+        'install bcg_msgs, or set BCG_MSGS_DIR to its msg directory'
+    )
 
 
 def msg_text(msgtype: str) -> str:

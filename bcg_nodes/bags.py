@@ -27,8 +27,8 @@ import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
-from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
+from bcg_nodes.core.spans import FlaggedSpan
 
 PRESSURE = '/bp/aortic'
 FORCE = '/bcg/force'
@@ -37,9 +37,20 @@ FORCE_DESCENDING = '/bcg/force/descending'
 LIMB = '/bcg/limb'
 BEATS = '/bcg/beats'
 
-__all__ = ['BEATS', 'FORCE', 'FORCE_ASCENDING', 'FORCE_DESCENDING', 'LIMB', 'PRESSURE',
-           'BagFeatures', 'bag_features', 'namespaces', 'write_features', 'write_pressure',
-           'write_simulation']
+__all__ = [
+    'BEATS',
+    'FORCE',
+    'FORCE_ASCENDING',
+    'FORCE_DESCENDING',
+    'LIMB',
+    'PRESSURE',
+    'BagFeatures',
+    'bag_features',
+    'namespaces',
+    'write_features',
+    'write_pressure',
+    'write_simulation',
+]
 
 
 def _ns(namespace: str, topic: str) -> str:
@@ -51,50 +62,100 @@ def namespaces(path: str | Path) -> list[str]:
     out = []
     for t in bm.bag_info(path).topics:
         if t.msgtype == bm.PRESSURE_CHUNK and t.topic.endswith(PRESSURE):
-            out.append(t.topic[:-len(PRESSURE)].strip('/'))
+            out.append(t.topic[: -len(PRESSURE)].strip('/'))
     return sorted(out)
 
 
-def write_pressure(writer: bm.BagWriter, p0: np.ndarray, p1: np.ndarray, p2: np.ndarray,
-                   sample_rate: float, *, chunk_size: int = 50, start_ns: int = 0,
-                   namespace: str = '', frame_id: str = '') -> int:
+def write_pressure(
+    writer: bm.BagWriter,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    sample_rate: float,
+    *,
+    chunk_size: int = 50,
+    start_ns: int = 0,
+    namespace: str = '',
+    frame_id: str = '',
+) -> int:
     """Write P0, P1, P2 (Pa) as a PressureChunk stream; returns the message count."""
-    return bm.write_stream(writer, _ns(namespace, PRESSURE), bm.PRESSURE_CHUNK,
-                           sample_rate=sample_rate, chunk_size=chunk_size, start_ns=start_ns,
-                           frame_id=frame_id or namespace,
-                           signals={'p0_inlet': p0, 'p1_arch': p1, 'p2_outlet': p2})
+    return bm.write_stream(
+        writer,
+        _ns(namespace, PRESSURE),
+        bm.PRESSURE_CHUNK,
+        sample_rate=sample_rate,
+        chunk_size=chunk_size,
+        start_ns=start_ns,
+        frame_id=frame_id or namespace,
+        signals={'p0_inlet': p0, 'p1_arch': p1, 'p2_outlet': p2},
+    )
 
 
-def write_simulation(writer: bm.BagWriter, sim: Simulation, *, chunk_size: int = 50,
-                     start_ns: int = 0, namespace: str = '', frame_id: str = '',
-                     components: bool = True) -> int:
+def write_simulation(
+    writer: bm.BagWriter,
+    sim: Simulation,
+    *,
+    chunk_size: int = 50,
+    start_ns: int = 0,
+    namespace: str = '',
+    frame_id: str = '',
+    components: bool = True,
+) -> int:
     """Write every stream of a simulation (pressure, force and its components, limb BCG)."""
-    common = dict(sample_rate=sim.sample_rate, chunk_size=chunk_size, start_ns=start_ns,
-                  frame_id=frame_id or namespace)
-    n = write_pressure(writer, sim.p0, sim.p1, sim.p2, sim.sample_rate, chunk_size=chunk_size,
-                       start_ns=start_ns, namespace=namespace, frame_id=frame_id)
+    common = dict(
+        sample_rate=sim.sample_rate,
+        chunk_size=chunk_size,
+        start_ns=start_ns,
+        frame_id=frame_id or namespace,
+    )
+    n = write_pressure(
+        writer,
+        sim.p0,
+        sim.p1,
+        sim.p2,
+        sim.sample_rate,
+        chunk_size=chunk_size,
+        start_ns=start_ns,
+        namespace=namespace,
+        frame_id=frame_id,
+    )
     forces = [(FORCE, sim.force)]
     if components:
-        forces += [(FORCE_ASCENDING, sim.force_ascending),
-                   (FORCE_DESCENDING, sim.force_descending)]
+        forces += [(FORCE_ASCENDING, sim.force_ascending), (FORCE_DESCENDING, sim.force_descending)]
     for topic, force in forces:
-        n += bm.write_stream(writer, _ns(namespace, topic), bm.FORCE_CHUNK,
-                             signals={'force': force}, **common)
-    n += bm.write_stream(writer, _ns(namespace, LIMB), bm.LIMB_BCG_CHUNK, signals={
-        'scale_displacement': sim.scale_displacement,
-        'wrist_displacement': sim.wrist_displacement,
-        'wrist_acceleration': sim.wrist_acceleration}, **common)
+        n += bm.write_stream(
+            writer, _ns(namespace, topic), bm.FORCE_CHUNK, signals={'force': force}, **common
+        )
+    n += bm.write_stream(
+        writer,
+        _ns(namespace, LIMB),
+        bm.LIMB_BCG_CHUNK,
+        signals={
+            'scale_displacement': sim.scale_displacement,
+            'wrist_displacement': sim.wrist_displacement,
+            'wrist_acceleration': sim.wrist_acceleration,
+        },
+        **common,
+    )
     return n
 
 
-def write_features(writer: bm.BagWriter, records: Sequence[BeatRecord], *, start_ns: int = 0,
-                   namespace: str = '', frame_id: str = '') -> int:
+def write_features(
+    writer: bm.BagWriter,
+    records: Sequence[BeatRecord],
+    *,
+    start_ns: int = 0,
+    namespace: str = '',
+    frame_id: str = '',
+) -> int:
     """Write per-beat features as BeatFeatures, stamped at each beat's onset."""
     for r in records:
         stamp = start_ns + round(r.onset_time * 1e9)
-        writer.write(_ns(namespace, BEATS), bm.to_message(bm.BEAT_FEATURES, r, stamp_ns=stamp,
-                                                          frame_id=frame_id or namespace),
-                     stamp)
+        writer.write(
+            _ns(namespace, BEATS),
+            bm.to_message(bm.BEAT_FEATURES, r, stamp_ns=stamp, frame_id=frame_id or namespace),
+            stamp,
+        )
     return len(records)
 
 
@@ -127,8 +188,9 @@ class BagFeatures:
     start_ns: int
 
 
-def bag_features(path: str | Path, namespace: str = '',
-                 params: ModelParams = ModelParams()) -> BagFeatures:
+def bag_features(
+    path: str | Path, namespace: str = '', params: ModelParams = ModelParams()
+) -> BagFeatures:
     """Per-beat features of the streams in a bag.
 
     With a limb-BCG (and force) stream in the bag, those are analysed as recorded; with
@@ -140,9 +202,11 @@ def bag_features(path: str | Path, namespace: str = '',
     recorded = _ns(namespace, LIMB) in topics and _ns(namespace, FORCE) in topics
     rates = {s.sample_rate for s in pressure.segments}
     if len(rates) > 1:
-        raise bm.BagError(f'{path}: the pressure stream changes sample rate '
-                          f'({", ".join(f"{r:g}" for r in sorted(rates))} Hz); analyse each '
-                          'part separately')
+        raise bm.BagError(
+            f'{path}: the pressure stream changes sample rate '
+            f'({", ".join(f"{r:g}" for r in sorted(rates))} Hz); analyse each '
+            'part separately'
+        )
     fs = rates.pop()
     analyzer = WaveAnalyzer(fs)
     records: list[BeatRecord] = []
@@ -151,17 +215,24 @@ def bag_features(path: str | Path, namespace: str = '',
         for name, msgtype in ((LIMB, bm.LIMB_BCG_CHUNK), (FORCE, bm.FORCE_CHUNK)):
             for seg in bm.read_stream(path, msgtype, _ns(namespace, name)).segments:
                 if msgtype == bm.LIMB_BCG_CHUNK:
-                    records += analyzer.add_limb(seg.first_sample_index,
-                                                 seg.signals['scale_displacement'],
-                                                 seg.signals['wrist_acceleration'])
+                    records += analyzer.add_limb(
+                        seg.first_sample_index,
+                        seg.signals['scale_displacement'],
+                        seg.signals['wrist_acceleration'],
+                    )
                 else:
                     records += analyzer.add_force(seg.first_sample_index, seg.signals['force'])
         for seg in pressure.segments:
             records += analyzer.add_pressure(seg.first_sample_index, seg.signals['p0_inlet'])
     else:
         for seg in pressure.segments:
-            sim = run_model(seg.signals['p0_inlet'], seg.signals['p1_arch'],
-                            seg.signals['p2_outlet'], fs, params)
+            sim = run_model(
+                seg.signals['p0_inlet'],
+                seg.signals['p1_arch'],
+                seg.signals['p2_outlet'],
+                fs,
+                params,
+            )
             sims.append(sim)
             i = seg.first_sample_index
             records += analyzer.add_limb(i, sim.scale_displacement, sim.wrist_acceleration)
@@ -170,5 +241,6 @@ def bag_features(path: str | Path, namespace: str = '',
     records += analyzer.flush()
     start = pressure.segments[0]
     start_ns = start.start_ns - round(start.first_sample_index / fs * 1e9)
-    return BagFeatures(namespace, fs, records, list(analyzer.spans), not recorded, pressure,
-                       sims, start_ns)
+    return BagFeatures(
+        namespace, fs, records, list(analyzer.spans), not recorded, pressure, sims, start_ns
+    )

@@ -65,17 +65,37 @@ DATA_TOPICS = (PRESSURE, FORCE, *FORCE_PARTS, LIMB, BEATS)
 
 # durations (s of data) per mode; graph replays per chunk size
 PLANS = {
-    'full': dict(core_s=3600.0, repeat=7, graph_s={10: 300.0, 50: 1200.0, 100: 3600.0,
-                                                   500: 3600.0},
-                 latency_s=20.0, memory_short_s=600.0, memory_long_s=6 * 3600.0,
-                 proc_s=300.0, proc_latency_s=15.0, bag_s=3600.0),
-    'quick': dict(core_s=120.0, repeat=3, graph_s={10: 10.0, 50: 30.0, 100: 60.0,
-                                                   500: 120.0},
-                  latency_s=5.0, memory_short_s=60.0, memory_long_s=600.0,
-                  proc_s=20.0, proc_latency_s=4.0, bag_s=120.0),
+    'full': dict(
+        core_s=3600.0,
+        repeat=7,
+        graph_s={10: 300.0, 50: 1200.0, 100: 3600.0, 500: 3600.0},
+        latency_s=20.0,
+        memory_short_s=600.0,
+        memory_long_s=6 * 3600.0,
+        proc_s=300.0,
+        proc_latency_s=15.0,
+        bag_s=3600.0,
+    ),
+    'quick': dict(
+        core_s=120.0,
+        repeat=3,
+        graph_s={10: 10.0, 50: 30.0, 100: 60.0, 500: 120.0},
+        latency_s=5.0,
+        memory_short_s=60.0,
+        memory_long_s=600.0,
+        proc_s=20.0,
+        proc_latency_s=4.0,
+        bag_s=120.0,
+    ),
 }
-TARGETS = {'filter_vs_floor': 0.5, 'graph_rtf': 300.0, 'graph_vs_passthrough': 0.7,
-           'hop_p99_ms': 2.0, 'memory_growth_mb': 10.0, 'messages_lost': 0}
+TARGETS = {
+    'filter_vs_floor': 0.5,
+    'graph_rtf': 300.0,
+    'graph_vs_passthrough': 0.7,
+    'hop_p99_ms': 2.0,
+    'memory_growth_mb': 10.0,
+    'messages_lost': 0,
+}
 
 
 def _progress(text: str) -> None:
@@ -104,8 +124,12 @@ def _percentiles(values: Sequence[float]) -> dict[str, float | int | None]:
     if not len(values):
         return {'p50_ms': None, 'p99_ms': None, 'max_ms': None, 'n': 0}
     a = np.asarray(values, dtype=float) * 1e3
-    return {'p50_ms': float(np.percentile(a, 50)), 'p99_ms': float(np.percentile(a, 99)),
-            'max_ms': float(a.max()), 'n': int(a.size)}
+    return {
+        'p50_ms': float(np.percentile(a, 50)),
+        'p99_ms': float(np.percentile(a, 99)),
+        'max_ms': float(a.max()),
+        'n': int(a.size),
+    }
 
 
 def _best(run: Callable[[], object], repeat: int) -> float:
@@ -120,8 +144,10 @@ def _best(run: Callable[[], object], repeat: int) -> float:
 def generate_bp(seconds: float, fs: float = FS, seed: int = 1):
     """Generated aortic BP (P0, P1, P2 in Pa) of one typical subject."""
     from bcg_nodes.core import bp
-    return bp.simulate(bp.Subject(), fs, seconds, first_onset=0.3,
-                       variability=bp.Variability.typical(), rng=seed)
+
+    return bp.simulate(
+        bp.Subject(), fs, seconds, first_onset=0.3, variability=bp.Variability.typical(), rng=seed
+    )
 
 
 def write_bp_bag(path: Path, seconds: float, fs: float = FS) -> Path:
@@ -129,18 +155,21 @@ def write_bp_bag(path: Path, seconds: float, fs: float = FS) -> Path:
     the playback re-chunks)."""
     import bcg_msgs_py as bm
     from bcg_nodes.bags import write_pressure
+
     if (path / 'metadata.yaml').is_file():
         return path
     waves = generate_bp(seconds, fs)
     with bm.BagWriter(path) as writer:
-        write_pressure(writer, waves.p0, waves.p1, waves.p2, fs, chunk_size=500,
-                       start_ns=1_000_000_000)
+        write_pressure(
+            writer, waves.p0, waves.p1, waves.p2, fs, chunk_size=500, start_ns=1_000_000_000
+        )
     return path
 
 
 # =========================================================================================
 # 1. core
 # =========================================================================================
+
 
 def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
     import scipy.signal
@@ -164,8 +193,9 @@ def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
         def run() -> object:
             zi = zi0
             for s in range(0, n, size):
-                _, zi = scipy.signal.lfilter(b, a, force[s:s + size], zi=zi)
+                _, zi = scipy.signal.lfilter(b, a, force[s : s + size], zi=zi)
             return zi
+
         return run
 
     def filter_one() -> object:
@@ -175,8 +205,9 @@ def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
         def run() -> object:
             f = StreamingBodyFilter(FS)
             for s in range(0, n, size):
-                f.process(force[s:s + size])
+                f.process(force[s : s + size])
             return f.flush()
+
         return run
 
     def aorta_body() -> object:
@@ -193,27 +224,34 @@ def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
             filt, an, beats = StreamingBodyFilter(FS), WaveAnalyzer(FS), 0
             done = 0
             for s in range(0, n, size):
-                q0, q1, q2 = p0[s:s + size], p1[s:s + size], p2[s:s + size]
+                q0, q1, q2 = p0[s : s + size], p1[s : s + size], p2[s : s + size]
                 f = -(areas.area_ascending * (q0 - q1)) + areas.area_descending * (q1 - q2)
                 out = filt.process(f)
                 beats += len(an.add_pressure(s, q0)) + len(an.add_force(s, f))
                 beats += len(an.add_limb(done, out.x5, out.a2))
                 done += len(out)
             return beats
+
         return run
 
-    rows: dict[str, Any] = {'samples': n, 'seconds_of_data': seconds, 'fs_hz': FS,
-                            'repeat': repeat,
-                            'floor': 'scipy.signal.lfilter, 10th-order Butterworth (b, a), same '
-                                     'data (the force), same chunks, zi carried'}
+    rows: dict[str, Any] = {
+        'samples': n,
+        'seconds_of_data': seconds,
+        'fs_hz': FS,
+        'repeat': repeat,
+        'floor': 'scipy.signal.lfilter, 10th-order Butterworth (b, a), same '
+        'data (the force), same chunks, zi carried',
+    }
     floors = {'one': floor_one, 50: floor_chunks(50), 500: floor_chunks(500)}
-    items = [('filter_one_call', filter_one, 'one'),
-             ('filter_chunks_50', filter_chunks(50), 50),
-             ('filter_chunks_500', filter_chunks(500), 500),
-             ('aorta_body_one_call', aorta_body, 'one'),
-             ('core_with_waves_one_call', full_core, 'one'),
-             ('core_with_waves_chunks_50', streaming_core(50), 50),
-             ('core_with_waves_chunks_500', streaming_core(500), 500)]
+    items = [
+        ('filter_one_call', filter_one, 'one'),
+        ('filter_chunks_50', filter_chunks(50), 50),
+        ('filter_chunks_500', filter_chunks(500), 500),
+        ('aorta_body_one_call', aorta_body, 'one'),
+        ('core_with_waves_one_call', full_core, 'one'),
+        ('core_with_waves_chunks_50', streaming_core(50), 50),
+        ('core_with_waves_chunks_500', streaming_core(500), 500),
+    ]
     for name, run, floor_key in items:
         # warm up both, then alternate them (the machine's speed drifts): best of each
         floor = floors[floor_key]
@@ -223,10 +261,13 @@ def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
         for _ in range(reps):
             t_floor = min(t_floor, _best(floor, 1))
             t = min(t, _best(run, 1))
-        rows[name] = {'samples_per_s': n / t, 'floor_samples_per_s': n / t_floor,
-                      'ratio': t_floor / t, 'seconds': t}
-        _progress(f'core: {name} {n / t:.3g} samples/s, floor {n / t_floor:.3g}: '
-                  f'{t_floor / t:.3f}')
+        rows[name] = {
+            'samples_per_s': n / t,
+            'floor_samples_per_s': n / t_floor,
+            'ratio': t_floor / t,
+            'seconds': t,
+        }
+        _progress(f'core: {name} {n / t:.3g} samples/s, floor {n / t_floor:.3g}: {t_floor / t:.3f}')
     return rows
 
 
@@ -234,14 +275,15 @@ def bench_core(seconds: float, repeat: int) -> dict[str, Any]:
 # instrumentation: callback time and message counts per node, publication times
 # =========================================================================================
 
+
 class Probe:
     """Counts and times every subscription / timer callback per node and every publish per
     topic (installed before the nodes are made, in a bench child process only)."""
 
     def __init__(self, record_publish: bool = False) -> None:
         self.busy: Counter[str] = Counter()
-        self.longest: dict[str, float] = defaultdict(float)     # longest callback (s)
-        self.slow: Counter[str] = Counter()                      # callbacks over 1 ms
+        self.longest: dict[str, float] = defaultdict(float)  # longest callback (s)
+        self.slow: Counter[str] = Counter()  # callbacks over 1 ms
         self.received: Counter[tuple[str, str]] = Counter()
         self.published: Counter[str] = Counter()
         self.publish_times: dict[str, list[tuple[float, bytes]]] = defaultdict(list)
@@ -252,7 +294,8 @@ class Probe:
         process, by :meth:`fresh`)."""
         from rclpy.node import Node
         from rclpy.publisher import Publisher
-        probe = Probe           # the wrappers count into the current Probe.fresh()
+
+        probe = Probe  # the wrappers count into the current Probe.fresh()
         create_sub, create_timer = Node.create_subscription, Node.create_timer
         publish = Publisher.publish
 
@@ -272,6 +315,7 @@ class Probe:
                         p.longest[name] = dt
                     if dt > 1e-3:
                         p.slow[f'{name} {topic}'] += 1
+
             return create_sub(node, msg_type, topic, timed, *args, **kwargs)
 
         def timer(node, period, callback, *args, **kwargs):
@@ -289,6 +333,7 @@ class Probe:
                         p.longest[name] = dt
                     if dt > 1e-3:
                         p.slow[f'{name} timer'] += 1
+
             return create_timer(node, period, timed, *args, **kwargs)
 
         def counted_publish(pub, msg):
@@ -329,6 +374,7 @@ class Probe:
 # pass-through nodes: the messaging floor
 # =========================================================================================
 
+
 def _first_array_end(data: bytes) -> int:
     """Byte length of a chunk's CDR up to the end of its first sample array."""
     (length,) = struct.unpack_from('<I', data, 12)
@@ -345,19 +391,25 @@ class _PassBase:
     @staticmethod
     def qos() -> Any:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=1000,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
 
 
 def _node_class():
     from rclpy.node import Node
+
     return Node
 
 
 def recorded_messages(bag: str | Path) -> dict[str, list[bytes]]:
     """The CDR bytes of every data topic of a recorded bag, in order, per topic."""
     from bcg_msgs_py.bag import _open
+
     reader = _open(bag)
     try:
         out: dict[str, list[bytes]] = defaultdict(list)
@@ -374,16 +426,23 @@ class PassSource:
     like the playback (rate 0: at most ``max_ahead_s`` ahead of /bcg/limb). No bag
     decoding, no re-chunking, no encoding."""
 
-    def __new__(cls, context: Any, pressure: Sequence[bytes], fs: float = FS,
-                max_ahead_s: float = 5.0, wait_for: int = 0):
+    def __new__(
+        cls,
+        context: Any,
+        pressure: Sequence[bytes],
+        fs: float = FS,
+        max_ahead_s: float = 5.0,
+        wait_for: int = 0,
+    ):
         from bcg_msgs.msg import LimbBcgChunk, PressureChunk
         from rosgraph_msgs.msg import Clock
+
         node = _node_class()('bp_playback', context=context)
         node.finished = False
         qos = _PassBase.qos()
         pub = node.create_publisher(PressureChunk, PRESSURE, qos)
         clock = node.create_publisher(Clock, '/clock', 10)
-        heads = [_index_of(data) for data in pressure]      # (stamp, first, n)
+        heads = [_index_of(data) for data in pressure]  # (stamp, first, n)
         state = {'next': 0, 'pace': heads[0][1] if heads else 0}
 
         def on_limb(data: bytes) -> None:
@@ -397,11 +456,15 @@ class PassSource:
             if node.finished or pub.get_subscription_count() < wait_for:
                 return
             budget = 1000
-            while state['next'] < len(pressure) and budget and \
-                    heads[state['next']][1] - state['pace'] <= ahead:
+            while (
+                state['next'] < len(pressure)
+                and budget
+                and heads[state['next']][1] - state['pace'] <= ahead
+            ):
                 k = state['next']
-                clock.publish(struct.pack('<4siI', b'\x00\x01\x00\x00',
-                                          *divmod(heads[k][0], 1_000_000_000)))
+                clock.publish(
+                    struct.pack('<4siI', b'\x00\x01\x00\x00', *divmod(heads[k][0], 1_000_000_000))
+                )
                 pub.publish(pressure[k])
                 state['next'] = k + 1
                 budget -= 1
@@ -422,10 +485,13 @@ class PassAorta:
 
     def __new__(cls, context: Any, recorded: dict[str, list[bytes]]):
         from bcg_msgs.msg import ForceChunk, PressureChunk
+
         node = _node_class()('aorta', context=context)
         qos = _PassBase.qos()
-        outs = [(node.create_publisher(ForceChunk, t, qos), iter(recorded.get(t, [])))
-                for t in (FORCE, *FORCE_PARTS)]
+        outs = [
+            (node.create_publisher(ForceChunk, t, qos), iter(recorded.get(t, [])))
+            for t in (FORCE, *FORCE_PARTS)
+        ]
         node.ends = 0
 
         def on_pressure(data: bytes) -> None:
@@ -445,6 +511,7 @@ class PassBody:
 
     def __new__(cls, context: Any, recorded: dict[str, list[bytes]]):
         from bcg_msgs.msg import ForceChunk, LimbBcgChunk
+
         node = _node_class()('body', context=context)
         qos = _PassBase.qos()
         pub = node.create_publisher(LimbBcgChunk, LIMB, qos)
@@ -471,6 +538,7 @@ class PassAnalysis:
 
     def __new__(cls, context: Any, recorded: dict[str, list[bytes]]):
         from bcg_msgs.msg import BeatFeatures, ForceChunk, LimbBcgChunk, PressureChunk
+
         node = _node_class()('wave_analysis', context=context)
         qos = _PassBase.qos()
         pub = node.create_publisher(BeatFeatures, BEATS, qos)
@@ -505,13 +573,20 @@ class PassAnalysis:
 # 2. graph replay (real and pass-through), one child process each
 # =========================================================================================
 
+
 def _recorder(context: Any, out: Path) -> Any:
     from rclpy.parameter import Parameter
 
     from bcg_nodes.nodes.recorder import RecorderNode
-    return RecorderNode(context=context, parameter_overrides=[
-        Parameter('output', value=str(out)), Parameter('overwrite', value=True),
-        Parameter('topics', value=list(DATA_TOPICS))])
+
+    return RecorderNode(
+        context=context,
+        parameter_overrides=[
+            Parameter('output', value=str(out)),
+            Parameter('overwrite', value=True),
+            Parameter('topics', value=list(DATA_TOPICS)),
+        ],
+    )
 
 
 def _spin(executor: Any, done: Callable[[], bool], timeout: float) -> bool:
@@ -526,13 +601,16 @@ def _spin(executor: Any, done: Callable[[], bool], timeout: float) -> bool:
 def _wait_recorder(executor: Any, probe: Probe, recorder: Any, timeout: float = 10.0) -> None:
     def complete() -> bool:
         counts = recorder.counts
-        return all(counts.get(t, 0) >= probe.published[t] for t in DATA_TOPICS
-                   if probe.published[t])
+        return all(
+            counts.get(t, 0) >= probe.published[t] for t in DATA_TOPICS if probe.published[t]
+        )
+
     _spin(executor, complete, timeout)
 
 
-def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
-                record: bool = True) -> dict:
+def child_graph(
+    kind: str, chunk: int, seconds: float, bag: str, workdir: str, record: bool = True
+) -> dict:
     """One replay of ``seconds`` of data in this process: the real graph (``kind`` 'real',
     recording into ``workdir``) or the pass-through graph ('passthrough', replaying the real
     run's recording of the same chunk size: run the real one first)."""
@@ -542,17 +620,28 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
     from rclpy.experimental import EventsExecutor
 
     from bcg_nodes.harness import Graph
+
     total = int(round(seconds * FS))
     out = Path(workdir) / f'rec_{kind}_{chunk}'
     t_build = time.monotonic()
     if kind == 'real':
-        params = {'bp_playback': {'bag': bag, 'rate': 0.0, 'chunk_size': chunk,
-                                  'wait_for_subscribers': 2 + record, 'publish_clock': True}}
+        params = {
+            'bp_playback': {
+                'bag': bag,
+                'rate': 0.0,
+                'chunk_size': chunk,
+                'wait_for_subscribers': 2 + record,
+                'publish_clock': True,
+            }
+        }
         names = ['bp_playback', 'aorta', 'body', 'wave_analysis']
         if record:
             names.append('recorder')
-            params['recorder'] = {'output': str(out), 'overwrite': True,
-                                  'topics': list(DATA_TOPICS)}
+            params['recorder'] = {
+                'output': str(out),
+                'overwrite': True,
+                'topics': list(DATA_TOPICS),
+            }
         graph = Graph(nodes=names, params=params, collect=(), executor='events')
         executor, nodes = graph.executor, graph.nodes
         recorder = nodes.get('recorder')
@@ -560,6 +649,7 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
         def done() -> bool:
             w = nodes['wave_analysis']
             return nodes['bp_playback'].finished and w.counters['ends_of_stream'] > 0
+
         context = graph.context
     else:
         context = rclpy.Context()
@@ -567,9 +657,12 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
         executor = EventsExecutor(context=context)
         # the real run's own messages, recorded by its recorder: same bytes, same sizes
         recorded = recorded_messages(Path(workdir) / f'rec_real_{chunk}')
-        nodes = {'bp_playback': PassSource(context, recorded[PRESSURE], wait_for=3),
-                 'aorta': PassAorta(context, recorded), 'body': PassBody(context, recorded),
-                 'wave_analysis': PassAnalysis(context, recorded)}
+        nodes = {
+            'bp_playback': PassSource(context, recorded[PRESSURE], wait_for=3),
+            'aorta': PassAorta(context, recorded),
+            'body': PassBody(context, recorded),
+            'wave_analysis': PassAnalysis(context, recorded),
+        }
         del recorded
         recorder = nodes['recorder'] = _recorder(context, out)
         for node in nodes.values():
@@ -577,17 +670,23 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
 
         def done() -> bool:
             return nodes['bp_playback'].finished and nodes['wave_analysis'].ends >= 3
+
         graph = None
     # every data subscription matched before the clock starts
-    subs = {PRESSURE: 2 + record, FORCE: 2 + record, LIMB: 2 + record, BEATS: int(record),
-            FORCE_PARTS[0]: int(record), FORCE_PARTS[1]: int(record)}
+    subs = {
+        PRESSURE: 2 + record,
+        FORCE: 2 + record,
+        LIMB: 2 + record,
+        BEATS: int(record),
+        FORCE_PARTS[0]: int(record),
+        FORCE_PARTS[1]: int(record),
+    }
     any_node = nodes['aorta']
-    _spin(executor, lambda: all(any_node.count_subscribers(t) >= k for t, k in subs.items()),
-          20.0)
+    _spin(executor, lambda: all(any_node.count_subscribers(t) >= k for t, k in subs.items()), 20.0)
     build_s = time.monotonic() - t_build
     cpu0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.monotonic()
-    ok = _spin(executor, done, max(120.0, seconds))     # the bag holds `seconds` of data
+    ok = _spin(executor, done, max(120.0, seconds))  # the bag holds `seconds` of data
     wall = time.monotonic() - t0
     cpu1 = resource.getrusage(resource.RUSAGE_SELF)
     # let every subscriber take what is still queued for it, then count what never came
@@ -598,14 +697,20 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
     samples = nodes['body'].counters['limb_samples'] if kind == 'real' else total
     lost = probe.lost()
     result = {
-        'kind': kind, 'chunk': chunk, 'seconds_of_data': samples / FS, 'finished': ok,
-        'wall_s': wall, 'rtf': samples / FS / wall if wall else None,
-        'messages_lost': int(sum(lost.values())), 'lost_by_subscriber': lost,
+        'kind': kind,
+        'chunk': chunk,
+        'seconds_of_data': samples / FS,
+        'finished': ok,
+        'wall_s': wall,
+        'rtf': samples / FS / wall if wall else None,
+        'messages_lost': int(sum(lost.values())),
+        'lost_by_subscriber': lost,
         'messages_published': {t: probe.published[t] for t in DATA_TOPICS},
         'recorded': dict(recorder.counts) if recorder is not None else None,
         'cpu_s': (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime),
         'busy_s_by_node': {k: round(v, 3) for k, v in probe.busy.items()},
-        'peak_rss_mb': peak_rss_mb(), 'setup_s': build_s,
+        'peak_rss_mb': peak_rss_mb(),
+        'setup_s': build_s,
     }
     if kind == 'real':
         result['beats'] = nodes['wave_analysis'].counters['beats']
@@ -622,6 +727,7 @@ def child_graph(kind: str, chunk: int, seconds: float, bag: str, workdir: str,
 # 3. live latency at rate 1.0
 # =========================================================================================
 
+
 def _index_of(data: bytes) -> tuple[int, int, int]:
     """(stamp_ns, first_sample_index, n) of a chunk's CDR bytes."""
     sec, nanosec, length = struct.unpack_from('<iII', data, 4)
@@ -632,11 +738,13 @@ def _index_of(data: bytes) -> tuple[int, int, int]:
     return sec * 1_000_000_000 + nanosec, first, n
 
 
-def _publications(records: dict[str, list[tuple[float, bytes]]]
-                  ) -> tuple[dict[str, dict[int, float]], dict[int, int], list[tuple[float, int]]]:
+def _publications(
+    records: dict[str, list[tuple[float, bytes]]],
+) -> tuple[dict[str, dict[int, float]], dict[int, int], list[tuple[float, int]]]:
     """From (wall time, CDR bytes) per topic: first publication time of each chunk by its
     first sample index, the pressure stamps, and (time, beat end stamp) per beat."""
     import bcg_msgs_py as bm
+
     pub: dict[str, dict[int, float]] = {t: {} for t in (PRESSURE, FORCE, LIMB)}
     stamps: dict[int, int] = {}
     for topic in pub:
@@ -653,39 +761,50 @@ def _publications(records: dict[str, list[tuple[float, bytes]]]
     return pub, stamps, beats
 
 
-WARMUP_S = 2.0   # live latency: the first 2 s of data are start-up (first calls), not counted
+WARMUP_S = 2.0  # live latency: the first 2 s of data are start-up (first calls), not counted
 
 
-def _hops(pub: dict[str, dict[int, float]], stamps: dict[int, int],
-          beats: list[tuple[float, int]], wall_of: Callable[[int], float]) -> dict[str, Any]:
+def _hops(
+    pub: dict[str, dict[int, float]],
+    stamps: dict[int, int],
+    beats: list[tuple[float, int]],
+    wall_of: Callable[[int], float],
+) -> dict[str, Any]:
     """Per-hop and end-to-end latencies (p50 / p99) from publication times, after the first
     :data:`WARMUP_S` of data."""
     from bcg_nodes.core.streaming import LATENCY
+
     if stamps:
         start = min(stamps.values()) + round(WARMUP_S * 1e9)
         keep = {k for k, v in stamps.items() if v >= start}
         first_kept = min(keep, default=0)
-        pub = {PRESSURE: {k: t for k, t in pub[PRESSURE].items() if k in keep},
-               FORCE: {k: t for k, t in pub[FORCE].items() if k >= first_kept},
-               LIMB: {k: t for k, t in pub[LIMB].items() if k + LATENCY >= first_kept}}
+        pub = {
+            PRESSURE: {k: t for k, t in pub[PRESSURE].items() if k in keep},
+            FORCE: {k: t for k, t in pub[FORCE].items() if k >= first_kept},
+            LIMB: {k: t for k, t in pub[LIMB].items() if k + LATENCY >= first_kept},
+        }
         beats = [(t, e) for t, e in beats if e >= start]
     playback = [t - wall_of(stamps[k]) for k, t in pub[PRESSURE].items()]
     aorta = [pub[FORCE][k] - t for k, t in pub[PRESSURE].items() if k in pub[FORCE]]
     body, end = [], []
     for k, t in pub[LIMB].items():
-        src = k + LATENCY if k else 0     # limb chunk k is the output of force chunk k + 4
+        src = k + LATENCY if k else 0  # limb chunk k is the output of force chunk k + 4
         if src in pub[FORCE]:
             body.append(t - pub[FORCE][src])
         if src in stamps:
             end.append(t - wall_of(stamps[src]))
     return {
-        'hops_ms': {'playback (stamp -> pressure published)': _percentiles(playback),
-                    'aorta (pressure -> force published)': _percentiles(aorta),
-                    'body (force -> limb published)': _percentiles(body)},
-        'end_to_end_ms': {'pressure stamp -> limb published': _percentiles(end),
-                          'beat end -> features published': _percentiles(
-                              [t - wall_of(e) for t, e in beats])},
-        'beats': len(beats)}
+        'hops_ms': {
+            'playback (stamp -> pressure published)': _percentiles(playback),
+            'aorta (pressure -> force published)': _percentiles(aorta),
+            'body (force -> limb published)': _percentiles(body),
+        },
+        'end_to_end_ms': {
+            'pressure stamp -> limb published': _percentiles(end),
+            'beat end -> features published': _percentiles([t - wall_of(e) for t, e in beats]),
+        },
+        'beats': len(beats),
+    }
 
 
 def child_latency(seconds: float, bag: str, workdir: str, record: bool = True) -> dict:
@@ -693,14 +812,20 @@ def child_latency(seconds: float, bag: str, workdir: str, record: bool = True) -
     ensure_environment()
     probe = Probe.fresh(record_publish=True)
     from bcg_nodes.harness import Graph
+
     out = Path(workdir) / 'rec_latency'
-    params = {'bp_playback': {'bag': bag, 'rate': 1.0, 'chunk_size': 50,
-                              'wait_for_subscribers': 2 + record}}
+    params = {
+        'bp_playback': {
+            'bag': bag,
+            'rate': 1.0,
+            'chunk_size': 50,
+            'wait_for_subscribers': 2 + record,
+        }
+    }
     names = ['bp_playback', 'aorta', 'body', 'wave_analysis']
     if record:
         names.append('recorder')
-        params['recorder'] = {'output': str(out), 'overwrite': True,
-                              'topics': list(DATA_TOPICS)}
+        params['recorder'] = {'output': str(out), 'overwrite': True, 'topics': list(DATA_TOPICS)}
     with Graph(nodes=names, params=params, collect=(), executor='events') as g:
         nodes = g.nodes
         _spin(g.executor, lambda: nodes['bp_playback']._t0 is not None, 20.0)
@@ -714,21 +839,27 @@ def child_latency(seconds: float, bag: str, workdir: str, record: bool = True) -
         wall0, data0 = nodes['bp_playback']._t0
         if record:
             nodes['recorder'].finish()
-    result = _hops(*_publications(probe.publish_times),
-                   lambda stamp: wall0 + (stamp - data0) / 1e9)
-    result.update({
-        'seconds': wall, 'chunk': 50, 'fs_hz': FS, 'recorder': record,
-        'cpu_share_by_node': {k: v / wall for k, v in sorted(busy.items())},
-        'longest_callback_ms_by_node': {k: v * 1e3 for k, v in sorted(probe.longest.items())},
-        'callbacks_over_1ms': dict(probe.slow),
-        'process_cpu_share': ((cpu1.ru_utime + cpu1.ru_stime) -
-                              (cpu0.ru_utime + cpu0.ru_stime)) / wall})
+    result = _hops(*_publications(probe.publish_times), lambda stamp: wall0 + (stamp - data0) / 1e9)
+    result.update(
+        {
+            'seconds': wall,
+            'chunk': 50,
+            'fs_hz': FS,
+            'recorder': record,
+            'cpu_share_by_node': {k: v / wall for k, v in sorted(busy.items())},
+            'longest_callback_ms_by_node': {k: v * 1e3 for k, v in sorted(probe.longest.items())},
+            'callbacks_over_1ms': dict(probe.slow),
+            'process_cpu_share': ((cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime))
+            / wall,
+        }
+    )
     return result
 
 
 # =========================================================================================
 # 4. memory
 # =========================================================================================
+
 
 def child_memory_core(seconds: float, chunk: int = 500) -> dict:
     """Stream ``seconds`` of BP through aorta, body filter and wave analysis in chunks;
@@ -737,7 +868,8 @@ def child_memory_core(seconds: float, chunk: int = 500) -> dict:
     from bcg_nodes.core.analysis import WaveAnalyzer
     from bcg_nodes.core.aorta import AortaParams
     from bcg_nodes.core.streaming import StreamingBodyFilter
-    piece = generate_bp(60.0)                 # the same minute of BP for every duration
+
+    piece = generate_bp(60.0)  # the same minute of BP for every duration
     rss0 = peak_rss_mb()
     areas = AortaParams()
     filt, an = StreamingBodyFilter(FS), WaveAnalyzer(FS)
@@ -747,7 +879,7 @@ def child_memory_core(seconds: float, chunk: int = 500) -> dict:
     while done_in < total:
         s = done_in % n
         size = min(chunk, n - s, total - done_in)
-        q0, q1, q2 = piece.p0[s:s + size], piece.p1[s:s + size], piece.p2[s:s + size]
+        q0, q1, q2 = piece.p0[s : s + size], piece.p1[s : s + size], piece.p2[s : s + size]
         f = -(areas.area_ascending * (q0 - q1)) + areas.area_descending * (q1 - q2)
         out = filt.process(f)
         beats += len(an.add_pressure(done_in, q0)) + len(an.add_force(done_in, f))
@@ -755,14 +887,20 @@ def child_memory_core(seconds: float, chunk: int = 500) -> dict:
         an.spans.clear()
         done_in += size
         done_out += len(out)
-    return {'seconds_of_data': seconds, 'chunk': chunk, 'beats': beats,
-            'wall_s': time.monotonic() - t0, 'peak_rss_mb': peak_rss_mb(),
-            'rss_before_mb': rss0}
+    return {
+        'seconds_of_data': seconds,
+        'chunk': chunk,
+        'beats': beats,
+        'wall_s': time.monotonic() - t0,
+        'peak_rss_mb': peak_rss_mb(),
+        'rss_before_mb': rss0,
+    }
 
 
 # =========================================================================================
 # 5. processes
 # =========================================================================================
+
 
 def child_node(name: str, params: dict, record: str) -> int:
     """One pipeline node as its own process on the EventsExecutor (as in one process);
@@ -775,48 +913,72 @@ def child_node(name: str, params: dict, record: str) -> int:
     from rclpy.parameter import Parameter
 
     from bcg_nodes.harness import node_class
+
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(os.environ['ROS_DOMAIN_ID']),
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    rclpy.init(
+        context=context,
+        domain_id=int(os.environ['ROS_DOMAIN_ID']),
+        signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
+    )
     stop = {'now': False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
-    node = node_class(name)(context=context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()])
+    node = node_class(name)(
+        context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]
+    )
     executor = EventsExecutor(context=context)
     executor.add_node(node)
     print('ready', flush=True)
     while not stop['now']:
         executor.spin_once(timeout_sec=0.05)
-    Path(record).write_text(json.dumps(
-        {t: [(w, d.hex()) for w, d in v] for t, v in probe.publish_times.items()}))
+    Path(record).write_text(
+        json.dumps({t: [(w, d.hex()) for w, d in v] for t, v in probe.publish_times.items()})
+    )
     executor.shutdown()
     node.destroy_node()
     context.try_shutdown()
     return 0
 
 
-def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
-                    workdir: str) -> dict:
+def child_processes(
+    throughput_s: float, latency_s: float, chunk: int, bag: str, workdir: str
+) -> dict:
     """aorta, body, wave_analysis as three processes; the playback here. Live latency
     first (rate 1.0, 50-sample chunks, publication times in every process), then replay
     throughput (rate 0, paced on /bcg/limb) from where the live part stopped."""
     ensure_environment()
     probe = Probe.fresh(record_publish=True)
     import rclpy
+    from bcg_msgs.msg import LimbBcgChunk
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
-    from bcg_msgs.msg import LimbBcgChunk
     from bcg_nodes.nodes.playback import PlaybackNode
-    records = {name: Path(workdir) / f'pub_{name}.json'
-               for name in ('aorta', 'body', 'wave_analysis')}
-    procs = [subprocess.Popen([sys.executable, '-m', 'bcg_nodes.bench', '--_node', name,
-                               '{"qos_depth": 2000}', str(records[name])],
-                              stdout=subprocess.PIPE, text=True)
-             for name in records]
-    result: dict[str, Any] = {'chunk': chunk, 'processes': 4,
-                              'executor': 'EventsExecutor in every process'}
+
+    records = {
+        name: Path(workdir) / f'pub_{name}.json' for name in ('aorta', 'body', 'wave_analysis')
+    }
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                '-m',
+                'bcg_nodes.bench',
+                '--_node',
+                name,
+                '{"qos_depth": 2000}',
+                str(records[name]),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for name in records
+    ]
+    result: dict[str, Any] = {
+        'chunk': chunk,
+        'processes': 4,
+        'executor': 'EventsExecutor in every process',
+    }
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(os.environ['ROS_DOMAIN_ID']))
     executor = EventsExecutor(context=context)
@@ -827,27 +989,44 @@ def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
     def on_limb(data: bytes) -> None:
         _, first, n = _index_of(data)
         seen['end'] = max(seen['end'], first + n)
-    listener.create_subscription(LimbBcgChunk, LIMB, on_limb,
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
-                                 raw=True)
+
+    listener.create_subscription(
+        LimbBcgChunk,
+        LIMB,
+        on_limb,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+        raw=True,
+    )
     executor.add_node(listener)
     try:
         for p in procs:
             p.stdout.readline()
-        for mode, rate, seconds, offset in (('latency', 1.0, latency_s, 0.0),
-                                            ('throughput', 0.0, throughput_s, latency_s + 1.0)):
-            play = PlaybackNode(context=context, parameter_overrides=[
-                Parameter('bag', value=bag), Parameter('rate', value=rate),
-                Parameter('chunk_size', value=50 if rate else chunk),
-                Parameter('start_offset_s', value=offset), Parameter('publish_clock', value=False),
-                Parameter('pace_topics', value=[LIMB]), Parameter('max_ahead_s', value=2.0),
-                Parameter('wait_for_subscribers', value=2),
-                # the first pass waits for the graph between processes to connect
-                Parameter('start_settle_s', value=3.0 if rate else 0.0)])
+        for _mode, rate, seconds, offset in (
+            ('latency', 1.0, latency_s, 0.0),
+            ('throughput', 0.0, throughput_s, latency_s + 1.0),
+        ):
+            play = PlaybackNode(
+                context=context,
+                parameter_overrides=[
+                    Parameter('bag', value=bag),
+                    Parameter('rate', value=rate),
+                    Parameter('chunk_size', value=50 if rate else chunk),
+                    Parameter('start_offset_s', value=offset),
+                    Parameter('publish_clock', value=False),
+                    Parameter('pace_topics', value=[LIMB]),
+                    Parameter('max_ahead_s', value=2.0),
+                    Parameter('wait_for_subscribers', value=2),
+                    # the first pass waits for the graph between processes to connect
+                    Parameter('start_settle_s', value=3.0 if rate else 0.0),
+                ],
+            )
             executor.add_node(play)
-            _spin(executor, lambda: all(listener.count_publishers(t) >= 1
-                                        for t in (FORCE, LIMB, BEATS)), 30.0)
-            _spin(executor, lambda: play._t0 is not None, 30.0)
+            _spin(
+                executor,
+                lambda: all(listener.count_publishers(t) >= 1 for t in (FORCE, LIMB, BEATS)),
+                30.0,
+            )
+            _spin(executor, lambda play=play: play._t0 is not None, 30.0)
             start = int(round(offset * FS))
             t0 = time.monotonic()
             if rate:
@@ -856,11 +1035,12 @@ def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
                 result['latency_window'] = (t0, time.monotonic())
             else:
                 total = start + int(seconds * FS)
-                _spin(executor, lambda: seen['end'] >= total - chunk, max(120.0, seconds))
+                _spin(
+                    executor, lambda total=total: seen['end'] >= total - chunk, max(120.0, seconds)
+                )
                 wall = time.monotonic() - t0
                 got = (seen['end'] - start) / FS
-                result['throughput'] = {'seconds_of_data': got, 'wall_s': wall,
-                                        'rtf': got / wall}
+                result['throughput'] = {'seconds_of_data': got, 'wall_s': wall, 'rtf': got / wall}
             executor.remove_node(play)
             play.destroy_node()
     finally:
@@ -889,12 +1069,16 @@ def child_processes(throughput_s: float, latency_s: float, chunk: int, bag: str,
 # driver
 # =========================================================================================
 
-def _run_child(args: list[str], timeout: float = 900.0,
-               env: dict[str, str] | None = None) -> dict:
+
+def _run_child(args: list[str], timeout: float = 900.0, env: dict[str, str] | None = None) -> dict:
     """Run a bench child (``python -m bcg_nodes.bench --_child ...``); its JSON result."""
-    proc = subprocess.run([sys.executable, '-m', 'bcg_nodes.bench', *args],
-                          capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, **(env or {})})
+    proc = subprocess.run(
+        [sys.executable, '-m', 'bcg_nodes.bench', *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+    )
     if proc.returncode != 0:
         raise RuntimeError(f'bench child {args[:2]} failed:\n{proc.stderr[-3000:]}')
     for line in proc.stderr.splitlines():
@@ -905,6 +1089,7 @@ def _run_child(args: list[str], timeout: float = 900.0,
 
 def machine() -> dict[str, Any]:
     import scipy
+
     model = ''
     try:
         for line in Path('/proc/cpuinfo').read_text().splitlines():
@@ -918,17 +1103,25 @@ def machine() -> dict[str, Any]:
         mem = Path('/proc/meminfo').read_text().splitlines()[0].split(':')[1].strip()
     except (OSError, IndexError):
         pass
-    import rclpy  # noqa: F401
     from importlib.metadata import version
-    return {'cpu': model, 'cores': os.cpu_count(), 'memory': mem,
-            'python': platform.python_version(), 'numpy': np.__version__,
-            'scipy': scipy.__version__, 'rclpy': version('ros-rclpy'),
-            'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
-            'kernel': platform.release(), 'date': time.strftime('%Y-%m-%d %H:%M:%S')}
+
+    return {
+        'cpu': model,
+        'cores': os.cpu_count(),
+        'memory': mem,
+        'python': platform.python_version(),
+        'numpy': np.__version__,
+        'scipy': scipy.__version__,
+        'rclpy': version('ros-rclpy'),
+        'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)'),
+        'kernel': platform.release(),
+        'date': time.strftime('%Y-%m-%d %H:%M:%S'),
+    }
 
 
-def run_all(mode: str, sections: Sequence[str], workdir: Path,
-            chunks: Sequence[int] = CHUNKS) -> dict[str, Any]:
+def run_all(
+    mode: str, sections: Sequence[str], workdir: Path, chunks: Sequence[int] = CHUNKS
+) -> dict[str, Any]:
     plan = PLANS[mode]
     report: dict[str, Any] = {'mode': mode, 'machine': machine(), 'targets': dict(TARGETS)}
     t_start = time.monotonic()
@@ -947,9 +1140,10 @@ def run_all(mode: str, sections: Sequence[str], workdir: Path,
         # one BLAS thread, as lfilter has (on 2 cores OpenBLAS's second thread costs more
         # than it brings for these matrix sizes)
         threads = os.environ.get('OPENBLAS_NUM_THREADS', '1')
-        report['core'] = _run_child(['--_child', 'core', json.dumps(
-            {'seconds': plan['core_s'], 'repeat': plan['repeat']})],
-            env={'OPENBLAS_NUM_THREADS': threads})
+        report['core'] = _run_child(
+            ['--_child', 'core', json.dumps({'seconds': plan['core_s'], 'repeat': plan['repeat']})],
+            env={'OPENBLAS_NUM_THREADS': threads},
+        )
         report['core']['openblas_threads'] = threads
     if 'graph' in sections:
         rows = []
@@ -958,78 +1152,159 @@ def run_all(mode: str, sections: Sequence[str], workdir: Path,
             # the real graph, then (same process, after it) the pass-through graph that
             # replays the real run's recorded bytes
             _progress(f'graph: chunk {chunk}, {seconds:g} s of data, real then pass-through')
-            pair = _run_child(['--_child', 'graphpair', json.dumps(
-                {'chunk': chunk, 'seconds': seconds, 'bag': bag_of(seconds),
-                 'workdir': str(workdir)})])
+            pair = _run_child(
+                [
+                    '--_child',
+                    'graphpair',
+                    json.dumps(
+                        {
+                            'chunk': chunk,
+                            'seconds': seconds,
+                            'bag': bag_of(seconds),
+                            'workdir': str(workdir),
+                        }
+                    ),
+                ]
+            )
             for kind in ('real', 'passthrough'):
-                _progress(f'graph: {kind} chunk {chunk}: RTF {pair[kind]["rtf"]:.0f}, '
-                          f'lost {pair[kind]["messages_lost"]}')
+                _progress(
+                    f'graph: {kind} chunk {chunk}: RTF {pair[kind]["rtf"]:.0f}, '
+                    f'lost {pair[kind]["messages_lost"]}'
+                )
             real, floor = pair['real'], pair['passthrough']
-            rows.append({'chunk': chunk, 'seconds_of_data': real['seconds_of_data'],
-                         'wall_s': real['wall_s'], 'rtf': real['rtf'],
-                         'passthrough_rtf': floor['rtf'],
-                         'ratio': real['rtf'] / floor['rtf'],
-                         'messages_lost': real['messages_lost'],
-                         'passthrough_messages_lost': floor['messages_lost'],
-                         'cpu_share': real['cpu_s'] / real['wall_s'],
-                         'busy_share_by_node': {k: v / real['wall_s'] for k, v in
-                                                real['busy_s_by_node'].items()},
-                         'peak_rss_mb': real['peak_rss_mb'],
-                         'beats': real.get('beats'), 'real': real, 'passthrough': floor})
-        report['graph'] = {'executor': 'EventsExecutor', 'fs_hz': FS,
-                           'nodes': 'bp_playback, aorta, body, wave_analysis, recorder',
-                           'rows': rows}
+            rows.append(
+                {
+                    'chunk': chunk,
+                    'seconds_of_data': real['seconds_of_data'],
+                    'wall_s': real['wall_s'],
+                    'rtf': real['rtf'],
+                    'passthrough_rtf': floor['rtf'],
+                    'ratio': real['rtf'] / floor['rtf'],
+                    'messages_lost': real['messages_lost'],
+                    'passthrough_messages_lost': floor['messages_lost'],
+                    'cpu_share': real['cpu_s'] / real['wall_s'],
+                    'busy_share_by_node': {
+                        k: v / real['wall_s'] for k, v in real['busy_s_by_node'].items()
+                    },
+                    'peak_rss_mb': real['peak_rss_mb'],
+                    'beats': real.get('beats'),
+                    'real': real,
+                    'passthrough': floor,
+                }
+            )
+        report['graph'] = {
+            'executor': 'EventsExecutor',
+            'fs_hz': FS,
+            'nodes': 'bp_playback, aorta, body, wave_analysis, recorder',
+            'rows': rows,
+        }
     if 'latency' in sections:
-        _progress(f'latency: live at rate 1.0 for {plan["latency_s"]:g} s, pipeline; then '
-                  'with the recorder')
-        both = _run_child(['--_child', 'latency2', json.dumps(
-            {'seconds': plan['latency_s'], 'bag': bag, 'workdir': str(workdir)})])
+        _progress(
+            f'latency: live at rate 1.0 for {plan["latency_s"]:g} s, pipeline; then '
+            'with the recorder'
+        )
+        both = _run_child(
+            [
+                '--_child',
+                'latency2',
+                json.dumps({'seconds': plan['latency_s'], 'bag': bag, 'workdir': str(workdir)}),
+            ]
+        )
         report['latency'], report['latency_with_recorder'] = both['pipeline'], both['recorder']
     if 'memory' in sections:
         mem = {}
         for key in ('memory_short_s', 'memory_long_s'):
             seconds = plan[key]
             _progress(f'memory: core streaming {seconds:g} s of data')
-            mem[key.split('_')[1]] = _run_child(['--_child', 'memory', json.dumps(
-                {'seconds': seconds})])
+            mem[key.split('_')[1]] = _run_child(
+                ['--_child', 'memory', json.dumps({'seconds': seconds})]
+            )
         growth = mem['long']['peak_rss_mb'] - mem['short']['peak_rss_mb']
         entry: dict[str, Any] = {
             'what': 'core streaming (aorta, body filter, wave analysis; 500-sample chunks) in '
-                    'a fresh process per duration',
-            'short': mem['short'], 'long': mem['long'], 'growth_mb': growth}
+            'a fresh process per duration',
+            'short': mem['short'],
+            'long': mem['long'],
+            'growth_mb': growth,
+        }
         rows = {r['chunk']: r for r in report.get('graph', {}).get('rows', [])}
-        if 500 in rows:          # the graph too: a short replay vs the sweep's long one
+        if 500 in rows:  # the graph too: a short replay vs the sweep's long one
             seconds = plan['memory_short_s']
             _progress(f'memory: graph replay of {seconds:g} s (chunk 500)')
-            short = _run_child(['--_child', 'graph', json.dumps(
-                {'kind': 'real', 'chunk': 500, 'seconds': seconds, 'bag': bag_of(seconds),
-                 'workdir': str(workdir)})])
+            short = _run_child(
+                [
+                    '--_child',
+                    'graph',
+                    json.dumps(
+                        {
+                            'kind': 'real',
+                            'chunk': 500,
+                            'seconds': seconds,
+                            'bag': bag_of(seconds),
+                            'workdir': str(workdir),
+                        }
+                    ),
+                ]
+            )
             entry['graph'] = {
                 'what': 'the graph with the recorder, chunk 500, a fresh process per run',
-                'short': {'seconds_of_data': short['seconds_of_data'],
-                          'peak_rss_mb': short['peak_rss_mb']},
-                'long': {'seconds_of_data': rows[500]['seconds_of_data'],
-                         'peak_rss_mb': rows[500]['peak_rss_mb']},
-                'growth_mb': rows[500]['peak_rss_mb'] - short['peak_rss_mb']}
+                'short': {
+                    'seconds_of_data': short['seconds_of_data'],
+                    'peak_rss_mb': short['peak_rss_mb'],
+                },
+                'long': {
+                    'seconds_of_data': rows[500]['seconds_of_data'],
+                    'peak_rss_mb': rows[500]['peak_rss_mb'],
+                },
+                'growth_mb': rows[500]['peak_rss_mb'] - short['peak_rss_mb'],
+            }
         report['memory'] = entry
     if 'processes' in sections:
         chunk = 50
         _progress('processes: one process per node')
-        multi = _run_child(['--_child', 'processes', json.dumps(
-            {'throughput_s': plan['proc_s'], 'latency_s': plan['proc_latency_s'],
-             'chunk': chunk, 'bag': bag_of(plan['proc_s'] + plan['proc_latency_s'] + 1.0),
-             'workdir': str(workdir)})])
+        multi = _run_child(
+            [
+                '--_child',
+                'processes',
+                json.dumps(
+                    {
+                        'throughput_s': plan['proc_s'],
+                        'latency_s': plan['proc_latency_s'],
+                        'chunk': chunk,
+                        'bag': bag_of(plan['proc_s'] + plan['proc_latency_s'] + 1.0),
+                        'workdir': str(workdir),
+                    }
+                ),
+            ]
+        )
         _progress('processes: the same replay in one process (no recorder)')
-        one = _run_child(['--_child', 'graph', json.dumps(
-            {'kind': 'real', 'chunk': chunk, 'seconds': plan['proc_s'],
-             'bag': bag_of(plan['proc_s']), 'workdir': str(workdir), 'recorder': False})])
+        one = _run_child(
+            [
+                '--_child',
+                'graph',
+                json.dumps(
+                    {
+                        'kind': 'real',
+                        'chunk': chunk,
+                        'seconds': plan['proc_s'],
+                        'bag': bag_of(plan['proc_s']),
+                        'workdir': str(workdir),
+                        'recorder': False,
+                    }
+                ),
+            ]
+        )
         lat = report.get('latency', {})
         report['processes'] = {
-            'chunk': chunk, 'multi': multi, 'rtf_multi': multi['throughput']['rtf'],
-            'rtf_one': one['rtf'], 'ratio': multi['throughput']['rtf'] / one['rtf'],
+            'chunk': chunk,
+            'multi': multi,
+            'rtf_multi': multi['throughput']['rtf'],
+            'rtf_one': one['rtf'],
+            'ratio': multi['throughput']['rtf'] / one['rtf'],
             'one_process_hops_ms': lat.get('hops_ms'),
             'note': 'playback, aorta, body, wave_analysis (no recorder), EventsExecutor in '
-                    'each; latency from publication times on the shared monotonic clock'}
+            'each; latency from publication times on the shared monotonic clock',
+        }
     report['elapsed_s'] = time.monotonic() - t_start
     report['verdict'] = verdict(report)
     return report
@@ -1041,121 +1316,176 @@ def verdict(report: dict[str, Any]) -> dict[str, Any]:
     core = report.get('core')
     if core:
         r = core['filter_one_call']['ratio']
-        out['filter_vs_floor'] = {'value': r, 'target': TARGETS['filter_vs_floor'],
-                                  'met': r >= TARGETS['filter_vs_floor']}
+        out['filter_vs_floor'] = {
+            'value': r,
+            'target': TARGETS['filter_vs_floor'],
+            'met': r >= TARGETS['filter_vs_floor'],
+        }
     graph = report.get('graph')
     if graph:
         best = max(graph['rows'], key=lambda row: row['rtf'])
-        out['graph_rtf'] = {'value': best['rtf'], 'chunk': best['chunk'],
-                            'target': TARGETS['graph_rtf'],
-                            'met': best['rtf'] >= TARGETS['graph_rtf']}
+        out['graph_rtf'] = {
+            'value': best['rtf'],
+            'chunk': best['chunk'],
+            'target': TARGETS['graph_rtf'],
+            'met': best['rtf'] >= TARGETS['graph_rtf'],
+        }
         out['graph_rtf_by_chunk'] = {row['chunk']: row['rtf'] for row in graph['rows']}
         out['graph_vs_passthrough'] = {
             'value': min(row['ratio'] for row in graph['rows']),
             'by_chunk': {row['chunk']: row['ratio'] for row in graph['rows']},
             'target': TARGETS['graph_vs_passthrough'],
-            'met': all(row['ratio'] >= TARGETS['graph_vs_passthrough'] for row in graph['rows'])}
+            'met': all(row['ratio'] >= TARGETS['graph_vs_passthrough'] for row in graph['rows']),
+        }
         lost = sum(row['messages_lost'] for row in graph['rows'])
         out['messages_lost'] = {'value': lost, 'target': 0, 'met': lost == 0}
     lat = report.get('latency')
     if lat and lat['hops_ms']:
-        worst = max((h['p99_ms'] or 0.0) for k, h in lat['hops_ms'].items()
-                    if not k.startswith('playback'))
-        out['hop_p99_ms'] = {'value': worst, 'target': TARGETS['hop_p99_ms'],
-                             'met': worst < TARGETS['hop_p99_ms']}
+        worst = max(
+            (h['p99_ms'] or 0.0) for k, h in lat['hops_ms'].items() if not k.startswith('playback')
+        )
+        out['hop_p99_ms'] = {
+            'value': worst,
+            'target': TARGETS['hop_p99_ms'],
+            'met': worst < TARGETS['hop_p99_ms'],
+        }
     mem = report.get('memory')
     if mem:
-        out['memory_growth_mb'] = {'value': mem['growth_mb'],
-                                   'target': TARGETS['memory_growth_mb'],
-                                   'met': mem['growth_mb'] < TARGETS['memory_growth_mb']}
+        out['memory_growth_mb'] = {
+            'value': mem['growth_mb'],
+            'target': TARGETS['memory_growth_mb'],
+            'met': mem['growth_mb'] < TARGETS['memory_growth_mb'],
+        }
         if 'graph' in mem:
             g = mem['graph']['growth_mb']
-            out['graph_memory_growth_mb'] = {'value': g, 'target': TARGETS['memory_growth_mb'],
-                                             'met': g < TARGETS['memory_growth_mb']}
+            out['graph_memory_growth_mb'] = {
+                'value': g,
+                'target': TARGETS['memory_growth_mb'],
+                'met': g < TARGETS['memory_growth_mb'],
+            }
     return out
 
 
 # -- human table ----------------------------------------------------------------------------
 
+
 def format_report(r: dict[str, Any]) -> str:
     lines = []
     m = r['machine']
-    lines.append(f'limb-bcg bench ({r["mode"]}), {m["date"]}: {m["cpu"]}, {m["cores"]} cores, '
-                 f'{m["memory"]}; Python {m["python"]}, numpy {m["numpy"]}, scipy '
-                 f'{m["scipy"]}, rclpy {m["rclpy"]}')
+    lines.append(
+        f'limb-bcg bench ({r["mode"]}), {m["date"]}: {m["cpu"]}, {m["cores"]} cores, '
+        f'{m["memory"]}; Python {m["python"]}, numpy {m["numpy"]}, scipy '
+        f'{m["scipy"]}, rclpy {m["rclpy"]}'
+    )
     if 'core' in r:
         c = r['core']
         lines.append('')
-        lines.append(f'1. core: {c["samples"]} samples ({c["seconds_of_data"]:g} s at '
-                     f'{c["fs_hz"]:g} Hz), best of {c["repeat"]}; floor: {c["floor"]}')
+        lines.append(
+            f'1. core: {c["samples"]} samples ({c["seconds_of_data"]:g} s at '
+            f'{c["fs_hz"]:g} Hz), best of {c["repeat"]}; floor: {c["floor"]}'
+        )
         lines.append(f'   {"what":30} {"samples/s":>11} {"floor":>11} {"ratio":>7}')
-        for key in ('filter_one_call', 'filter_chunks_50', 'filter_chunks_500',
-                    'aorta_body_one_call', 'core_with_waves_one_call',
-                    'core_with_waves_chunks_50', 'core_with_waves_chunks_500'):
+        for key in (
+            'filter_one_call',
+            'filter_chunks_50',
+            'filter_chunks_500',
+            'aorta_body_one_call',
+            'core_with_waves_one_call',
+            'core_with_waves_chunks_50',
+            'core_with_waves_chunks_500',
+        ):
             row = c[key]
-            lines.append(f'   {key:30} {row["samples_per_s"]:11.3g} '
-                         f'{row["floor_samples_per_s"]:11.3g} {row["ratio"]:7.3f}')
+            lines.append(
+                f'   {key:30} {row["samples_per_s"]:11.3g} '
+                f'{row["floor_samples_per_s"]:11.3g} {row["ratio"]:7.3f}'
+            )
     if 'graph' in r:
         g = r['graph']
         lines.append('')
-        lines.append(f'2. graph replay ({g["nodes"]}; {g["executor"]}, one process), floor: '
-                     'pass-through graph')
-        lines.append(f'   {"chunk":>5} {"data s":>7} {"wall s":>7} {"RTF":>6} {"pass RTF":>8} '
-                     f'{"ratio":>6} {"lost":>5} {"CPU":>5} {"RSS MB":>7}')
+        lines.append(
+            f'2. graph replay ({g["nodes"]}; {g["executor"]}, one process), floor: '
+            'pass-through graph'
+        )
+        lines.append(
+            f'   {"chunk":>5} {"data s":>7} {"wall s":>7} {"RTF":>6} {"pass RTF":>8} '
+            f'{"ratio":>6} {"lost":>5} {"CPU":>5} {"RSS MB":>7}'
+        )
         for row in g['rows']:
-            lines.append(f'   {row["chunk"]:5d} {row["seconds_of_data"]:7.0f} '
-                         f'{row["wall_s"]:7.2f} {row["rtf"]:6.0f} {row["passthrough_rtf"]:8.0f} '
-                         f'{row["ratio"]:6.2f} {row["messages_lost"]:5d} '
-                         f'{row["cpu_share"]:5.2f} {row["peak_rss_mb"]:7.1f}')
+            lines.append(
+                f'   {row["chunk"]:5d} {row["seconds_of_data"]:7.0f} '
+                f'{row["wall_s"]:7.2f} {row["rtf"]:6.0f} {row["passthrough_rtf"]:8.0f} '
+                f'{row["ratio"]:6.2f} {row["messages_lost"]:5d} '
+                f'{row["cpu_share"]:5.2f} {row["peak_rss_mb"]:7.1f}'
+            )
         for row in g['rows']:
             busy = ', '.join(f'{k} {v:.2f}' for k, v in sorted(row['busy_share_by_node'].items()))
             lines.append(f'   chunk {row["chunk"]}: time in callbacks / wall: {busy}')
-    for key, title in (('latency', 'pipeline'), ('latency_with_recorder',
-                                                 'pipeline + recorder, same process')):
+    for key, title in (
+        ('latency', 'pipeline'),
+        ('latency_with_recorder', 'pipeline + recorder, same process'),
+    ):
         if key not in r:
             continue
         lat = r[key]
         lines.append('')
-        lines.append(f'3. live latency ({title}), rate 1.0, {lat["fs_hz"]:g} Hz, {lat["chunk"]}-sample '
-                     f'chunks, {lat["seconds"]:.0f} s (publication times)')
+        lines.append(
+            f'3. live latency ({title}), rate 1.0, {lat["fs_hz"]:g} Hz, {lat["chunk"]}-sample '
+            f'chunks, {lat["seconds"]:.0f} s (publication times)'
+        )
         for group in ('hops_ms', 'end_to_end_ms'):
             for k, h in lat[group].items():
-                lines.append(f'   {k:42} p50 {_ms(h["p50_ms"])} p99 {_ms(h["p99_ms"])} '
-                             f'max {_ms(h["max_ms"])} (n {h["n"]})')
+                lines.append(
+                    f'   {k:42} p50 {_ms(h["p50_ms"])} p99 {_ms(h["p99_ms"])} '
+                    f'max {_ms(h["max_ms"])} (n {h["n"]})'
+                )
         share = ', '.join(f'{k} {v:.3f}' for k, v in lat['cpu_share_by_node'].items())
-        lines.append(f'   CPU share (callbacks / wall): {share}; whole process '
-                     f'{lat["process_cpu_share"]:.3f}')
+        lines.append(
+            f'   CPU share (callbacks / wall): {share}; whole process '
+            f'{lat["process_cpu_share"]:.3f}'
+        )
         slow = ', '.join(f'{k} {v}' for k, v in sorted(lat['callbacks_over_1ms'].items()))
         lines.append(f'   callbacks over 1 ms: {slow or "none"}')
     if 'memory' in r:
         mem = r['memory']
         lines.append('')
-        lines.append(f'4. memory ({mem["what"]}): {mem["short"]["seconds_of_data"]:g} s -> '
-                     f'{mem["short"]["peak_rss_mb"]:.1f} MB, {mem["long"]["seconds_of_data"]:g}'
-                     f' s -> {mem["long"]["peak_rss_mb"]:.1f} MB peak RSS; growth '
-                     f'{mem["growth_mb"]:+.1f} MB')
+        lines.append(
+            f'4. memory ({mem["what"]}): {mem["short"]["seconds_of_data"]:g} s -> '
+            f'{mem["short"]["peak_rss_mb"]:.1f} MB, {mem["long"]["seconds_of_data"]:g}'
+            f' s -> {mem["long"]["peak_rss_mb"]:.1f} MB peak RSS; growth '
+            f'{mem["growth_mb"]:+.1f} MB'
+        )
         if 'graph' in mem:
             g = mem['graph']
-            lines.append(f'   {g["what"]}: {g["short"]["seconds_of_data"]:g} s -> '
-                         f'{g["short"]["peak_rss_mb"]:.1f} MB, {g["long"]["seconds_of_data"]:g}'
-                         f' s -> {g["long"]["peak_rss_mb"]:.1f} MB; growth '
-                         f'{g["growth_mb"]:+.1f} MB')
+            lines.append(
+                f'   {g["what"]}: {g["short"]["seconds_of_data"]:g} s -> '
+                f'{g["short"]["peak_rss_mb"]:.1f} MB, {g["long"]["seconds_of_data"]:g}'
+                f' s -> {g["long"]["peak_rss_mb"]:.1f} MB; growth '
+                f'{g["growth_mb"]:+.1f} MB'
+            )
     if 'processes' in r:
         p = r['processes']
         lines.append('')
-        lines.append(f'5. processes (chunk {p["chunk"]}): replay RTF {p["rtf_multi"]:.0f} as '
-                     f'4 processes vs {p["rtf_one"]:.0f} in one ({p["ratio"]:.2f})')
+        lines.append(
+            f'5. processes (chunk {p["chunk"]}): replay RTF {p["rtf_multi"]:.0f} as '
+            f'4 processes vs {p["rtf_one"]:.0f} in one ({p["ratio"]:.2f})'
+        )
         lines.append('   live, rate 1.0, 50-sample chunks (publication times):')
         one = p.get('one_process_hops_ms') or {}
         for k, h in {**p['multi']['hops_ms'], **p['multi']['end_to_end_ms']}.items():
             o = one.get(k) or (r.get('latency', {}).get('end_to_end_ms', {}).get(k))
             other = f'; one process p50 {_ms(o["p50_ms"])} p99 {_ms(o["p99_ms"])}' if o else ''
-            lines.append(f'   {k:42} 4 processes p50 {_ms(h["p50_ms"])} p99 '
-                         f'{_ms(h["p99_ms"])}{other}')
+            lines.append(
+                f'   {k:42} 4 processes p50 {_ms(h["p50_ms"])} p99 {_ms(h["p99_ms"])}{other}'
+            )
     lines.append('')
-    lines.append('targets: ' + '; '.join(
-        f'{k} {_fmt(v.get("value"))} ({"met" if v["met"] else "NOT met"}, target '
-        f'{v["target"]})' for k, v in r['verdict'].items() if isinstance(v, dict) and 'met' in v))
+    lines.append(
+        'targets: '
+        + '; '.join(
+            f'{k} {_fmt(v.get("value"))} ({"met" if v["met"] else "NOT met"}, target {v["target"]})'
+            for k, v in r['verdict'].items()
+            if isinstance(v, dict) and 'met' in v
+        )
+    )
     lines.append(f'elapsed {r["elapsed_s"]:.0f} s')
     return '\n'.join(lines)
 
@@ -1170,28 +1500,40 @@ def _fmt(v: Any) -> str:
 
 # -- entry points -----------------------------------------------------------------------------
 
+
 def _child(section: str, args: dict) -> dict:
     if section == 'core':
         return bench_core(args['seconds'], args['repeat'])
-    if section == 'graphpair':       # the real run, then its pass-through floor, one process
+    if section == 'graphpair':  # the real run, then its pass-through floor, one process
         real = child_graph('real', args['chunk'], args['seconds'], args['bag'], args['workdir'])
-        floor = child_graph('passthrough', args['chunk'], args['seconds'], args['bag'],
-                            args['workdir'])
+        floor = child_graph(
+            'passthrough', args['chunk'], args['seconds'], args['bag'], args['workdir']
+        )
         return {'real': real, 'passthrough': floor}
     if section == 'graph':
-        return child_graph(args['kind'], args['chunk'], args['seconds'], args['bag'],
-                           args['workdir'], args.get('recorder', True))
+        return child_graph(
+            args['kind'],
+            args['chunk'],
+            args['seconds'],
+            args['bag'],
+            args['workdir'],
+            args.get('recorder', True),
+        )
     if section == 'latency2':
-        return {'pipeline': child_latency(args['seconds'], args['bag'], args['workdir'], False),
-                'recorder': child_latency(args['seconds'], args['bag'], args['workdir'], True)}
+        return {
+            'pipeline': child_latency(args['seconds'], args['bag'], args['workdir'], False),
+            'recorder': child_latency(args['seconds'], args['bag'], args['workdir'], True),
+        }
     if section == 'latency':
-        return child_latency(args['seconds'], args['bag'], args['workdir'],
-                             args.get('recorder', True))
+        return child_latency(
+            args['seconds'], args['bag'], args['workdir'], args.get('recorder', True)
+        )
     if section == 'memory':
         return child_memory_core(args['seconds'])
     if section == 'processes':
-        return child_processes(args['throughput_s'], args['latency_s'], args['chunk'],
-                               args['bag'], args['workdir'])
+        return child_processes(
+            args['throughput_s'], args['latency_s'], args['chunk'], args['bag'], args['workdir']
+        )
     raise ValueError(f'unknown bench section {section!r}')
 
 
@@ -1211,10 +1553,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--quick', action='store_true', help='short durations (< 60 s)')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
     parser.add_argument('--sections', nargs='+', choices=SECTIONS, default=list(SECTIONS))
-    parser.add_argument('--chunks', nargs='+', type=int, default=list(CHUNKS),
-                        help='chunk sizes of the graph sweep (samples)')
-    parser.add_argument('--workdir', type=Path, default=None,
-                        help='keep the bag and recordings here (default: a temporary dir)')
+    parser.add_argument(
+        '--chunks',
+        nargs='+',
+        type=int,
+        default=list(CHUNKS),
+        help='chunk sizes of the graph sweep (samples)',
+    )
+    parser.add_argument(
+        '--workdir',
+        type=Path,
+        default=None,
+        help='keep the bag and recordings here (default: a temporary dir)',
+    )
     args = parser.parse_args(argv)
     mode = 'quick' if args.quick else 'full'
     if args.workdir is not None:

@@ -43,8 +43,12 @@ NODES = {
 }
 """Node name -> 'module:class'."""
 PIPELINE = ('bp_playback', 'aorta', 'body', 'wave_analysis')
-_TYPES = {PRESSURE: 'PressureChunk', FORCE: 'ForceChunk', LIMB: 'LimbBcgChunk',
-          BEATS: 'BeatFeatures'}
+_TYPES = {
+    PRESSURE: 'PressureChunk',
+    FORCE: 'ForceChunk',
+    LIMB: 'LimbBcgChunk',
+    BEATS: 'BeatFeatures',
+}
 
 
 def node_class(name: str) -> type:
@@ -65,10 +69,12 @@ class Result:
 
     def chunks(self, topic: str) -> bm.StreamReport:
         """The chunk stream received on ``topic``, joined by sample index."""
-        msgs = [m for m in self.messages.get(topic, []) if len(
-            next(iter(bm.chunk_arrays(m).values())))]
-        msgtype = {PRESSURE: bm.PRESSURE_CHUNK, FORCE: bm.FORCE_CHUNK,
-                   LIMB: bm.LIMB_BCG_CHUNK}.get(topic, bm.FORCE_CHUNK)
+        msgs = [
+            m for m in self.messages.get(topic, []) if len(next(iter(bm.chunk_arrays(m).values())))
+        ]
+        msgtype = {PRESSURE: bm.PRESSURE_CHUNK, FORCE: bm.FORCE_CHUNK, LIMB: bm.LIMB_BCG_CHUNK}.get(
+            topic, bm.FORCE_CHUNK
+        )
         return bm.join_chunks(msgs, topic=topic, msgtype=msgtype)
 
 
@@ -91,11 +97,17 @@ class Graph:
         environment says otherwise.
     """
 
-    def __init__(self, nodes: Sequence[str] = PIPELINE,
-                 params: Mapping[str, Mapping[str, Any]] | None = None, *,
-                 collect: Sequence[str] = (PRESSURE, FORCE, LIMB, BEATS),
-                 executor: str = 'single', domain_id: int | None = None) -> None:
+    def __init__(
+        self,
+        nodes: Sequence[str] = PIPELINE,
+        params: Mapping[str, Mapping[str, Any]] | None = None,
+        *,
+        collect: Sequence[str] = (PRESSURE, FORCE, LIMB, BEATS),
+        executor: str = 'single',
+        domain_id: int | None = None,
+    ) -> None:
         from bcg_nodes.cli import ensure_local_discovery
+
         ensure_local_discovery()
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -110,15 +122,21 @@ class Graph:
             last = next((t for n, t in (('body', LIMB), ('aorta', FORCE)) if n in nodes), None)
             if last and not params['bp_playback'].get('pace_topics'):
                 params['bp_playback']['pace_topics'] = [last]
-        if 'bp_playback' in nodes:   # start once the in-process consumers are connected
-            consumers = (PRESSURE in collect) + sum(n in nodes for n in (
-                'aorta', 'wave_analysis', 'recorder', 'monitor'))
+        if 'bp_playback' in nodes:  # start once the in-process consumers are connected
+            consumers = (PRESSURE in collect) + sum(
+                n in nodes for n in ('aorta', 'wave_analysis', 'recorder', 'monitor')
+            )
             params.setdefault('bp_playback', {}).setdefault('wait_for_subscribers', consumers)
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id if domain_id is not None
-                   else int(os.environ.get('ROS_DOMAIN_ID', '0')))
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id
+            if domain_id is not None
+            else int(os.environ.get('ROS_DOMAIN_ID', '0')),
+        )
         if executor == 'events':
             from rclpy.experimental import EventsExecutor
+
             self.executor = EventsExecutor(context=self.context)
         elif executor == 'single':
             self.executor = SingleThreadedExecutor(context=self.context)
@@ -128,22 +146,25 @@ class Graph:
         try:
             for name in nodes:
                 overrides = [Parameter(k, value=v) for k, v in params.get(name, {}).items()]
-                self.nodes[name] = node_class(name)(context=self.context,
-                                                    parameter_overrides=overrides)
+                self.nodes[name] = node_class(name)(
+                    context=self.context, parameter_overrides=overrides
+                )
         except Exception:
             self.close()
             raise
         self._collector = Node('bcg_harness', context=self.context)
         self.messages: dict[str, list[Any]] = defaultdict(list)
-        self.received: dict[str, int] = defaultdict(int)   # kept when messages are popped
+        self.received: dict[str, int] = defaultdict(int)  # kept when messages are popped
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         classes = importlib.import_module('bcg_msgs.msg')
         self._collected = tuple(collect)
         for topic in collect:
             cls = getattr(classes, _TYPES.get(topic, 'PressureChunk'))
             self._collector.create_subscription(
-                cls, topic, lambda m, t=topic: self._collect(t, m), qos)
+                cls, topic, lambda m, t=topic: self._collect(t, m), qos
+            )
         self._feeder = self._collector.create_publisher(classes.PressureChunk, PRESSURE, qos)
         for node in (*self.nodes.values(), self._collector):
             self.executor.add_node(node)
@@ -165,43 +186,80 @@ class Graph:
 
     def wait_for_connections(self, timeout: float = 10.0) -> bool:
         """Spin until every collected topic with a publisher in the graph is matched."""
+
         def matched() -> bool:
             return all(self._collector.count_publishers(t) > 0 for t in self._expected())
+
         return self.spin_until(matched, timeout)
 
     def _expected(self) -> list[str]:
-        produced = {'bp_playback': [PRESSURE], 'aorta': [FORCE], 'body': [LIMB],
-                    'wave_analysis': [BEATS]}
+        produced = {
+            'bp_playback': [PRESSURE],
+            'aorta': [FORCE],
+            'body': [LIMB],
+            'wave_analysis': [BEATS],
+        }
         return [t for n in self.nodes for t in produced.get(n, [])]
 
-    def feed(self, p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, sample_rate: float, *,
-             chunk_size: int = 50, first_sample_index: int = 0, start_ns: int = 0,
-             end: bool = True, ahead_s: float = 5.0) -> int:
+    def feed(
+        self,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        p2: np.ndarray,
+        sample_rate: float,
+        *,
+        chunk_size: int = 50,
+        first_sample_index: int = 0,
+        start_ns: int = 0,
+        end: bool = True,
+        ahead_s: float = 5.0,
+    ) -> int:
         """Publish pressure arrays (Pa) as chunks on /bp/aortic, paced on the graph's last
         chunk stream so nothing is dropped; ``end`` adds the end-of-stream marker."""
         from bcg_nodes.nodes.common import chunk_message
+
         self.spin_until(lambda: self._collector.count_subscribers(PRESSURE) > 1, 10.0)
         last = LIMB if 'body' in self.nodes else FORCE if 'aorta' in self.nodes else PRESSURE
         n, sent = len(p0), 0
         for offset in range(0, n, chunk_size):
-            def caught_up() -> bool:
+
+            def caught_up(offset: int = offset) -> bool:
                 got = self.messages.get(last, [])
-                done = max((int(m.first_sample_index) + len(next(iter(
-                    bm.chunk_arrays(m).values()))) for m in got[-3:]), default=first_sample_index)
+                done = max(
+                    (
+                        int(m.first_sample_index) + len(next(iter(bm.chunk_arrays(m).values())))
+                        for m in got[-3:]
+                    ),
+                    default=first_sample_index,
+                )
                 return offset + first_sample_index - done <= ahead_s * sample_rate
+
             self.spin_until(caught_up, 30.0)
-            self._feeder.publish(chunk_message(
-                bm.PRESSURE_CHUNK, stamp_ns=start_ns + round(offset / sample_rate * 1e9),
-                sample_rate=sample_rate, first_sample_index=first_sample_index + offset,
-                p0_inlet=p0[offset:offset + chunk_size], p1_arch=p1[offset:offset + chunk_size],
-                p2_outlet=p2[offset:offset + chunk_size]))
+            self._feeder.publish(
+                chunk_message(
+                    bm.PRESSURE_CHUNK,
+                    stamp_ns=start_ns + round(offset / sample_rate * 1e9),
+                    sample_rate=sample_rate,
+                    first_sample_index=first_sample_index + offset,
+                    p0_inlet=p0[offset : offset + chunk_size],
+                    p1_arch=p1[offset : offset + chunk_size],
+                    p2_outlet=p2[offset : offset + chunk_size],
+                )
+            )
             sent += 1
             self.executor.spin_once(timeout_sec=0)
         if end:
-            self._feeder.publish(chunk_message(
-                bm.PRESSURE_CHUNK, stamp_ns=start_ns + round(n / sample_rate * 1e9),
-                sample_rate=sample_rate, first_sample_index=first_sample_index + n,
-                p0_inlet=np.empty(0), p1_arch=np.empty(0), p2_outlet=np.empty(0)))
+            self._feeder.publish(
+                chunk_message(
+                    bm.PRESSURE_CHUNK,
+                    stamp_ns=start_ns + round(n / sample_rate * 1e9),
+                    sample_rate=sample_rate,
+                    first_sample_index=first_sample_index + n,
+                    p0_inlet=np.empty(0),
+                    p1_arch=np.empty(0),
+                    p2_outlet=np.empty(0),
+                )
+            )
         return sent
 
     def ended(self) -> bool:
@@ -215,16 +273,24 @@ class Graph:
         if 'body' in n:
             checks.append(n['body'].counters['force_end_markers'] > 0)
             if LIMB in self._collected:
-                checks.append(any(len(m.scale_displacement) == 0
-                                  for m in self.messages.get(LIMB, [])[-2:]))
+                checks.append(
+                    any(len(m.scale_displacement) == 0 for m in self.messages.get(LIMB, [])[-2:])
+                )
         if 'wave_analysis' in n:
             w = n['wave_analysis']
-            checks.append(w.counters['ends_of_stream'] > 0
-                          and self.received[BEATS] >= w.counters['beats'])
+            checks.append(
+                w.counters['ends_of_stream'] > 0 and self.received[BEATS] >= w.counters['beats']
+            )
         return all(checks)
 
-    def run(self, *, beats: int | None = None, end_of_stream: bool = True,
-            timeout: float = 120.0, until: Callable[[], bool] | None = None) -> Result:
+    def run(
+        self,
+        *,
+        beats: int | None = None,
+        end_of_stream: bool = True,
+        timeout: float = 120.0,
+        until: Callable[[], bool] | None = None,
+    ) -> Result:
         """Spin until ``until()``, ``beats`` beats collected, or the end of the stream."""
         t0 = time.monotonic()
         self.wait_for_connections()
@@ -235,10 +301,12 @@ class Graph:
             if beats is not None and self.received[BEATS] >= beats:
                 return True
             return end_of_stream and beats is None and until is None and self.ended()
+
         if not self.spin_until(done, timeout):
-            raise TimeoutError(f'the graph did not finish within {timeout:g} s; counters: '
-                               + '; '.join(f'{k}: {dict(v.counters)}'
-                                           for k, v in self.nodes.items()))
+            raise TimeoutError(
+                f'the graph did not finish within {timeout:g} s; counters: '
+                + '; '.join(f'{k}: {dict(v.counters)}' for k, v in self.nodes.items())
+            )
         return Result(dict(self.messages), dict(self.nodes), time.monotonic() - t0)
 
     def close(self) -> None:

@@ -27,8 +27,15 @@ from collections import OrderedDict, deque
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-__all__ = ['GraphMonitor', 'TopicStats', 'beat_summary', 'diagnostic_statuses', 'format_table',
-           'percentile', 'to_json_line']
+__all__ = [
+    'GraphMonitor',
+    'TopicStats',
+    'beat_summary',
+    'diagnostic_statuses',
+    'format_table',
+    'percentile',
+    'to_json_line',
+]
 
 _NS = 1_000_000_000
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
@@ -93,8 +100,16 @@ class TopicStats:
     began again: tracking starts over; the counters keep their totals).
     """
 
-    def __init__(self, topic: str, msgtype: str, *, chunks: bool, window_s: float = 5.0,
-                 max_messages: int = 10_000, max_holes: int = 64) -> None:
+    def __init__(
+        self,
+        topic: str,
+        msgtype: str,
+        *,
+        chunks: bool,
+        window_s: float = 5.0,
+        max_messages: int = 10_000,
+        max_holes: int = 64,
+    ) -> None:
         if max_messages < 2 or max_holes < 1:
             raise ValueError('max_messages must be >= 2 and max_holes >= 1')
         self.topic = topic
@@ -133,9 +148,16 @@ class TopicStats:
             raise ValueError(f'window_s must be a finite number > 0, got {value!r}')
         self._window_ns = round(value * _NS)
 
-    def add(self, receive_ns: int, *, stamp_ns: int | None = None, nbytes: int = 0,
-            first_sample_index: int | None = None, samples: int = 0,
-            sample_rate: float | None = None) -> None:
+    def add(
+        self,
+        receive_ns: int,
+        *,
+        stamp_ns: int | None = None,
+        nbytes: int = 0,
+        first_sample_index: int | None = None,
+        samples: int = 0,
+        sample_rate: float | None = None,
+    ) -> None:
         """Account one received message.
 
         Parameters
@@ -208,7 +230,7 @@ class TopicStats:
                 kept.append([lo, a])
             if b < hi:
                 kept.append([b, hi])
-        self._holes = deque(kept[-self._holes.maxlen:], maxlen=self._holes.maxlen)
+        self._holes = deque(kept[-self._holes.maxlen :], maxlen=self._holes.maxlen)
         return filled
 
     def snapshot(self, now_ns: int) -> dict[str, Any]:
@@ -298,8 +320,9 @@ def beat_summary(msg: Any) -> dict[str, Any]:
             ok = pair is not None and bool(pair.valid)
             key = f'{attr}_{label.lower()}'
             out[f'{key}_ms'] = float(pair.interval) * 1e3 if ok else math.nan
-            out[f'{key}_{suffix}'] = (float(pair.amplitude) * factor
-                                      if ok and signal.unit == unit else math.nan)
+            out[f'{key}_{suffix}'] = (
+                float(pair.amplitude) * factor if ok and signal.unit == unit else math.nan
+            )
     return out
 
 
@@ -314,9 +337,16 @@ def diagnostic_statuses(msg: Any) -> list[dict[str, Any]]:
     Each: ``name``, ``level`` (``OK``, ``WARN``, ``ERROR``, ``STALE`` or the number),
     ``message``, ``hardware_id``, ``values`` (dict of the key/values).
     """
-    return [{'name': str(s.name), 'level': LEVELS.get(_level(s.level), str(_level(s.level))),
-             'message': str(s.message), 'hardware_id': str(s.hardware_id),
-             'values': {str(kv.key): str(kv.value) for kv in s.values}} for s in msg.status]
+    return [
+        {
+            'name': str(s.name),
+            'level': LEVELS.get(_level(s.level), str(_level(s.level))),
+            'message': str(s.message),
+            'hardware_id': str(s.hardware_id),
+            'values': {str(kv.key): str(kv.value) for kv in s.values},
+        }
+        for s in msg.status
+    ]
 
 
 class GraphMonitor:
@@ -332,8 +362,9 @@ class GraphMonitor:
         Diagnostic names remembered (the least recently updated are dropped first).
     """
 
-    def __init__(self, window_s: float = 5.0, *, max_messages: int = 10_000,
-                 max_statuses: int = 256) -> None:
+    def __init__(
+        self, window_s: float = 5.0, *, max_messages: int = 10_000, max_statuses: int = 256
+    ) -> None:
         self._window_s = window_s
         self._max_messages = max_messages
         self._max_statuses = max_statuses
@@ -356,9 +387,13 @@ class GraphMonitor:
         """Start (or keep) the statistics of a topic; ``qos`` is reported as given."""
         stats = self.topics.get(topic)
         if stats is None:
-            stats = self.topics[topic] = TopicStats(topic, msgtype, chunks=chunks,
-                                                    window_s=self._window_s,
-                                                    max_messages=self._max_messages)
+            stats = self.topics[topic] = TopicStats(
+                topic,
+                msgtype,
+                chunks=chunks,
+                window_s=self._window_s,
+                max_messages=self._max_messages,
+            )
         stats.qos = qos
         return stats
 
@@ -389,14 +424,19 @@ class GraphMonitor:
             'time_s': now_ns / _NS,
             'window_s': self._window_s,
             'topics': {t: self.topics[t].snapshot(now_ns) for t in sorted(self.topics)},
-            'beats': {t: {**beat, 'age_s': (now_ns - at) / _NS}
-                      for t, (at, beat) in sorted(self._beats.items())},
-            'diagnostics': [{**status, 'age_s': (now_ns - at) / _NS}
-                            for _, (at, status) in sorted(self._statuses.items())],
+            'beats': {
+                t: {**beat, 'age_s': (now_ns - at) / _NS}
+                for t, (at, beat) in sorted(self._beats.items())
+            },
+            'diagnostics': [
+                {**status, 'age_s': (now_ns - at) / _NS}
+                for _, (at, status) in sorted(self._statuses.items())
+            ],
         }
 
 
 # --- rendering ---------------------------------------------------------------------------
+
 
 def _jsonable(value: Any) -> Any:
     if isinstance(value, Mapping):
@@ -410,8 +450,9 @@ def _jsonable(value: Any) -> Any:
 
 def to_json_line(snapshot: Mapping[str, Any]) -> str:
     """One line of valid JSON (no newline) for a snapshot: NaN and inf become null."""
-    return json.dumps(_jsonable(snapshot), allow_nan=False, ensure_ascii=False,
-                      separators=(',', ':'))
+    return json.dumps(
+        _jsonable(snapshot), allow_nan=False, ensure_ascii=False, separators=(',', ':')
+    )
 
 
 def _num(value: Any, fmt: str) -> str:
@@ -424,8 +465,9 @@ def _num(value: Any, fmt: str) -> str:
     return format(value, fmt)
 
 
-def _table(header: Sequence[str] | None, rows: Iterable[Sequence[str]], left: int = 1,
-           align: str = '') -> list[str]:
+def _table(
+    header: Sequence[str] | None, rows: Iterable[Sequence[str]], left: int = 1, align: str = ''
+) -> list[str]:
     """Columns sized to their content: the first ``left`` columns left-aligned, the others
     right-aligned, unless ``align`` gives one ``l`` / ``r`` per column."""
     table = ([] if header is None else [list(header)]) + [list(r) for r in rows]
@@ -434,29 +476,42 @@ def _table(header: Sequence[str] | None, rows: Iterable[Sequence[str]], left: in
     ncol = len(table[0])
     align = align or 'l' * left + 'r' * (ncol - left)
     widths = [max(len(r[i]) for r in table) for i in range(ncol)]
-    return ['  '.join(c.ljust(w) if a == 'l' else c.rjust(w)
-                      for c, w, a in zip(r, widths, align)).rstrip() for r in table]
+    return [
+        '  '.join(
+            c.ljust(w) if a == 'l' else c.rjust(w) for c, w, a in zip(r, widths, align)
+        ).rstrip()
+        for r in table
+    ]
 
 
 _TOPIC_COLUMNS = (  # header, key, format
-    ('msg/s', 'rate_hz', '.1f'), ('samples/s', 'samples_per_s', '.0f'),
-    ('kB/s', 'bytes_per_s', '.1f'), ('lat p50 ms', 'latency_ms_p50', '.1f'),
-    ('p99 ms', 'latency_ms_p99', '.1f'), ('gaps', 'gaps', 'd'),
-    ('missing', 'missing_samples', 'd'), ('dup', 'duplicates', 'd'),
-    ('reord', 'reordered', 'd'), ('age s', 'age_s', '.1f'),
+    ('msg/s', 'rate_hz', '.1f'),
+    ('samples/s', 'samples_per_s', '.0f'),
+    ('kB/s', 'bytes_per_s', '.1f'),
+    ('lat p50 ms', 'latency_ms_p50', '.1f'),
+    ('p99 ms', 'latency_ms_p99', '.1f'),
+    ('gaps', 'gaps', 'd'),
+    ('missing', 'missing_samples', 'd'),
+    ('dup', 'duplicates', 'd'),
+    ('reord', 'reordered', 'd'),
+    ('age s', 'age_s', '.1f'),
 )
 
 
 def format_table(snapshot: Mapping[str, Any]) -> str:
     """The terminal view of a snapshot (several lines, no trailing newline, no ANSI codes)."""
-    lines = [f'limb-bcg monitor   t = {snapshot["time_s"]:.1f} s   '
-             f'window {snapshot["window_s"]:g} s', '']
+    lines = [
+        f'limb-bcg monitor   t = {snapshot["time_s"]:.1f} s   window {snapshot["window_s"]:g} s',
+        '',
+    ]
     topics = snapshot['topics']
     if topics:
         rows = []
         for name, s in topics.items():
-            row = [name, s['type'].rsplit('/', 1)[-1] + ('' if s['qos'] != 'best_effort'
-                                                         else ' (BE)')]
+            row = [
+                name,
+                s['type'].rsplit('/', 1)[-1] + ('' if s['qos'] != 'best_effort' else ' (BE)'),
+            ]
             for _, key, fmt in _TOPIC_COLUMNS:
                 value = s[key]
                 if key == 'bytes_per_s' and value is not None:
@@ -469,21 +524,47 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
     for topic, b in snapshot['beats'].items():
         state = 'valid' if b['valid'] else f'INVALID: {b["invalid_reason"]}'
         missing = f'   missing: {", ".join(b["missing_waves"])}' if b['missing_waves'] else ''
-        lines += ['', f'last beat on {topic}: #{b["beat_index"]}   onset '
-                      f'{b["onset_time_s"]:.3f} s   duration {_num(b["duration_s"], ".3f")} s'
-                      f'   {state}{missing}   ({b["age_s"]:.1f} s ago)']
+        lines += [
+            '',
+            f'last beat on {topic}: #{b["beat_index"]}   onset '
+            f'{b["onset_time_s"]:.3f} s   duration {_num(b["duration_s"], ".3f")} s'
+            f'   {state}{missing}   ({b["age_s"]:.1f} s ago)',
+        ]
         rows = []
-        for attr, (a, b2), unit, key in (('scale', ('I-J', 'J-K'), 'µm', 'um'),
-                                         ('wrist', ('J-K', 'K-L'), 'mm/s²', 'mm_s2')):
+        for attr, (a, b2), unit, key in (
+            ('scale', ('I-J', 'J-K'), 'µm', 'um'),
+            ('wrist', ('J-K', 'K-L'), 'mm/s²', 'mm_s2'),
+        ):
             ka, kb = (f'{attr}_{p.replace("-", "").lower()}' for p in (a, b2))
-            rows.append([attr, a, _num(b[f'{ka}_ms'], '.1f'), 'ms', b2, _num(b[f'{kb}_ms'], '.1f'),
-                         'ms', a, _num(b[f'{ka}_{key}'], '.2f'), unit, b2,
-                         _num(b[f'{kb}_{key}'], '.2f'), unit])
+            rows.append(
+                [
+                    attr,
+                    a,
+                    _num(b[f'{ka}_ms'], '.1f'),
+                    'ms',
+                    b2,
+                    _num(b[f'{kb}_ms'], '.1f'),
+                    'ms',
+                    a,
+                    _num(b[f'{ka}_{key}'], '.2f'),
+                    unit,
+                    b2,
+                    _num(b[f'{kb}_{key}'], '.2f'),
+                    unit,
+                ]
+            )
         lines += ['  ' + r for r in _table(None, rows, left=2, align='llrllrllrllrl')]
     if snapshot['diagnostics']:
         lines += ['', 'nodes (/diagnostics)']
-        lines += ['  ' + r for r in _table(
-            ['level', 'name', 'message', 'age s'],
-            [[d['level'], d['name'], d['message'], _num(d['age_s'], '.1f')]
-             for d in snapshot['diagnostics']], left=3)]
+        lines += [
+            '  ' + r
+            for r in _table(
+                ['level', 'name', 'message', 'age s'],
+                [
+                    [d['level'], d['name'], d['message'], _num(d['age_s'], '.1f')]
+                    for d in snapshot['diagnostics']
+                ],
+                left=3,
+            )
+        ]
     return '\n'.join(lines)

@@ -30,8 +30,15 @@ _PANELS = (
 )
 
 
-def plot_beat(sim: Simulation, onset_index: float, end_index: float, path: str | Path, *,
-              record: BeatRecord | None = None, title: str = '') -> Path:
+def plot_beat(
+    sim: Simulation,
+    onset_index: float,
+    end_index: float,
+    path: str | Path,
+    *,
+    record: BeatRecord | None = None,
+    title: str = '',
+) -> Path:
     """Draw one beat: P0/P1/P2, force, scale and wrist displacement, wrist acceleration.
 
     Parameters
@@ -78,13 +85,25 @@ def _mark(ax: plt.Axes, waves: Sequence, scale: float) -> None:
             continue
         t, y = w.time_after_onset * 1e3, w.amplitude * scale
         ax.plot([t], [y], 'o', color='tab:red', ms=5)
-        ax.annotate(w.label, (t, y), textcoords='offset points',
-                    xytext=(0, 7 if w.polarity > 0 else -13), ha='center', color='tab:red',
-                    fontweight='bold')
+        ax.annotate(
+            w.label,
+            (t, y),
+            textcoords='offset points',
+            xytext=(0, 7 if w.polarity > 0 else -13),
+            ha='center',
+            color='tab:red',
+            fontweight='bold',
+        )
 
 
-def plot_soak(hours: Sequence[float], rss_mb: Sequence[float], features: Sequence[int],
-              path: str | Path, *, title: str = 'soak') -> Path:
+def plot_soak(
+    hours: Sequence[float],
+    rss_mb: Sequence[float],
+    features: Sequence[int],
+    path: str | Path,
+    *,
+    title: str = 'soak',
+) -> Path:
     """Peak RSS (MB) and beat features against hours of data replayed (one point per block).
 
     Parameters
@@ -116,8 +135,7 @@ def plot_soak(hours: Sequence[float], rss_mb: Sequence[float], features: Sequenc
     return path
 
 
-def _beat_window(sim: Simulation, onset_index: float, end_index: float
-                 ) -> tuple[slice, np.ndarray]:
+def _beat_window(sim: Simulation, onset_index: float, end_index: float) -> tuple[slice, np.ndarray]:
     fs = sim.sample_rate
     lo = max(0, int(onset_index - 0.05 * fs))
     hi = min(sim.n_samples, int(np.ceil(end_index)) + 1)
@@ -132,9 +150,15 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
     return path
 
 
-def plot_pressures_and_force(sim: Simulation, onset_index: float, end_index: float,
-                             path: str | Path, *, record: BeatRecord | None = None,
-                             title: str = '') -> Path:
+def plot_pressures_and_force(
+    sim: Simulation,
+    onset_index: float,
+    end_index: float,
+    path: str | Path,
+    *,
+    record: BeatRecord | None = None,
+    title: str = '',
+) -> Path:
     """Like the paper's Fig. 2: P0, P1, P2 (mmHg) and the force BCG (N) over one beat.
 
     The force is drawn with its ascending (−A_A(P0−P1)) and descending (A_D(P1−P2))
@@ -143,16 +167,15 @@ def plot_pressures_and_force(sim: Simulation, onset_index: float, end_index: flo
     """
     win, t_ms = _beat_window(sim, onset_index, end_index)
     fig, (ax_p, ax_f) = plt.subplots(2, 1, figsize=(7, 7), sharex=True)
-    for name, label in (('p0', 'P0 aortic root'), ('p1', 'P1 arch'),
-                        ('p2', 'P2 iliac outlet')):
+    for name, label in (('p0', 'P0 aortic root'), ('p1', 'P1 arch'), ('p2', 'P2 iliac outlet')):
         ax_p.plot(t_ms, pa_to_mmhg(getattr(sim, name)[win]), label=label)
     ax_p.set_ylabel('aortic pressure (mmHg)')
     ax_p.legend(loc='upper right', fontsize=8)
     ax_f.plot(t_ms, sim.force[win], 'k', lw=1.4, label='force BCG F')
-    ax_f.plot(t_ms, sim.force_ascending[win], color='tab:blue', lw=1,
-              label='ascending −A_A(P0−P1)')
-    ax_f.plot(t_ms, sim.force_descending[win], color='tab:orange', lw=1,
-              label='descending A_D(P1−P2)')
+    ax_f.plot(t_ms, sim.force_ascending[win], color='tab:blue', lw=1, label='ascending −A_A(P0−P1)')
+    ax_f.plot(
+        t_ms, sim.force_descending[win], color='tab:orange', lw=1, label='descending A_D(P1−P2)'
+    )
     ax_f.set_ylabel('force BCG (N, headward +)')
     ax_f.legend(loc='lower right', fontsize=7)
     if record is not None:
@@ -166,8 +189,15 @@ def plot_pressures_and_force(sim: Simulation, onset_index: float, end_index: flo
     return _save(fig, path)
 
 
-def plot_limb_bcg(sim: Simulation, onset_index: float, end_index: float, path: str | Path, *,
-                  record: BeatRecord | None = None, title: str = '') -> Path:
+def plot_limb_bcg(
+    sim: Simulation,
+    onset_index: float,
+    end_index: float,
+    path: str | Path,
+    *,
+    record: BeatRecord | None = None,
+    title: str = '',
+) -> Path:
     """Like the paper's Fig. 3: one beat of scale displacement (µm, waves I, J, K) and wrist
     acceleration (mm/s², waves J, K, L), time in ms from the P0 foot."""
     win, t_ms = _beat_window(sim, onset_index, end_index)
@@ -186,12 +216,16 @@ def plot_limb_bcg(sim: Simulation, onset_index: float, end_index: float, path: s
 
 
 #: Table 2 feature-name suffix -> (panel title, axis label)
-_T2_UNITS = {'ms': ('intervals', 'interval (ms)'), 'um': ('scale amplitudes', 'amplitude (µm)'),
-             'mm/s2': ('wrist amplitudes', 'amplitude (mm/s²)')}
+_T2_UNITS = {
+    'ms': ('intervals', 'interval (ms)'),
+    'um': ('scale amplitudes', 'amplitude (µm)'),
+    'mm/s2': ('wrist amplitudes', 'amplitude (mm/s²)'),
+}
 
 
-def plot_table2(series: dict[str, dict[str, tuple[float, float] | None]], path: str | Path, *,
-                title: str = '') -> Path:
+def plot_table2(
+    series: dict[str, dict[str, tuple[float, float] | None]], path: str | Path, *, title: str = ''
+) -> Path:
     """Table 2 as a plot: grouped mean ± SE error bars, one panel per unit.
 
     Parameters
@@ -208,9 +242,13 @@ def plot_table2(series: dict[str, dict[str, tuple[float, float] | None]], path: 
     for row in series.values():
         names += [n for n in row if n not in names]
     units = [u for u in _T2_UNITS if any(n.endswith(' ' + u) for n in names)]
-    fig, axes = plt.subplots(1, len(units), figsize=(4.6 * len(units) + 1, 4.6),
-                             squeeze=False, gridspec_kw={'width_ratios': [
-                                 sum(n.endswith(' ' + u) for n in names) for u in units]})
+    fig, axes = plt.subplots(
+        1,
+        len(units),
+        figsize=(4.6 * len(units) + 1, 4.6),
+        squeeze=False,
+        gridspec_kw={'width_ratios': [sum(n.endswith(' ' + u) for n in names) for u in units]},
+    )
     width = 0.8 / max(1, len(series))
     colours = ('tab:blue', 'tab:gray', 'tab:green', 'tab:orange', 'tab:purple')
     for ax, unit in zip(axes[0], units):
@@ -221,10 +259,17 @@ def plot_table2(series: dict[str, dict[str, tuple[float, float] | None]], path: 
             m = np.array([v[0] if v and v[0] is not None else np.nan for v in vals], float)
             e = np.array([v[1] if v and v[1] is not None else np.nan for v in vals], float)
             off = (k - (len(series) - 1) / 2) * width
-            ax.errorbar(x + off, m, yerr=np.nan_to_num(e), fmt='o', ms=5, capsize=3,
-                        color=colours[k % len(colours)], label=label)
-        ax.set_xticks(x, [n[: -len(unit) - 1] for n in feats], rotation=30, ha='right',
-                      fontsize=8)
+            ax.errorbar(
+                x + off,
+                m,
+                yerr=np.nan_to_num(e),
+                fmt='o',
+                ms=5,
+                capsize=3,
+                color=colours[k % len(colours)],
+                label=label,
+            )
+        ax.set_xticks(x, [n[: -len(unit) - 1] for n in feats], rotation=30, ha='right', fontsize=8)
         ax.set_title(_T2_UNITS[unit][0], fontsize=10)
         ax.set_ylabel(_T2_UNITS[unit][1])
         ax.grid(alpha=0.3, axis='y')

@@ -64,8 +64,14 @@ from ruamel.yaml import YAML
 from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
 
-__all__ = ['DEFAULT_CHUNK_BYTES', 'DEFAULT_FLUSH_INTERVAL_S', 'RecordingWriter', 'RepairReport',
-           'repair_bag', 'repair_main']
+__all__ = [
+    'DEFAULT_CHUNK_BYTES',
+    'DEFAULT_FLUSH_INTERVAL_S',
+    'RecordingWriter',
+    'RepairReport',
+    'repair_bag',
+    'repair_main',
+]
 
 DEFAULT_FLUSH_INTERVAL_S = 0.5
 """Default longest time (s, wall) a received message waits in memory before it is on disk."""
@@ -76,13 +82,13 @@ _MAGIC = b'\x89MCAP0\r\n'
 _PROFILE = 'ros2'
 _LIBRARY = f'limb-bcg recorder (mcap-python {_mcap_version})'
 _META = 'metadata.yaml'
-_NO_AUTO_CHUNK = 1 << 62      # the mcap Writer's own size trigger, disabled: we close chunks
-_RECORD_OVERHEAD = 9 + 22     # opcode + length + message header, per message in a chunk
+_NO_AUTO_CHUNK = 1 << 62  # the mcap Writer's own size trigger, disabled: we close chunks
+_RECORD_OVERHEAD = 9 + 22  # opcode + length + message header, per message in a chunk
 
 
 def _yaml() -> YAML:
     yaml = YAML(typ='safe')
-    yaml.default_flow_style = False   # the settings rosbags' Writer uses
+    yaml.default_flow_style = False  # the settings rosbags' Writer uses
     return yaml
 
 
@@ -135,8 +141,13 @@ def _qos_text(profiles: list[dict[str, Any]]) -> str:
     return _dump_yaml(profiles).strip()
 
 
-def _bag_metadata(file_name: str, topics: Sequence[_Topic], start_ns: int, end_ns: int,
-                  custom_data: Mapping[str, str] | None = None) -> dict[str, Any]:
+def _bag_metadata(
+    file_name: str,
+    topics: Sequence[_Topic],
+    start_ns: int,
+    end_ns: int,
+    custom_data: Mapping[str, str] | None = None,
+) -> dict[str, Any]:
     """The ``rosbag2_bagfile_information`` mapping (format version 9)."""
     count = sum(t.count for t in topics)
     start = start_ns if count else 0
@@ -149,16 +160,28 @@ def _bag_metadata(file_name: str, topics: Sequence[_Topic], start_ns: int, end_n
         'starting_time': {'nanoseconds_since_epoch': start},
         'message_count': count,
         'topics_with_message_count': [
-            {'topic_metadata': {'name': t.name, 'type': t.msgtype,
-                                'serialization_format': t.serialization_format,
-                                'offered_qos_profiles': t.offered_qos_profiles,
-                                'type_description_hash': t.type_description_hash},
-             'message_count': t.count}
-            for t in topics],
-        'compression_format': '',     # chunk ("storage") compression is inside the MCAP
+            {
+                'topic_metadata': {
+                    'name': t.name,
+                    'type': t.msgtype,
+                    'serialization_format': t.serialization_format,
+                    'offered_qos_profiles': t.offered_qos_profiles,
+                    'type_description_hash': t.type_description_hash,
+                },
+                'message_count': t.count,
+            }
+            for t in topics
+        ],
+        'compression_format': '',  # chunk ("storage") compression is inside the MCAP
         'compression_mode': '',
-        'files': [{'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration}, 'message_count': count}],
+        'files': [
+            {
+                'path': file_name,
+                'starting_time': {'nanoseconds_since_epoch': start},
+                'duration': {'nanoseconds': duration},
+                'message_count': count,
+            }
+        ],
         'custom_data': dict(custom_data) if custom_data else None,
         'ros_distro': os.environ.get('ROS_DISTRO') or 'jazzy',
     }
@@ -183,13 +206,16 @@ def _new_mcap_writer(stream: io.BufferedWriter) -> Writer:
 def _prepare_dir(path: Path, overwrite: bool) -> None:
     if path.exists():
         if not overwrite:
-            raise BagError(f'{path} already exists; choose another output, or overwrite it '
-                           '(recorder: -p overwrite:=true, bcg record: --overwrite)')
+            raise BagError(
+                f'{path} already exists; choose another output, or overwrite it '
+                '(recorder: -p overwrite:=true, bcg record: --overwrite)'
+            )
         if not path.is_dir():
             raise BagError(f'{path} exists and is not a directory; refusing to replace it')
         if not (path / _META).is_file() and any(path.iterdir()):
-            raise BagError(f'{path} exists and is not a bag (no metadata.yaml); refusing to '
-                           'replace it')
+            raise BagError(
+                f'{path} exists and is not a bag (no metadata.yaml); refusing to replace it'
+            )
         shutil.rmtree(path)
     path.mkdir(parents=True)
 
@@ -223,9 +249,16 @@ class RecordingWriter:
         ``flush_interval_s`` or ``chunk_bytes`` is not positive.
     """
 
-    def __init__(self, path: str | Path, *, flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, overwrite: bool = False,
-                 fsync: bool = True, store: Typestore | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
+        chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+        overwrite: bool = False,
+        fsync: bool = True,
+        store: Typestore | None = None,
+    ) -> None:
         self.path = Path(path)
         self.flush_interval_s = flush_interval_s
         if not isinstance(chunk_bytes, int) or chunk_bytes <= 0:
@@ -296,23 +329,32 @@ class RecordingWriter:
         self._check_open()
         if topic in self._topics:
             if self._topics[topic].msgtype != msgtype:
-                raise BagError(f'topic {topic} was added as {self._topics[topic].msgtype}, '
-                               f'not {msgtype}; one topic holds one type')
+                raise BagError(
+                    f'topic {topic} was added as {self._topics[topic].msgtype}, '
+                    f'not {msgtype}; one topic holds one type'
+                )
             return
         if msgtype not in self._store.types:
-            raise BagError(f'unknown message type {msgtype!r} for topic {topic}: its '
-                           'definition is not in the type store, so the bag could not '
-                           'describe it')
+            raise BagError(
+                f'unknown message type {msgtype!r} for topic {topic}: its '
+                'definition is not in the type store, so the bag could not '
+                'describe it'
+            )
         if msgtype not in self._schemas:
             text, _ = self._store.generate_msgdef(msgtype, ros_version=2)
-            self._schemas[msgtype] = self._writer.register_schema(msgtype, 'ros2msg',
-                                                                  text.encode())
-        info = _Topic(topic, msgtype, 'cdr', dump_qos_v9(list(offered_qos)),
-                      self._store.hash_rihs01(msgtype))
+            self._schemas[msgtype] = self._writer.register_schema(msgtype, 'ros2msg', text.encode())
+        info = _Topic(
+            topic, msgtype, 'cdr', dump_qos_v9(list(offered_qos)), self._store.hash_rihs01(msgtype)
+        )
         self._channels[topic] = self._writer.register_channel(
-            topic, 'cdr', self._schemas[msgtype],
-            {'offered_qos_profiles': _qos_text(info.offered_qos_profiles),
-             'topic_type_hash': info.type_description_hash})
+            topic,
+            'cdr',
+            self._schemas[msgtype],
+            {
+                'offered_qos_profiles': _qos_text(info.offered_qos_profiles),
+                'topic_type_hash': info.type_description_hash,
+            },
+        )
         self._topics[topic] = info
         self._write_metadata()
 
@@ -346,8 +388,10 @@ class RecordingWriter:
         """
         if self.closed or self._pending_since is None:
             return False
-        if (self._pending_bytes >= self.chunk_bytes
-                or time.monotonic() - self._pending_since >= self._flush_interval_s):
+        if (
+            self._pending_bytes >= self.chunk_bytes
+            or time.monotonic() - self._pending_since >= self._flush_interval_s
+        ):
             self.flush()
             return True
         return False
@@ -394,8 +438,9 @@ class RecordingWriter:
             os.fsync(self._file.fileno())
 
     def _info(self) -> dict[str, Any]:
-        return _bag_metadata(self.mcap_path.name, list(self._topics.values()), self._start_ns,
-                             self._end_ns)
+        return _bag_metadata(
+            self.mcap_path.name, list(self._topics.values()), self._start_ns, self._end_ns
+        )
 
     def _write_metadata(self) -> None:
         _write_metadata(self.path, self._info())
@@ -451,7 +496,7 @@ class RepairReport:
 
 @dataclass
 class _Scan:
-    topics: dict[int, _Topic] = field(default_factory=dict)   # by source channel id
+    topics: dict[int, _Topic] = field(default_factory=dict)  # by source channel id
     start_ns: int = 2**63 - 1
     end_ns: int = 0
     complete: bool = False
@@ -472,8 +517,9 @@ def _locate(path: Path) -> tuple[Path, Path | None]:
         try:
             info = _yaml().load(meta.read_text())['rosbag2_bagfile_information']
             if info.get('storage_identifier', 'mcap') != 'mcap':
-                raise BagError(f'{path} is a {info["storage_identifier"]} bag; only MCAP bags '
-                               'can be repaired')
+                raise BagError(
+                    f'{path} is a {info["storage_identifier"]} bag; only MCAP bags can be repaired'
+                )
             candidates = [path / Path(p).name for p in info['relative_file_paths']]
         except BagError:
             raise
@@ -482,8 +528,9 @@ def _locate(path: Path) -> tuple[Path, Path | None]:
     candidates = [c for c in candidates if c.is_file()] or sorted(path.glob('*.mcap'))
     if len(candidates) != 1:
         found = ', '.join(c.name for c in candidates) or 'none'
-        raise BagError(f'{path} is not a repairable bag: it must hold exactly one .mcap file '
-                       f'(found {found})')
+        raise BagError(
+            f'{path} is not a repairable bag: it must hold exactly one .mcap file (found {found})'
+        )
     return candidates[0], path
 
 
@@ -522,11 +569,13 @@ def _scan(source: Path, writer: Writer | None, store: Typestore) -> _Scan:
         sid = 0
         if schema is not None:
             if schema.id not in out_schema:
-                out_schema[schema.id] = writer.register_schema(schema.name, schema.encoding,
-                                                               schema.data)
+                out_schema[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
             sid = out_schema[schema.id]
         out_channel[channel.id] = writer.register_channel(
-            channel.topic, channel.message_encoding, sid, dict(channel.metadata))
+            channel.topic, channel.message_encoding, sid, dict(channel.metadata)
+        )
 
     def on_message(msg: Message) -> None:
         topic = scan.topics.get(msg.channel_id)
@@ -536,8 +585,9 @@ def _scan(source: Path, writer: Writer | None, store: Typestore) -> _Scan:
         scan.start_ns = min(scan.start_ns, msg.log_time)
         scan.end_ns = max(scan.end_ns, msg.log_time)
         if writer is not None:
-            writer.add_message(out_channel[msg.channel_id], msg.log_time, msg.data,
-                               msg.publish_time, msg.sequence)
+            writer.add_message(
+                out_channel[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence
+            )
 
     with source.open('rb') as f:
         magic = f.read(8)
@@ -585,8 +635,9 @@ def _scan(source: Path, writer: Writer | None, store: Typestore) -> _Scan:
                 elif opcode == Opcode.ATTACHMENT:
                     att = Attachment.read(stream)
                     if writer is not None:
-                        writer.add_attachment(att.create_time, att.log_time, att.name,
-                                              att.media_type, att.data)
+                        writer.add_attachment(
+                            att.create_time, att.log_time, att.name, att.media_type, att.data
+                        )
                 elif opcode == Opcode.DATA_END:
                     scan.good_end = pos + 9 + length
                     f.seek(-8, os.SEEK_END)
@@ -633,12 +684,14 @@ def _read_custom_data(bag_dir: Path | None) -> dict[str, str] | None:
 def _metadata_matches(bag_dir: Path, info: Mapping[str, Any]) -> bool:
     try:
         old = _yaml().load((bag_dir / _META).read_text())['rosbag2_bagfile_information']
-        return (old['message_count'] == info['message_count']
-                and [x['message_count'] for x in old['topics_with_message_count']]
-                == [x['message_count'] for x in info['topics_with_message_count']]
-                and [x['topic_metadata']['name'] for x in old['topics_with_message_count']]
-                == [x['topic_metadata']['name'] for x in info['topics_with_message_count']]
-                and list(old['relative_file_paths']) == list(info['relative_file_paths']))
+        return (
+            old['message_count'] == info['message_count']
+            and [x['message_count'] for x in old['topics_with_message_count']]
+            == [x['message_count'] for x in info['topics_with_message_count']]
+            and [x['topic_metadata']['name'] for x in old['topics_with_message_count']]
+            == [x['topic_metadata']['name'] for x in info['topics_with_message_count']]
+            and list(old['relative_file_paths']) == list(info['relative_file_paths'])
+        )
     except Exception:
         return False
 
@@ -690,9 +743,11 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
                 return _finish_complete(source, bag_dir, scan, custom)
         orig = source.with_name(source.name + '.orig')
         if orig.exists():
-            raise BagError(f'{orig} exists: this bag was repaired before. Move {orig.name} '
-                           'away to repair it again')
-        tmp.unlink(missing_ok=True)   # a previous repair that was itself interrupted
+            raise BagError(
+                f'{orig} exists: this bag was repaired before. Move {orig.name} '
+                'away to repair it again'
+            )
+        tmp.unlink(missing_ok=True)  # a previous repair that was itself interrupted
     try:
         with tmp.open('xb') as f:
             writer = _new_mcap_writer(f)
@@ -717,26 +772,42 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
         _fsync_dir(target.parent)
     if out_dir is not None:
         _write_metadata(out_dir, info)
-    return RepairReport(source=source, output=out_dir if out_dir is not None else target,
-                        counts={t.name: t.count for t in topics}, complete=scan.complete,
-                        stopped=scan.stopped, dropped_bytes=scan.size - scan.good_end,
-                        original=original, rewrote_mcap=True,
-                        rewrote_metadata=out_dir is not None,
-                        start_ns=scan.start_ns if scan.end_ns else 0, end_ns=scan.end_ns)
+    return RepairReport(
+        source=source,
+        output=out_dir if out_dir is not None else target,
+        counts={t.name: t.count for t in topics},
+        complete=scan.complete,
+        stopped=scan.stopped,
+        dropped_bytes=scan.size - scan.good_end,
+        original=original,
+        rewrote_mcap=True,
+        rewrote_metadata=out_dir is not None,
+        start_ns=scan.start_ns if scan.end_ns else 0,
+        end_ns=scan.end_ns,
+    )
 
 
-def _finish_complete(source: Path, bag_dir: Path | None, scan: _Scan,
-                     custom: dict[str, str] | None) -> RepairReport:
+def _finish_complete(
+    source: Path, bag_dir: Path | None, scan: _Scan, custom: dict[str, str] | None
+) -> RepairReport:
     topics = list(scan.topics.values())
     info = _bag_metadata(source.name, topics, scan.start_ns, scan.end_ns, custom)
     rewrite = bag_dir is not None and not _metadata_matches(bag_dir, info)
     if rewrite:
         _write_metadata(bag_dir, info)
-    return RepairReport(source=source, output=bag_dir if bag_dir is not None else source,
-                        counts={t.name: t.count for t in topics}, complete=True,
-                        stopped=scan.stopped, dropped_bytes=0, original=None,
-                        rewrote_mcap=False, rewrote_metadata=rewrite,
-                        start_ns=scan.start_ns if scan.end_ns else 0, end_ns=scan.end_ns)
+    return RepairReport(
+        source=source,
+        output=bag_dir if bag_dir is not None else source,
+        counts={t.name: t.count for t in topics},
+        complete=True,
+        stopped=scan.stopped,
+        dropped_bytes=0,
+        original=None,
+        rewrote_mcap=False,
+        rewrote_metadata=rewrite,
+        start_ns=scan.start_ns if scan.end_ns else 0,
+        end_ns=scan.end_ns,
+    )
 
 
 def repair_main(argv: Sequence[str] | None = None) -> int:
@@ -748,11 +819,13 @@ def repair_main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='bcg bag repair',
         description='Recover the messages of a bag whose recorder was killed (truncated '
-                    'MCAP) into a complete bag, in place (the original is kept as '
-                    '.mcap.orig) or in a new directory.')
+        'MCAP) into a complete bag, in place (the original is kept as '
+        '.mcap.orig) or in a new directory.',
+    )
     parser.add_argument('bag', help='bag directory or .mcap file')
-    parser.add_argument('--out', help='write the repaired bag to this new directory instead '
-                        'of repairing in place')
+    parser.add_argument(
+        '--out', help='write the repaired bag to this new directory instead of repairing in place'
+    )
     args = parser.parse_args(argv)
     try:
         report = repair_bag(args.bag, args.out)
@@ -760,13 +833,16 @@ def repair_main(argv: Sequence[str] | None = None) -> int:
         print(f'bcg bag repair: {exc}', file=sys.stderr)
         return 1
     if not report.rewrote_mcap:
-        what = (f'already complete ({report.message_count} messages); metadata.yaml '
-                + ('rewritten' if report.rewrote_metadata else 'already right'))
+        what = f'already complete ({report.message_count} messages); metadata.yaml ' + (
+            'rewritten' if report.rewrote_metadata else 'already right'
+        )
     elif report.complete:
         what = f'copied {report.message_count} messages (the source was complete)'
     else:
-        what = (f'recovered {report.message_count} messages; dropped {report.dropped_bytes} '
-                f'bytes after the last complete record ({report.stopped})')
+        what = (
+            f'recovered {report.message_count} messages; dropped {report.dropped_bytes} '
+            f'bytes after the last complete record ({report.stopped})'
+        )
     print(f'{report.output}: {what}')
     width = max((len(t) for t in report.counts), default=0)
     for topic, count in sorted(report.counts.items()):

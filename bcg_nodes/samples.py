@@ -22,35 +22,56 @@ from bcg_nodes.bags import write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.units import mmhg_to_pa
 
-__all__ = ['REPRESENTATIVE_SUBJECT', 'shared_record', 'write_cohort_bag',
-           'write_representative_bag']
+__all__ = [
+    'REPRESENTATIVE_SUBJECT',
+    'shared_record',
+    'write_cohort_bag',
+    'write_representative_bag',
+]
 
 REPRESENTATIVE_SUBJECT = bp.Subject(
-    heart_rate_bpm=72.0, sbp=mmhg_to_pa(118.0), dbp=mmhg_to_pa(64.0),
-    flow=bp.EjectionFlow(stroke_volume=65e-6), arteries=bp.ArterialParams(aortic_pwv=9.5))
+    heart_rate_bpm=72.0,
+    sbp=mmhg_to_pa(118.0),
+    dbp=mmhg_to_pa(64.0),
+    flow=bp.EjectionFlow(stroke_volume=65e-6),
+    arteries=bp.ArterialParams(aortic_pwv=9.5),
+)
 SEED = 2019
 
 
-def write_representative_bag(path: Path, *, duration: float = 150.0, fs: float = 500.0,
-                             overwrite: bool = True) -> Path:
+def write_representative_bag(
+    path: Path, *, duration: float = 150.0, fs: float = 500.0, overwrite: bool = True
+) -> Path:
     """Write the one-subject BP bag."""
-    waves = bp.simulate(REPRESENTATIVE_SUBJECT, fs, duration, first_onset=0.3,
-                        variability=bp.Variability.typical(), rng=SEED)
+    waves = bp.simulate(
+        REPRESENTATIVE_SUBJECT,
+        fs,
+        duration,
+        first_onset=0.3,
+        variability=bp.Variability.typical(),
+        rng=SEED,
+    )
     with bm.BagWriter(path, overwrite=overwrite) as writer:
         write_pressure(writer, waves.p0, waves.p1, waves.p2, fs, frame_id='representative')
     return path
 
 
-def write_cohort_bag(path: Path, *, n: int = 20, duration: float = 25.0, fs: float = 250.0,
-                     overwrite: bool = True) -> Path:
+def write_cohort_bag(
+    path: Path, *, n: int = 20, duration: float = 25.0, fs: float = 250.0, overwrite: bool = True
+) -> Path:
     """Write the cohort BP bag, one namespace per subject."""
     subjects = bp.generate_cohort(n, rng=SEED)
     with bm.BagWriter(path, overwrite=overwrite) as writer:
         for i, subject in enumerate(subjects, start=1):
-            waves = bp.simulate(subject, fs, duration, first_onset=0.3,
-                                variability=bp.Variability.typical(), rng=SEED + i)
-            write_pressure(writer, waves.p0, waves.p1, waves.p2, fs,
-                           namespace=f'subject_{i:02d}')
+            waves = bp.simulate(
+                subject,
+                fs,
+                duration,
+                first_onset=0.3,
+                variability=bp.Variability.typical(),
+                rng=SEED + i,
+            )
+            write_pressure(writer, waves.p0, waves.p1, waves.p2, fs, namespace=f'subject_{i:02d}')
     return path
 
 

@@ -17,9 +17,9 @@ from __future__ import annotations
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
 from bcg_nodes.bench import main  # noqa: E402
 
-if __name__ == "__main__":
-    raise SystemExit(main(["--sections", "core", *sys.argv[1:]]))
+if __name__ == '__main__':
+    raise SystemExit(main(['--sections', 'core', *sys.argv[1:]]))

@@ -46,12 +46,16 @@ def score(detected: np.ndarray, reference: np.ndarray, tol: float = TOL) -> dict
             used[k] = True
             errors.append(detected[k] - r)
     e = np.asarray(errors) * 1e3
-    return {'reference': int(reference.size), 'detected': int(detected.size),
-            'matched': int(used.sum()), 'se': used.sum() / max(reference.size, 1),
-            'ppv': used.sum() / max(detected.size, 1),
-            'error_mean_ms': float(e.mean()) if e.size else None,
-            'error_sd_ms': float(e.std()) if e.size else None,
-            'error_max_ms': float(np.abs(e).max()) if e.size else None}
+    return {
+        'reference': int(reference.size),
+        'detected': int(detected.size),
+        'matched': int(used.sum()),
+        'se': used.sum() / max(reference.size, 1),
+        'ppv': used.sum() / max(detected.size, 1),
+        'error_mean_ms': float(e.mean()) if e.size else None,
+        'error_sd_ms': float(e.std()) if e.size else None,
+        'error_max_ms': float(np.abs(e).max()) if e.size else None,
+    }
 
 
 def synthetic_cases() -> list[dict]:
@@ -60,20 +64,34 @@ def synthetic_cases() -> list[dict]:
         for hr in (40, 60, 90, 120, 150, 180):
             for noise, wander in ((0.0, 0.0), (2.0, 8.0), (4.0, 15.0)):
                 rng = np.random.default_rng(hr + int(fs))
-                shape = bp.BeatShape() if hr <= 150 else bp.BeatShape(
-                    foot_to_peak=0.06, ejection_duration=0.17)
-                gen = bp.generate_p0(fs, 120.0, heart_rate_bpm=hr, sbp=125 * MMHG,
-                                     dbp=75 * MMHG, shape=shape,
-                                     variability=bp.Variability.typical(), rng=rng,
-                                     first_onset=0.41)
+                shape = (
+                    bp.BeatShape()
+                    if hr <= 150
+                    else bp.BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
+                )
+                gen = bp.generate_p0(
+                    fs,
+                    120.0,
+                    heart_rate_bpm=hr,
+                    sbp=125 * MMHG,
+                    dbp=75 * MMHG,
+                    shape=shape,
+                    variability=bp.Variability.typical(),
+                    rng=rng,
+                    first_onset=0.41,
+                )
                 t = gen.time
-                p = gen.p0 + noise * MMHG * rng.standard_normal(t.size) \
+                p = (
+                    gen.p0
+                    + noise * MMHG * rng.standard_normal(t.size)
                     + wander * MMHG * np.sin(2 * np.pi * 0.2 * t)
+                )
                 onsets, _ = detect_onsets(p, fs)
                 got = np.array([o.time for o in onsets])
                 row = score(got, gen.onset_times)
-                rows.append({'fs_hz': fs, 'hr_bpm': hr, 'noise_mmhg': noise,
-                             'wander_mmhg': wander, **row})
+                rows.append(
+                    {'fs_hz': fs, 'hr_bpm': hr, 'noise_mmhg': noise, 'wander_mmhg': wander, **row}
+                )
     return rows
 
 
@@ -88,8 +106,7 @@ def real_record() -> dict | None:
     abp = rec.p_signal[:, rec.sig_name.index('ABP')] * MMHG
     onsets, spans = detect_onsets(abp, fs)
     beats, _ = segment_beats(abp, fs)
-    r = processing.xqrs_detect(rec.p_signal[:, rec.sig_name.index('II')], fs=fs,
-                               verbose=False) / fs
+    r = processing.xqrs_detect(rec.p_signal[:, rec.sig_name.index('II')], fs=fs, verbose=False) / fs
     got = np.array([o.time for o in onsets])
     pat = np.array([np.min((t - r)[(t - r) > 0.03]) for t in got if np.any((t - r) > 0.03)])
     delay = float(np.median(pat))
@@ -101,15 +118,21 @@ def real_record() -> dict | None:
     ref = np.array([x + delay for x in r if clean(x + delay)])
     det = np.array([t for t in got if clean(t)])
     row = score(det, ref)
-    counted = score(np.array([b.onset.time for b in beats if b.valid and clean(b.onset.time)]),
-                    ref)
-    return {'counted_beats': counted, 'record': RECORD.name, 'r_peaks': int(r.size), 'r_to_foot_median_ms': delay * 1e3,
-            'r_to_foot_sd_ms': float(np.std(pat[np.abs(pat - delay) < TOL]) * 1e3),
-            'flagged_spans_s': [(round(s.start / fs, 2), round(s.stop / fs, 2), s.reason)
-                                for s in spans],
-            'beats': len(beats), 'valid_beats': sum(b.valid for b in beats),
-            'invalid_beats': [(round(b.onset.time, 2), b.reason) for b in beats if not b.valid],
-            **row}
+    counted = score(np.array([b.onset.time for b in beats if b.valid and clean(b.onset.time)]), ref)
+    return {
+        'counted_beats': counted,
+        'record': RECORD.name,
+        'r_peaks': int(r.size),
+        'r_to_foot_median_ms': delay * 1e3,
+        'r_to_foot_sd_ms': float(np.std(pat[np.abs(pat - delay) < TOL]) * 1e3),
+        'flagged_spans_s': [
+            (round(s.start / fs, 2), round(s.stop / fs, 2), s.reason) for s in spans
+        ],
+        'beats': len(beats),
+        'valid_beats': sum(b.valid for b in beats),
+        'invalid_beats': [(round(b.onset.time, 2), b.reason) for b in beats if not b.valid],
+        **row,
+    }
 
 
 def main() -> int:
@@ -121,24 +144,36 @@ def main() -> int:
         print(json.dumps({'synthetic': rows, 'real': real}))
         return 0
     print('synthetic BP, exact feet; Se / PPV within 20 ms; error = detected - true foot (ms)')
-    print(f'{"fs":>5} {"HR":>4} {"noise":>5} {"wander":>6} {"ref":>5} {"Se":>7} {"PPV":>7} '
-          f'{"mean":>6} {"sd":>5} {"max":>5}')
+    print(
+        f'{"fs":>5} {"HR":>4} {"noise":>5} {"wander":>6} {"ref":>5} {"Se":>7} {"PPV":>7} '
+        f'{"mean":>6} {"sd":>5} {"max":>5}'
+    )
     for r in rows:
-        print(f'{r["fs_hz"]:>5.0f} {r["hr_bpm"]:>4} {r["noise_mmhg"]:>5.1f} '
-              f'{r["wander_mmhg"]:>6.1f} {r["reference"]:>5} {r["se"]:>7.2%} {r["ppv"]:>7.2%} '
-              f'{r["error_mean_ms"]:>6.1f} {r["error_sd_ms"]:>5.1f} {r["error_max_ms"]:>5.1f}')
+        print(
+            f'{r["fs_hz"]:>5.0f} {r["hr_bpm"]:>4} {r["noise_mmhg"]:>5.1f} '
+            f'{r["wander_mmhg"]:>6.1f} {r["reference"]:>5} {r["se"]:>7.2%} {r["ppv"]:>7.2%} '
+            f'{r["error_mean_ms"]:>6.1f} {r["error_sd_ms"]:>5.1f} {r["error_max_ms"]:>5.1f}'
+        )
     ref = sum(r['reference'] for r in rows)
-    print(f'all synthetic: Se {sum(r["matched"] for r in rows) / ref:.2%}, PPV '
-          f'{sum(r["matched"] for r in rows) / sum(r["detected"] for r in rows):.2%} '
-          f'({ref} reference beats)')
+    print(
+        f'all synthetic: Se {sum(r["matched"] for r in rows) / ref:.2%}, PPV '
+        f'{sum(r["matched"] for r in rows) / sum(r["detected"] for r in rows):.2%} '
+        f'({ref} reference beats)'
+    )
     if real:
-        print(f'\nreal record {real["record"]} (ECG-paced reference, R-to-foot '
-              f'{real["r_to_foot_median_ms"]:.1f} ms, spread {real["r_to_foot_sd_ms"]:.1f} ms):')
-        print(f'  Se {real["se"]:.2%}, PPV {real["ppv"]:.2%} ({real["reference"]} reference, '
-              f'{real["detected"]} detected outside flagged spans)')
+        print(
+            f'\nreal record {real["record"]} (ECG-paced reference, R-to-foot '
+            f'{real["r_to_foot_median_ms"]:.1f} ms, spread {real["r_to_foot_sd_ms"]:.1f} ms):'
+        )
+        print(
+            f'  Se {real["se"]:.2%}, PPV {real["ppv"]:.2%} ({real["reference"]} reference, '
+            f'{real["detected"]} detected outside flagged spans)'
+        )
         c = real['counted_beats']
-        print(f'  counted (valid) beats only: PPV {c["ppv"]:.2%} ({c["detected"]} beats), '
-              f'Se {c["se"]:.2%} (ectopic and noisy beats are left out on purpose)')
+        print(
+            f'  counted (valid) beats only: PPV {c["ppv"]:.2%} ({c["detected"]} beats), '
+            f'Se {c["se"]:.2%} (ectopic and noisy beats are left out on purpose)'
+        )
         print(f'  beats {real["beats"]}, valid {real["valid_beats"]}; flagged spans:')
         for a, b, why in real['flagged_spans_s']:
             print(f'    {a:7.2f}-{b:7.2f} s  {why}')

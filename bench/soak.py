@@ -68,54 +68,86 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--plot', type=Path, help='PNG of peak RSS and features over the run')
     parser.add_argument('--batch-s', type=float, help="wave_analysis batch_s (default: the node's)")
-    parser.add_argument('--executor', choices=('single', 'events'), default='events',
-                        help='the graph\'s executor (single: see the README, Reliability)')
-    parser.add_argument('--end-timeout', type=float, default=600.0,
-                        help='s to wait for the end of the stream after the last block')
+    parser.add_argument(
+        '--executor',
+        choices=('single', 'events'),
+        default='events',
+        help="the graph's executor (single: see the README, Reliability)",
+    )
+    parser.add_argument(
+        '--end-timeout',
+        type=float,
+        default=600.0,
+        help='s to wait for the end of the stream after the last block',
+    )
     args = parser.parse_args(argv)
     fs, total_s = args.fs, args.hours * 3600.0
-    schedule = bp.beat_schedule(0.0, total_s, heart_rate_bpm=72.0, sbp=mmhg_to_pa(120),
-                                dbp=mmhg_to_pa(70), variability=bp.Variability.typical(),
-                                rng=24, first_onset=0.3)
+    schedule = bp.beat_schedule(
+        0.0,
+        total_s,
+        heart_rate_bpm=72.0,
+        sbp=mmhg_to_pa(120),
+        dbp=mmhg_to_pa(70),
+        variability=bp.Variability.typical(),
+        rng=24,
+        first_onset=0.3,
+    )
     shape = bp.BeatShape()
-    propagator = PressurePropagator(fs, ArterialParams(aortic_pwv=7.0))   # streams P1, P2
+    propagator = PressurePropagator(fs, ArterialParams(aortic_pwv=7.0))  # streams P1, P2
     beats_in = int(np.sum((schedule.onset_times >= 0) & (schedule.onset_times < total_s)))
     n_total = int(round(total_s * fs))
     block = int(round(args.block_s * fs))
     memory = []
     t0 = time.monotonic()
     params = {} if args.batch_s is None else {'wave_analysis': {'batch_s': args.batch_s}}
-    with Graph(nodes=('aorta', 'body', 'wave_analysis'), collect=(LIMB, BEATS), params=params,
-               executor=args.executor) as graph:
+    with Graph(
+        nodes=('aorta', 'body', 'wave_analysis'),
+        collect=(LIMB, BEATS),
+        params=params,
+        executor=args.executor,
+    ) as graph:
         graph.wait_for_connections()
         limb_seen = {'samples': 0}
-        onset_list: list[float] = []                    # 8 bytes a beat, not a message
+        onset_list: list[float] = []  # 8 bytes a beat, not a message
         valid_count = [0]
 
         def take_beats() -> None:
             for b in graph.messages.pop(BEATS, []):
                 onset_list.append(b.onset_time)
                 valid_count[0] += bool(b.valid)
+
         for start in range(0, n_total, block):
             t = np.arange(start, min(start + block, n_total)) / fs
             p0 = bp.evaluate_p0(t, schedule, shape)
             p1, p2 = propagator.process(p0)
-            graph.feed(p0, p1, p2, fs, chunk_size=args.chunk, first_sample_index=start,
-                       start_ns=round(start / fs * 1e9), end=start + block >= n_total)
-            if start + block < n_total:                 # keep the collector's memory flat
-                graph.messages.pop(LIMB, None)          # (the end marker stays for ended())
+            graph.feed(
+                p0,
+                p1,
+                p2,
+                fs,
+                chunk_size=args.chunk,
+                first_sample_index=start,
+                start_ns=round(start / fs * 1e9),
+                end=start + block >= n_total,
+            )
+            if start + block < n_total:  # keep the collector's memory flat
+                graph.messages.pop(LIMB, None)  # (the end marker stays for ended())
             take_beats()
             done_s = (start + t.size) / fs
             memory.append((done_s / 3600.0, rss_mb(), len(onset_list)))
             wall = time.monotonic() - t0
-            print(f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
-                  f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
-                  f"{graph.nodes['wave_analysis'].counters['beats']} beats", end='', file=sys.stderr,
-                  flush=True)
+            print(
+                f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
+                f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
+                f'{graph.nodes["wave_analysis"].counters["beats"]} beats',
+                end='',
+                file=sys.stderr,
+                flush=True,
+            )
         try:
             graph.run(timeout=args.end_timeout)
             finished = True
-        except TimeoutError as exc:                     # report what came, do not crash
+        except TimeoutError as exc:  # report what came, do not crash
             print(f'\nsoak: {exc}', file=sys.stderr)
             finished = False
         take_beats()
@@ -125,26 +157,34 @@ def main(argv: list[str] | None = None) -> int:
         limb_seen['samples'] = body['limb_samples']
     print(file=sys.stderr)
     wall = time.monotonic() - t0
-    warm = memory[len(memory) // 10]                   # after the first tenth (warm-up)
+    warm = memory[len(memory) // 10]  # after the first tenth (warm-up)
     growth = memory[-1][1] - warm[1]
     onsets = np.sort(np.asarray(onset_list))
     ref = schedule.onset_times[(schedule.onset_times >= 0) & (schedule.onset_times < total_s)]
     # a beat is complete when its successor's foot and upstroke (0.2 s) are in the stream
     complete = ref[:-1][ref[1:] <= total_s - 0.2]
-    tail = ref[:-1][ref[1:] > total_s - 0.2]            # successor's upstroke cut: either way
+    tail = ref[:-1][ref[1:] > total_s - 0.2]  # successor's upstroke cut: either way
     missing = unmatched(complete, onsets, tolerance_s=0.03)
     spurious = unmatched(onsets, np.sort(np.concatenate([complete, tail])), tolerance_s=0.03)
     result = {
-        'hours': args.hours, 'sample_rate_hz': fs, 'chunk': args.chunk, 'wall_s': wall,
-        'finished': finished, 'collector_received': received,
-        'real_time_factor': total_s / wall, 'samples_in': n_total,
+        'hours': args.hours,
+        'sample_rate_hz': fs,
+        'chunk': args.chunk,
+        'wall_s': wall,
+        'finished': finished,
+        'collector_received': received,
+        'real_time_factor': total_s / wall,
+        'samples_in': n_total,
         'limb_samples_out': limb_seen['samples'],
         'messages_lost': int(n_total - limb_seen['samples']),
-        'gaps_seen': int(body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps']
-                         + wave['force_gaps']),
-        'wave_analysis_samples_in': {k: int(wave[f'{k}_samples'])
-                                     for k in ('pressure', 'limb', 'force')},
-        'beats_generated': beats_in, 'complete_beats': int(complete.size),
+        'gaps_seen': int(
+            body['force_gaps'] + wave['limb_gaps'] + wave['pressure_gaps'] + wave['force_gaps']
+        ),
+        'wave_analysis_samples_in': {
+            k: int(wave[f'{k}_samples']) for k in ('pressure', 'limb', 'force')
+        },
+        'beats_generated': beats_in,
+        'complete_beats': int(complete.size),
         'features': int(onsets.size),
         'valid_features': int(valid_count[0]),
         'beats_not_found_s': missing[:20],
@@ -152,19 +192,34 @@ def main(argv: list[str] | None = None) -> int:
         'tail_beats_found': int(onsets.size - complete.size + len(missing) - len(spurious)),
         'rss_mb': {'start': memory[0][1], 'after_warm_up': warm[1], 'end': memory[-1][1]},
         'rss_growth_mb': growth,
-        'series': {'hours': [round(m[0], 4) for m in memory],
-                   'peak_rss_mb': [round(m[1], 2) for m in memory],
-                   'features': [m[2] for m in memory]},
-        'pass': bool(finished and n_total == limb_seen['samples'] and not missing and not spurious
-                     and all(wave[f'{k}_samples'] == n_total for k in ('pressure', 'limb', 'force'))
-                     and complete.size <= onsets.size <= complete.size + tail.size
-                     and valid_count[0] == onsets.size and growth < 10.0)}
+        'series': {
+            'hours': [round(m[0], 4) for m in memory],
+            'peak_rss_mb': [round(m[1], 2) for m in memory],
+            'features': [m[2] for m in memory],
+        },
+        'pass': bool(
+            finished
+            and n_total == limb_seen['samples']
+            and not missing
+            and not spurious
+            and all(wave[f'{k}_samples'] == n_total for k in ('pressure', 'limb', 'force'))
+            and complete.size <= onsets.size <= complete.size + tail.size
+            and valid_count[0] == onsets.size
+            and growth < 10.0
+        ),
+    }
     if args.plot:
         from bcg_nodes.plots import plot_soak
-        plot_soak(*result['series'].values(), args.plot, title=(
-            f"soak: {args.hours:g} h of {fs:g} Hz BP, {result['messages_lost']} samples lost, "
-            f"{result['features']}/{result['complete_beats']} beats, RSS "
-            f"{growth:+.1f} MB after warm-up"))
+
+        plot_soak(
+            *result['series'].values(),
+            args.plot,
+            title=(
+                f'soak: {args.hours:g} h of {fs:g} Hz BP, {result["messages_lost"]} samples lost, '
+                f'{result["features"]}/{result["complete_beats"]} beats, RSS '
+                f'{growth:+.1f} MB after warm-up'
+            ),
+        )
         print(f'plot: {args.plot}', file=sys.stderr)
     if args.json:
         print(json.dumps(result))

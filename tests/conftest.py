@@ -12,7 +12,6 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
-
 from msgsamples import make_samples  # noqa: E402
 
 

@@ -10,22 +10,41 @@ import numpy as np
 import bcg_msgs_py as bm
 
 
-def _signal_waves(store, signal: str, unit: str, labels: str, polarities: tuple[int, ...],
-                  rng: np.random.Generator, missing: str = ''):
+def _signal_waves(
+    store,
+    signal: str,
+    unit: str,
+    labels: str,
+    polarities: tuple[int, ...],
+    rng: np.random.Generator,
+    missing: str = '',
+):
     Wave, WavePair = store.types[bm.WAVE], store.types[bm.WAVE_PAIR]
     waves = []
     for label, pol in zip(labels, polarities):
         found = label != missing
-        waves.append(Wave(label=label, polarity=pol, found=found,
-                          missing_reason='' if found else 'no local extremum in 0.20-0.35 s',
-                          time_after_onset=float(rng.uniform(0.05, 0.4)) if found else math.nan,
-                          amplitude=float(rng.normal(0, 1e-6)) if found else math.nan))
+        waves.append(
+            Wave(
+                label=label,
+                polarity=pol,
+                found=found,
+                missing_reason='' if found else 'no local extremum in 0.20-0.35 s',
+                time_after_onset=float(rng.uniform(0.05, 0.4)) if found else math.nan,
+                amplitude=float(rng.normal(0, 1e-6)) if found else math.nan,
+            )
+        )
     pairs = []
     for a, b in zip(waves, waves[1:]):
         ok = a.found and b.found
-        pairs.append(WavePair(from_label=a.label, to_label=b.label, valid=ok,
-                              interval=b.time_after_onset - a.time_after_onset if ok else math.nan,
-                              amplitude=b.amplitude - a.amplitude if ok else math.nan))
+        pairs.append(
+            WavePair(
+                from_label=a.label,
+                to_label=b.label,
+                valid=ok,
+                interval=b.time_after_onset - a.time_after_onset if ok else math.nan,
+                amplitude=b.amplitude - a.amplitude if ok else math.nan,
+            )
+        )
     return store.types[bm.SIGNAL_WAVES](signal=signal, unit=unit, waves=waves, pairs=pairs)
 
 
@@ -33,27 +52,50 @@ def make_samples(seed: int = 7, n: int = 50) -> dict[str, object]:
     """One filled rosbags message of every bcg_msgs type, from random content."""
     rng = np.random.default_rng(seed)
     store = bm.typestore()
-    common = dict(stamp_ns=1_700_000_123_456_789, sample_rate=1000.0,
-                  first_sample_index=123_456, frame_id='subject-07')
-    pressure = bm.make_chunk(bm.PRESSURE_CHUNK, **common,
-                             **{k: rng.uniform(8e3, 16e3, n)
-                                for k in bm.chunk_signal_names(bm.PRESSURE_CHUNK)})
+    common = dict(
+        stamp_ns=1_700_000_123_456_789,
+        sample_rate=1000.0,
+        first_sample_index=123_456,
+        frame_id='subject-07',
+    )
+    pressure = bm.make_chunk(
+        bm.PRESSURE_CHUNK,
+        **common,
+        **{k: rng.uniform(8e3, 16e3, n) for k in bm.chunk_signal_names(bm.PRESSURE_CHUNK)},
+    )
     force = bm.make_chunk(bm.FORCE_CHUNK, **common, force=rng.normal(0, 0.5, n))
-    limb = bm.make_chunk(bm.LIMB_BCG_CHUNK, **common, scale_displacement=rng.normal(0, 1e-6, n),
-                         wrist_displacement=rng.normal(0, 1e-5, n),
-                         wrist_acceleration=rng.normal(0, 0.07, n))
+    limb = bm.make_chunk(
+        bm.LIMB_BCG_CHUNK,
+        **common,
+        scale_displacement=rng.normal(0, 1e-6, n),
+        wrist_displacement=rng.normal(0, 1e-5, n),
+        wrist_acceleration=rng.normal(0, 0.07, n),
+    )
     V, P = -1, 1
     scale = _signal_waves(store, 'scale_displacement', 'm', 'IJK', (V, P, V), rng)
     wrist = _signal_waves(store, 'wrist_acceleration', 'm/s^2', 'JKL', (P, V, P), rng, missing='L')
     forcew = _signal_waves(store, 'force', 'N', 'IJK', (V, P, V), rng)
     beat = store.types[bm.BEAT_FEATURES](
-        header=bm.make_header(1_700_000_124_000_000, 'subject-07'), beat_index=42,
-        onset_sample_index=124_000, onset_time=124.0, duration=0.83, valid=True,
-        invalid_reason='', scale=scale, wrist=wrist, force=forcew)
-    return {bm.PRESSURE_CHUNK: pressure, bm.FORCE_CHUNK: force, bm.LIMB_BCG_CHUNK: limb,
-            bm.WAVE: scale.waves[0], bm.WAVE_PAIR: scale.pairs[0], bm.SIGNAL_WAVES: wrist,
-            bm.BEAT_FEATURES: beat}
-
+        header=bm.make_header(1_700_000_124_000_000, 'subject-07'),
+        beat_index=42,
+        onset_sample_index=124_000,
+        onset_time=124.0,
+        duration=0.83,
+        valid=True,
+        invalid_reason='',
+        scale=scale,
+        wrist=wrist,
+        force=forcew,
+    )
+    return {
+        bm.PRESSURE_CHUNK: pressure,
+        bm.FORCE_CHUNK: force,
+        bm.LIMB_BCG_CHUNK: limb,
+        bm.WAVE: scale.waves[0],
+        bm.WAVE_PAIR: scale.pairs[0],
+        bm.SIGNAL_WAVES: wrist,
+        bm.BEAT_FEATURES: beat,
+    }
 
 
 def cdr(msg) -> bytes:
@@ -61,8 +103,21 @@ def cdr(msg) -> bytes:
     return bytes(bm.typestore().serialize_cdr(msg, msg.__msgtype__))
 
 
-_SIZES = {'float64': 8, 'uint64': 8, 'int64': 8, 'float32': 4, 'uint32': 4, 'int32': 4,
-          'uint16': 2, 'int16': 2, 'uint8': 1, 'int8': 1, 'bool': 1, 'byte': 1, 'char': 1}
+_SIZES = {
+    'float64': 8,
+    'uint64': 8,
+    'int64': 8,
+    'float32': 4,
+    'uint32': 4,
+    'int32': 4,
+    'uint16': 2,
+    'int16': 2,
+    'uint8': 1,
+    'int8': 1,
+    'bool': 1,
+    'byte': 1,
+    'char': 1,
+}
 
 
 def cdr_padding(msg) -> set[int]:
@@ -73,6 +128,7 @@ def cdr_padding(msg) -> set[int]:
     start with a 4-byte count. Only the features bcg_msgs and std_msgs/Header use.
     """
     from rosbags.interfaces import Nodetype
+
     fielddefs = bm.typestore().fielddefs
     pads: set[int] = set()
     pos = 4
@@ -153,8 +209,11 @@ def numbers(mapping, prefix=''):
             out.update(numbers(v, f'{prefix}{k}.'))
         elif isinstance(v, list):
             for i, x in enumerate(v):
-                out.update(numbers(x, f'{prefix}{k}[{i}].') if isinstance(x, dict)
-                           else {f'{prefix}{k}[{i}]': x})
+                out.update(
+                    numbers(x, f'{prefix}{k}[{i}].')
+                    if isinstance(x, dict)
+                    else {f'{prefix}{k}[{i}]': x}
+                )
         else:
             out[prefix + k] = v
     return out
@@ -170,7 +229,11 @@ def assert_same_beat(msg, record, *, tol=1e-9, skip=()):
     for key, w in want.items():
         g = got[key]
         if isinstance(w, float):
-            assert (math.isnan(g) and math.isnan(w)) or abs(g - w) <= tol * max(1, abs(w)), \
-                (msg.onset_sample_index, key, g, w)
+            assert (math.isnan(g) and math.isnan(w)) or abs(g - w) <= tol * max(1, abs(w)), (
+                msg.onset_sample_index,
+                key,
+                g,
+                w,
+            )
         else:
             assert g == w, (msg.onset_sample_index, key, g, w)

@@ -69,7 +69,7 @@ def test_decomposition_through_the_body_model() -> None:
     whole = simulate(force_bcg(p0, p1, p2), fs)
     asc = simulate(ascending_component(p0, p1), fs)
     desc = simulate(descending_component(p1, p2), fs)
-    for name in ("x5", "x2", "a2"):
+    for name in ('x5', 'x2', 'a2'):
         y = getattr(whole, name)
         s = getattr(asc, name) + getattr(desc, name)
         assert np.abs(y - s).max() <= 1e-12 * np.abs(y).max()
@@ -81,14 +81,14 @@ def test_broadcasting() -> None:
     assert f.shape == (10,)
     grid = force_bcg(p0[:, None], p1[None, :], 0.0)
     assert grid.shape == (10, 10)
-    with pytest.raises(ValueError, match=r"do not broadcast: p0 \(10,\), p1 \(3,\)"):
+    with pytest.raises(ValueError, match=r'do not broadcast: p0 \(10,\), p1 \(3,\)'):
         force_bcg(p0, p1[:3], 0.0)
 
 
-@pytest.mark.parametrize("name", ["area_ascending", "area_descending"])
-@pytest.mark.parametrize("bad", [0.0, -3.3e-4, math.nan, math.inf])
+@pytest.mark.parametrize('name', ['area_ascending', 'area_descending'])
+@pytest.mark.parametrize('bad', [0.0, -3.3e-4, math.nan, math.inf])
 def test_invalid_areas_are_rejected_naming_the_parameter(name: str, bad: float) -> None:
-    with pytest.raises(ValueError, match=rf"AortaParams\.{name} = .*finite and > 0"):
+    with pytest.raises(ValueError, match=rf'AortaParams\.{name} = .*finite and > 0'):
         AortaParams(**{name: bad})
 
 
@@ -96,15 +96,15 @@ def test_replace_and_non_numbers() -> None:
     assert AortaParams().replace(area_descending=3e-4).area_descending == 3e-4
     with pytest.raises(ValueError, match="unknown AortaParams parameter.*'A_A'.*area_ascending"):
         AortaParams().replace(A_A=1e-4)
-    with pytest.raises(ValueError, match=r"AortaParams\.area_ascending"):
-        AortaParams(area_ascending="5.6 cm2")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r'AortaParams\.area_ascending'):
+        AortaParams(area_ascending='5.6 cm2')  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("which", ["p0", "p1", "p2"])
+@pytest.mark.parametrize('which', ['p0', 'p1', 'p2'])
 def test_non_finite_pressure_is_rejected_with_name_and_index(which: str) -> None:
-    ps = dict(zip(("p0", "p1", "p2"), (np.array(x) for x in pressures(50))))
+    ps = dict(zip(('p0', 'p1', 'p2'), (np.array(x) for x in pressures(50))))
     ps[which][17] = np.nan
-    with pytest.raises(ValueError, match=rf"{which} at index 17 is nan"):
-        force_bcg(ps["p0"], ps["p1"], ps["p2"])
-    with pytest.raises(ValueError, match="inf"):
+    with pytest.raises(ValueError, match=rf'{which} at index 17 is nan'):
+        force_bcg(ps['p0'], ps['p1'], ps['p2'])
+    with pytest.raises(ValueError, match='inf'):
         ascending_component(np.inf, 0.0)

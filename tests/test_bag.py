@@ -9,15 +9,21 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from msgsamples import cdr, plain, same
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 import bcg_msgs_py as bm
-from msgsamples import cdr, plain, same
 
-TOPICS = {bm.PRESSURE_CHUNK: '/bp/aortic', bm.FORCE_CHUNK: '/bcg/force',
-          bm.LIMB_BCG_CHUNK: '/bcg/limb', bm.WAVE: '/test/wave', bm.WAVE_PAIR: '/test/pair',
-          bm.SIGNAL_WAVES: '/test/signal_waves', bm.BEAT_FEATURES: '/bcg/beats'}
+TOPICS = {
+    bm.PRESSURE_CHUNK: '/bp/aortic',
+    bm.FORCE_CHUNK: '/bcg/force',
+    bm.LIMB_BCG_CHUNK: '/bcg/limb',
+    bm.WAVE: '/test/wave',
+    bm.WAVE_PAIR: '/test/pair',
+    bm.SIGNAL_WAVES: '/test/signal_waves',
+    bm.BEAT_FEATURES: '/bcg/beats',
+}
 REPEATS = 30
 
 
@@ -54,8 +60,9 @@ def test_mcap_ros2_decodes_with_embedded_schemas_only(bag, samples):
     with _mcap_file(bag).open('rb') as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, _message, decoded in reader.iter_decoded_messages():
-            msgtype = schema.name.replace('/', '/msg/') if '/msg/' not in schema.name \
-                else schema.name
+            msgtype = (
+                schema.name.replace('/', '/msg/') if '/msg/' not in schema.name else schema.name
+            )
             assert channel.topic == TOPICS[msgtype]
             assert same(plain(decoded), bm.as_mapping(samples[msgtype])), msgtype
             counts[msgtype] = counts.get(msgtype, 0) + 1
@@ -65,8 +72,7 @@ def test_mcap_ros2_decodes_with_embedded_schemas_only(bag, samples):
 def test_rosbags_anyreader_with_base_store_only(bag, samples):
     """A reader that knows nothing of bcg_msgs gets the types from the bag itself."""
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        assert {c.topic: c.msgtype for c in reader.connections} == \
-            {v: k for k, v in TOPICS.items()}
+        assert {c.topic: c.msgtype for c in reader.connections} == {v: k for k, v in TOPICS.items()}
         n = 0
         for conn, _t, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
@@ -123,8 +129,11 @@ def test_bag_without_our_types(tmp_path):
     with bm.BagWriter(tmp_path / 'foreign') as writer:
         writer.write('/chatter', store.types['std_msgs/msg/String'](data='hi'), 5)
         writer.write('/h', header, 6)
-    with pytest.raises(bm.BagError, match=r'no topic of type bcg_msgs/msg/PressureChunk; '
-                                          r'it holds: /chatter \(std_msgs/msg/String\)'):
+    with pytest.raises(
+        bm.BagError,
+        match=r'no topic of type bcg_msgs/msg/PressureChunk; '
+        r'it holds: /chatter \(std_msgs/msg/String\)',
+    ):
         list(bm.read_messages(tmp_path / 'foreign', msgtypes=[bm.PRESSURE_CHUNK]))
 
 
@@ -138,12 +147,15 @@ def _file(path: Path, data: bytes) -> Path:
     return path
 
 
-@pytest.mark.parametrize('make, match', [
-    (lambda p: p / 'does-not-exist', 'no such bag'),
-    (lambda p: _mkdir(p / 'd'), 'without metadata.yaml: not a rosbag2 bag'),
-    (lambda p: _file(p / 'x.mcap', b'hello, not a bag'), 'not an MCAP file'),
-    (lambda p: _file(p / 'empty.mcap', b''), 'not an MCAP file'),
-])
+@pytest.mark.parametrize(
+    'make, match',
+    [
+        (lambda p: p / 'does-not-exist', 'no such bag'),
+        (lambda p: _mkdir(p / 'd'), 'without metadata.yaml: not a rosbag2 bag'),
+        (lambda p: _file(p / 'x.mcap', b'hello, not a bag'), 'not an MCAP file'),
+        (lambda p: _file(p / 'empty.mcap', b''), 'not an MCAP file'),
+    ],
+)
 def test_not_a_bag(tmp_path, make, match):
     path = make(tmp_path)
     with pytest.raises(bm.BagError, match=match):

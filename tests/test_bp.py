@@ -9,9 +9,14 @@ import pytest
 from scipy import signal
 
 from bcg_nodes.core import bp
-from bcg_nodes.core.units import (UnknownUnitError, from_pa, mmhg_to_pa,
-                                  pa_to_mmhg, pressure_unit, to_pa)
-
+from bcg_nodes.core.units import (
+    UnknownUnitError,
+    from_pa,
+    mmhg_to_pa,
+    pa_to_mmhg,
+    pressure_unit,
+    to_pa,
+)
 
 
 def beat_windows(g: bp.GeneratedP0) -> list[tuple[int, int]]:
@@ -31,7 +36,7 @@ def upstroke_times(p: np.ndarray, fs: float) -> np.ndarray:
             continue
         foot = lo + int(np.argmin(p[lo:k]))
         level = 0.5 * (p[foot] + p[k])
-        i = foot + int(np.flatnonzero(p[foot:k + 1] >= level)[0])
+        i = foot + int(np.flatnonzero(p[foot : k + 1] >= level)[0])
         out.append((i - 1 + (level - p[i - 1]) / (p[i] - p[i - 1])) / fs)
     return np.array(out)
 
@@ -39,12 +44,13 @@ def upstroke_times(p: np.ndarray, fs: float) -> np.ndarray:
 def measure_delay_ms(ref: np.ndarray, x: np.ndarray, fs: float) -> float:
     """Mean half-pulse upstroke delay of `x` behind `ref` (same beats), ms."""
     a, b = upstroke_times(ref, fs), upstroke_times(x, fs)
-    b = b[np.searchsorted(b, a[0]):][:a.size]
+    b = b[np.searchsorted(b, a[0]) :][: a.size]
     n = min(a.size, b.size)
     return float(np.mean(b[:n] - a[:n]) * 1e3)
 
 
 # --- units ------------------------------------------------------------------------------------
+
 
 def test_units_conversions_and_aliases() -> None:
     assert mmhg_to_pa(1.0) == 133.322387415
@@ -59,20 +65,24 @@ def test_units_conversions_and_aliases() -> None:
 
 # --- P0 generator -----------------------------------------------------------------------------
 
-TARGETS = [(hr, s, d) for hr, s, d in itertools.product((50, 67, 88, 120), (100, 127, 160),
-                                                         (60, 77, 95)) if s - d >= 20]
+TARGETS = [
+    (hr, s, d)
+    for hr, s, d in itertools.product((50, 67, 88, 120), (100, 127, 160), (60, 77, 95))
+    if s - d >= 20
+]
 
 
 @pytest.mark.parametrize('fs', [125.0, 1000.0])
 def test_p0_hits_sbp_dbp_hr_targets(fs: float) -> None:
     for hr, sbp, dbp in TARGETS:
-        g = bp.generate_p0(fs, 12.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp),
-                           dbp=mmhg_to_pa(dbp), first_onset=0.3)
+        g = bp.generate_p0(
+            fs, 12.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp), dbp=mmhg_to_pa(dbp), first_onset=0.3
+        )
         p = pa_to_mmhg(g.p0)
         wins = beat_windows(g)
         assert len(wins) >= 8
         maxima = np.array([p[a:b].max() for a, b in wins])
-        minima = np.array([p[a:b + 1].min() for a, b in wins])
+        minima = np.array([p[a : b + 1].min() for a, b in wins])
         assert np.abs(maxima - sbp).max() < 1.0, (hr, sbp, dbp)
         assert np.abs(minima - dbp).max() < 1.0, (hr, sbp, dbp)
         peaks, _ = signal.find_peaks(p, prominence=0.5 * (sbp - dbp))
@@ -90,10 +100,21 @@ def test_p0_targets_not_met_by_a_wrong_generator() -> None:
 @pytest.mark.parametrize('foot_to_peak', [0.06, 0.1, 0.15])
 def test_foot_to_peak_time(foot_to_peak: float) -> None:
     fs = 1000.0
-    g = bp.generate_p0(fs, 8.0, heart_rate_bpm=72, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(75),
-                       shape=bp.BeatShape(foot_to_peak=foot_to_peak), first_onset=0.2)
-    measured = np.array([(a + np.argmax(g.p0[a:b])) / fs - g.onset_times[k]
-                         for k, (a, b) in enumerate(beat_windows(g))])
+    g = bp.generate_p0(
+        fs,
+        8.0,
+        heart_rate_bpm=72,
+        sbp=mmhg_to_pa(130),
+        dbp=mmhg_to_pa(75),
+        shape=bp.BeatShape(foot_to_peak=foot_to_peak),
+        first_onset=0.2,
+    )
+    measured = np.array(
+        [
+            (a + np.argmax(g.p0[a:b])) / fs - g.onset_times[k]
+            for k, (a, b) in enumerate(beat_windows(g))
+        ]
+    )
     assert np.all((measured >= 0.06 - 1e-3) & (measured <= 0.15 + 1e-3))
     np.testing.assert_allclose(measured, foot_to_peak, atol=1.0 / fs)
 
@@ -106,8 +127,14 @@ def test_beat_shape_rejects_out_of_range_parameters() -> None:
     with pytest.raises(ValueError, match=r'fs = 50 Hz is outside .*\[100, 10000\]'):
         bp.generate_p0(50.0, 2.0, heart_rate_bpm=60, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(80))
     with pytest.raises(ValueError, match='cannot hold the shape.*lower the heart rate'):
-        bp.generate_p0(500.0, 3.0, heart_rate_bpm=190, sbp=mmhg_to_pa(120),
-                       dbp=mmhg_to_pa(80), shape=bp.BeatShape(ejection_duration=0.3))
+        bp.generate_p0(
+            500.0,
+            3.0,
+            heart_rate_bpm=190,
+            sbp=mmhg_to_pa(120),
+            dbp=mmhg_to_pa(80),
+            shape=bp.BeatShape(ejection_duration=0.3),
+        )
     with pytest.raises(ValueError, match='must exceed dbp'):
         bp.generate_p0(500.0, 3.0, heart_rate_bpm=60, sbp=mmhg_to_pa(85), dbp=mmhg_to_pa(80))
 
@@ -115,8 +142,15 @@ def test_beat_shape_rejects_out_of_range_parameters() -> None:
 def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
     fs, hr, sbp, dbp = 1000.0, 75.0, 125.0, 80.0
     shape = bp.BeatShape()
-    g = bp.generate_p0(fs, 8.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp), dbp=mmhg_to_pa(dbp),
-                       shape=shape, first_onset=0.1)
+    g = bp.generate_p0(
+        fs,
+        8.0,
+        heart_rate_bpm=hr,
+        sbp=mmhg_to_pa(sbp),
+        dbp=mmhg_to_pa(dbp),
+        shape=shape,
+        first_onset=0.1,
+    )
     for k, (a, b) in enumerate(beat_windows(g)):
         beat = pa_to_mmhg(g.p0[a:b])
         peak = int(np.argmax(beat))
@@ -124,7 +158,7 @@ def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
         assert troughs.size == 1, 'one local minimum (the notch) after the systolic peak'
         notch = peak + troughs[0]
         rebound = beat[notch:].max()
-        assert rebound - beat[notch] > 0.9 * shape.notch_depth * (sbp - dbp)   # >= 3 mmHg
+        assert rebound - beat[notch] > 0.9 * shape.notch_depth * (sbp - dbp)  # >= 3 mmHg
         t_notch = (a + notch) / fs - g.onset_times[k]
         assert t_notch == pytest.approx(bp.ejection_duration_weissler(hr), abs=2e-3)
 
@@ -132,8 +166,16 @@ def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
 def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
     fs = 1000.0
     var = bp.Variability.typical()
-    g = bp.generate_p0(fs, 30.0, heart_rate_bpm=70, sbp=mmhg_to_pa(125), dbp=mmhg_to_pa(75),
-                       variability=var, rng=7, first_onset=0.4567)
+    g = bp.generate_p0(
+        fs,
+        30.0,
+        heart_rate_bpm=70,
+        sbp=mmhg_to_pa(125),
+        dbp=mmhg_to_pa(75),
+        variability=var,
+        rng=7,
+        first_onset=0.4567,
+    )
     on, sched, shape = g.onset_times, g.schedule, g.shape
     assert on[0] == 0.4567
     np.testing.assert_array_equal(g.onset_indices, np.round(on * fs).astype(int))
@@ -150,7 +192,7 @@ def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
     p = g.p0
     for k in range(1, on.size - 1):
         lo = int(round((on[k] - 0.2) * fs))
-        assert abs(lo + np.argmin(p[lo:lo + 400]) - g.onset_indices[k]) <= 1
+        assert abs(lo + np.argmin(p[lo : lo + 400]) - g.onset_indices[k]) <= 1
     # and no jumps anywhere: successive samples differ by less than the steepest upstroke
     assert pa_to_mmhg(np.abs(np.diff(p))).max() * fs < 1500
 
@@ -170,8 +212,9 @@ def test_variability_is_seedable_and_has_the_requested_spread() -> None:
 
 def test_respiratory_modulation_follows_the_breathing_sinusoid() -> None:
     var = bp.Variability(resp_rate=0.2, resp_sbp=mmhg_to_pa(5.0), resp_hr_bpm=4.0)
-    g = bp.generate_p0(250.0, 60.0, heart_rate_bpm=70, sbp=mmhg_to_pa(120),
-                       dbp=mmhg_to_pa(75), variability=var)
+    g = bp.generate_p0(
+        250.0, 60.0, heart_rate_bpm=70, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(75), variability=var
+    )
     resp = np.sin(2 * np.pi * 0.2 * g.onset_times)
     np.testing.assert_allclose(pa_to_mmhg(g.beat_sbp), 120 + 5 * resp, atol=1e-9)
     np.testing.assert_allclose(g.beat_heart_rate_bpm, 70 + 4 * resp, atol=1e-9)
@@ -179,27 +222,29 @@ def test_respiratory_modulation_follows_the_breathing_sinusoid() -> None:
 
 # --- delays ----------------------------------------------------------------------------------
 
+
 def test_fractional_delay_is_band_limited_not_rounded() -> None:
     fs, f, n = 125.0, 7.3, 1000
     t = np.arange(n) / fs
     x = np.sin(2 * np.pi * f * t)
     for delay in (0.0123, 0.0571):
         y = bp.fractional_delay(x, delay * fs)
-        np.testing.assert_allclose(y[20:-20], np.sin(2 * np.pi * f * (t - delay))[20:-20],
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            y[20:-20], np.sin(2 * np.pi * f * (t - delay))[20:-20], atol=1e-6
+        )
     y = bp.fractional_delay(x, 3.0)
     np.testing.assert_allclose(y[3:], x[:-3], atol=1e-12)
     np.testing.assert_allclose(y[:3], x[0], atol=1e-12)
-    periodic = np.sin(2 * np.pi * 4 * np.arange(200) / 200)      # 4 whole cycles
+    periodic = np.sin(2 * np.pi * 4 * np.arange(200) / 200)  # 4 whole cycles
     y = bp.fractional_delay(periodic, 2.5, periodic=True)
-    np.testing.assert_allclose(y, np.sin(2 * np.pi * 4 * (np.arange(200) - 2.5) / 200),
-                               atol=1e-6)
+    np.testing.assert_allclose(y, np.sin(2 * np.pi * 4 * (np.arange(200) - 2.5) / 200), atol=1e-6)
 
 
 def test_estimate_delay_against_an_analytic_shift() -> None:
     fs = 125.0
-    g = bp.generate_p0(1000.0, 8.0, heart_rate_bpm=64, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(70),
-                       start_time=0.5)
+    g = bp.generate_p0(
+        1000.0, 8.0, heart_rate_bpm=64, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(70), start_time=0.5
+    )
     t = 0.5 + np.arange(int(7 * fs)) / fs
     ref = bp.evaluate_p0(t, g.schedule)
     for true in (0.0171, 0.0657):
@@ -209,20 +254,26 @@ def test_estimate_delay_against_an_analytic_shift() -> None:
 
 # --- subjects through the arterial tree --------------------------------------------------------
 
+
 def test_simulated_subject_hits_its_targets_with_exact_feet() -> None:
     fs = 500.0
-    subject = bp.Subject(heart_rate_bpm=66.0, sbp=mmhg_to_pa(128.0), dbp=mmhg_to_pa(72.0),
-                         arteries=bp.ArterialParams(aortic_pwv=9.0))
+    subject = bp.Subject(
+        heart_rate_bpm=66.0,
+        sbp=mmhg_to_pa(128.0),
+        dbp=mmhg_to_pa(72.0),
+        arteries=bp.ArterialParams(aortic_pwv=9.0),
+    )
     w = bp.simulate(subject, fs, 20.0, first_onset=0.3)
     assert np.diff(w.onset_times) == pytest.approx(60.0 / 66.0)
     beats = [w.p0[a:b] for a, b in zip(w.onset_indices[:-1], w.onset_indices[1:])]
     assert pa_to_mmhg(np.mean([b.max() for b in beats])) == pytest.approx(128.0, abs=0.5)
     assert pa_to_mmhg(np.mean([b.min() for b in beats])) == pytest.approx(72.0, abs=0.5)
-    for k in w.onset_indices[1:-1]:                 # the foot is the end-diastolic minimum
-        assert abs(int(np.argmin(w.p0[k - 10:k + 10])) - 10) <= 1
+    for k in w.onset_indices[1:-1]:  # the foot is the end-diastolic minimum
+        assert abs(int(np.argmin(w.p0[k - 10 : k + 10])) - 10) <= 1
     tree = bp.ArterialTree(w.arteries)
-    assert w.delays == pytest.approx((tree.site_transit('arch'),
-                                      tree.site_transit('iliac_bifurcation')))
+    assert w.delays == pytest.approx(
+        (tree.site_transit('arch'), tree.site_transit('iliac_bifurcation'))
+    )
     assert tree.aortic_pwv == pytest.approx(9.0)
 
 
@@ -234,8 +285,9 @@ def test_simulate_is_seeded_and_the_tree_does_not_change_the_beats() -> None:
     c = bp.simulate(s, 250.0, 15.0, rng=5, **kw)
     np.testing.assert_array_equal(a.p2, b.p2)
     assert not np.array_equal(a.p0, c.p0)
-    stiff = bp.simulate(bp.Subject(arteries=bp.ArterialParams(aortic_pwv=12.0)), 250.0, 15.0,
-                        rng=4, **kw)
+    stiff = bp.simulate(
+        bp.Subject(arteries=bp.ArterialParams(aortic_pwv=12.0)), 250.0, 15.0, rng=4, **kw
+    )
     np.testing.assert_array_equal(stiff.onset_times, a.onset_times)
 
 
@@ -247,8 +299,8 @@ def test_pwv_perturbation_maps_to_the_aortic_wave_speeds() -> None:
         np.testing.assert_array_equal(got.p0, w.p0)
         assert bp.ArterialTree(got.arteries).aortic_pwv == pytest.approx(7.0 * (1 + c))
         assert got.delays == pytest.approx((w.delays[0] / (1 + c), w.delays[1] / (1 + c)))
-    same = bp.perturb(w)            # no change: the same propagation, after its warm-up
-    warm = bp.PressurePropagator(fs, w.arteries).n_taps   # (simulate had 12 s of lead-in,
+    same = bp.perturb(w)  # no change: the same propagation, after its warm-up
+    warm = bp.PressurePropagator(fs, w.arteries).n_taps  # (simulate had 12 s of lead-in,
     #                                                        perturb starts at rest)
     np.testing.assert_allclose(same.p2[warm:], w.p2[warm:], atol=1e-6)
     with pytest.raises(ValueError, match='must be in'):
@@ -256,6 +308,7 @@ def test_pwv_perturbation_maps_to_the_aortic_wave_speeds() -> None:
 
 
 # --- cohort, averaging, standardisation --------------------------------------------------------
+
 
 def test_cohort_is_seedable_and_spread_as_documented() -> None:
     a = bp.generate_cohort(4, rng=11)
@@ -266,7 +319,8 @@ def test_cohort_is_seedable_and_spread_as_documented() -> None:
     big = bp.generate_cohort(50, spec, rng=5)
     values = {
         'heart_rate_bpm': [s.subject.heart_rate_bpm for s in big],
-        'sbp': [s.subject.sbp for s in big], 'dbp': [s.subject.dbp for s in big],
+        'sbp': [s.subject.sbp for s in big],
+        'dbp': [s.subject.dbp for s in big],
         'aortic_pwv': [s.subject.arteries.aortic_pwv for s in big],
         'length_scale': [s.subject.arteries.length_scale for s in big],
     }
@@ -274,31 +328,34 @@ def test_cohort_is_seedable_and_spread_as_documented() -> None:
         v = np.array(v)
         sp = getattr(spec, name)
         assert v.min() >= sp.low and v.max() <= sp.high, name
-        if name == 'aortic_pwv':    # redraws of unreachable subjects favour stiffer aortas
+        if name == 'aortic_pwv':  # redraws of unreachable subjects favour stiffer aortas
             assert sp.mean - 0.35 * sp.sd < v.mean() < sp.mean + 0.6 * sp.sd
             continue
         assert v.mean() == pytest.approx(sp.mean, abs=0.35 * sp.sd), name
         assert 0.5 * sp.sd < v.std() <= 1.15 * sp.sd, name
-    volume = np.array([s.subject.flow.stroke_volume for s in big])   # drawn, or refitted
+    volume = np.array([s.subject.flow.stroke_volume for s in big])  # drawn, or refitted
     assert volume.min() >= 40e-6 - 1e-12 and volume.max() <= 120e-6 + 1e-12
     drawn = (volume >= spec.stroke_volume.low) & (volume <= spec.stroke_volume.high)
-    assert drawn.mean() >= 0.6      # 70 % keep their drawn volume (README: Stroke volume)
+    assert drawn.mean() >= 0.6  # 70 % keep their drawn volume (README: Stroke volume)
     pulse = np.array(values['sbp']) - np.array(values['dbp'])
     assert pulse.min() >= spec.min_pulse_pressure
-    for s in big:                                      # every subject reaches its targets
+    for s in big:  # every subject reaches its targets
         assert pa_to_mmhg(abs(s.steady_p0.max() - s.subject.sbp)) < 0.5
         assert pa_to_mmhg(abs(s.steady_p0.min() - s.subject.dbp)) < 0.5
     ppa = np.array([s.ppa for s in big])
     young = bp.generate_cohort(20, bp.YOUNG_HEALTHY, rng=5)
-    assert np.mean([s.ppa for s in young]) > ppa.mean() + 0.05   # more amplification
-    assert np.mean([s.subject.arteries.aortic_pwv for s in young]) < np.mean(
-        values['aortic_pwv']) - 2.0
+    assert np.mean([s.ppa for s in young]) > ppa.mean() + 0.05  # more amplification
+    assert (
+        np.mean([s.subject.arteries.aortic_pwv for s in young])
+        < np.mean(values['aortic_pwv']) - 2.0
+    )
 
 
 def test_representative_wave_of_identical_beats_is_the_steady_beat() -> None:
     fs = 500.0
-    fitted = bp.fit_subject(bp.Subject(heart_rate_bpm=75.0,
-                                       arteries=bp.ArterialParams(aortic_pwv=8.0)))
+    fitted = bp.fit_subject(
+        bp.Subject(heart_rate_bpm=75.0, arteries=bp.ArterialParams(aortic_pwv=8.0))
+    )
     w = bp.simulate(fitted, fs, 10.0, first_onset=0.3)
     rep = bp.representative_waves(w, n_samples=512)
     assert rep.periodic and rep.n_samples == 512
@@ -317,8 +374,7 @@ def test_group_average_and_standardisation_hit_the_targets() -> None:
     fs = 250.0
     cohort = bp.generate_cohort(6, rng=2)
     rng = np.random.default_rng(9)
-    recs = [bp.simulate(s, fs, 15.0, variability=bp.Variability.typical(), rng=rng)
-            for s in cohort]
+    recs = [bp.simulate(s, fs, 15.0, variability=bp.Variability.typical(), rng=rng) for s in cohort]
     group = bp.representative_waves(recs)
     periods = [np.diff(r.onset_times).mean() for r in recs]
     assert group.duration == pytest.approx(np.mean(periods), rel=1e-3)
@@ -331,7 +387,7 @@ def test_group_average_and_standardisation_hit_the_targets() -> None:
     again = bp.representative_waves(scaled)
     assert pa_to_mmhg(again.p0.mean()) == pytest.approx(88.0, abs=1e-6)
     assert pa_to_mmhg(again.p0.min()) == pytest.approx(70.0, abs=1e-6)
-    ratio = lambda w: np.ptp(w.p2) / np.ptp(w.p0)          # noqa: E731
+    ratio = lambda w: np.ptp(w.p2) / np.ptp(w.p0)  # noqa: E731
     assert ratio(again) == pytest.approx(ratio(group), rel=1e-9)
     with pytest.raises(ValueError, match='group-average representative beat'):
         bp.fit_standardisation(recs[0], target_mean=target_mean, target_diastolic=target_dia)

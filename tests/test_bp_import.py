@@ -11,9 +11,17 @@ import wfdb
 
 from bcg_nodes.core import bp
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
-from bcg_nodes.core.bp_import import (DEFAULT_ARTERIES, MEASUREMENT_SITES, MIN_DURATION,
-                                      PERIPHERAL_SITES, BPImportError, IrregularSamplingWarning,
-                                      from_arrays, read_csv, read_wfdb)
+from bcg_nodes.core.bp_import import (
+    DEFAULT_ARTERIES,
+    MEASUREMENT_SITES,
+    MIN_DURATION,
+    PERIPHERAL_SITES,
+    BPImportError,
+    IrregularSamplingWarning,
+    from_arrays,
+    read_csv,
+    read_wfdb,
+)
 from bcg_nodes.core.propagation import PressurePropagator
 from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
 from bcg_nodes.samples import shared_record
@@ -24,15 +32,16 @@ FS = 250.0
 
 @pytest.fixture(scope='module')
 def waves() -> bp.AorticWaves:
-    return bp.simulate(bp.Subject(heart_rate_bpm=68.0), FS, 8.0,
-                       variability=bp.Variability.typical(), rng=1)
+    return bp.simulate(
+        bp.Subject(heart_rate_bpm=68.0), FS, 8.0, variability=bp.Variability.typical(), rng=1
+    )
 
 
-def write_csv(path: Path, header: list[str], columns: list[np.ndarray],
-              fmt: str = '%.6f') -> Path:
+def write_csv(path: Path, header: list[str], columns: list[np.ndarray], fmt: str = '%.6f') -> Path:
     """Write columns the plain way (numpy), independent of the reader."""
-    np.savetxt(path, np.column_stack(columns), delimiter=',', header=','.join(header),
-               comments='', fmt=fmt)
+    np.savetxt(
+        path, np.column_stack(columns), delimiter=',', header=','.join(header), comments='', fmt=fmt
+    )
     return path
 
 
@@ -47,10 +56,12 @@ def outlet_lag(rec, fs: float) -> int:
 
 # --- CSV round trips ---------------------------------------------------------------------------
 
+
 def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) -> None:
     t = waves.time + 12.5
-    path = write_csv(tmp_path / 'bp.csv', ['time [s]', 'P0 [mmHg]'],
-                     [t, pa_to_mmhg(waves.p0)], fmt='%.9f')
+    path = write_csv(
+        tmp_path / 'bp.csv', ['time [s]', 'P0 [mmHg]'], [t, pa_to_mmhg(waves.p0)], fmt='%.9f'
+    )
     rec = read_csv(path)
     assert rec.fs == pytest.approx(FS, rel=1e-9)
     assert rec.start_time == pytest.approx(12.5, abs=1e-9)
@@ -65,7 +76,7 @@ def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) 
     np.testing.assert_allclose(rec.p2, p2, rtol=0, atol=1e-9)
     lag = outlet_lag(rec, FS)
     settle = PressurePropagator(FS, ArterialTree(rec.arteries)).settling_samples(0.01)
-    assert settle > lag           # the tree's memory outlasts the wave-front delay
+    assert settle > lag  # the tree's memory outlasts the wave-front delay
     assert reasons(rec) == ['propagation_warmup']
     assert rec.flags[0].start == 0 and rec.flags[0].stop == max(lag, settle)
     assert "'p0' (mmHg)" in rec.source and 'arterial tree' in rec.source
@@ -73,11 +84,16 @@ def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) 
     assert 'aortic PWV 7.0 m/s' in rec.method and rec.method in rec.source
 
 
-def test_one_site_import_is_the_tree_not_a_delayed_copy(tmp_path: Path,
-                                                        waves: bp.AorticWaves) -> None:
+def test_one_site_import_is_the_tree_not_a_delayed_copy(
+    tmp_path: Path, waves: bp.AorticWaves
+) -> None:
     """With the simulated subject's own tree, import gives back the simulated P1 and P2."""
-    path = write_csv(tmp_path / 'bp.csv', ['time [s]', 'P0 [mmHg]'],
-                     [waves.time, pa_to_mmhg(waves.p0)], fmt='%.9f')
+    path = write_csv(
+        tmp_path / 'bp.csv',
+        ['time [s]', 'P0 [mmHg]'],
+        [waves.time, pa_to_mmhg(waves.p0)],
+        fmt='%.9f',
+    )
     rec = read_csv(path, arteries=waves.arteries)
     assert rec.arteries == waves.arteries
     assert rec.waves().delays == pytest.approx(waves.delays, rel=1e-12)
@@ -85,20 +101,25 @@ def test_one_site_import_is_the_tree_not_a_delayed_copy(tmp_path: Path,
     # the record. Once that memory has died out (well within 1 s), both are one filter.
     settled = int(1.0 * FS)
     for site in ('p1', 'p2'):
-        np.testing.assert_allclose(getattr(rec, site)[settled:], getattr(waves, site)[settled:],
-                                   rtol=0, atol=mmhg_to_pa(0.05))
+        np.testing.assert_allclose(
+            getattr(rec, site)[settled:],
+            getattr(waves, site)[settled:],
+            rtol=0,
+            atol=mmhg_to_pa(0.05),
+        )
     # ... and that filter is not a delay: P2 is amplified and reshaped, its mean does not rise
     lag = outlet_lag(rec, FS)
     k2 = int(round(waves.delays[1] * FS))
-    copy = pa_to_mmhg(rec.p2[lag:] - rec.p0[lag - k2:rec.n_samples - k2])
+    copy = pa_to_mmhg(rec.p2[lag:] - rec.p0[lag - k2 : rec.n_samples - k2])
     assert np.abs(copy).max() > 5.0
     p0, p2 = pa_to_mmhg(rec.p0[settled:]), pa_to_mmhg(rec.p2[settled:])
     assert 1.05 < np.ptp(p2) / np.ptp(p0) < 1.8
     assert p2.mean() <= p0.mean() + 1e-6
 
 
-def test_csv_round_trip_three_sites_with_declared_rate_and_unit(tmp_path: Path,
-                                                                waves: bp.AorticWaves) -> None:
+def test_csv_round_trip_three_sites_with_declared_rate_and_unit(
+    tmp_path: Path, waves: bp.AorticWaves
+) -> None:
     kpa = [getattr(waves, s) / 1000.0 for s in ('p0', 'p1', 'p2')]
     path = write_csv(tmp_path / 'three.csv', ['root', 'arch', 'outlet'], kpa, fmt='%.8f')
     rec = read_csv(path, columns=['root', 'arch', 'outlet'], unit='kPa', fs=FS)
@@ -111,9 +132,12 @@ def test_csv_round_trip_three_sites_with_declared_rate_and_unit(tmp_path: Path,
 
 
 def test_csv_units_per_column_in_the_header(tmp_path: Path, waves: bp.AorticWaves) -> None:
-    path = write_csv(tmp_path / 'mixed.csv', ['t (ms)', 'p0 [Pa]', 'p1 [kPa]', 'p2 [mm Hg]'],
-                     [waves.time * 1e3, waves.p0, waves.p1 / 1e3, pa_to_mmhg(waves.p2)],
-                     fmt='%.9f')
+    path = write_csv(
+        tmp_path / 'mixed.csv',
+        ['t (ms)', 'p0 [Pa]', 'p1 [kPa]', 'p2 [mm Hg]'],
+        [waves.time * 1e3, waves.p0, waves.p1 / 1e3, pa_to_mmhg(waves.p2)],
+        fmt='%.9f',
+    )
     rec = read_csv(path, columns=('p0', 'p1', 'p2'))
     assert rec.fs == pytest.approx(FS)
     for site in ('p0', 'p1', 'p2'):
@@ -121,6 +145,7 @@ def test_csv_units_per_column_in_the_header(tmp_path: Path, waves: bp.AorticWave
 
 
 # --- CSV bad input -----------------------------------------------------------------------------
+
 
 def small_csv(tmp_path: Path, body: list[str], header: str = 'time [s],p0 [mmHg]') -> Path:
     path = tmp_path / 'small.csv'
@@ -136,25 +161,31 @@ def beat_rows(n: int = 600, fs: float = 125.0) -> list[str]:
 
 def test_csv_non_monotonic_time_names_the_line(tmp_path: Path) -> None:
     rows = beat_rows()
-    rows[5], rows[6] = rows[6], rows[5]       # data rows 6, 7 are file lines 7, 8
-    with pytest.raises(BPImportError, match=r'line 8: time 0.04 s is not after 0.048 s '
-                                            r'\(line 7\): times must increase strictly'):
+    rows[5], rows[6] = rows[6], rows[5]  # data rows 6, 7 are file lines 7, 8
+    with pytest.raises(
+        BPImportError,
+        match=r'line 8: time 0.04 s is not after 0.048 s '
+        r'\(line 7\): times must increase strictly',
+    ):
         read_csv(small_csv(tmp_path, rows))
 
 
 def test_csv_irregular_sampling_is_an_error_or_resampled(tmp_path: Path) -> None:
     rows = beat_rows()
-    rows = rows[:300] + rows[310:]             # 80 ms hole after data row 300 (line 301)
+    rows = rows[:300] + rows[310:]  # 80 ms hole after data row 300 (line 301)
     path = small_csv(tmp_path, rows)
-    with pytest.raises(BPImportError, match=r'line 302: time 2.48 s breaks the 0.008 s '
-                                            r'sampling interval.*resample=True'):
+    with pytest.raises(
+        BPImportError,
+        match=r'line 302: time 2.48 s breaks the 0.008 s '
+        r'sampling interval.*resample=True',
+    ):
         read_csv(path)
     with pytest.warns(IrregularSamplingWarning, match='line 302'):
         rec = read_csv(path, resample=True)
     assert rec.fs == pytest.approx(125.0)
     assert rec.n_samples == 600
     hole = [f for f in rec.flags if f.reason == 'nan_interpolated']
-    lag = outlet_lag(rec, 125.0)                         # extended for the derived P1/P2
+    lag = outlet_lag(rec, 125.0)  # extended for the derived P1/P2
     assert [(f.start, f.stop) for f in hole] == [(300, 310 + lag)]
     expected = 90 + 25 * np.sin(2 * np.pi * 1.2 * np.arange(600) / 125.0)
     ok = np.ones(600, bool)
@@ -163,7 +194,7 @@ def test_csv_irregular_sampling_is_an_error_or_resampled(tmp_path: Path) -> None
 
 
 def test_csv_jittered_time_stamps_are_regular(tmp_path: Path) -> None:
-    t = np.arange(900) / 300.0                  # 3.333 ms, written to 1 ms: +-0.5 ms jitter
+    t = np.arange(900) / 300.0  # 3.333 ms, written to 1 ms: +-0.5 ms jitter
     rows = [f'{a:.3f},{90 + 25 * np.sin(2 * np.pi * a):.2f}' for a in t]
     rec = read_csv(small_csv(tmp_path, rows))
     assert rec.fs == pytest.approx(300.0, rel=1e-3)
@@ -186,8 +217,11 @@ def test_csv_bad_cells_and_rows_name_the_line(tmp_path: Path) -> None:
 
 def test_csv_columns_header_and_rate(tmp_path: Path) -> None:
     rows = beat_rows()
-    with pytest.raises(BPImportError, match=r"line 1: no column 'abp' for pressure; the "
-                                            r"columns are \['time', 'p0'\]"):
+    with pytest.raises(
+        BPImportError,
+        match=r"line 1: no column 'abp' for pressure; the "
+        r"columns are \['time', 'p0'\]",
+    ):
         read_csv(small_csv(tmp_path, rows), columns='abp')
     with pytest.raises(BPImportError, match='line 1: no header'):
         read_csv(small_csv(tmp_path, rows[1:], header=rows[0]), fs=125.0, unit='mmHg')
@@ -201,36 +235,47 @@ def test_csv_columns_header_and_rate(tmp_path: Path) -> None:
 
 def test_csv_units_must_be_known_and_declared(tmp_path: Path) -> None:
     rows = beat_rows()
-    with pytest.raises(BPImportError, match=r"line 1: column 'p0': unknown pressure unit "
-                                            r"'psi': allowed units are Pa, kPa, mmHg"):
+    with pytest.raises(
+        BPImportError,
+        match=r"line 1: column 'p0': unknown pressure unit "
+        r"'psi': allowed units are Pa, kPa, mmHg",
+    ):
         read_csv(small_csv(tmp_path, rows, header='time [s],p0 [psi]'))
-    with pytest.raises(BPImportError, match=r"line 1: column 'p0' has no unit: pass unit= or "
-                                            r"write it in the header.*Pa, kPa, mmHg"):
+    with pytest.raises(
+        BPImportError,
+        match=r"line 1: column 'p0' has no unit: pass unit= or "
+        r'write it in the header.*Pa, kPa, mmHg',
+    ):
         read_csv(small_csv(tmp_path, rows, header='time,p0'))
     with pytest.raises(BPImportError, match="unknown pressure unit 'cmH2O'"):
         read_csv(small_csv(tmp_path, rows, header='time,p0'), unit='cmH2O')
-    with pytest.raises(BPImportError, match=r"column 'p0' is in mmHg by its header but "
-                                            r"unit='kPa' was passed"):
+    with pytest.raises(
+        BPImportError,
+        match=r"column 'p0' is in mmHg by its header but "
+        r"unit='kPa' was passed",
+    ):
         read_csv(small_csv(tmp_path, rows), unit='kPa')
     with pytest.raises(BPImportError, match=r"time unit 'min' is not one of s, ms"):
         read_csv(small_csv(tmp_path, rows, header='time [min],p0 [mmHg]'))
 
 
 def test_csv_too_short_says_the_minimum(tmp_path: Path) -> None:
-    with pytest.raises(BPImportError, match=rf'record too short: 1.600 s \(200 samples at '
-                                            rf'125 Hz\); the minimum is {MIN_DURATION:g} s'):
+    with pytest.raises(
+        BPImportError,
+        match=rf'record too short: 1.600 s \(200 samples at '
+        rf'125 Hz\); the minimum is {MIN_DURATION:g} s',
+    ):
         read_csv(small_csv(tmp_path, beat_rows(200)))
 
 
 def test_csv_nan_runs_are_filled_and_flagged(tmp_path: Path) -> None:
     rows = beat_rows(1000)
-    for i in range(100, 110):                  # 10 samples = 0.08 s: short
+    for i in range(100, 110):  # 10 samples = 0.08 s: short
         rows[i] = rows[i].split(',')[0] + ',nan'
-    for i in range(500, 550):                  # 50 samples = 0.4 s: long
+    for i in range(500, 550):  # 50 samples = 0.4 s: long
         rows[i] = rows[i].split(',')[0] + ','
-    rows[999] = rows[999].split(',')[0] + ',NaN'   # at the end: held
-    rec = read_csv(small_csv(tmp_path, rows), columns='p0',
-                   arteries=ArterialParams(aortic_pwv=9.2))
+    rows[999] = rows[999].split(',')[0] + ',NaN'  # at the end: held
+    rec = read_csv(small_csv(tmp_path, rows), columns='p0', arteries=ArterialParams(aortic_pwv=9.2))
     assert np.isfinite(rec.p0).all() and np.isfinite(rec.p1).all() and np.isfinite(rec.p2).all()
     assert rec.arteries.aortic_pwv == 9.2
     lag = outlet_lag(rec, 125.0)
@@ -240,12 +285,15 @@ def test_csv_nan_runs_are_filled_and_flagged(tmp_path: Path) -> None:
     assert lag < outlet_lag(read_csv(small_csv(tmp_path, rows), columns='p0'), 125.0)
     spans = {(f.reason, f.start): f for f in rec.flags}
     short, long = spans[('nan_interpolated', 100)], spans[('nan_gap', 500)]
-    assert (short.stop, long.stop) == (110 + lag, 550 + lag)    # extended for P1/P2
+    assert (short.stop, long.stop) == (110 + lag, 550 + lag)  # extended for P1/P2
     assert 'filled by linear interpolation' in short.detail
     assert 'not usable' in long.detail
     assert spans[('nan_interpolated', 999)].stop == 1000
-    line = np.interp(np.arange(100, 110), [99, 110],
-                     [float(rows[99].split(',')[1]), float(rows[110].split(',')[1])])
+    line = np.interp(
+        np.arange(100, 110),
+        [99, 110],
+        [float(rows[99].split(',')[1]), float(rows[110].split(',')[1])],
+    )
     np.testing.assert_allclose(pa_to_mmhg(rec.p0[100:110]), line, atol=1e-9)
     assert rec.p0[999] == rec.p0[998]
 
@@ -254,8 +302,8 @@ def test_implausible_values_are_flagged_not_errors() -> None:
     fs = 125.0
     t = np.arange(int(20 * fs)) / fs
     p = 90 + 25 * np.sin(2 * np.pi * 1.2 * t)
-    p[:500] = 0.0                              # flush: 0-4 s at 0 mmHg
-    p[1000:1100] = 270.0                       # saturation: 8-8.8 s
+    p[:500] = 0.0  # flush: 0-4 s at 0 mmHg
+    p[1000:1100] = 270.0  # saturation: 8-8.8 s
     rec = from_arrays([p], fs, 'mmHg', source='synthetic')
     got = {f.reason for f in rec.flags}
     assert {'implausible_low', 'implausible_high', 'no_pulsatility', 'slew'} <= got
@@ -283,6 +331,7 @@ def test_from_arrays_checks_shapes_rate_and_unit() -> None:
 
 
 # --- WFDB --------------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope='module')
 def real() -> object:
@@ -323,11 +372,17 @@ def test_wfdb_sample_range_sets_start_time() -> None:
 
 
 def test_wfdb_channel_that_is_not_a_pressure_is_an_error() -> None:
-    with pytest.raises(BPImportError, match=r"channel 'II' \(index 0\) is in 'mV', not a "
-                                            r"pressure unit \(Pa, kPa, mmHg\)"):
+    with pytest.raises(
+        BPImportError,
+        match=r"channel 'II' \(index 0\) is in 'mV', not a "
+        r'pressure unit \(Pa, kPa, mmHg\)',
+    ):
         read_wfdb(RECORD, channels='II')
-    with pytest.raises(BPImportError, match=r"no channel named 'PAP'; channels: 0 'II' \(mV\), "
-                                            r"1 'V' \(mV\), 2 'ABP' \(mmHg\)"):
+    with pytest.raises(
+        BPImportError,
+        match=r"no channel named 'PAP'; channels: 0 'II' \(mV\), "
+        r"1 'V' \(mV\), 2 'ABP' \(mmHg\)",
+    ):
         read_wfdb(RECORD, channels='PAP')
     with pytest.raises(BPImportError, match='channel index 3 out of range'):
         read_wfdb(RECORD, channels=3)
@@ -338,24 +393,37 @@ def test_wfdb_channel_that_is_not_a_pressure_is_an_error() -> None:
 def test_wfdb_missing_samples_are_flagged(tmp_path: Path) -> None:
     fs = 125.0
     t = np.arange(int(10 * fs)) / fs
-    sig = np.column_stack([90 + 25 * np.sin(2 * np.pi * 1.1 * t),
-                           70 + 20 * np.sin(2 * np.pi * 1.1 * (t - 0.05)),
-                           np.sin(2 * np.pi * 1.1 * t)])
+    sig = np.column_stack(
+        [
+            90 + 25 * np.sin(2 * np.pi * 1.1 * t),
+            70 + 20 * np.sin(2 * np.pi * 1.1 * (t - 0.05)),
+            np.sin(2 * np.pi * 1.1 * t),
+        ]
+    )
     sig[300:306, 0] = np.nan
-    wfdb.wrsamp('rec', fs=fs, units=['mmHg', 'kPa', 'mV'], sig_name=['AOP', 'FAP', 'ECG'],
-                p_signal=sig * [1, 0.1, 1], fmt=['16', '16', '16'], write_dir=str(tmp_path))
+    wfdb.wrsamp(
+        'rec',
+        fs=fs,
+        units=['mmHg', 'kPa', 'mV'],
+        sig_name=['AOP', 'FAP', 'ECG'],
+        p_signal=sig * [1, 0.1, 1],
+        fmt=['16', '16', '16'],
+        write_dir=str(tmp_path),
+    )
     rec = read_wfdb(tmp_path / 'rec', channels=['AOP', 'FAP', 'AOP'])
     assert rec.measured == ('p0', 'p1', 'p2')
-    np.testing.assert_allclose(rec.p1, sig[:, 1] * 0.1 * 1000, rtol=1e-3,
-                               atol=20)
+    np.testing.assert_allclose(rec.p1, sig[:, 1] * 0.1 * 1000, rtol=1e-3, atol=20)
     nan_flags = [f for f in rec.flags if f.reason == 'nan_interpolated']
-    assert sorted((f.channel, f.start, f.stop) for f in nan_flags) == [('p0', 300, 306),
-                                                                      ('p2', 300, 306)]
+    assert sorted((f.channel, f.start, f.stop) for f in nan_flags) == [
+        ('p0', 300, 306),
+        ('p2', 300, 306),
+    ]
     with pytest.raises(BPImportError, match=r"channel 'ECG' \(index 2\) is in 'mV'"):
         read_wfdb(tmp_path / 'rec', channels=['AOP', 'FAP', 'ECG'])
 
 
 # --- measurement site: peripheral records and the central estimate --------------------------
+
 
 @pytest.fixture(scope='module')
 def radial() -> object:
@@ -411,22 +479,26 @@ def test_central_estimate_recovers_the_root_pressure(site: str, waves: bp.Aortic
     ok = ~rec.flagged_mask()
     assert ok.sum() >= 0.7 * rec.n_samples
     err = pa_to_mmhg(rec.p0 - waves.p0)[ok]
-    assert np.abs(err).max() < 2.0 and np.sqrt(np.mean(err ** 2)) < 0.5
+    assert np.abs(err).max() < 2.0 and np.sqrt(np.mean(err**2)) < 0.5
     assert np.abs(pa_to_mmhg(rec.p2 - waves.p2)[ok]).max() < 2.0
     assert ArterialTree(waves.arteries).site_transit(site) > 0
 
 
 def test_measurement_site_errors(waves: bp.AorticWaves) -> None:
     three = [waves.p0, waves.p1, waves.p2]
-    with pytest.raises(BPImportError, match='three pressures are the aortic P0, P1, P2: a '
-                                            'measurement site applies to one-site records only'):
+    with pytest.raises(
+        BPImportError,
+        match='three pressures are the aortic P0, P1, P2: a '
+        'measurement site applies to one-site records only',
+    ):
         from_arrays(three, FS, 'Pa', site='radial')
     with pytest.raises(BPImportError, match='measurement site applies to one-site'):
         read_wfdb(RECORD, channels=['ABP', 'ABP', 'ABP'], site='radial')
     allowed = ', '.join(MEASUREMENT_SITES)
     assert allowed == 'aortic_root, brachial, radial, femoral, finger'
-    with pytest.raises(BPImportError, match=f"unknown measurement site 'wrist'; use one of "
-                                            f"{allowed}"):
+    with pytest.raises(
+        BPImportError, match=f"unknown measurement site 'wrist'; use one of {allowed}"
+    ):
         from_arrays([waves.p0], FS, 'Pa', site='wrist')
     with pytest.raises(BPImportError, match="unknown measurement site 'ankle'"):
         read_wfdb(RECORD, channels='ABP', site='ankle')

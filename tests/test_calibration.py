@@ -11,9 +11,17 @@ import pytest
 from bcg_nodes.core import bp
 from bcg_nodes.core.aorta import force_bcg
 from bcg_nodes.core.body import BodyParams
-from bcg_nodes.core.calibration import (MISSING_FACTOR, TERMS, CalibrationResult, Targets,
-                                        calibrate, model_amplitudes, objective, penalty,
-                                        plot_convergence)
+from bcg_nodes.core.calibration import (
+    MISSING_FACTOR,
+    TERMS,
+    CalibrationResult,
+    Targets,
+    calibrate,
+    model_amplitudes,
+    objective,
+    penalty,
+    plot_convergence,
+)
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.core.waves import SCALE, WRIST, detect_waves
 
@@ -26,8 +34,7 @@ PAIRS = ('scale_ij', 'scale_jk', 'wrist_jk', 'wrist_kl')
 def rep() -> bp.AorticWaves:
     """The representative beat of the task's cohort (20 subjects, 20 s at 500 Hz)."""
     subjects = bp.generate_cohort(20, rng=2019)
-    return bp.representative_waves([bp.simulate(s, 500.0, 20.0, first_onset=0.3)
-                                    for s in subjects])
+    return bp.representative_waves([bp.simulate(s, 500.0, 20.0, first_onset=0.3) for s in subjects])
 
 
 @pytest.fixture(scope='module')
@@ -38,14 +45,27 @@ def synthetic(rep) -> Targets:
 
 # -- targets and J ----------------------------------------------------------------------------
 
+
 def test_default_targets_are_table2_experiment():
-    assert Targets().terms() == {'scale_ij': 1.72, 'scale_jk': 1.65, 'wrist_jk': 73.0,
-                                 'wrist_kl': 52.0}
+    assert Targets().terms() == {
+        'scale_ij': 1.72,
+        'scale_jk': 1.65,
+        'wrist_jk': 73.0,
+        'wrist_kl': 52.0,
+    }
 
 
-@pytest.mark.parametrize('name, value', [('scale_ij', -1.0), ('wrist_kl', 0.0),
-                                         ('scale_jk', math.nan), ('wrist_j', math.inf),
-                                         ('scale_i', True), ('wrist_jk', '73')])
+@pytest.mark.parametrize(
+    'name, value',
+    [
+        ('scale_ij', -1.0),
+        ('wrist_kl', 0.0),
+        ('scale_jk', math.nan),
+        ('wrist_j', math.inf),
+        ('scale_i', True),
+        ('wrist_jk', '73'),
+    ],
+)
 def test_invalid_targets_are_refused_with_the_field_named(name, value):
     with pytest.raises(ValueError, match=rf'Targets\.{name} = .* must be finite and > 0'):
         Targets(**{name: value})
@@ -60,8 +80,7 @@ def test_targets_need_one_term_and_known_terms():
 
 def test_penalty_hand_example():
     targets = Targets(scale_ij=2.0, scale_jk=1.0, wrist_jk=50.0, wrist_kl=None, wrist_k=10.0)
-    model = {'scale_ij': 1.0, 'scale_jk': 1.5, 'wrist_jk': 60.0, 'wrist_kl': 1e9,
-             'wrist_k': 10.0}
+    model = {'scale_ij': 1.0, 'scale_jk': 1.5, 'wrist_jk': 60.0, 'wrist_kl': 1e9, 'wrist_k': 10.0}
     # (1-2)^2/2 + (1.5-1)^2/1 + (60-50)^2/50 + 0 ; wrist_kl is not a target
     assert penalty(model, targets) == pytest.approx(0.5 + 0.25 + 2.0)
     assert penalty({n: Targets().terms()[n] for n in PAIRS}) == 0.0
@@ -69,11 +88,12 @@ def test_penalty_hand_example():
 
 def test_missing_amplitudes_give_a_large_finite_penalty():
     targets = Targets()
-    model = {'scale_ij': 1.72, 'scale_jk': math.nan, 'wrist_jk': 73.0}   # wrist_kl absent
+    model = {'scale_ij': 1.72, 'scale_jk': math.nan, 'wrist_jk': 73.0}  # wrist_kl absent
     assert penalty(model, targets) == pytest.approx(MISSING_FACTOR * (1.65 + 52.0))
 
 
 # -- the typical beat -------------------------------------------------------------------------
+
 
 def test_amplitude_definitions_are_consistent(rep):
     a = model_amplitudes(NOMINAL, rep)
@@ -94,13 +114,17 @@ def test_steady_state_equals_repeated_beats_through_run_model(rep):
     n = rep.n_samples
     sim = run_model(np.tile(rep.p0, 8), np.tile(rep.p1, 8), np.tile(rep.p2, 8), rep.fs)
     m = 3
-    x5 = sim.scale_displacement[-n - m:] * 1e6
-    a2 = sim.wrist_acceleration[-n - m:] * 1e3
-    x5, a2 = np.r_[x5, x5[m:2 * m]], np.r_[a2, a2[m:2 * m]]
+    x5 = sim.scale_displacement[-n - m :] * 1e6
+    a2 = sim.wrist_acceleration[-n - m :] * 1e3
+    x5, a2 = np.r_[x5, x5[m : 2 * m]], np.r_[a2, a2[m : 2 * m]]
     s = detect_waves(x5, rep.fs, m, SCALE, end=m + n)
     w = detect_waves(a2, rep.fs, m, WRIST, end=m + n)
-    ref = {'scale_ij': s.pair('I', 'J').amplitude, 'scale_jk': -s.pair('J', 'K').amplitude,
-           'wrist_jk': -w.pair('J', 'K').amplitude, 'wrist_kl': w.pair('K', 'L').amplitude}
+    ref = {
+        'scale_ij': s.pair('I', 'J').amplitude,
+        'scale_jk': -s.pair('J', 'K').amplitude,
+        'wrist_jk': -w.pair('J', 'K').amplitude,
+        'wrist_kl': w.pair('K', 'L').amplitude,
+    }
     a = model_amplitudes(NOMINAL, rep)
     for name in PAIRS:
         assert a[name] == pytest.approx(ref[name], rel=1e-3), name
@@ -110,9 +134,13 @@ def test_inputs_force_array_recordings_shift_and_rate_agree(rep):
     a = model_amplitudes(NOMINAL, rep)
     force = force_bcg(rep.p0, rep.p1, rep.p2)
     from_force = model_amplitudes(NOMINAL, force, rep.fs)
-    k = 37                                      # the beat rolled, its onset said so
-    rolled = rep.replace(p0=np.roll(rep.p0, k), p1=np.roll(rep.p1, k), p2=np.roll(rep.p2, k),
-                         onset_times=np.array([k / rep.fs]))
+    k = 37  # the beat rolled, its onset said so
+    rolled = rep.replace(
+        p0=np.roll(rep.p0, k),
+        p1=np.roll(rep.p1, k),
+        p2=np.roll(rep.p2, k),
+        onset_times=np.array([k / rep.fs]),
+    )
     shifted = model_amplitudes(NOMINAL, rolled)
     upsampled = model_amplitudes(NOMINAL, rep, 2000.0)
     for name in TERMS:
@@ -130,7 +158,7 @@ def test_one_evaluation_is_fast(rep):
         j = objective(NOMINAL, rep)
     per_call = (time.perf_counter() - t0) / 50
     assert math.isfinite(j) and j > 0
-    assert per_call < 0.02          # ~1-3 ms here, including the beat preparation
+    assert per_call < 0.02  # ~1-3 ms here, including the beat preparation
 
 
 def test_flat_force_misses_every_wave_and_j_stays_finite():
@@ -141,17 +169,19 @@ def test_flat_force_misses_every_wave_and_j_stays_finite():
 
 # -- calibration ------------------------------------------------------------------------------
 
+
 def _check_recovered(result: CalibrationResult) -> None:
     for name in ('c14', 'c5', 'k5'):
         assert getattr(result.params, name) == pytest.approx(getattr(TRUE, name), rel=0.02), name
     assert result.j_after < 1e-6 * result.j_before
     for name in PAIRS:
-        assert result.amplitudes_after[name] == pytest.approx(result.targets.terms()[name],
-                                                              rel=1e-4)
+        assert result.amplitudes_after[name] == pytest.approx(
+            result.targets.terms()[name], rel=1e-4
+        )
 
 
 def test_recovers_known_parameters_global(rep, synthetic):
-    result = calibrate(rep, targets=synthetic)            # default: differential evolution
+    result = calibrate(rep, targets=synthetic)  # default: differential evolution
     _check_recovered(result)
     assert result.initial == NOMINAL and result.free == ('c14', 'c5', 'k5')
     assert result.j_before == pytest.approx(objective(NOMINAL, rep, targets=synthetic))
@@ -178,10 +208,10 @@ def test_recovers_known_parameters_local(rep, synthetic, method):
 
 
 def test_bounds_are_respected(rep, synthetic):
-    bounds = {'c14': (0.9 * NOMINAL.c14, 1.1 * NOMINAL.c14)}     # excludes the true 1.3x
+    bounds = {'c14': (0.9 * NOMINAL.c14, 1.1 * NOMINAL.c14)}  # excludes the true 1.3x
     result = calibrate(rep, targets=synthetic, bounds=bounds, method='Nelder-Mead')
     assert result.bounds['c14'] == bounds['c14']
-    assert result.bounds['k5'] == (NOMINAL.k5 / 4, NOMINAL.k5 * 4)        # default 0.25-4x
+    assert result.bounds['k5'] == (NOMINAL.k5 / 4, NOMINAL.k5 * 4)  # default 0.25-4x
     for entry in result.history:
         for name, value in entry.values.items():
             lo, hi = result.bounds[name]
@@ -192,23 +222,31 @@ def test_bounds_are_respected(rep, synthetic):
 
 
 def test_more_free_parameters(rep, synthetic):
-    result = calibrate(rep, targets=synthetic, free=('c14', 'c5', 'k5', 'c12'),
-                       method='Nelder-Mead', options={'maxiter': 40})
+    result = calibrate(
+        rep,
+        targets=synthetic,
+        free=('c14', 'c5', 'k5', 'c12'),
+        method='Nelder-Mead',
+        options={'maxiter': 40},
+    )
     assert result.free == ('c14', 'c5', 'k5', 'c12')
     assert set(result.history[-1].values) == set(result.free)
     assert result.j_after < result.j_before
 
 
-@pytest.mark.parametrize('kwargs, match', [
-    ({'free': ()}, 'free is empty'),
-    ({'free': ('c14', 'x9')}, 'unknown free parameter'),
-    ({'free': ('c5', 'c5')}, 'twice'),
-    ({'method': 'BFGS'}, 'not supported'),
-    ({'bounds': {'c14': (2000.0, 1000.0)}}, 'low < high'),
-    ({'bounds': {'c14': (0.0, 1000.0)}}, 'low < high'),
-    ({'bounds': {'c14': (2000.0, 3000.0)}}, 'outside its bounds'),
-    ({'bounds': {'k12': (1.0, 1e6)}}, 'not free parameters'),
-])
+@pytest.mark.parametrize(
+    'kwargs, match',
+    [
+        ({'free': ()}, 'free is empty'),
+        ({'free': ('c14', 'x9')}, 'unknown free parameter'),
+        ({'free': ('c5', 'c5')}, 'twice'),
+        ({'method': 'BFGS'}, 'not supported'),
+        ({'bounds': {'c14': (2000.0, 1000.0)}}, 'low < high'),
+        ({'bounds': {'c14': (0.0, 1000.0)}}, 'low < high'),
+        ({'bounds': {'c14': (2000.0, 3000.0)}}, 'outside its bounds'),
+        ({'bounds': {'k12': (1.0, 1e6)}}, 'not free parameters'),
+    ],
+)
 def test_invalid_arguments(rep, kwargs, match):
     with pytest.raises(ValueError, match=match):
         calibrate(rep, **kwargs)

@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
+from msgsamples import cdr
 
 import bcg_msgs_py as bm
-from bcg_nodes.samples import write_cohort_bag, write_representative_bag
-from bcg_nodes.samples import shared_record
-from msgsamples import cdr
+from bcg_nodes.samples import shared_record, write_cohort_bag, write_representative_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = shared_record()
@@ -24,9 +23,14 @@ MMHG = 133.322387415
 
 
 def bcg(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
-                          capture_output=True, text=True, timeout=300, cwd=cwd,
-                          env=dict(os.environ))
+    return subprocess.run(
+        [sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+        env=dict(os.environ),
+    )
 
 
 def custom_data(bag: Path) -> dict[str, str]:
@@ -36,8 +40,9 @@ def custom_data(bag: Path) -> dict[str, str]:
     with mcap.open('rb') as fh:
         records = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
     inside = yaml.safe_load(records['rosbag2']['serialized_metadata'])['custom_data']
-    beside = yaml.safe_load((bag / 'metadata.yaml').read_text())[
-        'rosbag2_bagfile_information']['custom_data']
+    beside = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information'][
+        'custom_data'
+    ]
     assert inside == beside
     return inside
 
@@ -52,13 +57,16 @@ def test_model_json_and_params():
     assert bcg('model').stdout.count('Hz') >= 1
 
 
-@pytest.mark.parametrize('args, message', [
-    (('model', '--param', 'm2=-8'), 'm2'),
-    (('model', '--param', 'm9=1'), 'm9'),
-    (('model', '--param', 'k5'), 'NAME=VALUE'),
-    (('info', '/nonexistent/bag'), 'no such bag'),
-    (('features', '/nonexistent/bag'), 'no such bag'),
-])
+@pytest.mark.parametrize(
+    'args, message',
+    [
+        (('model', '--param', 'm2=-8'), 'm2'),
+        (('model', '--param', 'm9=1'), 'm9'),
+        (('model', '--param', 'k5'), 'NAME=VALUE'),
+        (('info', '/nonexistent/bag'), 'no such bag'),
+        (('features', '/nonexistent/bag'), 'no such bag'),
+    ],
+)
 def test_bad_input_is_one_line_exit_1(args, message):
     done = bcg(*args)
     assert done.returncode == 1
@@ -75,23 +83,44 @@ def test_simulate_writes_every_stream_and_a_figure(tmp_path):
     done = bcg('simulate', '--duration', '12', '--fs', '500', '--out', bag, '--png', png)
     assert done.returncode == 0, done.stderr
     info = {t.topic: t for t in bm.bag_info(bag).topics}
-    assert set(info) == {'/bp/aortic', '/bcg/force', '/bcg/force/ascending',
-                         '/bcg/force/descending', '/bcg/limb', '/bcg/beats'}
+    assert set(info) == {
+        '/bp/aortic',
+        '/bcg/force',
+        '/bcg/force/ascending',
+        '/bcg/force/descending',
+        '/bcg/limb',
+        '/bcg/beats',
+    }
     assert info['/bcg/beats'].count >= 12
     assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b'\x89PNG'
     asc = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force/ascending').segments[0]
     desc = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force/descending').segments[0]
     force = bm.read_stream(bag, bm.FORCE_CHUNK, '/bcg/force').segments[0]
-    np.testing.assert_allclose(asc.signals['force'] + desc.signals['force'],
-                               force.signals['force'], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        asc.signals['force'] + desc.signals['force'], force.signals['force'], rtol=0, atol=1e-12
+    )
     beats = list(bm.read_messages(bag, topics=['/bcg/beats']))
     assert all(m.msg.scale.waves[1].label == 'J' for m in beats)
 
 
 def test_simulate_states_stroke_volume_pwv_and_ppa(tmp_path):
     bag = tmp_path / 'sim'
-    done = bcg('simulate', '--duration', '8', '--fs', '250', '--pwv', '8', '--sv-ml', '75',
-               '--no-variability', '--out', bag, '--png', '')
+    done = bcg(
+        'simulate',
+        '--duration',
+        '8',
+        '--fs',
+        '250',
+        '--pwv',
+        '8',
+        '--sv-ml',
+        '75',
+        '--no-variability',
+        '--out',
+        bag,
+        '--png',
+        '',
+    )
     assert done.returncode == 0, done.stderr
     (source,) = [line for line in done.stdout.splitlines() if line.startswith('source: ')]
     assert 'stroke volume 75 ml' in source and 'aortic PWV 8 m/s' in source
@@ -109,8 +138,23 @@ def test_simulate_states_stroke_volume_pwv_and_ppa(tmp_path):
 
 
 def test_simulate_unreachable_pressures_are_one_line_exit_1(tmp_path):
-    done = bcg('simulate', '--duration', '4', '--fs', '250', '--sbp-mmhg', '250',
-               '--dbp-mmhg', '60', '--sv-ml', '40', '--out', tmp_path / 'sim', '--png', '')
+    done = bcg(
+        'simulate',
+        '--duration',
+        '4',
+        '--fs',
+        '250',
+        '--sbp-mmhg',
+        '250',
+        '--dbp-mmhg',
+        '60',
+        '--sv-ml',
+        '40',
+        '--out',
+        tmp_path / 'sim',
+        '--png',
+        '',
+    )
     assert done.returncode == 1
     assert done.stderr.count('\n') == 1 and 'cannot reach 250/60 mmHg' in done.stderr
     assert 'Traceback' not in done.stderr
@@ -118,8 +162,15 @@ def test_simulate_unreachable_pressures_are_one_line_exit_1(tmp_path):
 
 
 def test_features_json_of_a_bp_only_bag(tmp_path):
-    done = bcg('features', ROOT / 'bags' / 'cohort', '--namespace', 'subject_03', '--json',
-               '--png', tmp_path / 'f.png')
+    done = bcg(
+        'features',
+        ROOT / 'bags' / 'cohort',
+        '--namespace',
+        'subject_03',
+        '--json',
+        '--png',
+        tmp_path / 'f.png',
+    )
     assert done.returncode == 0, done.stderr
     lines = [json.loads(line) for line in done.stdout.splitlines()]
     beats, summary = lines[:-1], lines[-1]['summary']
@@ -143,19 +194,23 @@ def test_features_over_a_cohort():
     assert scale['waves']['J']['present_in'] == 20
     ij = scale['pairs']['I-J']['interval_s']
     assert ij['n'] == 20 and 0 < ij['se'] < ij['mean']
-    per_subject = [s['signals']['scale_displacement']['pairs']['I-J']['interval_s']['mean']
-                   for s in out['subjects'].values()]
+    per_subject = [
+        s['signals']['scale_displacement']['pairs']['I-J']['interval_s']['mean']
+        for s in out['subjects'].values()
+    ]
     assert ij['mean'] == pytest.approx(np.mean(per_subject))
 
 
 def test_import_csv_to_bag_to_features(tmp_path):
     fs = 250.0
     from bcg_nodes.core import bp
+
     waves = bp.simulate(bp.Subject(), fs, 20.0, first_onset=0.3)
     csv = tmp_path / 'bp.csv'
     t = np.arange(waves.n_samples) / fs
-    np.savetxt(csv, np.c_[t, waves.p0 / MMHG], delimiter=',', header='t,p0 [mmHg]',
-               comments='', fmt='%.9g')
+    np.savetxt(
+        csv, np.c_[t, waves.p0 / MMHG], delimiter=',', header='t,p0 [mmHg]', comments='', fmt='%.9g'
+    )
     bag = tmp_path / 'bp'
     done = bcg('import', 'csv', csv, '--time-column', 't', '--out', bag)
     assert done.returncode == 0, done.stderr
@@ -176,13 +231,17 @@ def test_import_csv_to_bag_to_features(tmp_path):
 
 def test_import_csv_errors_name_the_line(tmp_path):
     csv = tmp_path / 'bad.csv'
-    csv.write_text('t,p0\n0.0,80\n0.004,81\n0.002,82\n' + ''.join(
-        f'{0.004 * i:.3f},80\n' for i in range(3, 1000)))
-    done = bcg('import', 'csv', csv, '--time-column', 't', '--unit', 'mmHg', '--out',
-               tmp_path / 'b')
+    csv.write_text(
+        't,p0\n0.0,80\n0.004,81\n0.002,82\n'
+        + ''.join(f'{0.004 * i:.3f},80\n' for i in range(3, 1000))
+    )
+    done = bcg(
+        'import', 'csv', csv, '--time-column', 't', '--unit', 'mmHg', '--out', tmp_path / 'b'
+    )
     assert done.returncode == 1 and 'line 4' in done.stderr, done.stderr
-    done = bcg('import', 'csv', csv, '--time-column', 't', '--unit', 'furlongs', '--out',
-               tmp_path / 'b')
+    done = bcg(
+        'import', 'csv', csv, '--time-column', 't', '--unit', 'furlongs', '--out', tmp_path / 'b'
+    )
     assert done.returncode == 1 and 'mmHg' in done.stderr
 
 
@@ -207,8 +266,9 @@ def test_import_wfdb_real_record(tmp_path):
 @pytest.mark.skipif(RECORD is None, reason='shared recording absent')
 def test_import_wfdb_radial_record_says_what_was_estimated(tmp_path):
     bag = tmp_path / 'radial'
-    done = bcg('import', 'wfdb', RECORD, '--channel', 'ABP', '--site', 'radial', '--pwv', '8',
-               '--out', bag)
+    done = bcg(
+        'import', 'wfdb', RECORD, '--channel', 'ABP', '--site', 'radial', '--pwv', '8', '--out', bag
+    )
     assert done.returncode == 0, done.stderr
     assert 'measurement site: radial' in done.stdout and '(the default' not in done.stdout
     assert 'measured: none of P0, P1, P2; estimated: p0, p1, p2' in done.stdout
@@ -221,13 +281,21 @@ def test_import_wfdb_radial_record_says_what_was_estimated(tmp_path):
     assert 'P0 estimated' in method and 'radial' in method and 'aortic PWV 8.0 m/s' in method
     assert method in meta['limb_bcg.source']
     spans = json.loads(meta['limb_bcg.flagged_spans'])
-    edges = sorted((s['start'], s['stop']) for s in spans
-                   if s['reason'] == 'central_estimate_edge')
+    edges = sorted((s['start'], s['stop']) for s in spans if s['reason'] == 'central_estimate_edge')
     n = 300 * 125
     assert len(edges) == 2 and edges[0][0] == 0 and edges[1][1] == n
     # three channels are the aortic P0, P1, P2: no measurement site for them
-    done = bcg('import', 'wfdb', RECORD, '--channel', 'ABP,ABP,ABP', '--site', 'radial',
-               '--out', tmp_path / 'three')
+    done = bcg(
+        'import',
+        'wfdb',
+        RECORD,
+        '--channel',
+        'ABP,ABP,ABP',
+        '--site',
+        'radial',
+        '--out',
+        tmp_path / 'three',
+    )
     assert done.returncode == 1 and 'one-site records only' in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     done = bcg('import', 'wfdb', RECORD, '--site', 'ankle', '--out', tmp_path / 'x')
@@ -237,14 +305,12 @@ def test_import_wfdb_radial_record_says_what_was_estimated(tmp_path):
 def test_shipped_sample_bags_are_what_the_command_makes(tmp_path):
     total = sum(f.stat().st_size for f in (ROOT / 'bags').rglob('*') if f.is_file())
     assert total < 5e6
-    for name, write in (('representative', write_representative_bag),
-                        ('cohort', write_cohort_bag)):
+    for name, write in (('representative', write_representative_bag), ('cohort', write_cohort_bag)):
         write(tmp_path / name)
         ours = list(bm.read_messages(tmp_path / name))
         shipped = list(bm.read_messages(ROOT / 'bags' / name))
         assert len(ours) == len(shipped)
-        assert all(cdr(a.msg) == cdr(b.msg) and a.topic == b.topic
-                   for a, b in zip(ours, shipped))
+        assert all(cdr(a.msg) == cdr(b.msg) and a.topic == b.topic for a, b in zip(ours, shipped))
 
 
 def test_demo_runs_on_the_shipped_bag(tmp_path):
@@ -258,13 +324,22 @@ def test_demo_runs_on_the_shipped_bag(tmp_path):
 def test_replay_records_every_topic_and_matches_offline(tmp_path):
     """The main job: the graph in one process, every topic recorded, same beats as offline."""
     from bcg_nodes.bags import bag_features
+
     done = bcg('replay', ROOT / 'bags' / 'representative', '--record', tmp_path / 'out')
     assert done.returncode == 0, done.stderr
     assert 'interval (ms)' in done.stdout and 'limb BCG from the ROS graph' in done.stdout
     bag = tmp_path / 'out' / 'bag'
     topics = {t.topic: t for t in bm.bag_info(bag).topics}
-    for topic in ('/bp/aortic', '/bcg/force', '/bcg/force/ascending', '/bcg/force/descending',
-                  '/bcg/limb', '/bcg/beats', '/diagnostics', '/clock'):
+    for topic in (
+        '/bp/aortic',
+        '/bcg/force',
+        '/bcg/force/ascending',
+        '/bcg/force/descending',
+        '/bcg/limb',
+        '/bcg/beats',
+        '/diagnostics',
+        '/clock',
+    ):
         assert topic in topics, sorted(topics)
     offline = bag_features(ROOT / 'bags' / 'representative')
     recorded = [m.msg for m in bm.read_messages(bag, topics=['/bcg/beats'])]

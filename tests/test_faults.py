@@ -31,8 +31,13 @@ COMMANDS = (('info',), ('features',), ('replay',))
 
 
 def bcg(*args, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
+    return subprocess.run(
+        [sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ),
+    )
 
 
 def one_line_error(done: subprocess.CompletedProcess, *needles: str) -> None:
@@ -55,6 +60,7 @@ def copy_with(tmp: Path, name: str, payload: bytes) -> Path:
 
 # --- bad bags ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('command', COMMANDS)
 def test_empty_file_and_empty_bag(tmp_path, command):
     empty = tmp_path / 'empty.mcap'
@@ -72,6 +78,7 @@ def test_empty_file_and_empty_bag(tmp_path, command):
 def test_truncated_at_random_bytes_then_repaired(tmp_path):
     """Refused with a hint; repair recovers exactly the messages of the complete chunks."""
     from mcap.reader import make_reader
+
     mcap = next(SAMPLE.glob('*.mcap'))
     data = mcap.read_bytes()
     with mcap.open('rb') as f:
@@ -101,7 +108,7 @@ def test_truncated_at_random_bytes_then_repaired(tmp_path):
 def test_corrupt_chunk(tmp_path):
     data = bytearray(next(SAMPLE.glob('*.mcap')).read_bytes())
     mid = len(data) // 2
-    data[mid:mid + 64] = bytes(64)
+    data[mid : mid + 64] = bytes(64)
     bag = copy_with(tmp_path, 'corrupt', bytes(data))
     for command in (('features',), ('replay',)):
         one_line_error(bcg(*command, bag), 'damaged', 'bcg bag repair')
@@ -112,21 +119,28 @@ def test_foreign_types_and_missing_topics(tmp_path, command):
     with bm.BagWriter(tmp_path / 'foreign') as writer:
         writer.write('/chatter', bm.typestore().types['std_msgs/msg/String'](data='hi'), 1)
     one_line_error(bcg(*command, tmp_path / 'foreign'), '/chatter')
-    one_line_error(bcg('echo', SAMPLE, '--topic', '/nope'), 'has no topic /nope',
-                   '/bp/aortic')
+    one_line_error(bcg('echo', SAMPLE, '--topic', '/nope'), 'has no topic /nope', '/bp/aortic')
 
 
 def test_wrong_schema_under_our_type_name(tmp_path):
     store = get_typestore(Stores.ROS2_JAZZY)
-    store.register(get_types_from_msg('float32[] p0_inlet\nstring note',
-                                      'bcg_msgs/msg/PressureChunk'))
+    store.register(
+        get_types_from_msg('float32[] p0_inlet\nstring note', 'bcg_msgs/msg/PressureChunk')
+    )
     writer = Writer(tmp_path / 'wrong', version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     conn = writer.add_connection('/bp/aortic', 'bcg_msgs/msg/PressureChunk', typestore=store)
     cls = store.types['bcg_msgs/msg/PressureChunk']
     for k in range(5):
-        writer.write(conn, k, bytes(store.serialize_cdr(
-            cls(p0_inlet=np.zeros(10, np.float32), note='x'), 'bcg_msgs/msg/PressureChunk')))
+        writer.write(
+            conn,
+            k,
+            bytes(
+                store.serialize_cdr(
+                    cls(p0_inlet=np.zeros(10, np.float32), note='x'), 'bcg_msgs/msg/PressureChunk'
+                )
+            ),
+        )
     writer.close()
     for command in COMMANDS:
         one_line_error(bcg(*command, tmp_path / 'wrong'), 'another definition', 'p0_inlet, note')
@@ -137,7 +151,7 @@ def test_duplicates_and_out_of_order_stamps_offline(tmp_path):
     msgs = list(bm.read_messages(SAMPLE))
     with bm.BagWriter(tmp_path / 'dups') as writer:
         for k, m in enumerate(msgs[:600]):
-            writer.write('/bp/aortic', m.msg, 10**12 - m.log_time_ns)   # stamps run backwards
+            writer.write('/bp/aortic', m.msg, 10**12 - m.log_time_ns)  # stamps run backwards
             if k % 50 == 0:
                 writer.write('/bp/aortic', m.msg, 10**12 - m.log_time_ns + 1)
     report = bm.read_stream(tmp_path / 'dups', bm.PRESSURE_CHUNK)
@@ -146,6 +160,7 @@ def test_duplicates_and_out_of_order_stamps_offline(tmp_path):
     done = bcg('features', tmp_path / 'dups', '--json')
     assert done.returncode == 0, done.stderr
     import json
+
     last = json.loads(done.stdout.splitlines()[-1])
     assert last['stream']['duplicate_chunks'] == 12
     assert last['summary']['valid_beats'] >= 60
@@ -163,8 +178,9 @@ FS = 500.0
 
 @pytest.fixture(scope='module')
 def clean_waves():
-    return bp.simulate(bp.Subject(), FS, 60.0, first_onset=0.3,
-                       variability=bp.Variability.typical(), rng=3)
+    return bp.simulate(
+        bp.Subject(), FS, 60.0, first_onset=0.3, variability=bp.Variability.typical(), rng=3
+    )
 
 
 def _corrupt(waves, kind: str):
@@ -180,18 +196,19 @@ def _corrupt(waves, kind: str):
         elif kind == 'clipping':
             x[a:b] = np.minimum(x[a:b], 90 * MMHG)
         elif kind == 'spike':
-            x[a + 100:a + 103] += 200 * MMHG
+            x[a + 100 : a + 103] += 200 * MMHG
         elif kind == 'negative':
             x[a:b] = -5 * MMHG
         elif kind == 'implausible':
             x[a:b] = 320 * MMHG
-        elif kind == 'unit_mistake':     # mmHg numbers stored as Pa
+        elif kind == 'unit_mistake':  # mmHg numbers stored as Pa
             x[a:b] = x[a:b] / MMHG
     return p, ((a + 100, a + 103) if kind == 'spike' else (a, b))
 
 
-@pytest.mark.parametrize('kind', ['nan', 'inf', 'flat', 'clipping', 'spike', 'negative',
-                                  'implausible', 'unit_mistake'])
+@pytest.mark.parametrize(
+    'kind', ['nan', 'inf', 'flat', 'clipping', 'spike', 'negative', 'implausible', 'unit_mistake']
+)
 def test_bad_samples_flagged_and_recovered(clean_waves, kind):
     """The span is flagged or its beats invalid, nothing counts inside it, and beats after it
     are analysed normally (no NaN propagating)."""
@@ -200,6 +217,7 @@ def test_bad_samples_flagged_and_recovered(clean_waves, kind):
     # the aorta node's policy: non-finite samples are skipped, so the filter never sees them
     force_parts, records, spans = [], [], []
     from bcg_nodes.core.analysis import WaveAnalyzer
+
     analyzer = WaveAnalyzer(FS)
     edges = np.flatnonzero(np.diff(np.r_[0, good.astype(np.int8), 0]))
     for lo, hi in zip(edges[::2], edges[1::2]):
@@ -212,8 +230,11 @@ def test_bad_samples_flagged_and_recovered(clean_waves, kind):
     records += analyzer.flush()
     spans = analyzer.spans
     counted = [r for r in records if r.valid]
-    inside = [r for r in counted                    # beats that overlap the bad span
-              if r.onset_sample_index < b and r.onset_sample_index + r.duration * FS > a]
+    inside = [
+        r
+        for r in counted  # beats that overlap the bad span
+        if r.onset_sample_index < b and r.onset_sample_index + r.duration * FS > a
+    ]
     assert not inside, [(r.onset_time, r.invalid_reason) for r in inside]
     flagged = spans or [r for r in records if not r.valid]
     assert flagged, f'{kind}: nothing flagged'
@@ -226,40 +247,61 @@ def test_bad_samples_flagged_and_recovered(clean_waves, kind):
 def test_clean_reference_counts(clean_waves):
     """The reference for the cases above: the clean signal's beats are all counted."""
     sim = run_model(clean_waves.p0, clean_waves.p1, clean_waves.p2, FS)
-    records, spans = analyse(FS, sim.p0, sim.scale_displacement, sim.wrist_acceleration,
-                             sim.force)
+    records, spans = analyse(FS, sim.p0, sim.scale_displacement, sim.wrist_acceleration, sim.force)
     assert spans == [] and all(r.valid for r in records) and len(records) >= 68
 
 
 # --- stream faults on the live graph -------------------------------------------------------
 
+
 def _waves(seconds: float = 24.0, fs: float = FS):
-    return bp.simulate(bp.Subject(), fs, seconds, first_onset=0.3,
-                       variability=bp.Variability.typical(), rng=21)
+    return bp.simulate(
+        bp.Subject(), fs, seconds, first_onset=0.3, variability=bp.Variability.typical(), rng=21
+    )
 
 
-def _chunk(waves, lo: int, hi: int, *, fs: float = FS, index: int | None = None,
-           stamp_ns: int | None = None):
+def _chunk(
+    waves,
+    lo: int,
+    hi: int,
+    *,
+    fs: float = FS,
+    index: int | None = None,
+    stamp_ns: int | None = None,
+):
     from bcg_nodes.nodes.common import chunk_message
-    return chunk_message(bm.PRESSURE_CHUNK,
-                         stamp_ns=round(lo / fs * 1e9) if stamp_ns is None else stamp_ns,
-                         sample_rate=fs, first_sample_index=lo if index is None else index,
-                         p0_inlet=waves.p0[lo:hi], p1_arch=waves.p1[lo:hi],
-                         p2_outlet=waves.p2[lo:hi])
+
+    return chunk_message(
+        bm.PRESSURE_CHUNK,
+        stamp_ns=round(lo / fs * 1e9) if stamp_ns is None else stamp_ns,
+        sample_rate=fs,
+        first_sample_index=lo if index is None else index,
+        p0_inlet=waves.p0[lo:hi],
+        p1_arch=waves.p1[lo:hi],
+        p2_outlet=waves.p2[lo:hi],
+    )
 
 
 def _end(index: int, fs: float = FS):
     from bcg_nodes.nodes.common import chunk_message
-    return chunk_message(bm.PRESSURE_CHUNK, stamp_ns=round(index / fs * 1e9), sample_rate=fs,
-                         first_sample_index=index, p0_inlet=np.empty(0), p1_arch=np.empty(0),
-                         p2_outlet=np.empty(0))
+
+    return chunk_message(
+        bm.PRESSURE_CHUNK,
+        stamp_ns=round(index / fs * 1e9),
+        sample_rate=fs,
+        first_sample_index=index,
+        p0_inlet=np.empty(0),
+        p1_arch=np.empty(0),
+        p2_outlet=np.empty(0),
+    )
 
 
 def _publish_all(graph, msgs, per_step: int = 1) -> None:
     from bcg_nodes.bags import PRESSURE
+
     graph.wait_for_connections()
     graph.spin_until(lambda: graph._collector.count_subscribers(PRESSURE) > 1, 10.0)
-    for k, m in enumerate(msgs):
+    for m in msgs:
         graph._feeder.publish(m)
         for _ in range(per_step):
             graph.executor.spin_once(timeout_sec=0.001)
@@ -273,15 +315,16 @@ def test_duplicated_and_reordered_chunks_are_dropped_and_counted():
     n = 50
     order = list(range(0, waves.n_samples, n))
     msgs = [_chunk(waves, i, i + n) for i in order]
-    msgs.insert(100, _chunk(waves, order[99], order[99] + n))        # a duplicate
-    msgs[200], msgs[201] = msgs[201], msgs[200]                      # a swapped pair
+    msgs.insert(100, _chunk(waves, order[99], order[99] + n))  # a duplicate
+    msgs[200], msgs[201] = msgs[201], msgs[200]  # a swapped pair
     msgs.append(_end(waves.n_samples))
     from bcg_nodes.bags import LIMB
+
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         _publish_all(g, msgs)
         result = g.run(timeout=60)
         aorta = g.nodes['aorta'].counters
-    assert aorta['pressure_repeated_samples'] == 2 * n               # the duplicate + the late
+    assert aorta['pressure_repeated_samples'] == 2 * n  # the duplicate + the late
     assert aorta['pressure_gaps'] == 1 and aorta['pressure_missing_samples'] == n
     limb = result.chunks(LIMB)
     assert [g_[1] for g_ in limb.gaps] == [n] and limb.duplicate_chunks == 0
@@ -295,11 +338,15 @@ def test_sample_rate_change_mid_stream():
     slow, fast = _waves(20.0, 500.0), _waves(20.0, 1000.0)
     msgs = [_chunk(slow, i, i + 50) for i in range(0, slow.n_samples, 50)]
     base = slow.n_samples
-    msgs += [_chunk(fast, i, i + 100, fs=1000.0, index=base + i,
-                    stamp_ns=round((20.0 + i / 1000.0) * 1e9))
-             for i in range(0, fast.n_samples, 100)]
+    msgs += [
+        _chunk(
+            fast, i, i + 100, fs=1000.0, index=base + i, stamp_ns=round((20.0 + i / 1000.0) * 1e9)
+        )
+        for i in range(0, fast.n_samples, 100)
+    ]
     msgs.append(_end(base + fast.n_samples, 1000.0))
     from bcg_nodes.bags import BEATS, LIMB
+
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         _publish_all(g, msgs)
         result = g.run(timeout=60)
@@ -322,7 +369,9 @@ def test_sample_rate_change_mid_stream():
 def test_clock_jump_in_sim_time_does_not_change_processing():
     """Processing is driven by sample indices: a /clock jump changes clocks, not outputs."""
     from rosgraph_msgs.msg import Clock
+
     from bcg_nodes.bags import LIMB
+
     waves = _waves(12.0)
     msgs = [_chunk(waves, i, i + 50) for i in range(0, waves.n_samples, 50)]
     msgs.append(_end(waves.n_samples))
@@ -333,7 +382,7 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
         half = len(msgs) // 2
         _publish_all(g, msgs[:half])
         jump = Clock()
-        jump.clock.sec = 10_000                                     # a jump of hours
+        jump.clock.sec = 10_000  # a jump of hours
         clock_pub.publish(jump)
         g.spin_until(lambda: g.nodes['body'].get_clock().now().nanoseconds > 9e12, 5.0)
         _publish_all(g, msgs[half:])
@@ -341,25 +390,33 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
         assert g.nodes['body'].get_clock().now().nanoseconds >= 10_000 * 10**9
     seg = result.chunks(LIMB).segments[0]
     sim = run_model(waves.p0, waves.p1, waves.p2, FS)
-    np.testing.assert_allclose(seg.signals['scale_displacement'], sim.scale_displacement,
-                               rtol=0, atol=1e-12 * np.max(np.abs(sim.scale_displacement)))
+    np.testing.assert_allclose(
+        seg.signals['scale_displacement'],
+        sim.scale_displacement,
+        rtol=0,
+        atol=1e-12 * np.max(np.abs(sim.scale_displacement)),
+    )
 
 
 def test_publisher_restart_starts_a_new_stream():
     """A player restarted from the start (indices back to 0, stamps later than anything seen)
     is a new stream: nodes restart their state (counted), nothing of it is dropped."""
     from bcg_nodes.bags import BEATS, LIMB
+
     waves = _waves(12.0)
     first = [_chunk(waves, i, i + 50) for i in range(0, 4000, 50)]
     later = 30 * 10**9
-    again = [_chunk(waves, i, i + 50, stamp_ns=later + round(i / FS * 1e9))
-             for i in range(0, waves.n_samples, 50)]
+    again = [
+        _chunk(waves, i, i + 50, stamp_ns=later + round(i / FS * 1e9))
+        for i in range(0, waves.n_samples, 50)
+    ]
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         _publish_all(g, first + again + [_end(waves.n_samples)])
         result = g.run(timeout=60)
         for name in ('aorta', 'body', 'wave_analysis'):
-            assert sum(v for k, v in g.nodes[name].counters.items()
-                       if k.endswith('restarts')) >= 1, name
+            assert (
+                sum(v for k, v in g.nodes[name].counters.items() if k.endswith('restarts')) >= 1
+            ), name
     limb = [m for m in result.messages[LIMB] if len(m.scale_displacement)]
     restarted = [m for m in limb if bm.stamp_to_ns(m.header.stamp) >= later]
     assert sum(len(m.scale_displacement) for m in restarted) == waves.n_samples

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from msgsamples import assert_same_beat
 from rclpy.parameter import Parameter
 
 import bcg_msgs_py as bm
@@ -17,7 +18,6 @@ from bcg_nodes.bags import BEATS, FORCE, LIMB, write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
-from msgsamples import assert_same_beat
 
 FS = 500.0
 
@@ -25,8 +25,9 @@ FS = 500.0
 @pytest.fixture(scope='module')
 def bp_bag(tmp_path_factory) -> Path:
     """20 s of generated BP at 500 Hz in 50-sample chunks."""
-    waves = bp.simulate(bp.Subject(), FS, 20.0, first_onset=0.3,
-                        variability=bp.Variability.typical(), rng=11)
+    waves = bp.simulate(
+        bp.Subject(), FS, 20.0, first_onset=0.3, variability=bp.Variability.typical(), rng=11
+    )
     path = tmp_path_factory.mktemp('bags') / 'bp'
     with bm.BagWriter(path) as writer:
         write_pressure(writer, waves.p0, waves.p1, waves.p2, FS, start_ns=1_000_000_000)
@@ -47,35 +48,43 @@ def assert_same_beats(received, records, tol=1e-9):
         assert_same_beat(msg, rec, tol=tol)
 
 
-@pytest.mark.parametrize('chunk_size, rate, batch_s', [
-    (50, 0.0, 0.1), (7, 0.0, 0.1), (333, 0.0, 0.1), (50, 8.0, 0.1), (7, 0.0, 0.0),
-    (50, 0.0, 1.5)])
+@pytest.mark.parametrize(
+    'chunk_size, rate, batch_s',
+    [(50, 0.0, 0.1), (7, 0.0, 0.1), (333, 0.0, 0.1), (50, 8.0, 0.1), (7, 0.0, 0.0), (50, 0.0, 1.5)],
+)
 def test_graph_equals_offline_core(bp_bag, offline, chunk_size, rate, batch_s):
     """Any chunk size, rate and analysis batch: the offline core's samples and features."""
     sim, records = offline
-    params = {'bp_playback': {'bag': str(bp_bag), 'rate': rate, 'chunk_size': chunk_size},
-              'wave_analysis': {'batch_s': batch_s}}
+    params = {
+        'bp_playback': {'bag': str(bp_bag), 'rate': rate, 'chunk_size': chunk_size},
+        'wave_analysis': {'batch_s': batch_s},
+    }
     with Graph(params=params) as g:
         result = g.run(timeout=120)
     limb = result.chunks(LIMB)
     assert limb.gaps == [] and limb.duplicate_chunks == 0 and len(limb.segments) == 1
     seg = limb.segments[0]
-    assert seg.n_samples == sim.n_samples                         # every sample, once
+    assert seg.n_samples == sim.n_samples  # every sample, once
     scale = np.max(np.abs(sim.scale_displacement))
-    np.testing.assert_allclose(seg.signals['scale_displacement'], sim.scale_displacement,
-                               rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(seg.signals['wrist_acceleration'], sim.wrist_acceleration,
-                               rtol=0, atol=1e-12 * np.max(np.abs(sim.wrist_acceleration)))
+    np.testing.assert_allclose(
+        seg.signals['scale_displacement'], sim.scale_displacement, rtol=0, atol=1e-12 * scale
+    )
+    np.testing.assert_allclose(
+        seg.signals['wrist_acceleration'],
+        sim.wrist_acceleration,
+        rtol=0,
+        atol=1e-12 * np.max(np.abs(sim.wrist_acceleration)),
+    )
     force = result.chunks(FORCE).segments[0]
     np.testing.assert_array_equal(force.signals['force'], sim.force)
     assert_same_beats(result.messages[BEATS], records)
     # stamps: each chunk at its first sample, beats at their onsets
     first = result.messages[LIMB][3]
     assert bm.stamp_to_ns(first.header.stamp) == 1_000_000_000 + round(
-        first.first_sample_index / FS * 1e9)
+        first.first_sample_index / FS * 1e9
+    )
     beat = result.messages[BEATS][2]
-    assert bm.stamp_to_ns(beat.header.stamp) == pytest.approx(
-        1e9 + beat.onset_time * 1e9, abs=2)
+    assert bm.stamp_to_ns(beat.header.stamp) == pytest.approx(1e9 + beat.onset_time * 1e9, abs=2)
     if rate:
         assert result.wall_s == pytest.approx(20.0 / rate, rel=0.35)
 
@@ -87,8 +96,12 @@ def test_feed_arrays_into_a_subset(offline):
         g.feed(sim.p0, sim.p1, sim.p2, FS, chunk_size=64)
         result = g.run(timeout=60)
     seg = result.chunks(LIMB).segments[0]
-    np.testing.assert_allclose(seg.signals['scale_displacement'], sim.scale_displacement,
-                               rtol=0, atol=1e-12 * np.max(np.abs(sim.scale_displacement)))
+    np.testing.assert_allclose(
+        seg.signals['scale_displacement'],
+        sim.scale_displacement,
+        rtol=0,
+        atol=1e-12 * np.max(np.abs(sim.scale_displacement)),
+    )
     asc = [m for m in result.messages.get(FORCE, [])]
     assert asc
 
@@ -96,7 +109,7 @@ def test_feed_arrays_into_a_subset(offline):
 def test_gap_nan_and_parameter_policies(offline):
     sim, _ = offline
     p0 = sim.p0.copy()
-    p0[3000:3010] = np.nan                                     # NaN run: skipped samples
+    p0[3000:3010] = np.nan  # NaN run: skipped samples
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         g.wait_for_connections()
         body = g.nodes['body']
@@ -105,10 +118,16 @@ def test_gap_nan_and_parameter_policies(offline):
         assert not res.successful and 'm2' in res.reason
         assert body.param('m2') == 8.0
         [res] = body.set_parameters([Parameter('qos_depth', value=5)])
-        assert not res.successful                                # read-only
+        assert not res.successful  # read-only
         g.feed(p0[:6000], sim.p1[:6000], sim.p2[:6000], FS, end=False)
-        g.feed(p0[6500:], sim.p1[6500:], sim.p2[6500:], FS, first_sample_index=6500,
-               start_ns=round(6500 / FS * 1e9))                    # 500 samples lost
+        g.feed(
+            p0[6500:],
+            sim.p1[6500:],
+            sim.p2[6500:],
+            FS,
+            first_sample_index=6500,
+            start_ns=round(6500 / FS * 1e9),
+        )  # 500 samples lost
         result = g.run(timeout=60)
         assert g.nodes['aorta'].counters['skipped_samples'] == 10
         assert body.counters['force_gaps'] == 2 and body.counters['force_missing_samples'] == 510
@@ -117,8 +136,11 @@ def test_gap_nan_and_parameter_policies(offline):
     for seg in limb.segments:
         assert np.isfinite(seg.signals['scale_displacement']).all()
     beats = result.messages[BEATS]
-    touching = [b for b in beats if b.onset_sample_index < 6500
-                and b.onset_sample_index + b.duration * FS > 6000]
+    touching = [
+        b
+        for b in beats
+        if b.onset_sample_index < 6500 and b.onset_sample_index + b.duration * FS > 6000
+    ]
     assert not any(b.valid for b in touching)
     # (the 'limb BCG settling' flags after these gaps are not asserted here: in some runs the
     # graph misses them - an open bug, see the README; test_waves and test_node_restart check
@@ -135,18 +157,27 @@ def test_runtime_parameter_update_takes_effect(offline):
         g.feed(sim.p0[:2000], sim.p1[:2000], sim.p2[:2000], FS)
         result = g.run(timeout=60)
     seg = result.chunks(LIMB).segments[0]
-    stiffer = run_model(sim.p0[:2000], sim.p1[:2000], sim.p2[:2000], FS,
-                        __import__('bcg_nodes.core.pipeline', fromlist=['ModelParams'])
-                        .ModelParams(body=__import__('bcg_nodes.core.body', fromlist=['x'])
-                                     .BodyParams(k5=1.6e6)))
-    np.testing.assert_allclose(seg.signals['scale_displacement'], stiffer.scale_displacement,
-                               rtol=0, atol=1e-12 * np.max(np.abs(stiffer.scale_displacement)))
+    stiffer = run_model(
+        sim.p0[:2000],
+        sim.p1[:2000],
+        sim.p2[:2000],
+        FS,
+        __import__('bcg_nodes.core.pipeline', fromlist=['ModelParams']).ModelParams(
+            body=__import__('bcg_nodes.core.body', fromlist=['x']).BodyParams(k5=1.6e6)
+        ),
+    )
+    np.testing.assert_allclose(
+        seg.signals['scale_displacement'],
+        stiffer.scale_displacement,
+        rtol=0,
+        atol=1e-12 * np.max(np.abs(stiffer.scale_displacement)),
+    )
 
 
 def test_diagnostics_and_sim_time(bp_bag):
     from diagnostic_msgs.msg import DiagnosticArray
-    params = {'bp_playback': {'bag': str(bp_bag), 'rate': 1.0},
-              'aorta': {'use_sim_time': True}}
+
+    params = {'bp_playback': {'bag': str(bp_bag), 'rate': 1.0}, 'aorta': {'use_sim_time': True}}
     with Graph(nodes=('bp_playback', 'aorta'), params=params, collect=(FORCE,)) as g:
         seen: list = []
         g._collector.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 50)
@@ -161,15 +192,23 @@ def test_diagnostics_and_sim_time(bp_bag):
 
 
 def test_playback_loop_offset_and_remap(bp_bag):
-    params = {'bp_playback': {'bag': str(bp_bag), 'rate': 0.0, 'chunk_size': 100, 'loop': True,
-                              'start_offset_s': 15.0, 'output_topic': '/bp/other'}}
+    params = {
+        'bp_playback': {
+            'bag': str(bp_bag),
+            'rate': 0.0,
+            'chunk_size': 100,
+            'loop': True,
+            'start_offset_s': 15.0,
+            'output_topic': '/bp/other',
+        }
+    }
     with Graph(nodes=('bp_playback',), params=params, collect=('/bp/other',)) as g:
         g.spin_until(lambda: len(g.messages['/bp/other']) >= 150, timeout=30)
     msgs = g.messages['/bp/other']
     report = bm.join_chunks(msgs, msgtype=bm.PRESSURE_CHUNK)
     assert report.gaps == [] and report.duplicate_chunks == 0
-    assert msgs[0].first_sample_index == 7500                      # 15 s at 500 Hz
-    assert report.n_samples >= 150 * 100 - 100                     # several passes, one stream
+    assert msgs[0].first_sample_index == 7500  # 15 s at 500 Hz
+    assert report.n_samples >= 150 * 100 - 100  # several passes, one stream
     stamps = [bm.stamp_to_ns(m.header.stamp) for m in msgs]
     assert stamps == sorted(stamps)
 
@@ -185,16 +224,39 @@ def test_one_process_per_node_gives_the_same_features(bp_bag, offline):
     """aorta, body and wave_analysis as separate processes; playback here; same beats."""
     _, records = offline
     env = dict(os.environ)
-    procs = [subprocess.Popen([sys.executable, '-m', 'bcg_nodes.cli', 'node', name, '--ros-args',
-                               '-p', 'qos_depth:=2000'], env=env, stderr=subprocess.PIPE,
-                              text=True)
-             for name in ('aorta', 'body', 'wave_analysis')]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                '-m',
+                'bcg_nodes.cli',
+                'node',
+                name,
+                '--ros-args',
+                '-p',
+                'qos_depth:=2000',
+            ],
+            env=env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name in ('aorta', 'body', 'wave_analysis')
+    ]
     try:
-        params = {'bp_playback': {'bag': str(bp_bag), 'rate': 0.0, 'pace_topics': [LIMB],
-                                  'max_ahead_s': 2.0, 'wait_for_subscribers': 3}}
+        params = {
+            'bp_playback': {
+                'bag': str(bp_bag),
+                'rate': 0.0,
+                'pace_topics': [LIMB],
+                'max_ahead_s': 2.0,
+                'wait_for_subscribers': 3,
+            }
+        }
         with Graph(nodes=('bp_playback',), params=params) as g:
-            assert g.spin_until(lambda: all(g._collector.count_publishers(t) >= 1
-                                            for t in (FORCE, LIMB, BEATS)), timeout=30)
+            assert g.spin_until(
+                lambda: all(g._collector.count_publishers(t) >= 1 for t in (FORCE, LIMB, BEATS)),
+                timeout=30,
+            )
             g.spin_until(lambda: len(g.messages[BEATS]) >= len(records), timeout=90)
         assert_same_beats(g.messages[BEATS], records)
     finally:

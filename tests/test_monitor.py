@@ -17,34 +17,54 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from msgsamples import spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
-from msgsamples import spin_until
 from bcg_nodes.bags import BEATS, LIMB, PRESSURE
-from bcg_nodes.monitoring import (GraphMonitor, TopicStats, beat_summary, format_table,
-                                  percentile, to_json_line)
+from bcg_nodes.monitoring import (
+    GraphMonitor,
+    TopicStats,
+    beat_summary,
+    format_table,
+    percentile,
+    to_json_line,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 MS = 1_000_000
 T0 = 1_000 * 1_000_000_000  # an arbitrary clock origin (ns)
 
 
-def chunk_stream(stats: TopicStats, indices, *, period_ms: int = 50, n: int = 50,
-                 latency_ms: float = 2.0, t0: int = T0) -> int:
+def chunk_stream(
+    stats: TopicStats,
+    indices,
+    *,
+    period_ms: int = 50,
+    n: int = 50,
+    latency_ms: float = 2.0,
+    t0: int = T0,
+) -> int:
     """Feed chunks with the given first indices, one per period; return the last receive time."""
     t = t0
     for k, first in enumerate(indices):
         t = t0 + k * period_ms * MS
-        stats.add(t, stamp_ns=t - round(latency_ms * MS), nbytes=1000, first_sample_index=first,
-                  samples=n, sample_rate=1000.0)
+        stats.add(
+            t,
+            stamp_ns=t - round(latency_ms * MS),
+            nbytes=1000,
+            first_sample_index=first,
+            samples=n,
+            sample_rate=1000.0,
+        )
     return t
 
 
 # --- TopicStats, pure ------------------------------------------------------------------
+
 
 def test_percentile_matches_numpy():
     rng = np.random.default_rng(3)
@@ -96,8 +116,13 @@ def test_continuity_counts_gaps_duplicates_reordering_and_restarts():
     # 0 50 | skip 100 | 150 200 200(dup) 250 | 100 arrives late | 300 | skip 350,400 | 450
     chunk_stream(stats, [0, 50, 150, 200, 200, 250, 100, 300, 450])
     s = stats.snapshot(T0 + 10 * 50 * MS)
-    assert (s['gaps'], s['missing_samples'], s['duplicates'], s['reordered'], s['restarts']) \
-        == (2, 100, 1, 1, 0)
+    assert (s['gaps'], s['missing_samples'], s['duplicates'], s['reordered'], s['restarts']) == (
+        2,
+        100,
+        1,
+        1,
+        0,
+    )
     # a chunk straddling the end of what was seen: a duplicate that also extends the stream
     stats.add(T0 + 11 * 50 * MS, stamp_ns=T0, first_sample_index=475, samples=50)
     stats.add(T0 + 12 * 50 * MS, stamp_ns=T0, first_sample_index=525, samples=50)
@@ -114,8 +139,9 @@ def test_continuity_counts_gaps_duplicates_reordering_and_restarts():
 
 
 def test_memory_stays_bounded_over_100k_updates():
-    stats = TopicStats('/bcg/limb', bm.LIMB_BCG_CHUNK, chunks=True, window_s=5.0,
-                       max_messages=1_000, max_holes=16)
+    stats = TopicStats(
+        '/bcg/limb', bm.LIMB_BCG_CHUNK, chunks=True, window_s=5.0, max_messages=1_000, max_holes=16
+    )
     index = 0
 
     def feed(start: int, count: int) -> None:
@@ -143,6 +169,7 @@ def test_memory_stays_bounded_over_100k_updates():
 
 # --- beats, diagnostics, rendering -------------------------------------------------------
 
+
 def test_beat_summary_converts_to_display_units(samples):
     beat = samples[bm.BEAT_FEATURES]
     b = beat_summary(beat)
@@ -168,9 +195,11 @@ def _snapshot_with_everything(samples) -> dict:
     monitor.add_beat(BEATS, T0, samples[bm.BEAT_FEATURES])
     store = bm.typestore().types
     status = store['diagnostic_msgs/msg/DiagnosticStatus'](
-        level=1, name='limb_bcg: /body', message='late input', hardware_id='/body', values=[])
-    monitor.add_diagnostics(T0, store['diagnostic_msgs/msg/DiagnosticArray'](
-        header=bm.make_header(0), status=[status]))
+        level=1, name='limb_bcg: /body', message='late input', hardware_id='/body', values=[]
+    )
+    monitor.add_diagnostics(
+        T0, store['diagnostic_msgs/msg/DiagnosticArray'](header=bm.make_header(0), status=[status])
+    )
     return monitor.snapshot(T0 + 120 * MS)  # 20 ms after the last chunk
 
 
@@ -196,45 +225,74 @@ def test_table_shows_topics_beat_and_statuses(samples):
     assert header[:4] == ['topic', 'type', 'msg/s', 'samples/s']
     row = next(line for line in lines if line.startswith(PRESSURE)).split()
     # topic type msg/s samples/s kB/s latency-p50 p99 gaps missing dup reord age
-    assert row == [PRESSURE, 'PressureChunk', '20.0', '1000', '20.0', '2.0', '2.0', '1', '50',
-                   '0', '0', '0.0']
+    assert row == [
+        PRESSURE,
+        'PressureChunk',
+        '20.0',
+        '1000',
+        '20.0',
+        '2.0',
+        '2.0',
+        '1',
+        '50',
+        '0',
+        '0',
+        '0.0',
+    ]
     assert 'BeatFeatures (BE)' in text
     assert 'last beat on /bcg/beats: #42' in text and 'missing: wrist L' in text
     assert any('µm' in line and line.strip().startswith('scale') for line in lines)
-    assert any(line.split()[:2] == ['WARN', 'limb_bcg:'] and 'late input' in line
-               for line in lines)
+    assert any(line.split()[:2] == ['WARN', 'limb_bcg:'] and 'late input' in line for line in lines)
 
 
 # --- the node over DDS ------------------------------------------------------------------
 
+
 def _chunk(msgtype: str, node: Node, first: int, n: int = 50):
     stamp = node.get_clock().now().nanoseconds
     names = bm.chunk_signal_names(msgtype)
-    return bm.to_rclpy(bm.make_chunk(msgtype, stamp_ns=stamp, sample_rate=1000.0,
-                                     first_sample_index=first,
-                                     **{k: np.zeros(n) for k in names}))
+    return bm.to_rclpy(
+        bm.make_chunk(
+            msgtype,
+            stamp_ns=stamp,
+            sample_rate=1000.0,
+            first_sample_index=first,
+            **{k: np.zeros(n) for k in names},
+        )
+    )
 
 
 def _diagnostics(node: Node):
-    msg = DiagnosticArray(status=[DiagnosticStatus(level=DiagnosticStatus.WARN,
-                                                   name='limb_bcg: /fake_body',
-                                                   message='testing', hardware_id='/fake_body')])
+    msg = DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                level=DiagnosticStatus.WARN,
+                name='limb_bcg: /fake_body',
+                message='testing',
+                hardware_id='/fake_body',
+            )
+        ]
+    )
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
 
 
 def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, samples):
     from bcg_nodes.nodes.monitor import MonitorNode
+
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
     talker = Node('monitor_test_talker', context=context)
     pubs = {
-        PRESSURE: talker.create_publisher(type(_chunk(bm.PRESSURE_CHUNK, talker, 0)), PRESSURE,
-                                          reliable),
-        LIMB: talker.create_publisher(type(_chunk(bm.LIMB_BCG_CHUNK, talker, 0)), LIMB,
-                                      best_effort),
-        BEATS: talker.create_publisher(type(bm.to_rclpy(samples[bm.BEAT_FEATURES])), BEATS,
-                                       reliable),
+        PRESSURE: talker.create_publisher(
+            type(_chunk(bm.PRESSURE_CHUNK, talker, 0)), PRESSURE, reliable
+        ),
+        LIMB: talker.create_publisher(
+            type(_chunk(bm.LIMB_BCG_CHUNK, talker, 0)), LIMB, best_effort
+        ),
+        BEATS: talker.create_publisher(
+            type(bm.to_rclpy(samples[bm.BEAT_FEATURES])), BEATS, reliable
+        ),
         '/diagnostics': talker.create_publisher(DiagnosticArray, '/diagnostics', 10),
     }
     monitor = MonitorNode(context=context, parameter_overrides=[Parameter('window_s', value=10.0)])
@@ -242,9 +300,11 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
     executor.add_node(talker)
     executor.add_node(monitor)
     try:
-        assert spin_until(executor, lambda: all(p.get_subscription_count() >= 1
-                                                 for p in pubs.values()), timeout=10.0), \
-            {t: p.get_subscription_count() for t, p in pubs.items()}
+        assert spin_until(
+            executor,
+            lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()),
+            timeout=10.0,
+        ), {t: p.get_subscription_count() for t, p in pubs.items()}
         beat = bm.to_rclpy(samples[bm.BEAT_FEATURES])
         ticks, period = 50, 0.05  # 20 Hz for 2.5 s
         start = time.monotonic()
@@ -263,9 +323,14 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
             deadline = start + (k + 1) * period
             while (left := deadline - time.monotonic()) > 0:
                 executor.spin_once(timeout_sec=left)
-        assert spin_until(executor, lambda: monitor.snapshot()['topics'][PRESSURE]['messages']
-                           >= ticks and monitor.snapshot()['beats'].get(BEATS, {})
-                           .get('beat_index') == 4, timeout=3.0)
+        assert spin_until(
+            executor,
+            lambda: (
+                monitor.snapshot()['topics'][PRESSURE]['messages'] >= ticks
+                and monitor.snapshot()['beats'].get(BEATS, {}).get('beat_index') == 4
+            ),
+            timeout=3.0,
+        )
         snap = monitor.snapshot()
     finally:
         executor.shutdown()
@@ -278,8 +343,13 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
     assert bp['rate_hz'] == pytest.approx(20.0, rel=0.2)
     assert bp['samples_per_s'] == pytest.approx(1000.0, rel=0.2)
     assert bp['sample_rate_hz'] == 1000.0
-    assert (bp['gaps'], bp['missing_samples'], bp['duplicates'], bp['reordered'],
-            bp['restarts']) == (1, 50, 1, 0, 0)
+    assert (
+        bp['gaps'],
+        bp['missing_samples'],
+        bp['duplicates'],
+        bp['reordered'],
+        bp['restarts'],
+    ) == (1, 50, 1, 0, 0)
     assert 0 <= bp['latency_ms_p50'] <= bp['latency_ms_p99'] < 250.0
 
     limb = snap['topics'][LIMB]  # a best-effort publisher is seen: subscribed best effort
@@ -291,8 +361,17 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
     b = snap['beats'][BEATS]
     want = beat_summary(samples[bm.BEAT_FEATURES])
     assert b['beat_index'] == 4
-    for key in ('scale_ij_ms', 'scale_jk_ms', 'scale_ij_um', 'scale_jk_um', 'wrist_jk_ms',
-                'wrist_jk_mm_s2', 'onset_time_s', 'valid', 'invalid_reason'):
+    for key in (
+        'scale_ij_ms',
+        'scale_jk_ms',
+        'scale_ij_um',
+        'scale_jk_um',
+        'wrist_jk_ms',
+        'wrist_jk_mm_s2',
+        'onset_time_s',
+        'valid',
+        'invalid_reason',
+    ):
         assert b[key] == pytest.approx(want[key]), key
     assert snap['topics'][BEATS]['rate_hz'] == pytest.approx(2.0, rel=0.2)
 
@@ -305,11 +384,16 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
 
 def test_monitor_parameters_file_explicit_topics_and_updates(context):
     from bcg_nodes.nodes.monitor import MonitorNode
+
     config = ROOT / 'ros_ws/src/limb_bcg/config/monitor.yaml'
     node = MonitorNode(context=context, cli_args=['--ros-args', '--params-file', str(config)])
     try:
-        assert [node.param(p) for p in ('topics', 'window_s', 'refresh_s', 'json')] \
-            == [['*'], 5.0, 1.0, False]
+        assert [node.param(p) for p in ('topics', 'window_s', 'refresh_s', 'json')] == [
+            ['*'],
+            5.0,
+            1.0,
+            False,
+        ]
         assert node.snapshot()['topics'].keys() == {'/diagnostics'}
         assert not node.set_parameters([Parameter('window_s', value=-1.0)])[0].successful
         assert node.set_parameters([Parameter('window_s', value=3.0)])[0].successful
@@ -317,12 +401,16 @@ def test_monitor_parameters_file_explicit_topics_and_updates(context):
     finally:
         node.destroy_node()
     # named topics: the bag-convention ones are watched at once, under a namespace too
-    node = MonitorNode(context=context, parameter_overrides=[
-        Parameter('topics', value=['/subject_01/bp/aortic', BEATS])])
+    node = MonitorNode(
+        context=context,
+        parameter_overrides=[Parameter('topics', value=['/subject_01/bp/aortic', BEATS])],
+    )
     try:
         topics = node.snapshot()['topics']
         assert {t: s['type'] for t, s in topics.items()} == {
-            '/subject_01/bp/aortic': bm.PRESSURE_CHUNK, BEATS: bm.BEAT_FEATURES}
+            '/subject_01/bp/aortic': bm.PRESSURE_CHUNK,
+            BEATS: bm.BEAT_FEATURES,
+        }
     finally:
         node.destroy_node()
     with pytest.raises(ValueError, match='topics'):
@@ -331,18 +419,33 @@ def test_monitor_parameters_file_explicit_topics_and_updates(context):
 
 def test_monitor_process_prints_json_lines_while_the_graph_publishes(context):
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'bcg_nodes.nodes.monitor', '--ros-args', '-p', 'json:=true',
-         '-p', 'refresh_s:=0.5'], cwd=ROOT, env=os.environ.copy(), stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            '-m',
+            'bcg_nodes.nodes.monitor',
+            '--ros-args',
+            '-p',
+            'json:=true',
+            '-p',
+            'refresh_s:=0.5',
+        ],
+        cwd=ROOT,
+        env=os.environ.copy(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines: queue.Queue[str] = queue.Queue()
-    reader = threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout],
-                              daemon=True)
+    reader = threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True)
     reader.start()
     talker = Node('monitor_test_process_talker', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(talker)
-    pub = talker.create_publisher(type(_chunk(bm.PRESSURE_CHUNK, talker, 0)), PRESSURE,
-                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    pub = talker.create_publisher(
+        type(_chunk(bm.PRESSURE_CHUNK, talker, 0)),
+        PRESSURE,
+        QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+    )
     seen: list[dict] = []
     try:
         deadline, k = time.monotonic() + 25.0, 0
@@ -356,8 +459,10 @@ def test_monitor_process_prints_json_lines_while_the_graph_publishes(context):
             if last and last['messages'] >= 20 and last['rate_hz'] is not None:
                 break
         else:
-            pytest.fail(f'no JSON line with {PRESSURE} traffic; rc={proc.poll()}, '
-                        f'{len(seen)} lines, stderr: {proc.stderr.read() if proc.poll() else ""}')
+            pytest.fail(
+                f'no JSON line with {PRESSURE} traffic; rc={proc.poll()}, '
+                f'{len(seen)} lines, stderr: {proc.stderr.read() if proc.poll() else ""}'
+            )
     finally:
         executor.shutdown()
         talker.destroy_node()

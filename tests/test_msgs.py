@@ -6,10 +6,10 @@ import re
 
 import numpy as np
 import pytest
+from msgsamples import cdr, cdr_padding
 from rclpy.serialization import deserialize_message, serialize_message
 
 import bcg_msgs_py as bm
-from msgsamples import cdr, cdr_padding
 
 
 def test_every_type_has_a_sample(samples):
@@ -60,8 +60,9 @@ def test_chunk_arrays_exact_for_both_flavours(samples, msgtype):
 
 def test_special_values_survive():
     values = np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, 1.7976931348623157e308])
-    msg = bm.make_chunk(bm.FORCE_CHUNK, stamp_ns=0, sample_rate=125.0, first_sample_index=0,
-                        force=values)
+    msg = bm.make_chunk(
+        bm.FORCE_CHUNK, stamp_ns=0, sample_rate=125.0, first_sample_index=0, force=values
+    )
     back = bm.from_rclpy(bm.to_rclpy(msg))
     assert back.force.tobytes() == values.tobytes()
 
@@ -75,6 +76,7 @@ def test_missing_wave_keeps_nan_and_reason(samples):
 
 def test_constants():
     from bcg_msgs.msg import Wave
+
     assert (Wave.PEAK, Wave.VALLEY) == (1, -1)
     cls = bm.typestore().types[bm.WAVE]
     assert (cls.PEAK, cls.VALLEY) == (1, -1)
@@ -84,7 +86,10 @@ def test_chunk_names():
     assert bm.chunk_signal_names(bm.PRESSURE_CHUNK) == ('p0_inlet', 'p1_arch', 'p2_outlet')
     assert bm.chunk_signal_names(bm.FORCE_CHUNK) == ('force',)
     assert bm.chunk_signal_names(bm.LIMB_BCG_CHUNK) == (
-        'scale_displacement', 'wrist_displacement', 'wrist_acceleration')
+        'scale_displacement',
+        'wrist_displacement',
+        'wrist_acceleration',
+    )
     with pytest.raises(KeyError, match='not a chunk type'):
         bm.chunk_signal_names(bm.WAVE)
 
@@ -100,14 +105,17 @@ def test_stamp_and_header():
         bm.make_header(1.5)
 
 
-@pytest.mark.parametrize('kwargs, match', [
-    (dict(force=np.zeros(3), extra=np.zeros(3)), 'unknown: extra'),
-    (dict(), 'missing: force'),
-    (dict(force=np.zeros((2, 2))), r'1-D array.*\(2, 2\)'),
-    (dict(force=np.zeros(3), sample_rate=0.0), 'sample_rate must be'),
-    (dict(force=np.zeros(3), sample_rate=float('nan')), 'sample_rate must be'),
-    (dict(force=np.zeros(3), first_sample_index=-4), 'first_sample_index must be'),
-])
+@pytest.mark.parametrize(
+    'kwargs, match',
+    [
+        (dict(force=np.zeros(3), extra=np.zeros(3)), 'unknown: extra'),
+        (dict(), 'missing: force'),
+        (dict(force=np.zeros((2, 2))), r'1-D array.*\(2, 2\)'),
+        (dict(force=np.zeros(3), sample_rate=0.0), 'sample_rate must be'),
+        (dict(force=np.zeros(3), sample_rate=float('nan')), 'sample_rate must be'),
+        (dict(force=np.zeros(3), first_sample_index=-4), 'first_sample_index must be'),
+    ],
+)
 def test_make_chunk_rejects_bad_input(kwargs, match):
     args = dict(stamp_ns=0, sample_rate=100.0, first_sample_index=0) | kwargs
     with pytest.raises(ValueError, match=match):
@@ -116,18 +124,28 @@ def test_make_chunk_rejects_bad_input(kwargs, match):
 
 def test_make_chunk_rejects_unequal_lengths():
     with pytest.raises(ValueError, match='equal lengths'):
-        bm.make_chunk(bm.PRESSURE_CHUNK, stamp_ns=0, sample_rate=100.0, first_sample_index=0,
-                      p0_inlet=np.zeros(3), p1_arch=np.zeros(3), p2_outlet=np.zeros(4))
+        bm.make_chunk(
+            bm.PRESSURE_CHUNK,
+            stamp_ns=0,
+            sample_rate=100.0,
+            first_sample_index=0,
+            p0_inlet=np.zeros(3),
+            p1_arch=np.zeros(3),
+            p2_outlet=np.zeros(4),
+        )
 
 
 def test_msg_files_are_the_source_of_truth():
     """The typestore is built from the .msg files, and rclpy's types agree with them."""
     from bcg_msgs.msg import BeatFeatures, PressureChunk
+
     assert bm.msg_dir().name == 'msg'
     assert set(PressureChunk.get_fields_and_field_types()) == {
-        name for name, _ in bm.typestore().fielddefs[bm.PRESSURE_CHUNK][1]}
+        name for name, _ in bm.typestore().fielddefs[bm.PRESSURE_CHUNK][1]
+    }
     assert set(BeatFeatures.get_fields_and_field_types()) == {
-        name for name, _ in bm.typestore().fielddefs[bm.BEAT_FEATURES][1]}
+        name for name, _ in bm.typestore().fielddefs[bm.BEAT_FEATURES][1]
+    }
 
 
 @pytest.mark.parametrize('msgtype', bm.MSG_TYPES)
@@ -138,8 +156,14 @@ def test_every_field_is_commented(msgtype):
         if code and '=' not in code:  # a field, not a constant
             assert '#' in line and line.split('#', 1)[1].strip(), f'{msgtype}: {line!r}'
     text = bm.msg_text(msgtype)
-    for unit_field in ('p0_inlet', 'force ', 'scale_displacement', 'wrist_acceleration',
-                       'time_after_onset', 'sample_rate'):
+    for unit_field in (
+        'p0_inlet',
+        'force ',
+        'scale_displacement',
+        'wrist_acceleration',
+        'time_after_onset',
+        'sample_rate',
+    ):
         for line in text.splitlines():
             words = line.split('#')[0].split()
             if words[1:2] == [unit_field.strip()] and words[0].startswith('float64'):

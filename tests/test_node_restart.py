@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from msgsamples import assert_same_beat
 
 import bcg_msgs_py as bm
 from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE
@@ -67,18 +68,17 @@ from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
-from msgsamples import assert_same_beat
 
 FS = 500.0
 SECONDS = 72.0
 CHUNK = 50
-START_NS = 1_000_000_000          # stamp of sample 0
-KILL_AT = round(20.0 * FS)        # samples confirmed downstream before the kill
-IN_FLIGHT = round(0.5 * FS)       # published without waiting, just before the kill
-SETTLE_S = 3.0                    # the body filter's start-up transient (see above)
+START_NS = 1_000_000_000  # stamp of sample 0
+KILL_AT = round(20.0 * FS)  # samples confirmed downstream before the kill
+IN_FLIGHT = round(0.5 * FS)  # published without waiting, just before the kill
+SETTLE_S = 3.0  # the body filter's start-up transient (see above)
 TIME_TOL_S = 1e-4
 AMPLITUDE_TOL = 1e-3
-TRANSIENT_TIME_TOL_S = 3e-3       # beats in the first SETTLE_S s after the restart
+TRANSIENT_TIME_TOL_S = 3e-3  # beats in the first SETTLE_S s after the restart
 TRANSIENT_AMPLITUDE_TOL = 0.05
 TIMEOUT = 60.0
 
@@ -88,10 +88,12 @@ OUTPUTS = {'aorta': (FORCE,), 'body': (LIMB,), 'wave_analysis': (BEATS,)}
 
 # --- data and references -------------------------------------------------------------------
 
+
 @pytest.fixture(scope='module')
 def waves():
-    return bp.simulate(bp.Subject(), FS, SECONDS, first_onset=0.3,
-                       variability=bp.Variability.typical(), rng=3)
+    return bp.simulate(
+        bp.Subject(), FS, SECONDS, first_onset=0.3, variability=bp.Variability.typical(), rng=3
+    )
 
 
 @pytest.fixture(scope='module')
@@ -114,7 +116,7 @@ def analyse_streams(p0_segments, limb_segments, force_segments, fs=FS):
         records += a.add_force(lo, f)
     for lo, p0 in sorted(p0_segments.items()):
         for i in range(0, p0.size, CHUNK):
-            records += a.add_pressure(lo + i, p0[i:i + CHUNK])
+            records += a.add_pressure(lo + i, p0[i : i + CHUNK])
     return records + a.flush()
 
 
@@ -146,6 +148,7 @@ def span(beat):
 
 # --- the rig: a graph here, one node as a process ------------------------------------------
 
+
 @dataclass
 class NodeProcess:
     name: str
@@ -166,17 +169,18 @@ class Rig:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+
         self.g, self.w, self.tmp = graph, waves, tmp_path
         self.n = waves.n_samples
         self.probe = Node('restart_probe', context=graph.context)
         self.feeder = self.probe.create_publisher(
-            PressureChunk, PRESSURE, QoSProfile(depth=10000,
-                                                reliability=ReliabilityPolicy.RELIABLE))
+            PressureChunk, PRESSURE, QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.diagnostics: list[tuple[str, int, dict[str, str]]] = []
         # created last: once a new process' diagnostics arrive, it has matched every reader
         self.probe.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
         graph.executor.add_node(self.probe)
-        self.next = 0                      # index of the next pressure sample to publish
+        self.next = 0  # index of the next pressure sample to publish
         self.procs: list[NodeProcess] = []
 
     def _on_diag(self, msg) -> None:
@@ -206,11 +210,19 @@ class Rig:
 
     def _publish_next(self) -> None:
         from bcg_nodes.nodes.common import chunk_message
+
         i, w = self.next, self.w
-        self.feeder.publish(chunk_message(
-            bm.PRESSURE_CHUNK, stamp_ns=START_NS + round(i / FS * 1e9), sample_rate=FS,
-            first_sample_index=i, p0_inlet=w.p0[i:i + CHUNK], p1_arch=w.p1[i:i + CHUNK],
-            p2_outlet=w.p2[i:i + CHUNK]))
+        self.feeder.publish(
+            chunk_message(
+                bm.PRESSURE_CHUNK,
+                stamp_ns=START_NS + round(i / FS * 1e9),
+                sample_rate=FS,
+                first_sample_index=i,
+                p0_inlet=w.p0[i : i + CHUNK],
+                p1_arch=w.p1[i : i + CHUNK],
+                p2_outlet=w.p2[i : i + CHUNK],
+            )
+        )
         self.next = min(i + CHUNK, self.n)
 
     def play(self, upto: int, pace: str | None = None, ahead_s: float = 2.0) -> None:
@@ -218,8 +230,9 @@ class Rig:
         while self.next < min(upto, self.n):
             target = self.next - ahead_s * FS
             if pace is not None:
-                assert self.g.spin_until(lambda: self.end_of(pace) >= target, TIMEOUT), \
+                assert self.g.spin_until(lambda t=target: self.end_of(pace) >= t, TIMEOUT), (
                     f'{pace} stuck at {self.end_of(pace)}, want {target}'
+                )
             self._publish_next()
             self.g.executor.spin_once(timeout_sec=0)
 
@@ -238,10 +251,19 @@ class Rig:
 
     def end(self) -> None:
         from bcg_nodes.nodes.common import chunk_message
+
         empty = np.empty(0)
-        self.feeder.publish(chunk_message(
-            bm.PRESSURE_CHUNK, stamp_ns=START_NS + round(self.n / FS * 1e9), sample_rate=FS,
-            first_sample_index=self.n, p0_inlet=empty, p1_arch=empty, p2_outlet=empty))
+        self.feeder.publish(
+            chunk_message(
+                bm.PRESSURE_CHUNK,
+                stamp_ns=START_NS + round(self.n / FS * 1e9),
+                sample_rate=FS,
+                first_sample_index=self.n,
+                p0_inlet=empty,
+                p1_arch=empty,
+                p2_outlet=empty,
+            )
+        )
 
     # -- node processes -------------------------------------------------------------------
 
@@ -249,12 +271,16 @@ class Rig:
         """The publishers in this process on a topic (the pressure source, graph nodes)."""
         if topic == PRESSURE:
             return [self.feeder]
-        return [p for node in self.g.nodes.values() for p in node.publishers
-                if p.topic_name == topic]
+        return [
+            p for node in self.g.nodes.values() for p in node.publishers if p.topic_name == topic
+        ]
 
     def _gids(self, topic: str, readers: bool) -> set[tuple[int, ...]]:
-        get = (self.probe.get_subscriptions_info_by_topic if readers
-               else self.probe.get_publishers_info_by_topic)
+        get = (
+            self.probe.get_subscriptions_info_by_topic
+            if readers
+            else self.probe.get_publishers_info_by_topic
+        )
         return {tuple(i.endpoint_gid) for i in get(topic)}
 
     def start(self, name: str) -> NodeProcess:
@@ -263,9 +289,20 @@ class Rig:
         log = self.tmp / f'{name}-{len(self.procs)}.log'
         with log.open('w') as out:
             proc = subprocess.Popen(
-                [sys.executable, '-m', 'bcg_nodes.cli', 'node', name, '--ros-args',
-                 '-p', 'qos_depth:=2000'], env=dict(os.environ), stdout=out,
-                stderr=subprocess.STDOUT)
+                [
+                    sys.executable,
+                    '-m',
+                    'bcg_nodes.cli',
+                    'node',
+                    name,
+                    '--ros-args',
+                    '-p',
+                    'qos_depth:=2000',
+                ],
+                env=dict(os.environ),
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
         node = NodeProcess(name, proc, log, time.time_ns(), old)
         self.procs.append(node)
         return node
@@ -273,10 +310,10 @@ class Rig:
     def connected(self, node: NodeProcess) -> bool:
         """The new process' endpoints are matched both ways (see the module docstring)."""
         if node.proc.poll() is not None:
-            raise AssertionError(f'{node.name} exited with {node.proc.returncode}: '
-                                 f'{node.text()}')
-        if not any(h == '/' + node.name and stamp >= node.started_ns
-                   for h, stamp, _ in self.diagnostics):
+            raise AssertionError(f'{node.name} exited with {node.proc.returncode}: {node.text()}')
+        if not any(
+            h == '/' + node.name and stamp >= node.started_ns for h, stamp, _ in self.diagnostics
+        ):
             return False
         for topic in OUTPUTS[node.name]:
             if not self._gids(topic, False) - node.old_gids['out:' + topic]:
@@ -304,46 +341,62 @@ class Rig:
         assert node.proc.returncode == -signal.SIGKILL
 
     def last_diagnostics(self, node: NodeProcess) -> dict[str, str]:
-        mine = [v for h, stamp, v in self.diagnostics
-                if h == '/' + node.name and stamp >= node.started_ns]
+        mine = [
+            v
+            for h, stamp, v in self.diagnostics
+            if h == '/' + node.name and stamp >= node.started_ns
+        ]
         return mine[-1] if mine else {}
 
-    def restart_mid_stream(self, name: str, *, pace_before: str, pace_after: str,
-                           confirm: str) -> dict[str, Any]:
+    def restart_mid_stream(
+        self, name: str, *, pace_before: str, pace_after: str, confirm: str
+    ) -> dict[str, Any]:
         """Start ``name`` as a process, play to KILL_AT, SIGKILL it with chunks in flight,
         keep the pressure coming at real time, start a new one, play the rest."""
         first = self.start(name)
         t_up = self.wait_connected(first, live=False)
         self.play(KILL_AT, pace=pace_before)
         assert self.g.spin_until(lambda: self.end_of(confirm) >= KILL_AT - 4, TIMEOUT)
-        self.play(KILL_AT + IN_FLIGHT)               # no waiting: in flight at the kill
+        self.play(KILL_AT + IN_FLIGHT)  # no waiting: in flight at the kill
         self.kill(first)
         killed_at = self.next
         t0 = time.monotonic()
-        self.play_live_until(lambda: time.monotonic() - t0 > 0.3)   # the stream goes on
+        self.play_live_until(lambda: time.monotonic() - t0 > 0.3)  # the stream goes on
         beats_at_restart = len(self.g.messages.get(BEATS, []))
         second = self.start(name)
         t_restart = self.wait_connected(second, live=True)
-        restart = self.next                          # first sample after it was connected
+        restart = self.next  # first sample after it was connected
         self.play(self.n, pace=pace_after)
         self.end()
-        return dict(first=first, second=second, killed_at=killed_at, restart=restart,
-                    beats_at_restart=beats_at_restart, t_up=t_up, t_restart=t_restart,
-                    down_s=time.monotonic() - t0)
+        return dict(
+            first=first,
+            second=second,
+            killed_at=killed_at,
+            restart=restart,
+            beats_at_restart=beats_at_restart,
+            t_up=t_up,
+            t_restart=t_restart,
+            down_s=time.monotonic() - t0,
+        )
 
     def wait_ended(self, extra=lambda: True) -> None:
         """Until the limb stream's end marker and the last beats have come."""
+
         def done() -> bool:
             limb = self.g.messages.get(LIMB, [])
             if not any(_size(m) == 0 for m in limb[-2:]):
                 return False
             w = self.g.nodes.get('wave_analysis')
-            if w is not None and not (w.counters['ends_of_stream'] > 0 and len(
-                    self.g.messages.get(BEATS, [])) >= w.counters['beats']):
+            if w is not None and not (
+                w.counters['ends_of_stream'] > 0
+                and len(self.g.messages.get(BEATS, [])) >= w.counters['beats']
+            ):
                 return False
             return extra()
-        assert self.g.spin_until(done, TIMEOUT), {k: dict(v.counters)
-                                                  for k, v in self.g.nodes.items()}
+
+        assert self.g.spin_until(done, TIMEOUT), {
+            k: dict(v.counters) for k, v in self.g.nodes.items()
+        }
 
 
 def _size(msg) -> int:
@@ -353,8 +406,7 @@ def _size(msg) -> int:
 def _join(rig, topic):
     """The chunk stream received on a topic, joined by sample index."""
     msgs = [m for m in rig.g.messages.get(topic, []) if _size(m)]
-    msgtype = {PRESSURE: bm.PRESSURE_CHUNK, FORCE: bm.FORCE_CHUNK,
-               LIMB: bm.LIMB_BCG_CHUNK}[topic]
+    msgtype = {PRESSURE: bm.PRESSURE_CHUNK, FORCE: bm.FORCE_CHUNK, LIMB: bm.LIMB_BCG_CHUNK}[topic]
     return bm.join_chunks(msgs, topic=topic, msgtype=msgtype)
 
 
@@ -367,6 +419,7 @@ def rig_for(waves, tmp_path):
         rig = Rig(graph, waves, tmp_path)
         made.append(rig)
         return rig
+
     yield make
     for rig in made:
         try:
@@ -380,6 +433,7 @@ def _report(name, **values):
 
 
 # --- the common checks of a restarted aorta or body ----------------------------------------
+
 
 def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, flushed):
     """Limb stream, beats and their match with the uninterrupted run, for a restart of the
@@ -400,7 +454,8 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
     # every chunk, before and after, stamped at its first sample on the stream's time base
     for m in (*rig.g.messages[LIMB], *rig.g.messages.get(FORCE, [])):
         assert bm.stamp_to_ns(m.header.stamp) == START_NS + round(
-            int(m.first_sample_index) / FS * 1e9)
+            int(m.first_sample_index) / FS * 1e9
+        )
     # before the gap: the uninterrupted run; when the body saw the gap (aorta restart) it
     # flushed its 4-sample look-ahead, holding the last force (the core's flush)
     before = run_model(waves.p0[:s], waves.p1[:s], waves.p2[:s], FS) if flushed else sim
@@ -408,35 +463,43 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
     fresh = run_model(waves.p0[f:], waves.p1[f:], waves.p2[f:], FS)
     for name in ('scale_displacement', 'wrist_acceleration'):
         full = np.max(np.abs(getattr(sim, name)))
-        np.testing.assert_allclose(seg_a.signals[name], getattr(before, name)[:s], rtol=0,
-                                   atol=1e-12 * full)
-        np.testing.assert_allclose(seg_b.signals[name], getattr(fresh, name), rtol=0,
-                                   atol=1e-12 * full)
+        np.testing.assert_allclose(
+            seg_a.signals[name], getattr(before, name)[:s], rtol=0, atol=1e-12 * full
+        )
+        np.testing.assert_allclose(
+            seg_b.signals[name], getattr(fresh, name), rtol=0, atol=1e-12 * full
+        )
         # and converged to the uninterrupted run once the start-up transient has decayed
         settled = round(SETTLE_S * FS)
-        err = np.max(np.abs(seg_b.signals[name][settled:] - getattr(sim, name)[f + settled:]))
+        err = np.max(np.abs(seg_b.signals[name][settled:] - getattr(sim, name)[f + settled :]))
         assert err <= 1e-3 * full, (name, err / full)
         ctx[f'{name}_err_after_settle'] = f'{err / full:.1e}'
     # beats: the core's analyzer on the same interrupted streams gives the same beats
-    limb_segments = {seg.first_sample_index: (seg.signals['scale_displacement'],
-                                              seg.signals['wrist_acceleration'])
-                     for seg in limb.segments}
+    limb_segments = {
+        seg.first_sample_index: (
+            seg.signals['scale_displacement'],
+            seg.signals['wrist_acceleration'],
+        )
+        for seg in limb.segments
+    }
     expected = analyse_streams({0: waves.p0}, limb_segments, force_segments)
     beats = rig.g.messages[BEATS]
-    assert len(beats) == len(expected) == len(records)       # the pressure never stopped
+    assert len(beats) == len(expected) == len(records)  # the pressure never stopped
     for msg, rec in zip(beats, expected):
         assert_same_beat(msg, rec)
     # beats over the missing samples are invalid, the gap named; those starting within
     # SETTLE_S after it are invalid as 'settling' (the body filter restarted at rest: the
     # analyzer's settle_s); all others valid
     touching = [b for b in beats if span(b)[0] < f and span(b)[1] > s]
-    assert touching and all(not b.valid and 'gap in the' in b.invalid_reason
-                            for b in touching), [(b.onset_sample_index, b.invalid_reason)
-                                                 for b in touching]
-    settling = [b for b in beats if b not in touching
-                and f <= b.onset_sample_index < f + SETTLE_S * FS]
-    assert settling and all(not b.valid and 'limb BCG settling after the gap'
-                            in b.invalid_reason for b in settling)
+    assert touching and all(not b.valid and 'gap in the' in b.invalid_reason for b in touching), [
+        (b.onset_sample_index, b.invalid_reason) for b in touching
+    ]
+    settling = [
+        b for b in beats if b not in touching and f <= b.onset_sample_index < f + SETTLE_S * FS
+    ]
+    assert settling and all(
+        not b.valid and 'limb BCG settling after the gap' in b.invalid_reason for b in settling
+    )
     assert all(b.valid for b in beats if b not in touching and b not in settling)
     # before the gap: the uninterrupted run's beats exactly (those not reading the flushed
     # 4-sample look-ahead of a stopped filter)
@@ -450,27 +513,30 @@ def check_bcg_restart(rig, waves, offline, limb, force_segments, gap, ctx, *, fl
     after = [(m, r) for m, r in zip(beats, records) if m.onset_sample_index >= f]
     assert len(after) >= 40
     first_dev = deviation(*after[0])
-    transient = [deviation(m, r) for m, r in after
-                 if m.onset_sample_index < f + SETTLE_S * FS]
-    settled = [deviation(m, r) for m, r in after
-               if m.onset_sample_index >= f + SETTLE_S * FS]
+    transient = [deviation(m, r) for m, r in after if m.onset_sample_index < f + SETTLE_S * FS]
+    settled = [deviation(m, r) for m, r in after if m.onset_sample_index >= f + SETTLE_S * FS]
     assert max(dt for dt, _ in settled) <= TIME_TOL_S
     assert max(da for _, da in settled) <= AMPLITUDE_TOL
     # even in the transient (flagged invalid) the beats stay close
     assert max(dt for dt, _ in transient) <= TRANSIENT_TIME_TOL_S
     assert max(da for _, da in transient) <= TRANSIENT_AMPLITUDE_TOL
-    ctx.update(beats=len(beats), invalid=len(touching), settling=len(settling),
-               valid=sum(b.valid for b in beats),
-               valid_after_restart=len(after),
-               first_beat_after_restart=f'{first_dev[0] * 1e3:.3f} ms / {first_dev[1]:.2%}',
-               transient_max=f'{max(dt for dt, _ in transient) * 1e3:.3f} ms / '
-                             f'{max(da for _, da in transient):.2%}',
-               settled_max=f'{max(dt for dt, _ in settled) * 1e3:.2e} ms / '
-                           f'{max(da for _, da in settled):.1e}')
+    ctx.update(
+        beats=len(beats),
+        invalid=len(touching),
+        settling=len(settling),
+        valid=sum(b.valid for b in beats),
+        valid_after_restart=len(after),
+        first_beat_after_restart=f'{first_dev[0] * 1e3:.3f} ms / {first_dev[1]:.2%}',
+        transient_max=f'{max(dt for dt, _ in transient) * 1e3:.3f} ms / '
+        f'{max(da for _, da in transient):.2%}',
+        settled_max=f'{max(dt for dt, _ in settled) * 1e3:.2e} ms / '
+        f'{max(da for _, da in settled):.1e}',
+    )
     return beats
 
 
 # --- the cases -----------------------------------------------------------------------------
+
 
 def test_aorta_process_killed_and_restarted(rig_for, waves, offline):
     """SIGKILL of the aorta process mid-stream: one counted force gap at the body and the wave
@@ -495,14 +561,22 @@ def test_aorta_process_killed_and_restarted(rig_for, waves, offline):
     force_segments = {seg.first_sample_index: seg.signals['force'] for seg in force.segments}
     check_bcg_restart(rig, waves, offline, limb, force_segments, (s, f), ctx, flushed=True)
     # the new aorta is a fresh stream to itself: no gap of its own
-    assert rig.g.spin_until(lambda: int(rig.last_diagnostics(ctx['second']).get(
-        'pressure_end_markers', 0)) >= 1, TIMEOUT)
+    assert rig.g.spin_until(
+        lambda: int(rig.last_diagnostics(ctx['second']).get('pressure_end_markers', 0)) >= 1,
+        TIMEOUT,
+    )
     new = rig.last_diagnostics(ctx['second'])
     assert 'pressure_gaps' not in new and int(new['force_samples']) == waves.n_samples - f
-    _report('aorta', gap=f'{s}-{f} ({missing} samples, {missing / FS:.2f} s)',
-            body_force_gaps=body['force_gaps'], wave_force_gaps=wave['force_gaps'],
-            wave_limb_gaps=wave['limb_gaps'], restart_index=f, connected_at=ctx['restart'],
-            **{k: v for k, v in ctx.items() if k not in ('first', 'second')})
+    _report(
+        'aorta',
+        gap=f'{s}-{f} ({missing} samples, {missing / FS:.2f} s)',
+        body_force_gaps=body['force_gaps'],
+        wave_force_gaps=wave['force_gaps'],
+        wave_limb_gaps=wave['limb_gaps'],
+        restart_index=f,
+        connected_at=ctx['restart'],
+        **{k: v for k, v in ctx.items() if k not in ('first', 'second')},
+    )
 
 
 def test_body_process_killed_and_restarted(rig_for, waves, offline):
@@ -524,14 +598,20 @@ def test_body_process_killed_and_restarted(rig_for, waves, offline):
     assert wave['force_gaps'] == 0 and wave['pressure_gaps'] == 0
     check_bcg_restart(rig, waves, offline, limb, {0: sim.force}, (s, f), ctx, flushed=False)
     # the new body: a fresh stream from its first force chunk, no gap of its own
-    assert rig.g.spin_until(lambda: int(rig.last_diagnostics(ctx['second']).get(
-        'force_end_markers', 0)) >= 1, TIMEOUT)
+    assert rig.g.spin_until(
+        lambda: int(rig.last_diagnostics(ctx['second']).get('force_end_markers', 0)) >= 1, TIMEOUT
+    )
     new = rig.last_diagnostics(ctx['second'])
     assert 'force_gaps' not in new and int(new['limb_samples']) == waves.n_samples - f
     assert int(new['force_samples']) == waves.n_samples - f
-    _report('body', gap=f'{s}-{f} ({missing} samples, {missing / FS:.2f} s)',
-            wave_limb_gaps=wave['limb_gaps'], wave_force_gaps=wave['force_gaps'],
-            restart_index=f, **{k: v for k, v in ctx.items() if k not in ('first', 'second')})
+    _report(
+        'body',
+        gap=f'{s}-{f} ({missing} samples, {missing / FS:.2f} s)',
+        wave_limb_gaps=wave['limb_gaps'],
+        wave_force_gaps=wave['force_gaps'],
+        restart_index=f,
+        **{k: v for k, v in ctx.items() if k not in ('first', 'second')},
+    )
 
 
 def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
@@ -543,18 +623,19 @@ def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
     sim, records = offline
     n = waves.n_samples
     rig = rig_for(('aorta', 'body'), (LIMB, BEATS))
-    ctx = rig.restart_mid_stream('wave_analysis', pace_before=LIMB, pace_after=LIMB,
-                                 confirm=LIMB)
+    ctx = rig.restart_mid_stream('wave_analysis', pace_before=LIMB, pace_after=LIMB, confirm=LIMB)
     second = ctx['second']
     k = ctx['beats_at_restart']
 
     def new_done() -> bool:
         d = rig.last_diagnostics(second)
-        return int(d.get('ends_of_stream', 0)) >= 1 and \
-            len(rig.g.messages.get(BEATS, [])) - k >= int(d['beats'])
+        return int(d.get('ends_of_stream', 0)) >= 1 and len(
+            rig.g.messages.get(BEATS, [])
+        ) - k >= int(d['beats'])
+
     rig.wait_ended(new_done)
     limb = _join(rig, LIMB)
-    assert limb.gaps == [] and limb.n_samples == n          # upstream never noticed
+    assert limb.gaps == [] and limb.n_samples == n  # upstream never noticed
     beats = rig.g.messages[BEATS]
     old, new = beats[:k], beats[k:]
     by_onset = {r.onset_sample_index: r for r in records}
@@ -569,10 +650,15 @@ def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
     starts = {s: n - int(d[f'{s}_samples']) for s in ('pressure', 'limb', 'force')}
     assert all(KILL_AT < v <= ctx['restart'] for v in starts.values()), (starts, ctx)
     expected = analyse_streams(
-        {starts['pressure']: waves.p0[starts['pressure']:]},
-        {starts['limb']: (sim.scale_displacement[starts['limb']:],
-                          sim.wrist_acceleration[starts['limb']:])},
-        {starts['force']: sim.force[starts['force']:]})
+        {starts['pressure']: waves.p0[starts['pressure'] :]},
+        {
+            starts['limb']: (
+                sim.scale_displacement[starts['limb'] :],
+                sim.wrist_acceleration[starts['limb'] :],
+            )
+        },
+        {starts['force']: sim.force[starts['force'] :]},
+    )
     assert len(new) == len(expected) == int(d['beats'])
     for msg, rec in zip(new, expected):
         assert_same_beat(msg, rec)
@@ -580,8 +666,9 @@ def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
     assert [b.beat_index for b in new] == list(range(len(new)))
     assert new[0].onset_sample_index >= starts['pressure']
     invalid = [b for b in new if not b.valid]
-    assert all('starts after this beat begins' in b.invalid_reason for b in invalid), \
-        [b.invalid_reason for b in invalid]
+    assert all('starts after this beat begins' in b.invalid_reason for b in invalid), [
+        b.invalid_reason for b in invalid
+    ]
     assert all(span(b)[0] < max(starts.values()) for b in invalid)
     valid = [b for b in new if b.valid]
     offset = by_onset[valid[0].onset_sample_index].beat_index - valid[0].beat_index
@@ -590,16 +677,25 @@ def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
         assert_same_beat(msg, ref, skip=('beat_index',))
         assert msg.beat_index + offset == ref.beat_index
         assert bm.stamp_to_ns(msg.header.stamp) == pytest.approx(
-            START_NS + ref.onset_time * 1e9, abs=2)
+            START_NS + ref.onset_time * 1e9, abs=2
+        )
     # nothing that starts after the new node was connected is lost
     got = {b.onset_sample_index for b in beats}
     late = [r for r in records if r.onset_sample_index >= ctx['restart']]
     assert late and all(r.onset_sample_index in got for r in late)
     lost = [r.onset_sample_index for r in records if r.onset_sample_index not in got]
     assert all(old[-1].onset_sample_index < i < ctx['restart'] for i in lost)
-    _report('wave_analysis', beats_old=len(old), beats_new=len(new),
-            invalid_new=len(invalid), valid_new=len(valid), lost_beats=len(lost),
-            lost_span=f'{lost[0] / FS:.2f}-{lost[-1] / FS:.2f} s' if lost else '-',
-            starts=starts, first_new_beat_index=new[0].beat_index,
-            first_new_onset=new[0].onset_sample_index, offset=offset,
-            **{k_: v for k_, v in ctx.items() if k_ not in ('first', 'second')})
+    _report(
+        'wave_analysis',
+        beats_old=len(old),
+        beats_new=len(new),
+        invalid_new=len(invalid),
+        valid_new=len(valid),
+        lost_beats=len(lost),
+        lost_span=f'{lost[0] / FS:.2f}-{lost[-1] / FS:.2f} s' if lost else '-',
+        starts=starts,
+        first_new_beat_index=new[0].beat_index,
+        first_new_onset=new[0].onset_sample_index,
+        offset=offset,
+        **{k_: v for k_, v in ctx.items() if k_ not in ('first', 'second')},
+    )

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -13,7 +12,7 @@ from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 from bcg_nodes.samples import shared_record
 
 RECORD = shared_record()
-TOLERANCE_S = 0.020   # Zong et al. 2003 judge onsets within 20 ms of the reference foot
+TOLERANCE_S = 0.020  # Zong et al. 2003 judge onsets within 20 ms of the reference foot
 
 
 def match(detected: np.ndarray, reference: np.ndarray, tol: float = TOLERANCE_S):
@@ -33,18 +32,34 @@ def match(detected: np.ndarray, reference: np.ndarray, tol: float = TOLERANCE_S)
     return se, ppv, np.asarray(errors)
 
 
-def synthetic(hr: float, duration: float = 60.0, fs: float = 250.0, seed: int = 0,
-              noise_mmhg: float = 0.0, wander_mmhg: float = 0.0):
+def synthetic(
+    hr: float,
+    duration: float = 60.0,
+    fs: float = 250.0,
+    seed: int = 0,
+    noise_mmhg: float = 0.0,
+    wander_mmhg: float = 0.0,
+):
     rng = np.random.default_rng(seed)
     # fast hearts eject briefly: shorten the upstroke and ejection as physiology does
-    shape = bp.BeatShape() if hr <= 150 else bp.BeatShape(foot_to_peak=0.06,
-                                                           ejection_duration=0.17)
-    gen = bp.generate_p0(fs, duration, heart_rate_bpm=hr, sbp=125 * MMHG, dbp=75 * MMHG,
-                         shape=shape, variability=bp.Variability.typical(), rng=rng,
-                         first_onset=0.37)
+    shape = bp.BeatShape() if hr <= 150 else bp.BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
+    gen = bp.generate_p0(
+        fs,
+        duration,
+        heart_rate_bpm=hr,
+        sbp=125 * MMHG,
+        dbp=75 * MMHG,
+        shape=shape,
+        variability=bp.Variability.typical(),
+        rng=rng,
+        first_onset=0.37,
+    )
     t = gen.time
-    p = gen.p0 + noise_mmhg * MMHG * rng.standard_normal(t.size) \
+    p = (
+        gen.p0
+        + noise_mmhg * MMHG * rng.standard_normal(t.size)
         + wander_mmhg * MMHG * np.sin(2 * np.pi * 0.2 * t + 1.0)
+    )
     return p, gen
 
 
@@ -52,7 +67,7 @@ def synthetic(hr: float, duration: float = 60.0, fs: float = 250.0, seed: int = 
 def test_clean_synthetic_every_heart_rate(hr):
     p, gen = synthetic(hr)
     onsets, spans = detect_onsets(p, gen.fs)
-    ref = gen.onset_times[gen.onset_times > 3.5]     # after the learning window
+    ref = gen.onset_times[gen.onset_times > 3.5]  # after the learning window
     got = np.array([o.time for o in onsets])
     se, ppv, err = match(got[got > 3.4], ref)
     assert spans == []
@@ -69,13 +84,13 @@ def test_noise_and_baseline_wander(fs):
     got = np.array([o.time for o in onsets])
     se, ppv, err = match(got[got > 3.4], ref)
     assert se >= 0.99 and ppv >= 0.99, (se, ppv)
-    assert np.sqrt(np.mean(err ** 2)) < 0.012
+    assert np.sqrt(np.mean(err**2)) < 0.012
 
 
 def test_chunking_does_not_change_anything():
     p, gen = synthetic(80, duration=40.0, seed=2, noise_mmhg=1.0)
     p = p.copy()
-    p[4000:4100] = np.nan                          # and a flagged span
+    p[4000:4100] = np.nan  # and a flagged span
     p[6000:6200] = 400 * MMHG
     whole, whole_spans = detect_onsets(p, gen.fs)
     rng = np.random.default_rng(9)
@@ -83,7 +98,7 @@ def test_chunking_does_not_change_anything():
     got, spans, i = [], [], 0
     while i < p.size:
         k = int(rng.choice([0, 1, 2, 17, 250, 999]))
-        o, s = det.process(p[i:i + k])
+        o, s = det.process(p[i : i + k])
         got += o
         spans += s
         i += k
@@ -96,10 +111,10 @@ def test_artefacts_are_flagged_not_counted():
     fs = 250.0
     p, gen = synthetic(70, duration=60.0, fs=fs, seed=5)
     p = p.copy()
-    p[int(20 * fs):int(21.5 * fs)] = np.nan                   # NaN run
-    p[int(30 * fs):int(32 * fs)] = p[int(30 * fs)]            # flat line (transducer stuck)
-    p[int(40 * fs):int(41 * fs)] = 310 * MMHG                 # saturated
-    p[int(50 * fs):int(50.2 * fs)] = np.inf
+    p[int(20 * fs) : int(21.5 * fs)] = np.nan  # NaN run
+    p[int(30 * fs) : int(32 * fs)] = p[int(30 * fs)]  # flat line (transducer stuck)
+    p[int(40 * fs) : int(41 * fs)] = 310 * MMHG  # saturated
+    p[int(50 * fs) : int(50.2 * fs)] = np.inf
     onsets, spans = detect_onsets(p, fs)
     reasons = {(round(s.start / fs, 1), s.reason) for s in spans}
     assert (20.0, 'non-finite samples') in reasons
@@ -110,8 +125,11 @@ def test_artefacts_are_flagged_not_counted():
         assert not any(s.start - 0.2 * fs <= o.index <= s.stop for o in onsets), s
     # beats elsewhere are all found
     got = np.array([o.time for o in onsets])
-    clean = [t for t in gen.onset_times if t > 3.5 and not any(
-        s.start / fs - 1.2 <= t <= s.stop / fs + 0.2 for s in spans)]
+    clean = [
+        t
+        for t in gen.onset_times
+        if t > 3.5 and not any(s.start / fs - 1.2 <= t <= s.stop / fs + 0.2 for s in spans)
+    ]
     se, _, _ = match(got, np.array(clean))
     assert se == 1.0
 
@@ -122,7 +140,7 @@ def test_memory_stays_flat():
     det = OnsetDetector(fs)
     sizes = []
     for i in range(0, p.size, 500):
-        det.process(p[i:i + 500])
+        det.process(p[i : i + 500])
         sizes.append(det._raw.size)
     assert max(sizes[20:]) <= det.config.buffer_s * fs + 500
     assert max(sizes[-100:]) == max(sizes[20:120])
@@ -138,7 +156,10 @@ def test_all_bad_stream_and_empty_chunks():
 
 
 def test_config_is_validated():
-    with pytest.raises(ValueError, match='OnsetConfig.threshold_fraction = -1.0 is not allowed: it must be finite and > 0'):
+    with pytest.raises(
+        ValueError,
+        match='OnsetConfig.threshold_fraction = -1.0 is not allowed: it must be finite and > 0',
+    ):
         OnsetConfig(threshold_fraction=-1.0)
     with pytest.raises(ValueError, match='sample_rate must be finite and >= 64'):
         OnsetDetector(50.0)
@@ -150,16 +171,16 @@ def test_beats_reject_ectopic_and_noisy_beats():
     fs = 250.0
     p, gen = synthetic(60, duration=40.0, fs=fs, seed=3)
     p = p.copy()
-    k = int(20.2 * fs)                                          # an oscillation on one beat
-    p[k:k + int(0.5 * fs)] += 15 * MMHG * np.sin(2 * np.pi * 9 * np.arange(int(0.5 * fs)) / fs)
+    k = int(20.2 * fs)  # an oscillation on one beat
+    p[k : k + int(0.5 * fs)] += 15 * MMHG * np.sin(2 * np.pi * 9 * np.arange(int(0.5 * fs)) / fs)
     beats, spans = segment_beats(p, fs)
     assert spans == []
     bad = [b for b in beats if not b.valid]
     assert len(bad) == 1 and 'peaks in one beat' in bad[0].reason
     assert bad[0].onset.time < 20.3 < bad[0].end_index / fs
-    for b in beats:   # each beat's pressures are those the generator drew for it
+    for b in beats:  # each beat's pressures are those the generator drew for it
         if b.end_index >= bad[0].onset.index - 0.1 * fs and b.onset.index <= bad[0].end_index:
-            continue      # the noisy beat, and the one whose end is its (moved) foot
+            continue  # the noisy beat, and the one whose end is its (moved) foot
         k = int(np.argmin(np.abs(gen.onset_times - b.onset.time)))
         assert b.duration_s == pytest.approx(np.diff(gen.onset_times)[k], abs=0.01), b
         assert b.systolic_pa == pytest.approx(gen.beat_sbp[k], abs=1.5 * MMHG)
@@ -169,7 +190,7 @@ def test_beats_reject_ectopic_and_noisy_beats():
     seg = BeatSegmenter(fs)
     got = []
     for i in range(0, p.size, 37):
-        got += seg.process(p[i:i + 37])[0]
+        got += seg.process(p[i : i + 37])[0]
     assert got + seg.flush()[0] == beats
 
 
@@ -190,8 +211,7 @@ def test_real_recording():
     assert sum(1 for b in beats if 247 <= b.onset.time <= 255 and not b.valid) >= 4
     beats = [b for b in beats if b.valid]
     # every beat is paced by an ECG R peak, with a steady R-to-foot delay
-    r = processing.xqrs_detect(rec.p_signal[:, rec.sig_name.index('II')], fs=fs,
-                               verbose=False) / fs
+    r = processing.xqrs_detect(rec.p_signal[:, rec.sig_name.index('II')], fs=fs, verbose=False) / fs
     pat = np.array([min((b.onset.time - r)[(b.onset.time - r) > 0.03]) for b in beats])
     assert np.all(pat < 0.4)
     assert np.std(pat) < 0.010

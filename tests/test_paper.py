@@ -15,21 +15,47 @@ import pytest
 from bcg_nodes import paper
 from bcg_nodes.core.units import pa_to_mmhg
 
-TARGET_MAP, TARGET_DBP = 90.0, 72.0      # not the defaults: the CLI must pass them through
+TARGET_MAP, TARGET_DBP = 90.0, 72.0  # not the defaults: the CLI must pass them through
 N_SUBJECTS = 5
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
-FIGURES = ('physiology.png', 'sensitivity.png', 'time_domain.png', 'calibration.png', 'decomposition.png',
-           'pwv_ppa.png', 'table2.png', 'fig2_pressures_force.png', 'fig3_limb_bcg.png')
+FIGURES = (
+    'physiology.png',
+    'sensitivity.png',
+    'time_domain.png',
+    'calibration.png',
+    'decomposition.png',
+    'pwv_ppa.png',
+    'table2.png',
+    'fig2_pressures_force.png',
+    'fig3_limb_bcg.png',
+)
 
 
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp('paper')
-    done = subprocess.run([sys.executable, '-m', 'bcg_nodes.cli', 'paper', '--out', str(out),
-                           '--subjects', str(N_SUBJECTS), '--duration', '12',
-                           '--target-map-mmhg', str(TARGET_MAP),
-                           '--target-dbp-mmhg', str(TARGET_DBP)],
-                          capture_output=True, text=True, timeout=600, env=dict(os.environ))
+    done = subprocess.run(
+        [
+            sys.executable,
+            '-m',
+            'bcg_nodes.cli',
+            'paper',
+            '--out',
+            str(out),
+            '--subjects',
+            str(N_SUBJECTS),
+            '--duration',
+            '12',
+            '--target-map-mmhg',
+            str(TARGET_MAP),
+            '--target-dbp-mmhg',
+            str(TARGET_DBP),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=dict(os.environ),
+    )
     assert done.returncode == 0, done.stderr
     return out, done
 
@@ -68,18 +94,28 @@ def test_figures_are_referenced(run, results):
 
 def test_results_cover_every_analysis(results):
     r = results
-    for key in ('presence', 'sensitivity', 'time_domain', 'calibration', 'table2',
-                'decomposition', 'pwv_ppa', 'table3', 'bp_source', 'parameters',
-                'standardisation', 'beat_figures', 'figures'):
+    for key in (
+        'presence',
+        'sensitivity',
+        'time_domain',
+        'calibration',
+        'table2',
+        'decomposition',
+        'pwv_ppa',
+        'table3',
+        'bp_source',
+        'parameters',
+        'standardisation',
+        'beat_figures',
+        'figures',
+    ):
         assert key in r, key
     assert r['presence']['subjects'] == N_SUBJECTS
-    assert set(r['time_domain']['percent_change']) == set(
-        paper.BodyParams.names())
+    assert set(r['time_domain']['percent_change']) == set(paper.BodyParams.names())
     assert r['calibration']['j_after'] <= r['calibration']['j_before']
     assert max(r['decomposition']['superposition_max_relative_error'].values()) < 1e-12
     for which in ('pwv', 'ppa'):
-        stated = {n: v for n, v in r['pwv_ppa'][which]['slopes'].items()
-                  if v['paper'] is not None}
+        stated = {n: v for n, v in r['pwv_ppa'][which]['slopes'].items() if v['paper'] is not None}
         assert set(stated) == set(paper.PAPER[which])
         assert all(isinstance(v['agrees'], bool) for v in stated.values())
     assert len(r['table3']['pairs']) == 6
@@ -88,6 +124,7 @@ def test_results_cover_every_analysis(results):
 
 
 # --- standardisation --------------------------------------------------------------------------
+
 
 def test_standardised_representative_hits_the_cli_targets(run, results):
     st = results['standardisation']
@@ -98,8 +135,9 @@ def test_standardised_representative_hits_the_cli_targets(run, results):
     assert after['diastolic_mmhg'] == pytest.approx(TARGET_DBP, abs=0.1)
     # the affine map reproduces the reported levels from the ones before
     for level in ('mean_mmhg', 'diastolic_mmhg', 'systolic_mmhg'):
-        assert st['gain'] * before[level] + st['offset_mmhg'] == pytest.approx(after[level],
-                                                                              abs=0.05)
+        assert st['gain'] * before[level] + st['offset_mmhg'] == pytest.approx(
+            after[level], abs=0.05
+        )
     text = (run[0] / 'report.md').read_text()
     assert f'gain {st["gain"]:.4f}, offset {st["offset_mmhg"]:+.2f} mmHg' in text
     assert f'to mean {TARGET_MAP:g} mmHg and diastolic {TARGET_DBP:g} mmHg' in text
@@ -113,14 +151,16 @@ def test_make_study_standardises_every_subject():
     assert g > 0 and not math.isclose(g, 1.0, abs_tol=1e-3)
     for w_raw, w in zip(raw.waves, std.waves):
         for site in ('p0', 'p1', 'p2'):
-            np.testing.assert_allclose(getattr(w, site), g * getattr(w_raw, site) + off,
-                                       rtol=0, atol=1e-6)
-    p0 = std.representative.p0             # recomputed from the standardised subjects
+            np.testing.assert_allclose(
+                getattr(w, site), g * getattr(w_raw, site) + off, rtol=0, atol=1e-6
+            )
+    p0 = std.representative.p0  # recomputed from the standardised subjects
     assert pa_to_mmhg(float(p0.mean())) == pytest.approx(95.0, abs=0.1)
     assert pa_to_mmhg(float(p0.min())) == pytest.approx(65.0, abs=0.1)
     assert std.raw_representative is not None
     assert pa_to_mmhg(float(std.raw_representative.p0.mean())) == pytest.approx(
-        std.standardisation_info['before']['p0']['mean_mmhg'], abs=1e-9)
+        std.standardisation_info['before']['p0']['mean_mmhg'], abs=1e-9
+    )
 
 
 def test_default_targets_are_young_adult_levels():
@@ -132,6 +172,7 @@ def test_default_targets_are_young_adult_levels():
 
 
 # --- Table 3 -------------------------------------------------------------------------------
+
 
 def _check_table3(t3: dict) -> None:
     events, waves = t3['events'], t3['waves']
@@ -153,7 +194,7 @@ def _check_table3(t3: dict) -> None:
         assert b['paper_is_best'] in (True, False, None)
     paper_event = {x: e for e, xs in paper.PAPER['table3'].items() for x in xs}
     assert {w: t3['best'][w]['paper_event'] for w in waves} == paper_event
-    for k, v in t3['pairs'].items():          # the old keys are the paper's cells
+    for k, v in t3['pairs'].items():  # the old keys are the paper's cells
         e, w = k.split(' - ')
         assert v == t3['matrix'][w][e]
     col = t3['collinearity']
@@ -161,8 +202,17 @@ def _check_table3(t3: dict) -> None:
     r = float(np.corrcoef(p1, p2)[0, 1])
     assert col['r_p1_onset_p2_onset'] == pytest.approx(r, abs=1e-9)
     assert col['p1_p2_onsets_collinear'] == (abs(r) > paper.COLLINEAR_R)
-    assert sum(t3[k] for k in ('paper_pairing_best_in', 'paper_pairing_not_best_in',
-                               'paper_pairing_undecidable_in')) == 6
+    assert (
+        sum(
+            t3[k]
+            for k in (
+                'paper_pairing_best_in',
+                'paper_pairing_not_best_in',
+                'paper_pairing_undecidable_in',
+            )
+        )
+        == 6
+    )
 
 
 def test_table3_every_event_against_every_wave(run, results):
@@ -182,20 +232,27 @@ def test_table3_tells_decorrelated_events_apart(small_study):
     shifted = []
     for w, d in zip(study.waves, extra_ms):
         k = int(round(d * 1e-3 * w.fs))
-        p2 = np.concatenate([np.full(k, w.p2[0]), w.p2[:w.p2.size - k]])
+        p2 = np.concatenate([np.full(k, w.p2[0]), w.p2[: w.p2.size - k]])
         shifted.append(w.replace(p2=p2))
     base = paper.table3(study, Path('.'), study.params)
-    moved = paper.table3(paper.Study(study.fs, study.subjects, shifted, study.representative),
-                         Path('.'), study.params)
+    moved = paper.table3(
+        paper.Study(study.fs, study.subjects, shifted, study.representative),
+        Path('.'),
+        study.params,
+    )
     _check_table3(paper._clean(moved))
-    dp2 = (np.asarray(moved['per_subject_event_ms']['P2 onset'])
-           - np.asarray(base['per_subject_event_ms']['P2 onset']))
-    np.testing.assert_allclose(dp2, extra_ms, atol=2.5)       # detected feet moved with P2
-    np.testing.assert_allclose(moved['per_subject_event_ms']['P1 onset'],
-                               base['per_subject_event_ms']['P1 onset'], atol=1e-9)
+    dp2 = np.asarray(moved['per_subject_event_ms']['P2 onset']) - np.asarray(
+        base['per_subject_event_ms']['P2 onset']
+    )
+    np.testing.assert_allclose(dp2, extra_ms, atol=2.5)  # detected feet moved with P2
+    np.testing.assert_allclose(
+        moved['per_subject_event_ms']['P1 onset'],
+        base['per_subject_event_ms']['P1 onset'],
+        atol=1e-9,
+    )
     assert abs(moved['collinearity']['r_p1_onset_p2_onset']) < paper.COLLINEAR_R
     assert moved['collinearity']['p1_p2_onsets_collinear'] is False
-    for b in moved['best'].values():          # no wave may call the two onsets tied now
+    for b in moved['best'].values():  # no wave may call the two onsets tied now
         assert not {'P1 onset', 'P2 onset'} <= {b['best'], *b['collinear_with_best']}
 
 
@@ -205,34 +262,46 @@ def test_williams_t():
     t1, p1 = paper.williams_t(0.9, 0.5, 0.4, 20)
     t2, p2 = paper.williams_t(0.5, 0.9, 0.4, 20)
     assert t1 > 0 and t1 == pytest.approx(-t2) and p1 == pytest.approx(p2) and p1 < 0.01
-    assert paper.williams_t(0.9, 0.5, 0.4, 200)[1] < p1       # more subjects, smaller p
+    assert paper.williams_t(0.9, 0.5, 0.4, 200)[1] < p1  # more subjects, smaller p
     assert math.isnan(paper.williams_t(0.9, 0.5, 0.4, 3)[0])
 
 
 # --- sensitivity headline and report ---------------------------------------------------------
 
+
 def test_sensitivity_headline_names_both_metrics(run, results):
     s = results['sensitivity']
     hl = s['headline']
     for metric in ('bcg', 'flat'):
-        agree = sum(s[o][metric]['agree'][g] for o in ('x5', 'a2')
-                    for g in ('mass', 'damping', 'stiffness'))
+        agree = sum(
+            s[o][metric]['agree'][g] for o in ('x5', 'a2') for g in ('mass', 'damping', 'stiffness')
+        )
         assert hl[metric]['agree'] == agree and hl[metric]['of'] == 6
         assert hl[metric]['metric'] == paper.SENSITIVITY_METRICS[metric]
     text = (run[0] / 'report.md').read_text()
     summary = text.split('## Summary', 1)[1].split('\n## ', 1)[0]
-    assert (f'{hl["bcg"]["agree"]}/6 with the BCG-spectrum-weighted metric' in summary
-            and f'{hl["flat"]["agree"]}/6 with the flat band average' in summary)
+    assert (
+        f'{hl["bcg"]["agree"]}/6 with the BCG-spectrum-weighted metric' in summary
+        and f'{hl["flat"]["agree"]}/6 with the flat band average' in summary
+    )
     assert hl['text'] in text
 
 
 def test_report_names_paper_values_and_differences(run):
     out, _ = run
     text = (out / 'report.md').read_text()
-    for heading in ('## Summary', '## Figures 2 and 3', '## 1. Pre-calibration presence',
-                    '## 2. Sensitivity', '## 3. Time-domain', '## 4. Calibration',
-                    '## 5. Table 2', '## 6. Decomposition', '## 7. PWV and PPA',
-                    '## 8. Table 3'):
+    for heading in (
+        '## Summary',
+        '## Figures 2 and 3',
+        '## 1. Pre-calibration presence',
+        '## 2. Sensitivity',
+        '## 3. Time-domain',
+        '## 4. Calibration',
+        '## 5. Table 2',
+        '## 6. Decomposition',
+        '## 7. PWV and PPA',
+        '## 8. Table 3',
+    ):
         assert heading in text
     assert 'paper: 95 %' in text and '88 ± 2' in text and '70 ± 3' in text
     assert 'Differences from the paper' in text and 'generated' in text

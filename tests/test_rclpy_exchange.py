@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-
+from msgsamples import cdr, spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
-from msgsamples import cdr, spin_until
 
 TOPIC = {t: '/test/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
 COPIES = 5
@@ -28,22 +27,33 @@ def test_every_type_crosses_dds(context, samples):
         for msgtype in bm.MSG_TYPES:
             cls = type(bm.to_rclpy(samples[msgtype]))
             publishers[msgtype] = talker.create_publisher(cls, TOPIC[msgtype], qos)
-            listener.create_subscription(cls, TOPIC[msgtype],
-                                         lambda m, t=msgtype: received[t].append(m), qos)
+            listener.create_subscription(
+                cls, TOPIC[msgtype], lambda m, t=msgtype: received[t].append(m), qos
+            )
         raw_cls = type(bm.to_rclpy(samples[bm.PRESSURE_CHUNK]))
-        listener.create_subscription(raw_cls, TOPIC[bm.PRESSURE_CHUNK], raw_received.append,
-                                     qos, raw=True)
-        assert spin_until(executor, lambda: all(
-            p.get_subscription_count() >= 1 for p in publishers.values()), timeout=10.0), \
-            'discovery on loopback did not match the publishers within 10 s'
-        assert spin_until(executor, lambda: publishers[bm.PRESSURE_CHUNK]
-                           .get_subscription_count() >= 2, timeout=10.0)
+        listener.create_subscription(
+            raw_cls, TOPIC[bm.PRESSURE_CHUNK], raw_received.append, qos, raw=True
+        )
+        assert spin_until(
+            executor,
+            lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()),
+            timeout=10.0,
+        ), 'discovery on loopback did not match the publishers within 10 s'
+        assert spin_until(
+            executor,
+            lambda: publishers[bm.PRESSURE_CHUNK].get_subscription_count() >= 2,
+            timeout=10.0,
+        )
         for _ in range(COPIES):
             for msgtype, publisher in publishers.items():
                 publisher.publish(bm.to_rclpy(samples[msgtype]))
-        assert spin_until(executor, lambda: all(len(v) >= COPIES for v in received.values())
-                           and len(raw_received) >= COPIES, timeout=10.0), \
-            {t: len(v) for t, v in received.items()}
+        assert spin_until(
+            executor,
+            lambda: (
+                all(len(v) >= COPIES for v in received.values()) and len(raw_received) >= COPIES
+            ),
+            timeout=10.0,
+        ), {t: len(v) for t, v in received.items()}
         for msgtype, msgs in received.items():
             assert len(msgs) == COPIES, msgtype
             for msg in msgs:

@@ -24,6 +24,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from msgsamples import cdr, plain, same, spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,15 +36,14 @@ from rosbags.interfaces import QosDurability, QosReliability
 import bcg_msgs_py as bm
 from bcg_nodes.nodes.recorder import RecorderNode
 from bcg_nodes.recording import RecordingWriter, repair_bag, repair_main
-from msgsamples import cdr, plain, same, spin_until
 
 ROOT = Path(__file__).resolve().parents[1]
 TOPIC = {t: '/rec/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
-BEST_EFFORT_TOPIC = '/rec/best_effort'      # PressureChunk from a best-effort publisher
-LATCHED_TOPIC = '/rec/latched'              # ForceChunk, transient local, sent before start
-STRING_TOPIC = '/rec/string'                # std_msgs/String: not ours, but known
-UNKNOWN_TOPIC = '/rec/goals'                # nav_msgs/Goals: rclpy has it, the store has not
-OTHER_TOPIC = '/other/wave'                 # outside the regex
+BEST_EFFORT_TOPIC = '/rec/best_effort'  # PressureChunk from a best-effort publisher
+LATCHED_TOPIC = '/rec/latched'  # ForceChunk, transient local, sent before start
+STRING_TOPIC = '/rec/string'  # std_msgs/String: not ours, but known
+UNKNOWN_TOPIC = '/rec/goals'  # nav_msgs/Goals: rclpy has it, the store has not
+OTHER_TOPIC = '/other/wave'  # outside the regex
 COPIES = 3
 
 
@@ -53,8 +53,7 @@ def _mcap(bag: Path) -> Path:
 
 
 def _recorder(context, output: Path, namespace: str = '', **params) -> RecorderNode:
-    overrides = [Parameter('output', value=str(output)),
-                 Parameter('discovery_period_s', value=0.2)]
+    overrides = [Parameter('output', value=str(output)), Parameter('discovery_period_s', value=0.2)]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
     return RecorderNode(context=context, namespace=namespace, parameter_overrides=overrides)
 
@@ -65,45 +64,55 @@ def _recorder(context, output: Path, namespace: str = '', **params) -> RecorderN
 def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
     from nav_msgs.msg import Goals
     from std_msgs.msg import String
+
     reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     best_effort = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
-    latched = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    latched = QoSProfile(
+        depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
     talker = Node('rec_talker', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(talker)
-    sent: dict[str, object] = {}      # topic -> the rosbags sample published on it
+    sent: dict[str, object] = {}  # topic -> the rosbags sample published on it
     pubs = {}
     for msgtype in bm.MSG_TYPES:
         pubs[TOPIC[msgtype]] = talker.create_publisher(
-            type(bm.to_rclpy(samples[msgtype])), TOPIC[msgtype], reliable)
+            type(bm.to_rclpy(samples[msgtype])), TOPIC[msgtype], reliable
+        )
         sent[TOPIC[msgtype]] = samples[msgtype]
     chunk_cls = type(bm.to_rclpy(samples[bm.PRESSURE_CHUNK]))
     pubs[BEST_EFFORT_TOPIC] = talker.create_publisher(chunk_cls, BEST_EFFORT_TOPIC, best_effort)
     sent[BEST_EFFORT_TOPIC] = samples[bm.PRESSURE_CHUNK]
-    pubs[OTHER_TOPIC] = talker.create_publisher(type(bm.to_rclpy(samples[bm.WAVE])),
-                                                OTHER_TOPIC, reliable)
+    pubs[OTHER_TOPIC] = talker.create_publisher(
+        type(bm.to_rclpy(samples[bm.WAVE])), OTHER_TOPIC, reliable
+    )
     sent[OTHER_TOPIC] = samples[bm.WAVE]
     string_pub = talker.create_publisher(String, STRING_TOPIC, reliable)
     unknown_pub = talker.create_publisher(Goals, UNKNOWN_TOPIC, reliable)
-    latched_pub = talker.create_publisher(type(bm.to_rclpy(samples[bm.FORCE_CHUNK])),
-                                          LATCHED_TOPIC, latched)
-    latched_pub.publish(bm.to_rclpy(samples[bm.FORCE_CHUNK]))   # before any recorder exists
+    latched_pub = talker.create_publisher(
+        type(bm.to_rclpy(samples[bm.FORCE_CHUNK])), LATCHED_TOPIC, latched
+    )
+    latched_pub.publish(bm.to_rclpy(samples[bm.FORCE_CHUNK]))  # before any recorder exists
 
     everything = _recorder(context, tmp_path / 'all', regex='^/rec/')
-    chosen = _recorder(context, tmp_path / 'chosen', namespace='chosen',
-                       topics=[TOPIC[bm.WAVE], OTHER_TOPIC])
+    chosen = _recorder(
+        context, tmp_path / 'chosen', namespace='chosen', topics=[TOPIC[bm.WAVE], OTHER_TOPIC]
+    )
     executor.add_node(everything)
     executor.add_node(chosen)
     try:
         want_subs = {t: 1 for t in pubs}
         want_subs[TOPIC[bm.WAVE]] = 2
-        assert spin_until(executor, lambda: all(
-            pubs[t].get_subscription_count() >= n for t, n in want_subs.items())
-            and string_pub.get_subscription_count() >= 1
-            and latched_pub.get_subscription_count() >= 1
-            and UNKNOWN_TOPIC in everything.skipped_topics, timeout=15.0), \
-            {t: p.get_subscription_count() for t, p in pubs.items()}
+        assert spin_until(
+            executor,
+            lambda: (
+                all(pubs[t].get_subscription_count() >= n for t, n in want_subs.items())
+                and string_pub.get_subscription_count() >= 1
+                and latched_pub.get_subscription_count() >= 1
+                and UNKNOWN_TOPIC in everything.skipped_topics
+            ),
+            timeout=15.0,
+        ), {t: p.get_subscription_count() for t, p in pubs.items()}
         for k in range(COPIES):
             for topic, pub in pubs.items():
                 pub.publish(bm.to_rclpy(sent[topic]))
@@ -113,9 +122,11 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
         expect_all = {t: COPIES for t in pubs if t.startswith('/rec/')}
         expect_all.update({STRING_TOPIC: COPIES, LATCHED_TOPIC: 1})
         expect_chosen = {TOPIC[bm.WAVE]: COPIES, OTHER_TOPIC: COPIES}
-        assert spin_until(executor, lambda: everything.counts == expect_all
-                           and chosen.counts == expect_chosen, timeout=10.0), \
-            (everything.counts, chosen.counts)
+        assert spin_until(
+            executor,
+            lambda: everything.counts == expect_all and chosen.counts == expect_chosen,
+            timeout=10.0,
+        ), (everything.counts, chosen.counts)
         diag = everything.diagnostic_values()
         assert diag[f'messages {TOPIC[bm.WAVE]}'] == str(COPIES)
         assert int(diag['bytes']) > 0 and diag['topics'] == str(len(expect_all))
@@ -131,11 +142,14 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
     bag = tmp_path / 'all'
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
-    assert {t['topic_metadata']['name']: t['message_count']
-            for t in meta['topics_with_message_count']} == expect_all
+    assert {
+        t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']
+    } == expect_all
     assert meta['message_count'] == sum(expect_all.values())
-    assert all(t['topic_metadata']['type_description_hash'].startswith('RIHS01_')
-               for t in meta['topics_with_message_count'])
+    assert all(
+        t['topic_metadata']['type_description_hash'].startswith('RIHS01_')
+        for t in meta['topics_with_message_count']
+    )
 
     # 1. the project's reader: every message decodes to exactly what was sent
     got: dict[str, list] = {}
@@ -146,7 +160,7 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
         if topic == STRING_TOPIC:
             assert [m.data for m in msgs] == [f'hello {k}' for k in range(COPIES)]
             continue
-        for msg in msgs:   # re-serialised: rclpy leaves CDR padding uninitialised
+        for msg in msgs:  # re-serialised: rclpy leaves CDR padding uninitialised
             assert cdr(msg) == cdr(sent[topic]), topic
 
     # 2. rosbags AnyReader, with the QoS the recorder saw offered
@@ -184,14 +198,15 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
 
     # the selective recorder: the listed topics only (one outside the regex of the other)
     assert bm.bag_info(tmp_path / 'chosen').topics == (
-        bm.TopicInfo(OTHER_TOPIC, bm.WAVE, COPIES), bm.TopicInfo(TOPIC[bm.WAVE], bm.WAVE, COPIES))
+        bm.TopicInfo(OTHER_TOPIC, bm.WAVE, COPIES),
+        bm.TopicInfo(TOPIC[bm.WAVE], bm.WAVE, COPIES),
+    )
 
 
 # -- (d) run-time parameter updates --------------------------------------------------------
 
 
-def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, samples,
-                                                                     tmp_path):
+def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, samples, tmp_path):
     recorder = _recorder(context, tmp_path / 'bag', regex='^/par/')
     client_node = Node('rec_param_client', context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -207,17 +222,19 @@ def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, sa
             assert spin_until(executor, future.done, 10.0)
             return future.result().results[0]
 
-        for name, value, why in [('discovery_period_s', -1.0, 'finite number > 0'),
-                                 ('flush_interval_s', 0.0, 'finite number > 0'),
-                                 ('regex', '(', 'not a valid regular expression'),
-                                 ('topics', ['relative/name'], 'absolute topic names'),
-                                 ('output', '/tmp/elsewhere', 'read-only')]:
+        for name, value, why in [
+            ('discovery_period_s', -1.0, 'finite number > 0'),
+            ('flush_interval_s', 0.0, 'finite number > 0'),
+            ('regex', '(', 'not a valid regular expression'),
+            ('topics', ['relative/name'], 'absolute topic names'),
+            ('output', '/tmp/elsewhere', 'read-only'),
+        ]:
             result = set_one(name, value)
             assert not result.successful, name
             assert why in result.reason, (name, result.reason)
         assert recorder.param('discovery_period_s') == 0.2
         assert recorder.param('regex') == '^/par/'
-        assert recorder.counters['parameter_updates_refused'] == 4   # read-only: rclpy's own
+        assert recorder.counters['parameter_updates_refused'] == 4  # read-only: rclpy's own
         assert set_one('flush_interval_s', 0.25).successful
         assert recorder.param('flush_interval_s') == 0.25
 
@@ -238,6 +255,7 @@ def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, sa
 
 def test_bag_time_is_the_node_clock_under_sim_time(context, samples, tmp_path):
     from rosgraph_msgs.msg import Clock as ClockMsg
+
     recorder = _recorder(context, tmp_path / 'bag', regex='^/sim/', use_sim_time=True)
     talker = Node('rec_sim_talker', context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -247,13 +265,15 @@ def test_bag_time_is_the_node_clock_under_sim_time(context, samples, tmp_path):
     pub = talker.create_publisher(type(bm.to_rclpy(samples[bm.WAVE])), '/sim/wave', 10)
     sim_ns = 4242 * 10**9 + 17
     try:
-        assert spin_until(executor, lambda: clock.get_subscription_count() >= 1
-                           and pub.get_subscription_count() >= 1, 10.0)
+        assert spin_until(
+            executor,
+            lambda: clock.get_subscription_count() >= 1 and pub.get_subscription_count() >= 1,
+            10.0,
+        )
         msg = ClockMsg()
         msg.clock.sec, msg.clock.nanosec = divmod(sim_ns, 10**9)
         clock.publish(msg)
-        assert spin_until(executor, lambda: recorder.get_clock().now().nanoseconds == sim_ns,
-                           10.0)
+        assert spin_until(executor, lambda: recorder.get_clock().now().nanoseconds == sim_ns, 10.0)
         pub.publish(bm.to_rclpy(samples[bm.WAVE]))
         assert spin_until(executor, lambda: recorder.counts.get('/sim/wave') == 1, 10.0)
     finally:
@@ -289,15 +309,41 @@ def _start_recorder(bag: Path, regex: str, entry: str = 'node') -> subprocess.Po
     """A recorder process: the node with --ros-args (after the params file) or bcg record."""
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     if entry == 'node':
-        argv = ['-m', 'bcg_nodes.nodes.recorder', '--ros-args',
-                '--params-file', str(PARAMS_FILE), '-p', f'output:={bag}',
-                '-p', f'regex:={regex}', '-p', 'discovery_period_s:=0.2', '--log-level', 'warn']
+        argv = [
+            '-m',
+            'bcg_nodes.nodes.recorder',
+            '--ros-args',
+            '--params-file',
+            str(PARAMS_FILE),
+            '-p',
+            f'output:={bag}',
+            '-p',
+            f'regex:={regex}',
+            '-p',
+            'discovery_period_s:=0.2',
+            '--log-level',
+            'warn',
+        ]
     else:
-        argv = ['-c', 'import sys; from bcg_nodes.nodes.recorder import record_main; '
-                'sys.exit(record_main(sys.argv[1:]))', '--out', str(bag), '--regex', regex,
-                '--discovery-period', '0.2']
-    return subprocess.Popen([sys.executable, *argv], cwd=ROOT, env=dict(os.environ),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        argv = [
+            '-c',
+            'import sys; from bcg_nodes.nodes.recorder import record_main; '
+            'sys.exit(record_main(sys.argv[1:]))',
+            '--out',
+            str(bag),
+            '--regex',
+            regex,
+            '--discovery-period',
+            '0.2',
+        ]
+    return subprocess.Popen(
+        [sys.executable, *argv],
+        cwd=ROOT,
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _seq_message(template, seq: int):
@@ -312,9 +358,10 @@ class _SteadyTalker:
         self.node = Node('rec_steady_talker', context=context)
         self.template = template
         self.msg = bm.to_rclpy(template)
-        self.pub = self.node.create_publisher(type(self.msg), topic, QoSProfile(
-            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        self.sent_at: list[float] = []   # monotonic send time of seq i
+        self.pub = self.node.create_publisher(
+            type(self.msg), topic, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        self.sent_at: list[float] = []  # monotonic send time of seq i
 
     def wait_for(self, subscribers: int, procs: list[subprocess.Popen]) -> None:
         deadline = time.monotonic() + 30.0
@@ -339,8 +386,7 @@ class _SteadyTalker:
                 self.pub.publish(self.msg)
                 self.sent_at.append(time.monotonic())
                 next_t += 1.0 / RATE_HZ
-            time.sleep(max(0.0, min(next_t, events[0][0] if events else next_t) -
-                           time.monotonic()))
+            time.sleep(max(0.0, min(next_t, events[0][0] if events else next_t) - time.monotonic()))
 
     def expected(self, seq: int) -> bytes:
         return cdr(_seq_message(self.template, seq))
@@ -350,8 +396,8 @@ def _recorded_seqs(bag: Path, talker: _SteadyTalker, topic: str) -> list[int]:
     seqs = []
     with AnyReader([bag], default_typestore=bm.typestore()) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:   # killed before the topic's first chunk was on disk
-            return []   # (and no connections would mean *all* to AnyReader)
+        if not conns:  # killed before the topic's first chunk was on disk
+            return []  # (and no connections would mean *all* to AnyReader)
         for conn, _t, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             seqs.append(msg.first_sample_index)
@@ -359,8 +405,11 @@ def _recorded_seqs(bag: Path, talker: _SteadyTalker, topic: str) -> list[int]:
     return seqs
 
 
-@pytest.mark.parametrize('sig, entry', [(signal.SIGINT, 'node'), (signal.SIGTERM, 'record')],
-                         ids=['SIGINT-node', 'SIGTERM-bcg-record'])
+@pytest.mark.parametrize(
+    'sig, entry',
+    [(signal.SIGINT, 'node'), (signal.SIGTERM, 'record')],
+    ids=['SIGINT-node', 'SIGTERM-bcg-record'],
+)
 def test_signal_closes_a_complete_bag(context, samples, tmp_path, sig, entry):
     """The node (with the shipped params file) and ``bcg record``, each ended by a signal."""
     topic = '/sig/pressure'
@@ -380,18 +429,18 @@ def test_signal_closes_a_complete_bag(context, samples, tmp_path, sig, entry):
     assert proc.returncode == 0, err
     sent = len(talker.sent_at)
     assert sent >= 0.9 * 3.0 * RATE_HZ
-    info = bm.bag_info(bag)                    # complete: the normal reader opens it
+    info = bm.bag_info(bag)  # complete: the normal reader opens it
     counts = {t.topic: t.count for t in info.topics}
     assert counts.pop(topic) == sent
     # the params file lists /diagnostics too; bcg record --regex records the regex's only
     assert set(counts) == ({'/diagnostics'} if entry == 'node' else set())
     assert _recorded_seqs(bag, talker, topic) == list(range(sent))
-    report = repair_bag(bag)                   # nothing to repair
+    report = repair_bag(bag)  # nothing to repair
     assert report.complete and not report.rewrote_mcap and not report.rewrote_metadata
 
 
 KILLS_PER_BATCH = 5
-KILL_WINDOW_S = (0.3, 2.5)     # kill moments, s after publishing starts
+KILL_WINDOW_S = (0.3, 2.5)  # kill moments, s after publishing starts
 MAX_LOSS_S = 1.0
 
 
@@ -416,8 +465,9 @@ def test_sigkill_loses_only_the_last_second(context, samples, tmp_path, batch, c
         talker.wait_for(KILLS_PER_BATCH, procs)
         start = time.monotonic()
         moments = [start + rng.uniform(*KILL_WINDOW_S) for _ in procs]
-        talker.publish_until(max(moments) + 0.05,
-                             [(t, lambda i=i: kill(i)) for i, t in enumerate(moments)])
+        talker.publish_until(
+            max(moments) + 0.05, [(t, lambda i=i: kill(i)) for i, t in enumerate(moments)]
+        )
     finally:
         for p in procs:
             if p.poll() is None:
@@ -429,8 +479,8 @@ def test_sigkill_loses_only_the_last_second(context, samples, tmp_path, batch, c
     for i, bag in enumerate(bags):
         assert procs[i].returncode == -signal.SIGKILL
         with pytest.raises(bm.BagError, match='repair'):
-            bm.bag_info(bag)                   # a killed recorder's bag needs repair ...
-        report = repair_bag(bag)               # ... and then opens
+            bm.bag_info(bag)  # a killed recorder's bag needs repair ...
+        report = repair_bag(bag)  # ... and then opens
         assert not report.complete and report.rewrote_mcap
         assert report.original is not None and report.original.is_file()
         seqs = _recorded_seqs(bag, talker, topic)
@@ -443,10 +493,14 @@ def test_sigkill_loses_only_the_last_second(context, samples, tmp_path, batch, c
         assert lost_s <= MAX_LOSS_S, f'recorder {i} lost the last {lost_s:.2f} s ({lost} msgs)'
         assert bm.bag_info(bag).message_count >= len(seqs)
         losses.append((killed_at[i] - start, len(seqs), lost, lost_s))
-    with capsys.disabled():   # the measured loss, for the record
-        print(f'\n[sigkill batch {batch}] ' + '; '.join(
-            f'kill at {at:.2f} s: kept {kept}, lost {lost} ({lost_s:.2f} s)'
-            for at, kept, lost, lost_s in losses))
+    with capsys.disabled():  # the measured loss, for the record
+        print(
+            f'\n[sigkill batch {batch}] '
+            + '; '.join(
+                f'kill at {at:.2f} s: kept {kept}, lost {lost} ({lost_s:.2f} s)'
+                for at, kept, lost, lost_s in losses
+            )
+        )
 
 
 def test_repair_cli(tmp_path, samples, capsys):
@@ -456,9 +510,9 @@ def test_repair_cli(tmp_path, samples, capsys):
     for i in range(10):
         writer.write('/a', cdr(samples[bm.WAVE]), i)
     writer.flush()
-    for i in range(10, 15):                       # in the open chunk: lost
+    for i in range(10, 15):  # in the open chunk: lost
         writer.write('/a', cdr(samples[bm.WAVE]), i)
-    with _mcap(bag).open('ab') as f:              # a half-written record, as a kill leaves
+    with _mcap(bag).open('ab') as f:  # a half-written record, as a kill leaves
         f.write(b'\x06\xff\x00\x00\x00\x00\x00\x00\x00partial')
     out = tmp_path / 'fixed'
     assert repair_main([str(bag), '--out', str(out)]) == 0

@@ -28,8 +28,11 @@ def test_params_yaml_matches_the_node(name):
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        overrides = [Parameter('bag', value=str(ROOT / 'bags' / 'representative'))] \
-            if name == 'bp_playback' else []
+        overrides = (
+            [Parameter('bag', value=str(ROOT / 'bags' / 'representative'))]
+            if name == 'bp_playback'
+            else []
+        )
         node = node_class(name)(context=ctx, parameter_overrides=overrides)
         declared = {n for n in node._param_specs}
         assert set(params) == declared, set(params) ^ declared
@@ -37,8 +40,11 @@ def test_params_yaml_matches_the_node(name):
             if key == 'bag':
                 continue
             default = node._param_specs[key].default
-            assert value == default or (isinstance(default, list) and key == 'pace_topics'), \
-                (key, value, default)
+            assert value == default or (isinstance(default, list) and key == 'pace_topics'), (
+                key,
+                value,
+                default,
+            )
         node.destroy_node()
     finally:
         ctx.try_shutdown()
@@ -52,19 +58,33 @@ def test_node_process_reads_params_file_and_overrides(tmp_path):
         'from bcg_nodes.nodes.body_node import BodyNode\n'
         'rclpy.init(args=sys.argv)\n'
         'n = BodyNode()\n'
-        "print(n.param('k5'), n.param('m2'), n.param('qos_depth'))\n")
+        "print(n.param('k5'), n.param('m2'), n.param('qos_depth'))\n"
+    )
     done = subprocess.run(
-        [sys.executable, str(probe), '--ros-args', '--params-file',
-         str(PKG / 'config' / 'body.yaml'), '-p', 'k5:=900000.0'],
-        capture_output=True, text=True, timeout=60, env=dict(os.environ))
+        [
+            sys.executable,
+            str(probe),
+            '--ros-args',
+            '--params-file',
+            str(PKG / 'config' / 'body.yaml'),
+            '-p',
+            'k5:=900000.0',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ),
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ['900000.0', '8.0', '1000']
 
 
 def test_launch_file_and_entry_points():
     tree = ast.parse((PKG / 'launch' / 'limb_bcg.launch.py').read_text())
-    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
-               for n in tree.body)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
+        for n in tree.body
+    )
     setup = (PKG / 'setup.py').read_text()
     for name in (*OURS, 'recorder', 'monitor'):
         assert f"'{name} = bcg_nodes.nodes." in setup

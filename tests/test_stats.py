@@ -20,12 +20,10 @@ def _beat(i: int, scale_times, valid=True) -> BeatRecord:
     def sig(times, amps):
         return sum(a * np.exp(-0.5 * ((t - c) / 0.012) ** 2) for c, a in zip(times, amps))
 
-    scale = detect_waves(sig(scale_times, [-1e-6, 2e-6, -1e-6][:len(scale_times)]), FS, 50,
-                         SCALE)
+    scale = detect_waves(sig(scale_times, [-1e-6, 2e-6, -1e-6][: len(scale_times)]), FS, 50, SCALE)
     wrist = detect_waves(sig([0.07, 0.13, 0.19], [0.05, -0.06, 0.03]), FS, 50, WRIST)
     force = detect_waves(sig([0.02, 0.09, 0.19], [-1.0, 1.5, -1.0]), FS, 50, FORCE)
-    return BeatRecord(i, 1000 * i, float(i), 0.75, valid, '' if valid else 'x', scale, wrist,
-                      force)
+    return BeatRecord(i, 1000 * i, float(i), 0.75, valid, '' if valid else 'x', scale, wrist, force)
 
 
 def test_mean_se():
@@ -40,7 +38,7 @@ def test_mean_se():
 
 def test_summarise_beats_counts_presence_and_intervals():
     beats = [_beat(i, [0.04, 0.11 + 0.001 * i, 0.20]) for i in range(8)]
-    beats += [_beat(8, [0.04, 0.11])]                  # K missing
+    beats += [_beat(8, [0.04, 0.11])]  # K missing
     beats += [_beat(9, [0.04, 0.11, 0.2], valid=False)]
     s = summarise_beats(beats)
     assert (s['beats'], s['valid_beats']) == (10, 9)
@@ -55,14 +53,15 @@ def test_summarise_beats_counts_presence_and_intervals():
     assert ij['n'] == 9 and ij['mean'] == pytest.approx(np.mean(want), abs=5e-5)
     assert ij['se'] == pytest.approx(np.std(want, ddof=1) / 3, rel=0.05)
     assert scale['pairs']['J-K']['interval_s']['n'] == 8
-    assert s['signals']['wrist_acceleration']['pairs']['K-L']['amplitude']['mean'] == \
-        pytest.approx(0.09, rel=0.01)
+    assert s['signals']['wrist_acceleration']['pairs']['K-L']['amplitude']['mean'] == pytest.approx(
+        0.09, rel=0.01
+    )
 
 
 def test_summarise_subjects_means_of_means():
     a = summarise_beats([_beat(i, [0.04, 0.11, 0.20]) for i in range(5)])
     b = summarise_beats([_beat(i, [0.04, 0.13, 0.20]) for i in range(5)])
-    c = summarise_beats([_beat(i, [0.04, 0.12]) for i in range(5)])      # no K at all
+    c = summarise_beats([_beat(i, [0.04, 0.12]) for i in range(5)])  # no K at all
     s = summarise_subjects({'a': a, 'b': b, 'c': c})
     scale = s['signals']['scale_displacement']
     assert s['subjects'] == 3

@@ -21,9 +21,15 @@ def _chunks(signals, sizes, first=0, rate=RATE, start_ns=0):
     for size in sizes:
         if i >= n:
             break
-        out.append(bm.make_chunk(bm.PRESSURE_CHUNK, stamp_ns=start_ns + round(i / rate * 1e9),
-                                 sample_rate=rate, first_sample_index=first + i,
-                                 **{k: v[i:i + size] for k, v in signals.items()}))
+        out.append(
+            bm.make_chunk(
+                bm.PRESSURE_CHUNK,
+                stamp_ns=start_ns + round(i / rate * 1e9),
+                sample_rate=rate,
+                first_sample_index=first + i,
+                **{k: v[i : i + size] for k, v in signals.items()},
+            )
+        )
         i += size
     return out
 
@@ -32,14 +38,26 @@ def _chunks(signals, sizes, first=0, rate=RATE, start_ns=0):
 def test_bag_round_trip_exact(tmp_path, chunk_size):
     signals = _signals(3001)
     with bm.BagWriter(tmp_path / 'b') as writer:
-        n = bm.write_stream(writer, '/bp', bm.PRESSURE_CHUNK, sample_rate=RATE, signals=signals,
-                            chunk_size=chunk_size, start_ns=5_000_000_000, frame_id='s1')
+        n = bm.write_stream(
+            writer,
+            '/bp',
+            bm.PRESSURE_CHUNK,
+            sample_rate=RATE,
+            signals=signals,
+            chunk_size=chunk_size,
+            start_ns=5_000_000_000,
+            frame_id='s1',
+        )
     assert n == -(-3001 // chunk_size)
     report = bm.read_stream(tmp_path / 'b', bm.PRESSURE_CHUNK)
     assert (report.topic, len(report.segments), report.gaps) == ('/bp', 1, [])
     [seg] = report.segments
-    assert (seg.sample_rate, seg.first_sample_index, seg.start_ns, seg.frame_id) == \
-        (RATE, 0, 5_000_000_000, 's1')
+    assert (seg.sample_rate, seg.first_sample_index, seg.start_ns, seg.frame_id) == (
+        RATE,
+        0,
+        5_000_000_000,
+        's1',
+    )
     for k, v in signals.items():
         np.testing.assert_array_equal(seg.signals[k], v)
 
@@ -57,12 +75,16 @@ def test_any_order_random_chunking():
 def test_gap_splits_never_fills():
     signals = _signals(1000)
     chunks = _chunks(signals, [100] * 10)
-    del chunks[4]                     # samples 400..499 lost
+    del chunks[4]  # samples 400..499 lost
     report = bm.join_chunks(chunks)
     assert report.gaps == [(400, 100)]
     a, b = report.segments
-    assert (a.first_sample_index, a.n_samples, b.first_sample_index, b.n_samples) == \
-        (0, 400, 500, 500)
+    assert (a.first_sample_index, a.n_samples, b.first_sample_index, b.n_samples) == (
+        0,
+        400,
+        500,
+        500,
+    )
     assert b.start_ns == round(500 / RATE * 1e9)
     np.testing.assert_array_equal(b.signals['p2_outlet'], signals['p2_outlet'][500:])
     assert not any(np.isnan(s.signals['p0_inlet']).any() for s in report.segments)
@@ -71,10 +93,14 @@ def test_gap_splits_never_fills():
 def test_duplicates_and_overlaps_counted():
     signals = _signals(600)
     chunks = _chunks(signals, [100] * 6)
-    chunks += [chunks[2], chunks[2]]                       # two duplicates
-    overlap = bm.make_chunk(bm.PRESSURE_CHUNK, stamp_ns=0, sample_rate=RATE,
-                            first_sample_index=550,
-                            **{k: np.r_[v[550:600], np.arange(30.0)] for k, v in signals.items()})
+    chunks += [chunks[2], chunks[2]]  # two duplicates
+    overlap = bm.make_chunk(
+        bm.PRESSURE_CHUNK,
+        stamp_ns=0,
+        sample_rate=RATE,
+        first_sample_index=550,
+        **{k: np.r_[v[550:600], np.arange(30.0)] for k, v in signals.items()},
+    )
     report = bm.join_chunks(chunks + [overlap])
     assert (report.duplicate_chunks, report.overlapping_samples) == (2, 50)
     [seg] = report.segments
@@ -87,15 +113,23 @@ def test_rate_change_starts_a_segment():
     b = _chunks(_signals(200, 2), [100] * 2, first=300, rate=1000.0)
     report = bm.join_chunks(b + a)
     assert report.rate_changes == [(300, RATE, 1000.0)]
-    assert [(s.sample_rate, s.first_sample_index, s.n_samples) for s in report.segments] == \
-        [(RATE, 0, 300), (1000.0, 300, 200)]
+    assert [(s.sample_rate, s.first_sample_index, s.n_samples) for s in report.segments] == [
+        (RATE, 0, 300),
+        (1000.0, 300, 200),
+    ]
 
 
 def test_stream_errors(tmp_path, samples):
     with bm.BagWriter(tmp_path / 'two') as writer:
         for topic in ('/a', '/b'):
-            bm.write_stream(writer, topic, bm.FORCE_CHUNK, sample_rate=RATE,
-                            signals={'force': np.zeros(10)}, chunk_size=5)
+            bm.write_stream(
+                writer,
+                topic,
+                bm.FORCE_CHUNK,
+                sample_rate=RATE,
+                signals={'force': np.zeros(10)},
+                chunk_size=5,
+            )
         writer.write('/w', samples[bm.WAVE], 1)
     with pytest.raises(bm.BagError, match=r'several bcg_msgs/msg/ForceChunk topics \(/a, /b\)'):
         bm.read_stream(tmp_path / 'two', bm.FORCE_CHUNK)
@@ -106,5 +140,11 @@ def test_stream_errors(tmp_path, samples):
         bm.read_stream(tmp_path / 'two', bm.PRESSURE_CHUNK)
     with pytest.raises(ValueError, match='chunk_size must be'):
         with bm.BagWriter(tmp_path / 'c') as writer:
-            bm.write_stream(writer, '/c', bm.FORCE_CHUNK, sample_rate=RATE,
-                            signals={'force': np.zeros(3)}, chunk_size=0)
+            bm.write_stream(
+                writer,
+                '/c',
+                bm.FORCE_CHUNK,
+                sample_rate=RATE,
+                signals={'force': np.zeros(3)},
+                chunk_size=0,
+            )

@@ -19,7 +19,7 @@ from bcg_nodes.core.streaming import (
 )
 
 P = BodyParams()
-NAMES = ("x5", "x2", "a2")
+NAMES = ('x5', 'x2', 'a2')
 RATES = (100.0, 1000.0, 10000.0)
 
 
@@ -57,7 +57,7 @@ def response_errors(fs: float, top: float) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(np.abs(ratio) - 1).max(axis=1), np.abs(np.angle(ratio, deg=True)).max(axis=1)
 
 
-@pytest.mark.parametrize("fs", RATES)
+@pytest.mark.parametrize('fs', RATES)
 def test_frequency_response_within_1_percent_2_degrees_to_quarter_fs(fs: float) -> None:
     mag, phase = response_errors(fs, 0.25)
     assert np.all(mag < 0.01), dict(zip(NAMES, mag))
@@ -66,13 +66,13 @@ def test_frequency_response_within_1_percent_2_degrees_to_quarter_fs(fs: float) 
     assert mag.max() < 0.0025 and phase.max() < 0.08
 
 
-@pytest.mark.parametrize("fs", RATES)
+@pytest.mark.parametrize('fs', RATES)
 def test_frequency_response_bound_above_quarter_fs_as_documented(fs: float) -> None:
     mag, phase = response_errors(fs, 0.30)
     assert mag.max() < 0.02 and phase.max() < 0.25
 
 
-@pytest.mark.parametrize("fs", [150.0, 441.0, 2000.0, 4800.0])
+@pytest.mark.parametrize('fs', [150.0, 441.0, 2000.0, 4800.0])
 def test_frequency_response_at_other_rates(fs: float) -> None:
     mag, phase = response_errors(fs, 0.25)
     assert mag.max() < 0.01 and phase.max() < 2.0
@@ -91,7 +91,7 @@ def test_equaliser_is_symmetric_with_unit_dc_gain() -> None:
     assert EQUALISER_TAPS.sum() == pytest.approx(1.0, abs=1e-15)
 
 
-@pytest.mark.parametrize("f0", [3.0, 60.0, 240.0])
+@pytest.mark.parametrize('f0', [3.0, 60.0, 240.0])
 def test_streamed_sinusoid_matches_the_discrete_and_continuous_response(f0: float) -> None:
     fs = 1000.0
     n = np.arange(30000)
@@ -162,7 +162,7 @@ def random_cuts(rng: np.random.Generator, total: int) -> list[int]:
     return [cuts[i] for i in order]
 
 
-@pytest.mark.parametrize("fs", [100.0, 1000.0, 10000.0])
+@pytest.mark.parametrize('fs', [100.0, 1000.0, 10000.0])
 def test_random_chunking_equals_one_shot(fs: float) -> None:
     rng = np.random.default_rng(int(fs))
     u = bcg_force(np.arange(6000) / fs) + 0.1 * rng.standard_normal(6000)
@@ -222,7 +222,7 @@ def test_reset_restarts_the_stream() -> None:
     filt = StreamingBodyFilter(fs)
     filt.process(u[:777])
     filt.reset()
-    np.testing.assert_array_equal(joined(*stream(filt, u, [2000]), name="a2"), simulate(u, fs).a2)
+    np.testing.assert_array_equal(joined(*stream(filt, u, [2000]), name='a2'), simulate(u, fs).a2)
 
 
 def test_memory_is_flat_for_long_streams() -> None:
@@ -263,8 +263,8 @@ CHANGES = [
 ]
 
 
-@pytest.mark.parametrize("fs", RATES)
-@pytest.mark.parametrize("change", CHANGES)
+@pytest.mark.parametrize('fs', RATES)
+@pytest.mark.parametrize('change', CHANGES)
 def test_parameter_change_mid_stream_has_no_spike(fs: float, change: dict) -> None:
     new = P.replace(**{k: getattr(P, k) * v for k, v in change.items()})
     u = bcg_force(np.arange(int(5 * fs)) / fs)
@@ -296,7 +296,7 @@ def test_instant_parameter_switch_is_a_physical_acceleration_step() -> None:
     filt.set_params(new)
     assert not filt.in_transition
     outs = [before, filt.process(u[n:]), filt.flush()]
-    _, r2 = change_metrics(joined(*outs, name="a2"), len(before), 10, int(1.5 * fs))
+    _, r2 = change_metrics(joined(*outs, name='a2'), len(before), 10, int(1.5 * fs))
     assert r2 > 5.0
     # after its crossfade the default policy gives exactly this trajectory
     smooth = StreamingBodyFilter(fs)
@@ -326,7 +326,7 @@ def test_repeated_parameter_changes_during_a_crossfade() -> None:
 
 
 @pytest.mark.parametrize(
-    "fs1, fs2", [(1000.0, 250.0), (1000.0, 10000.0), (100.0, 1000.0), (10000.0, 100.0)]
+    'fs1, fs2', [(1000.0, 250.0), (1000.0, 10000.0), (100.0, 1000.0), (10000.0, 100.0)]
 )
 def test_sample_rate_change_mid_stream_is_continuous_and_accurate(fs1: float, fs2: float) -> None:
     fref, t_end, t_switch = 10000.0, 7.0, 4.2
@@ -364,7 +364,7 @@ def test_state_carried_across_sample_rate_change() -> None:
 # -- input validation -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
 def test_non_finite_input_is_rejected_with_its_index(bad: float) -> None:
     fs = 1000.0
     u = bcg_force(np.arange(3000) / fs)
@@ -372,31 +372,31 @@ def test_non_finite_input_is_rejected_with_its_index(bad: float) -> None:
     a = filt.process(u[:1000])
     chunk = u[1000:2000].copy()
     chunk[234] = bad
-    with pytest.raises(ValueError, match=r"force sample 1234 of the stream \(index 234"):
+    with pytest.raises(ValueError, match=r'force sample 1234 of the stream \(index 234'):
         filt.process(chunk)
     # nothing was consumed: continuing with the good data gives the one-shot result
     outs = [a, filt.process(u[1000:]), filt.flush()]
-    np.testing.assert_array_equal(joined(*outs, name="x5"), simulate(u, fs).x5)
+    np.testing.assert_array_equal(joined(*outs, name='x5'), simulate(u, fs).x5)
 
 
 def test_bad_chunks_and_settings_are_rejected() -> None:
     filt = StreamingBodyFilter(1000.0)
-    with pytest.raises(ValueError, match="1-D"):
+    with pytest.raises(ValueError, match='1-D'):
         filt.process(np.zeros((10, 2)))
-    with pytest.raises(ValueError, match="1-D"):
+    with pytest.raises(ValueError, match='1-D'):
         filt.process(3.0)
-    with pytest.raises(ValueError, match="complex"):
+    with pytest.raises(ValueError, match='complex'):
         filt.process(np.zeros(5, dtype=complex))
-    for fs in (0.0, -1000.0, np.nan, np.inf, "fast"):
-        with pytest.raises(ValueError, match="fs = "):
+    for fs in (0.0, -1000.0, np.nan, np.inf, 'fast'):
+        with pytest.raises(ValueError, match='fs = '):
             StreamingBodyFilter(fs)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="fs = "):
+    with pytest.raises(ValueError, match='fs = '):
         filt.set_sample_rate(-5.0)
-    with pytest.raises(ValueError, match="transition"):
+    with pytest.raises(ValueError, match='transition'):
         StreamingBodyFilter(1000.0, transition=-1.0)
-    with pytest.raises(ValueError, match="state must be 10"):
+    with pytest.raises(ValueError, match='state must be 10'):
         StreamingBodyFilter(1000.0, state=np.zeros(5))
-    with pytest.raises(TypeError, match="BodyParams"):
-        filt.set_params({"m1": 3.0})  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"BodyParams\.m2 = -8\.0"):
+    with pytest.raises(TypeError, match='BodyParams'):
+        filt.set_params({'m1': 3.0})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r'BodyParams\.m2 = -8\.0'):
         filt.set_params(P.replace(m2=-8.0))

@@ -10,8 +10,17 @@ import pytest
 from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer, analyse
 from bcg_nodes.core.streaming import simulate
-from bcg_nodes.core.waves import (FORCE, PEAK, SCALE, VALLEY, WRIST, SignalSpec, WaveSpec,
-                                  detect_waves, prominences)
+from bcg_nodes.core.waves import (
+    FORCE,
+    PEAK,
+    SCALE,
+    VALLEY,
+    WRIST,
+    SignalSpec,
+    WaveSpec,
+    detect_waves,
+    prominences,
+)
 
 FS = 1000.0
 
@@ -29,7 +38,7 @@ def test_exact_positions_and_amplitudes():
     assert [w.label for w in res.waves] == ['I', 'J', 'K']
     for w, t, a in zip(res.waves, times, amps):
         assert w.found and w.missing_reason == ''
-        assert w.time_after_onset == pytest.approx(t, abs=2e-5)       # parabola: sub-sample
+        assert w.time_after_onset == pytest.approx(t, abs=2e-5)  # parabola: sub-sample
         assert w.amplitude == pytest.approx(a, rel=2e-3)
     ij, jk = res.pair('I', 'J'), res.pair('J', 'K')
     assert ij.valid and ij.interval == pytest.approx(0.067, abs=3e-5)
@@ -57,7 +66,7 @@ def test_noise_does_not_move_waves_much():
 
 
 def test_missing_wave_reported_never_invented():
-    x = bumps([0.07, 0.13], [0.05, -0.06])             # no L after K
+    x = bumps([0.07, 0.13], [0.05, -0.06])  # no L after K
     res = detect_waves(x, FS, 50.0, WRIST)
     j, k, l_ = res.waves
     assert j.found and k.found and not l_.found
@@ -74,8 +83,10 @@ def test_windows_stop_at_the_beat_end():
     x = bumps([0.045, 0.112, 0.197], [-1.0e-6, 1.5e-6, -0.8e-6])
     res = detect_waves(x, FS, 50.0, SCALE, end=50.0 + 0.15 * FS)
     assert res.wave('I').found and res.wave('J').found and not res.wave('K').found
-    assert 'past the end of the beat' in res.wave('K').missing_reason or \
-        'no local minimum' in res.wave('K').missing_reason
+    assert (
+        'past the end of the beat' in res.wave('K').missing_reason
+        or 'no local minimum' in res.wave('K').missing_reason
+    )
 
 
 def test_spec_validation_and_windows():
@@ -95,9 +106,11 @@ def test_spec_validation_and_windows():
             WaveSpec('K', VALLEY, 0.02, 0.2, min_prominence=bad)
     # each copy keeps what it does not change
     assert FORCE.with_windows(K=(0.0, 0.3)).waves[2] == WaveSpec(
-        'K', VALLEY, 0.0, 0.3, pick='first', min_prominence=0.05)
+        'K', VALLEY, 0.0, 0.3, pick='first', min_prominence=0.05
+    )
     assert SCALE.with_picks(K=('first', 0.1)).waves[2] == WaveSpec(
-        'K', VALLEY, 0.02, 0.15, pick='first', min_prominence=0.1)
+        'K', VALLEY, 0.02, 0.15, pick='first', min_prominence=0.1
+    )
     with pytest.raises(ValueError, match='not'):
         SCALE.with_picks(L=('first', 0.1))
 
@@ -135,24 +148,26 @@ def test_force_k_skips_a_ripple_below_the_prominence_threshold():
     assert k.found and k.time_after_onset == pytest.approx(0.190, abs=2e-5)
     # the threshold is relative to the beat (onset to end): just above the ripple's
     # prominence skips it, just below keeps it
-    beat, dip = x[50:], 130        # the beat from its onset; the dip's sample in it
+    beat, dip = x[50:], 130  # the beat from its onset; the dip's sample in it
     assert beat[dip] < min(beat[dip - 1], beat[dip + 1])
     rel = float(prominences(-beat, np.array([dip]))[0] / np.ptp(beat))
-    assert 0.005 < rel < 0.01        # under 0.02 / 2.5: J's tail lifts the dip a little
+    assert 0.005 < rel < 0.01  # under 0.02 / 2.5: J's tail lifts the dip a little
     for threshold, t in ((0.99 * rel, 0.130), (1.01 * rel, 0.190)):
         got = detect_waves(x, FS, 50.0, FORCE.with_picks(K=('first', threshold))).wave('K')
         assert got.time_after_onset == pytest.approx(t, abs=1e-3)
     # a notch on the falling edge after J (a local minimum of prominence 1.8 %, the largest
     # ripple seen before K on the model cohort) is skipped as well
-    x = bumps([*FORCE_IJ[0], 0.190], [*FORCE_IJ[1], -0.6]) + bumps([0.115], [-0.1],
-                                                                    width_s=0.002)
+    x = bumps([*FORCE_IJ[0], 0.190], [*FORCE_IJ[1], -0.6]) + bumps([0.115], [-0.1], width_s=0.002)
     beat = x[50:]
     assert float(prominences(-beat, np.array([116]))[0] / np.ptp(beat)) == pytest.approx(
-        0.018, abs=1e-3)
+        0.018, abs=1e-3
+    )
     assert detect_waves(x, FS, 50.0, FORCE.with_picks(K=('first', 0.0))).wave(
-        'K').time_after_onset == pytest.approx(0.116, abs=1e-3)
+        'K'
+    ).time_after_onset == pytest.approx(0.116, abs=1e-3)
     assert detect_waves(x, FS, 50.0, FORCE).wave('K').time_after_onset == pytest.approx(
-        0.190, abs=2e-5)
+        0.190, abs=2e-5
+    )
 
 
 def test_force_k_missing_when_no_valley_is_prominent_enough():
@@ -161,10 +176,12 @@ def test_force_k_missing_when_no_valley_is_prominent_enough():
     assert res.wave('J').found and not res.wave('K').found
     assert res.wave('K').missing_reason == (
         "no local minimum 0.020-0.250 s after J with prominence >= 5 % of the beat's "
-        'peak-to-peak range (2 local minima below it)')
+        'peak-to-peak range (2 local minima below it)'
+    )
     assert math.isnan(res.wave('K').time_after_onset) and not res.pair('J', 'K').valid
-    one = detect_waves(bumps(*FORCE_IJ) + bumps([0.150], [-0.02], width_s=0.004), FS, 50.0,
-                       FORCE).wave('K')
+    one = detect_waves(
+        bumps(*FORCE_IJ) + bumps([0.150], [-0.02], width_s=0.004), FS, 50.0, FORCE
+    ).wave('K')
     assert one.missing_reason.endswith('(1 local minimum below it)')
     # no local minimum at all: the plain reason, as for the other waves
     ramp = bumps(*FORCE_IJ) - np.clip((np.arange(700) - 50.0) / FS - 0.12, 0, None)
@@ -181,18 +198,22 @@ def test_extreme_pick_with_a_prominence_threshold():
     assert float(prominences(-beat, np.array([320]))[0] / np.ptp(beat)) < 0.01
     spec = FORCE.with_picks(K=('extreme', 0.0))
     assert detect_waves(x, FS, 50.0, spec).wave('K').time_after_onset == pytest.approx(
-        0.320, abs=1e-3)
+        0.320, abs=1e-3
+    )
     spec = FORCE.with_picks(K=('extreme', 0.05))
     assert detect_waves(x, FS, 50.0, spec).wave('K').time_after_onset == pytest.approx(
-        0.170, abs=2e-5)
+        0.170, abs=2e-5
+    )
 
 
 def test_prominences_match_scipy():
     scipy_signal = pytest.importorskip('scipy.signal')
     rng = np.random.default_rng(3)
-    signals = [rng.normal(size=400),
-               np.round(np.cumsum(rng.normal(size=400)) * 2) / 2,       # plateaus and ties
-               bumps([0.02, 0.086, 0.17, 0.3], [-1.0, 1.5, -0.6, -1.0])]
+    signals = [
+        rng.normal(size=400),
+        np.round(np.cumsum(rng.normal(size=400)) * 2) / 2,  # plateaus and ties
+        bumps([0.02, 0.086, 0.17, 0.3], [-1.0, 1.5, -0.6, -1.0]),
+    ]
     for x in signals:
         for s in (x, -x):
             peaks, _ = scipy_signal.find_peaks(s)
@@ -205,14 +226,21 @@ def test_the_scale_and_wrist_rules_are_unchanged():
     for spec in (SCALE, WRIST):
         assert all(w.pick == 'extreme' and w.min_prominence == 0 for w in spec.waves)
     k = FORCE.waves[2]
-    assert (k.label, k.polarity, k.start_s, k.end_s, k.pick, k.min_prominence) == \
-        ('K', VALLEY, 0.02, 0.25, 'first', 0.05)
+    assert (k.label, k.polarity, k.start_s, k.end_s, k.pick, k.min_prominence) == (
+        'K',
+        VALLEY,
+        0.02,
+        0.25,
+        'first',
+        0.05,
+    )
     assert [(w.pick, w.min_prominence) for w in FORCE.waves[:2]] == [('extreme', 0.0)] * 2
 
 
 def model_run(duration=40.0, fs=FS, seed=1):
-    waves = bp.simulate(bp.Subject(), fs, duration, first_onset=0.5,
-                        variability=bp.Variability.typical(), rng=seed)
+    waves = bp.simulate(
+        bp.Subject(), fs, duration, first_onset=0.5, variability=bp.Variability.typical(), rng=seed
+    )
     force = 3.3e-4 * (waves.p1 - waves.p2) - 5.6e-4 * (waves.p0 - waves.p1)
     out = simulate(force, fs)
     return waves, force, out
@@ -246,11 +274,11 @@ def test_chunking_and_interleaving_do_not_change_results():
         a = pos[which]
         k = int(rng.choice([0, 1, 3, 50, 333, 2000]))
         if which == 'p':
-            got += an.add_pressure(a, waves.p0[a:a + k])
+            got += an.add_pressure(a, waves.p0[a : a + k])
         elif which == 'l':
-            got += an.add_limb(a, out.x5[a:a + k], out.a2[a:a + k])
+            got += an.add_limb(a, out.x5[a : a + k], out.a2[a : a + k])
         else:
-            got += an.add_force(a, force[a:a + k])
+            got += an.add_force(a, force[a : a + k])
         pos[which] = min(n, a + k)
     got += an.flush()
     assert got == whole and len(whole) > 25
@@ -261,22 +289,31 @@ def test_gaps_mark_beats_invalid_or_restart():
     waves, force, out = model_run(duration=30.0)
     an = WaveAnalyzer(FS)
     an.add_force(0, force)
-    an.add_limb(0, out.x5[:12000], out.a2[:12000])            # 12000-12400 lost
+    an.add_limb(0, out.x5[:12000], out.a2[:12000])  # 12000-12400 lost
     an.add_limb(12400, out.x5[12400:], out.a2[12400:])
     records = an.add_pressure(0, waves.p0) + an.flush()
     bad = [r for r in records if not r.valid]
-    over = [r for r in bad if 'gap in the scale_displacement stream at samples 12000-12400'
-            in r.invalid_reason]
+    over = [
+        r
+        for r in bad
+        if 'gap in the scale_displacement stream at samples 12000-12400' in r.invalid_reason
+    ]
     for r in over:
         assert r.onset_sample_index < 12400 + 3 and r.onset_sample_index + r.duration * FS > 11990
     # the beats starting in the 3 s after the gap: settling (the analyzer cannot tell lost
     # messages from a restarted body filter, so it assumes the restart)
     settling = [r for r in bad if r not in over]
-    assert over and settling and all(
-        'limb BCG settling after the gap at samples 12000-12400' in r.invalid_reason and
-        12400 <= r.onset_sample_index < 12400 + 3 * FS for r in settling)
+    assert (
+        over
+        and settling
+        and all(
+            'limb BCG settling after the gap at samples 12000-12400' in r.invalid_reason
+            and 12400 <= r.onset_sample_index < 12400 + 3 * FS
+            for r in settling
+        )
+    )
     assert all(r.valid for r in records if r.onset_sample_index >= 12400 + 3 * FS)
-    an0 = WaveAnalyzer(FS, settle_s=0.0)                       # settle_s 0: gap beats only
+    an0 = WaveAnalyzer(FS, settle_s=0.0)  # settle_s 0: gap beats only
     an0.add_force(0, force)
     an0.add_limb(0, out.x5[:12000], out.a2[:12000])
     an0.add_limb(12400, out.x5[12400:], out.a2[12400:])
@@ -289,10 +326,13 @@ def test_gaps_mark_beats_invalid_or_restart():
     an.add_limb(0, out.x5, out.a2)
     recs = an.add_pressure(0, waves.p0[:10000]) + an.add_pressure(10500, waves.p0[10500:])
     recs += an.flush()
-    assert any(s.reason == 'gap in the pressure stream' and (s.start, s.stop) == (10000, 10500)
-               for s in an.spans)
-    assert not any(r.onset_sample_index < 10500 < r.onset_sample_index + r.duration * FS
-                   for r in recs)
+    assert any(
+        s.reason == 'gap in the pressure stream' and (s.start, s.stop) == (10000, 10500)
+        for s in an.spans
+    )
+    assert not any(
+        r.onset_sample_index < 10500 < r.onset_sample_index + r.duration * FS for r in recs
+    )
     assert max(r.onset_time for r in recs) > 25
     # beat numbers go on over the gap: one number per beat, in order
     assert [r.beat_index for r in recs] == list(range(len(recs)))

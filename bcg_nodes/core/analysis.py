@@ -72,13 +72,13 @@ class _IndexedBuffer:
     """Samples of one signal by stream index, with the gaps seen (never filled)."""
 
     def __init__(self, keep_gaps_n: int = 0, restarted: bool = False) -> None:
-        self.base = 0            # index of data[0]
+        self.base = 0  # index of data[0]
         self.data = np.empty(0)
         self.started = False
-        self.gaps: list[tuple[int, int]] = []   # [start, end) of missing samples
-        self.keep_gaps_n = keep_gaps_n          # gaps are kept this long after their end
-        self.restarted = restarted              # a publisher restart began this buffer
-        self.first = 0                          # stream index of the first sample
+        self.gaps: list[tuple[int, int]] = []  # [start, end) of missing samples
+        self.keep_gaps_n = keep_gaps_n  # gaps are kept this long after their end
+        self.restarted = restarted  # a publisher restart began this buffer
+        self.first = 0  # stream index of the first sample
 
     @property
     def end(self) -> int:
@@ -87,8 +87,8 @@ class _IndexedBuffer:
     def add(self, first: int, x: np.ndarray) -> None:
         if not self.started:
             self.base, self.started, self.first = first, True, first
-        if first < self.end:                      # repeated samples: keep the first copy
-            x = x[self.end - first:]
+        if first < self.end:  # repeated samples: keep the first copy
+            x = x[self.end - first :]
             first = self.end
         if first > self.end:
             self.gaps.append((self.end, first))
@@ -101,7 +101,7 @@ class _IndexedBuffer:
     def window(self, lo: int, hi: int) -> np.ndarray:
         if lo < self.base or hi > self.end:
             raise AssertionError(f'samples {lo}-{hi} requested, {self.base}-{self.end} held')
-        return self.data[lo - self.base:hi - self.base]
+        return self.data[lo - self.base : hi - self.base]
 
     def gap_in(self, lo: int, hi: int) -> tuple[int, int] | None:
         return next(((a, b) for a, b in self.gaps if a < hi and b > lo), None)
@@ -114,7 +114,7 @@ class _IndexedBuffer:
 
     def trim(self, keep_from: int) -> None:
         drop = keep_from - self.base
-        if drop >= _TRIM_AT:       # drop in steps (each is a copy); what is kept is never used
+        if drop >= _TRIM_AT:  # drop in steps (each is a copy); what is kept is never used
             # before keep_from, so keeping up to _TRIM_AT more samples changes nothing
             self.data = self.data[drop:]
             self.base = keep_from
@@ -141,9 +141,14 @@ class WaveAnalyzer:
     returns the beats that became complete. :meth:`flush` at the end of the streams.
     """
 
-    def __init__(self, sample_rate: float, specs: Mapping[str, SignalSpec] = SIGNALS,
-                 beat_config: BeatConfig = BeatConfig(),
-                 onset_config: OnsetConfig = OnsetConfig(), settle_s: float = 3.0) -> None:
+    def __init__(
+        self,
+        sample_rate: float,
+        specs: Mapping[str, SignalSpec] = SIGNALS,
+        beat_config: BeatConfig = BeatConfig(),
+        onset_config: OnsetConfig = OnsetConfig(),
+        settle_s: float = 3.0,
+    ) -> None:
         if not (math.isfinite(settle_s) and settle_s >= 0):
             raise ValueError(f'settle_s = {settle_s!r} s: give a time >= 0 (0: no settling)')
         missing = sorted(set(_SOURCES) - set(specs))
@@ -152,20 +157,20 @@ class WaveAnalyzer:
         self.sample_rate = float(sample_rate)
         self.specs = dict(specs)
         self._segmenter = BeatSegmenter(sample_rate, beat_config, onset_config)
-        self._margin = 2                          # samples around a beat for the parabola
+        self._margin = 2  # samples around a beat for the parabola
         self._settle_n = round(settle_s * self.sample_rate)
         self.reset()
 
     def reset(self) -> None:
         """Forget all streams."""
         self._segmenter.reset()
-        self._p_origin: int | None = None         # stream index of the segmenter's sample 0
+        self._p_origin: int | None = None  # stream index of the segmenter's sample 0
         self._p_end = 0
         self._buffers = {name: _IndexedBuffer(self._settle_n) for name in _SOURCES.values()}
         self._queue: list[Beat] = []
-        self._beats_seen = 0                      # beats numbered so far (over gaps too)
-        self._number_offset = 0                   # added to the segmenter's numbers
-        self.spans: list[FlaggedSpan] = []       # flagged spans so far (stream indices)
+        self._beats_seen = 0  # beats numbered so far (over gaps too)
+        self._number_offset = 0  # added to the segmenter's numbers
+        self.spans: list[FlaggedSpan] = []  # flagged spans so far (stream indices)
 
     @property
     def latency_s(self) -> float:
@@ -179,14 +184,15 @@ class WaveAnalyzer:
         p0 = np.asarray(p0, dtype=np.float64)
         if self._p_origin is None:
             self._p_origin = self._p_end = first_sample_index
-        if first_sample_index < self._p_end:      # repeated samples
-            p0 = p0[self._p_end - first_sample_index:]
+        if first_sample_index < self._p_end:  # repeated samples
+            p0 = p0[self._p_end - first_sample_index :]
             first_sample_index = self._p_end
-        if first_sample_index > self._p_end:      # a gap: finish what can be, restart
+        if first_sample_index > self._p_end:  # a gap: finish what can be, restart
             self._take(*self._segmenter.flush())
-            self.spans.append(FlaggedSpan(self._p_end, first_sample_index,
-                                          'gap in the pressure stream'))
-            self._segmenter.reset()               # its numbers start at 0 again: continue
+            self.spans.append(
+                FlaggedSpan(self._p_end, first_sample_index, 'gap in the pressure stream')
+            )
+            self._segmenter.reset()  # its numbers start at 0 again: continue
             self._number_offset = self._beats_seen  # ours after the ones before the gap
             self._p_origin = first_sample_index
         self._p_end = first_sample_index + p0.size
@@ -202,13 +208,19 @@ class WaveAnalyzer:
             restarted = stream == 'limb' and self._buffers[name].started
             self._buffers[name] = _IndexedBuffer(self._settle_n, restarted=restarted)
 
-    def add_limb(self, first_sample_index: int, scale_displacement: np.ndarray,
-                 wrist_acceleration: np.ndarray) -> list[BeatRecord]:
+    def add_limb(
+        self,
+        first_sample_index: int,
+        scale_displacement: np.ndarray,
+        wrist_acceleration: np.ndarray,
+    ) -> list[BeatRecord]:
         """Limb BCG samples: scale displacement (m) and wrist acceleration (m/s^2)."""
-        self._buffers['scale_displacement'].add(first_sample_index,
-                                                np.asarray(scale_displacement, np.float64))
-        self._buffers['wrist_acceleration'].add(first_sample_index,
-                                                np.asarray(wrist_acceleration, np.float64))
+        self._buffers['scale_displacement'].add(
+            first_sample_index, np.asarray(scale_displacement, np.float64)
+        )
+        self._buffers['wrist_acceleration'].add(
+            first_sample_index, np.asarray(wrist_acceleration, np.float64)
+        )
         return self._emit()
 
     def add_force(self, first_sample_index: int, force: np.ndarray) -> list[BeatRecord]:
@@ -256,14 +268,18 @@ class WaveAnalyzer:
         reasons = [] if beat.valid else [beat.reason]
         start = beat.onset.sample_index
         resumed = self._buffers['scale_displacement'].resumed_before(start, self._settle_n)
-        if resumed is not None and resumed[0] == resumed[1] and \
-                resumed[0] <= (self._p_origin or 0):
-            resumed = None      # restarted with (or before) the pressure: a stream's start
+        if resumed is not None and resumed[0] == resumed[1] and resumed[0] <= (self._p_origin or 0):
+            resumed = None  # restarted with (or before) the pressure: a stream's start
         if resumed is not None:
-            where = (f'the gap at samples {resumed[0]}-{resumed[1]}' if resumed[1] > resumed[0]
-                     else f'its restart at sample {resumed[0]}')
-            reasons.append(f'limb BCG settling after {where} (the body filter restarts at '
-                           f'rest; {self._settle_n / self.sample_rate:g} s)')
+            where = (
+                f'the gap at samples {resumed[0]}-{resumed[1]}'
+                if resumed[1] > resumed[0]
+                else f'its restart at sample {resumed[0]}'
+            )
+            reasons.append(
+                f'limb BCG settling after {where} (the body filter restarts at '
+                f'rest; {self._settle_n / self.sample_rate:g} s)'
+            )
         results = {}
         for field, stream in _SOURCES.items():
             buf = self._buffers[stream]
@@ -276,16 +292,28 @@ class WaveAnalyzer:
                 gap = (lo, buf.base)
             else:
                 x = buf.window(lo, hi)
-            if not math.isfinite(x @ x):         # the usual beat: all finite, one pass
+            if not math.isfinite(x @ x):  # the usual beat: all finite, one pass
                 if gap is None and not np.isfinite(x).all():
                     reasons.append(f'non-finite {stream} samples')
                 x = np.nan_to_num(x)
-            results[field] = detect_waves(x, self.sample_rate,
-                                          beat.onset.index - lo, self.specs[field],
-                                          end=beat.end_index - lo)
-        return BeatRecord(beat.number, beat.onset.sample_index, beat.onset.time, beat.duration_s,
-                          not reasons, '; '.join(reasons), results['scale'], results['wrist'],
-                          results['force'])
+            results[field] = detect_waves(
+                x,
+                self.sample_rate,
+                beat.onset.index - lo,
+                self.specs[field],
+                end=beat.end_index - lo,
+            )
+        return BeatRecord(
+            beat.number,
+            beat.onset.sample_index,
+            beat.onset.time,
+            beat.duration_s,
+            not reasons,
+            '; '.join(reasons),
+            results['scale'],
+            results['wrist'],
+            results['force'],
+        )
 
 
 def _shift(beat: Beat, origin: int, sample_rate: float) -> Beat:
@@ -293,14 +321,24 @@ def _shift(beat: Beat, origin: int, sample_rate: float) -> Beat:
     if origin == 0:
         return beat
     index = beat.onset.index + origin
-    onset = replace(beat.onset, index=index, sample_index=beat.onset.sample_index + origin,
-                    time=index / sample_rate, upstroke_index=beat.onset.upstroke_index + origin)
+    onset = replace(
+        beat.onset,
+        index=index,
+        sample_index=beat.onset.sample_index + origin,
+        time=index / sample_rate,
+        upstroke_index=beat.onset.upstroke_index + origin,
+    )
     return replace(beat, onset=onset, end_index=beat.end_index + origin)
 
 
-def analyse(sample_rate: float, p0: np.ndarray, scale_displacement: np.ndarray,
-            wrist_acceleration: np.ndarray, force: np.ndarray,
-            **options: object) -> tuple[list[BeatRecord], list[FlaggedSpan]]:
+def analyse(
+    sample_rate: float,
+    p0: np.ndarray,
+    scale_displacement: np.ndarray,
+    wrist_acceleration: np.ndarray,
+    force: np.ndarray,
+    **options: object,
+) -> tuple[list[BeatRecord], list[FlaggedSpan]]:
     """Whole-signal analysis (arrays of equal length, sample 0 = index 0) in one call."""
     analyzer = WaveAnalyzer(sample_rate, **options)  # type: ignore[arg-type]
     analyzer.add_limb(0, scale_displacement, wrist_acceleration)

@@ -23,14 +23,15 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-from .checks import positive
 from numpy.typing import ArrayLike, NDArray
 
+from .checks import positive
+
 __all__ = [
-    "AortaParams",
-    "force_bcg",
-    "ascending_component",
-    "descending_component",
+    'AortaParams',
+    'force_bcg',
+    'ascending_component',
+    'descending_component',
 ]
 
 
@@ -64,14 +65,14 @@ class AortaParams:
         unknown = sorted(set(changes) - set(valid))
         if unknown:
             raise ValueError(
-                f"unknown AortaParams parameter(s) {', '.join(map(repr, unknown))}; "
-                f"valid names are: {', '.join(valid)}"
+                f'unknown AortaParams parameter(s) {", ".join(map(repr, unknown))}; '
+                f'valid names are: {", ".join(valid)}'
             )
         return dataclasses.replace(self, **changes)
 
 
 def _check_area(name: str, value: Any) -> float:
-    return positive("AortaParams", name, value, "m^2", "; e.g. 5.6e-4 for 5.6 cm^2")
+    return positive('AortaParams', name, value, 'm^2', '; e.g. 5.6e-4 for 5.6 cm^2')
 
 
 def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:
@@ -81,17 +82,17 @@ def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:
         bad = ~np.isfinite(a)
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            where = f" at index {idx[0] if len(idx) == 1 else idx}" if idx else ""
+            where = f' at index {idx[0] if len(idx) == 1 else idx}' if idx else ''
             raise ValueError(
-                f"{name}{where} is {float(a[bad].flat[0])!r}: pressures must be finite (Pa); "
-                f"fill or drop gaps first"
+                f'{name}{where} is {float(a[bad].flat[0])!r}: pressures must be finite (Pa); '
+                f'fill or drop gaps first'
             )
         arrays.append(a)
     try:
         np.broadcast_shapes(*(a.shape for a in arrays))
     except ValueError:
-        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(named, arrays))
-        raise ValueError(f"pressure shapes do not broadcast: {shapes}") from None
+        shapes = ', '.join(f'{n} {a.shape}' for n, a in zip(named, arrays))
+        raise ValueError(f'pressure shapes do not broadcast: {shapes}') from None
     return arrays
 
 

@@ -64,10 +64,10 @@ __all__ = [
     'Windkessel',
 ]
 
-BLOOD_DENSITY = 1060.0      # kg/m^3 (Pulse Wave Database)
-BLOOD_VISCOSITY = 0.0025    # Pa s (Pulse Wave Database)
-OUTFLOW_PRESSURE = 4426.3   # Pa (33.2 mmHg): the Windkessels' outflow pressure in the PWDB
-WALL_TAU = 0.004            # s: wall viscoelastic time constant, see ArterialParams
+BLOOD_DENSITY = 1060.0  # kg/m^3 (Pulse Wave Database)
+BLOOD_VISCOSITY = 0.0025  # Pa s (Pulse Wave Database)
+OUTFLOW_PRESSURE = 4426.3  # Pa (33.2 mmHg): the Windkessels' outflow pressure in the PWDB
+WALL_TAU = 0.004  # s: wall viscoelastic time constant, see ArterialParams
 
 
 @dataclass(frozen=True)
@@ -122,18 +122,17 @@ class Segment:
     @property
     def area(self) -> float:
         """Lumen area, m^2."""
-        return math.pi * self.radius ** 2
+        return math.pi * self.radius**2
 
     @property
     def wave_speed(self) -> float:
         """Moens-Korteweg speed ``c0 = sqrt(2 E h / (3 rho r))``, m/s."""
-        return math.sqrt(2.0 * self.young_modulus * self.wall / (3.0 * BLOOD_DENSITY
-                                                                 * self.radius))
+        return math.sqrt(2.0 * self.young_modulus * self.wall / (3.0 * BLOOD_DENSITY * self.radius))
 
     @property
     def compliance(self) -> float:
         """Volume compliance of the whole segment ``A l / (rho c0^2)``, m^3/Pa."""
-        return self.area * self.length / (BLOOD_DENSITY * self.wave_speed ** 2)
+        return self.area * self.length / (BLOOD_DENSITY * self.wave_speed**2)
 
 
 def _wk(r1: float, r2: float, c: float) -> Windkessel:
@@ -150,7 +149,7 @@ def _wk(r1: float, r2: float, c: float) -> Windkessel:
 #   Metab 35:648, 2015), each end a Windkessel with R1 = its segment's Zc (matched);
 # * palmar arches: the superficial palmar arch II and deep palmar arch II are left out,
 #   so the radial artery feeds digital arteries III and IV, the ulnar artery I and II.
-_ZC = -1.0   # placeholder: R1 = characteristic impedance of the segment (matched end)
+_ZC = -1.0  # placeholder: R1 = characteristic impedance of the segment (matched end)
 
 _TABLE: tuple[tuple, ...] = (
     # --- aorta: root to the iliac bifurcation ----------------------------------------------
@@ -165,100 +164,359 @@ _TABLE: tuple[tuple, ...] = (
     ('abdominal_aorta_4', 'abdominal_aorta_3', 0.106, 0.0066135, 0.00087899, 405460.0, None),
     ('abdominal_aorta_5', 'abdominal_aorta_4', 0.010, 0.0062465, 0.00084597, 398094.0, None),
     # --- legs -------------------------------------------------------------------------------
-    *(row for side in ('left', 'right') for row in (
-        (f'{side}_common_iliac', 'abdominal_aorta_5', 0.0585, 0.004397, 0.0006879, 349264.0,
-         None),
-        (f'{side}_external_iliac', f'{side}_common_iliac', 0.1445, 0.003368, 0.00060158,
-         319281.0, None),
-        (f'{side}_internal_iliac', f'{side}_common_iliac', 0.050, 0.003226, 0.00058913,
-         315963.0, _wk(1.953e8, 4.197e9, 7.897e-11)),
-        (f'{side}_femoral', f'{side}_external_iliac', 0.4435, 0.0026945, 0.00053968, 308270.0,
-         None),
-        (f'{side}_deep_femoral', f'{side}_external_iliac', 0.1265, 0.001682, 0.00042002,
-         339672.0, _wk(8.711e8, 2.445e9, 1.2775e-10)),
-        (f'{side}_posterior_tibial', f'{side}_femoral', 0.3215, 0.0018065, 0.00043759,
-         330384.0, _wk(7.335e8, 1.803e9, 1.664e-10)),
-        (f'{side}_anterior_tibial', f'{side}_femoral', 0.3435, 0.0015, 0.00039227, 357330.0,
-         _wk(1.1496e9, 2.680e9, 1.122e-10)))),
+    *(
+        row
+        for side in ('left', 'right')
+        for row in (
+            (
+                f'{side}_common_iliac',
+                'abdominal_aorta_5',
+                0.0585,
+                0.004397,
+                0.0006879,
+                349264.0,
+                None,
+            ),
+            (
+                f'{side}_external_iliac',
+                f'{side}_common_iliac',
+                0.1445,
+                0.003368,
+                0.00060158,
+                319281.0,
+                None,
+            ),
+            (
+                f'{side}_internal_iliac',
+                f'{side}_common_iliac',
+                0.050,
+                0.003226,
+                0.00058913,
+                315963.0,
+                _wk(1.953e8, 4.197e9, 7.897e-11),
+            ),
+            (
+                f'{side}_femoral',
+                f'{side}_external_iliac',
+                0.4435,
+                0.0026945,
+                0.00053968,
+                308270.0,
+                None,
+            ),
+            (
+                f'{side}_deep_femoral',
+                f'{side}_external_iliac',
+                0.1265,
+                0.001682,
+                0.00042002,
+                339672.0,
+                _wk(8.711e8, 2.445e9, 1.2775e-10),
+            ),
+            (
+                f'{side}_posterior_tibial',
+                f'{side}_femoral',
+                0.3215,
+                0.0018065,
+                0.00043759,
+                330384.0,
+                _wk(7.335e8, 1.803e9, 1.664e-10),
+            ),
+            (
+                f'{side}_anterior_tibial',
+                f'{side}_femoral',
+                0.3435,
+                0.0015,
+                0.00039227,
+                357330.0,
+                _wk(1.1496e9, 2.680e9, 1.122e-10),
+            ),
+        )
+    ),
     # --- visceral branches and intercostals -------------------------------------------------
-    ('intercostals', 'thoracic_aorta_1', 0.080, 0.00147, 0.00038744, 360761.0,
-     _wk(1.2075e9, 4.184e8, 3.8109e-10)),
+    (
+        'intercostals',
+        'thoracic_aorta_1',
+        0.080,
+        0.00147,
+        0.00038744,
+        360761.0,
+        _wk(1.2075e9, 4.184e8, 3.8109e-10),
+    ),
     ('celiac_1', 'thoracic_aorta_2', 0.020, 0.004654, 0.00070922, 357044.0, None),
     ('celiac_2', 'celiac_1', 0.010, 0.003674, 0.00062775, 327471.0, None),
-    ('hepatic', 'celiac_1', 0.071, 0.00346, 0.00060954, 321616.0,
-     _wk(1.6824e8, 4.3644e9, 7.6269e-11)),
-    ('splenic', 'celiac_2', 0.066, 0.002939, 0.0005631, 310676.0,
-     _wk(2.390e8, 1.6457e9, 1.9545e-10)),
-    ('gastric', 'celiac_2', 0.063, 0.002449, 0.0005146, 308605.0,
-     _wk(3.5927e8, 2.1374e9, 1.4821e-10)),
-    ('superior_mesenteric', 'abdominal_aorta_1', 0.059, 0.003674, 0.00062775, 327471.0,
-     _wk(1.4828e8, 1.0326e9, 3.0955e-10)),
-    ('left_renal', 'abdominal_aorta_2', 0.032, 0.003184, 0.0005854, 315059.0,
-     _wk(2.0089e8, 6.0673e8, 4.9296e-10)),
-    ('right_renal', 'abdominal_aorta_3', 0.032, 0.003184, 0.0005854, 315059.0,
-     _wk(2.0089e8, 6.0673e8, 4.9296e-10)),
-    ('inferior_mesenteric', 'abdominal_aorta_4', 0.050, 0.00196, 0.00045789, 321593.0,
-     _wk(6.0374e8, 3.5963e9, 8.8097e-11)),
+    (
+        'hepatic',
+        'celiac_1',
+        0.071,
+        0.00346,
+        0.00060954,
+        321616.0,
+        _wk(1.6824e8, 4.3644e9, 7.6269e-11),
+    ),
+    (
+        'splenic',
+        'celiac_2',
+        0.066,
+        0.002939,
+        0.0005631,
+        310676.0,
+        _wk(2.390e8, 1.6457e9, 1.9545e-10),
+    ),
+    (
+        'gastric',
+        'celiac_2',
+        0.063,
+        0.002449,
+        0.0005146,
+        308605.0,
+        _wk(3.5927e8, 2.1374e9, 1.4821e-10),
+    ),
+    (
+        'superior_mesenteric',
+        'abdominal_aorta_1',
+        0.059,
+        0.003674,
+        0.00062775,
+        327471.0,
+        _wk(1.4828e8, 1.0326e9, 3.0955e-10),
+    ),
+    (
+        'left_renal',
+        'abdominal_aorta_2',
+        0.032,
+        0.003184,
+        0.0005854,
+        315059.0,
+        _wk(2.0089e8, 6.0673e8, 4.9296e-10),
+    ),
+    (
+        'right_renal',
+        'abdominal_aorta_3',
+        0.032,
+        0.003184,
+        0.0005854,
+        315059.0,
+        _wk(2.0089e8, 6.0673e8, 4.9296e-10),
+    ),
+    (
+        'inferior_mesenteric',
+        'abdominal_aorta_4',
+        0.050,
+        0.00196,
+        0.00045789,
+        321593.0,
+        _wk(6.0374e8, 3.5963e9, 8.8097e-11),
+    ),
     # --- arms (right from the brachiocephalic trunk, left from the arch) -------------------
     ('brachiocephalic', 'ascending_aorta', 0.034, 0.008561, 0.0010621, 434075.0, None),
     ('right_subclavian', 'brachiocephalic', 0.034, 0.007042, 0.00091822, 413148.0, None),
     ('left_subclavian', 'aortic_arch_2', 0.034, 0.00643, 0.00086241, 401871.0, None),
-    *(row for side, br_r, br_h, br_e in (('right', 0.004813, 0.00072246, 361751.0),
-                                         ('left', 0.0042925, 0.00067926, 346064.0))
-      for row in (
-        (f'{side}_vertebral', f'{side}_subclavian', 0.1485, 0.0019905, 0.00046176, 320161.0,
-         _wk(_ZC, 7.165e9, 1.63e-11)),
-        (f'{side}_brachial', f'{side}_subclavian', 0.422, br_r, br_h, br_e, None),
-        (f'{side}_radial', f'{side}_brachial', 0.235, 0.001451, 0.00038434, 363017.0, None),
-        (f'{side}_ulnar_1', f'{side}_brachial', 0.067, 0.002633, 0.00053357, 308061.0, None),
-        (f'{side}_interosseous', f'{side}_ulnar_1', 0.079, 0.001115, 0.00032366, 414910.0,
-         _wk(2.362e9, 7.111e9, 4.2043e-11)),
-        (f'{side}_ulnar_2', f'{side}_ulnar_1', 0.171, 0.002345, 0.00050338, 309806.0, None),
-        (f'{side}_deep_palmar_arch_3', f'{side}_radial', 0.030, 0.000703, 0.00023044,
-         518566.0, None),
-        (f'{side}_superficial_palmar_arch_3', f'{side}_radial', 0.010, 0.001217, 0.00034333,
-         396550.0, None),
-        (f'{side}_digital_4', f'{side}_deep_palmar_arch_3', 0.015, 0.000703, 0.00023044,
-         518566.0, _wk(7.059e9, 1.7458e10, 1.6713e-11)),
-        (f'{side}_digital_3', f'{side}_superficial_palmar_arch_3', 0.030, 0.000998,
-         0.00029956, 439206.0, _wk(3.0846e9, 8.8244e9, 3.3683e-11)),
-        (f'{side}_deep_palmar_arch_1', f'{side}_ulnar_2', 0.030, 0.00147, 0.00038744,
-         360761.0, None),
-        (f'{side}_superficial_palmar_arch_1', f'{side}_ulnar_2', 0.010, 0.001911, 0.00045156,
-         324105.0, None),
-        (f'{side}_digital_1', f'{side}_deep_palmar_arch_1', 0.025, 0.00147, 0.00038744,
-         360761.0, _wk(1.2075e9, 4.1499e9, 7.3077e-11)),
-        (f'{side}_digital_2', f'{side}_superficial_palmar_arch_1', 0.030, 0.001531,
-         0.00039719, 353947.0, _wk(1.0939e9, 3.8333e9, 7.9268e-11)))),
+    *(
+        row
+        for side, br_r, br_h, br_e in (
+            ('right', 0.004813, 0.00072246, 361751.0),
+            ('left', 0.0042925, 0.00067926, 346064.0),
+        )
+        for row in (
+            (
+                f'{side}_vertebral',
+                f'{side}_subclavian',
+                0.1485,
+                0.0019905,
+                0.00046176,
+                320161.0,
+                _wk(_ZC, 7.165e9, 1.63e-11),
+            ),
+            (f'{side}_brachial', f'{side}_subclavian', 0.422, br_r, br_h, br_e, None),
+            (f'{side}_radial', f'{side}_brachial', 0.235, 0.001451, 0.00038434, 363017.0, None),
+            (f'{side}_ulnar_1', f'{side}_brachial', 0.067, 0.002633, 0.00053357, 308061.0, None),
+            (
+                f'{side}_interosseous',
+                f'{side}_ulnar_1',
+                0.079,
+                0.001115,
+                0.00032366,
+                414910.0,
+                _wk(2.362e9, 7.111e9, 4.2043e-11),
+            ),
+            (f'{side}_ulnar_2', f'{side}_ulnar_1', 0.171, 0.002345, 0.00050338, 309806.0, None),
+            (
+                f'{side}_deep_palmar_arch_3',
+                f'{side}_radial',
+                0.030,
+                0.000703,
+                0.00023044,
+                518566.0,
+                None,
+            ),
+            (
+                f'{side}_superficial_palmar_arch_3',
+                f'{side}_radial',
+                0.010,
+                0.001217,
+                0.00034333,
+                396550.0,
+                None,
+            ),
+            (
+                f'{side}_digital_4',
+                f'{side}_deep_palmar_arch_3',
+                0.015,
+                0.000703,
+                0.00023044,
+                518566.0,
+                _wk(7.059e9, 1.7458e10, 1.6713e-11),
+            ),
+            (
+                f'{side}_digital_3',
+                f'{side}_superficial_palmar_arch_3',
+                0.030,
+                0.000998,
+                0.00029956,
+                439206.0,
+                _wk(3.0846e9, 8.8244e9, 3.3683e-11),
+            ),
+            (
+                f'{side}_deep_palmar_arch_1',
+                f'{side}_ulnar_2',
+                0.030,
+                0.00147,
+                0.00038744,
+                360761.0,
+                None,
+            ),
+            (
+                f'{side}_superficial_palmar_arch_1',
+                f'{side}_ulnar_2',
+                0.010,
+                0.001911,
+                0.00045156,
+                324105.0,
+                None,
+            ),
+            (
+                f'{side}_digital_1',
+                f'{side}_deep_palmar_arch_1',
+                0.025,
+                0.00147,
+                0.00038744,
+                360761.0,
+                _wk(1.2075e9, 4.1499e9, 7.3077e-11),
+            ),
+            (
+                f'{side}_digital_2',
+                f'{side}_superficial_palmar_arch_1',
+                0.030,
+                0.001531,
+                0.00039719,
+                353947.0,
+                _wk(1.0939e9, 3.8333e9, 7.9268e-11),
+            ),
+        )
+    ),
     # --- head: carotids to the internal / external carotid beds -----------------------------
     ('right_common_carotid', 'brachiocephalic', 0.094, 0.004562, 0.00070158, 354279.0, None),
     ('left_common_carotid', 'aortic_arch_1', 0.139, 0.004241, 0.00067499, 344483.0, None),
-    ('right_internal_carotid', 'right_common_carotid', 0.178, 0.003062, 0.00057442, 312671.0,
-     _wk(_ZC, 1.7914e9, 6.52e-11)),
-    ('left_internal_carotid', 'left_common_carotid', 0.178, 0.0028785, 0.00055743, 309871.0,
-     _wk(_ZC, 1.7914e9, 6.52e-11)),
-    *(row for side, thy_r, thy_h, thy_e, thy_bed in (
-        ('right', 0.001715, 0.00042478, 337005.0, _wk(8.312e8, 4.1663e9, 7.5177e-11)),
-        ('left', 0.0011635, 0.00033316, 405870.0, _wk(2.1309e9, 1.3589e10, 2.4548e-11)))
-      for row in (
-        (f'{side}_ophthalmic', f'{side}_internal_carotid', 0.011, 0.000459, 0.00016245,
-         608293.0, _wk(1.8636e10, 1.5017e11, 2.3933e-12)),
-        (f'{side}_external_carotid_1', f'{side}_common_carotid', 0.041,
-         0.002909 if side == 'right' else 0.0027555,
-         0.0005603 if side == 'right' else 0.00054566,
-         310261.0 if side == 'right' else 308648.0, None),
-        (f'{side}_thyroid_facial', f'{side}_external_carotid_1', 0.101, thy_r, thy_h, thy_e,
-         thy_bed),
-        (f'{side}_external_carotid_2', f'{side}_external_carotid_1', 0.061, 0.002296,
-         0.00049796, 310628.0, None),
-        (f'{side}_maxillary', f'{side}_external_carotid_2', 0.091, 0.0009795, 0.00029559,
-         443388.0, _wk(3.2261e9, 3.7978e10, 9.5733e-12)),
-        (f'{side}_superficial_temporal', f'{side}_external_carotid_2', 0.061, 0.0018985,
-         0.00044992, 324789.0, None),
-        (f'{side}_temporal_frontal', f'{side}_superficial_temporal', 0.100, 0.001102,
-         0.00032106, 417433.0, _wk(2.4299e9, 1.8262e10, 1.8772e-11)),
-        (f'{side}_temporal_parietal', f'{side}_superficial_temporal', 0.101, 0.001102,
-         0.00032106, 417433.0, _wk(2.4299e9, 1.8262e10, 1.8772e-11)))),
+    (
+        'right_internal_carotid',
+        'right_common_carotid',
+        0.178,
+        0.003062,
+        0.00057442,
+        312671.0,
+        _wk(_ZC, 1.7914e9, 6.52e-11),
+    ),
+    (
+        'left_internal_carotid',
+        'left_common_carotid',
+        0.178,
+        0.0028785,
+        0.00055743,
+        309871.0,
+        _wk(_ZC, 1.7914e9, 6.52e-11),
+    ),
+    *(
+        row
+        for side, thy_r, thy_h, thy_e, thy_bed in (
+            ('right', 0.001715, 0.00042478, 337005.0, _wk(8.312e8, 4.1663e9, 7.5177e-11)),
+            ('left', 0.0011635, 0.00033316, 405870.0, _wk(2.1309e9, 1.3589e10, 2.4548e-11)),
+        )
+        for row in (
+            (
+                f'{side}_ophthalmic',
+                f'{side}_internal_carotid',
+                0.011,
+                0.000459,
+                0.00016245,
+                608293.0,
+                _wk(1.8636e10, 1.5017e11, 2.3933e-12),
+            ),
+            (
+                f'{side}_external_carotid_1',
+                f'{side}_common_carotid',
+                0.041,
+                0.002909 if side == 'right' else 0.0027555,
+                0.0005603 if side == 'right' else 0.00054566,
+                310261.0 if side == 'right' else 308648.0,
+                None,
+            ),
+            (
+                f'{side}_thyroid_facial',
+                f'{side}_external_carotid_1',
+                0.101,
+                thy_r,
+                thy_h,
+                thy_e,
+                thy_bed,
+            ),
+            (
+                f'{side}_external_carotid_2',
+                f'{side}_external_carotid_1',
+                0.061,
+                0.002296,
+                0.00049796,
+                310628.0,
+                None,
+            ),
+            (
+                f'{side}_maxillary',
+                f'{side}_external_carotid_2',
+                0.091,
+                0.0009795,
+                0.00029559,
+                443388.0,
+                _wk(3.2261e9, 3.7978e10, 9.5733e-12),
+            ),
+            (
+                f'{side}_superficial_temporal',
+                f'{side}_external_carotid_2',
+                0.061,
+                0.0018985,
+                0.00044992,
+                324789.0,
+                None,
+            ),
+            (
+                f'{side}_temporal_frontal',
+                f'{side}_superficial_temporal',
+                0.100,
+                0.001102,
+                0.00032106,
+                417433.0,
+                _wk(2.4299e9, 1.8262e10, 1.8772e-11),
+            ),
+            (
+                f'{side}_temporal_parietal',
+                f'{side}_superficial_temporal',
+                0.101,
+                0.001102,
+                0.00032106,
+                417433.0,
+                _wk(2.4299e9, 1.8262e10, 1.8772e-11),
+            ),
+        )
+    ),
 )
 
 
@@ -266,7 +524,7 @@ def _baseline() -> tuple[Segment, ...]:
     segs = []
     for name, parent, length, radius, wall, e, bed in _TABLE:
         seg = Segment(name, parent, length, radius, wall, e, None)
-        if bed is not None and bed.r1 == _ZC:       # matched end: R1 = Zc of the segment
+        if bed is not None and bed.r1 == _ZC:  # matched end: R1 = Zc of the segment
             zc = BLOOD_DENSITY * seg.wave_speed / seg.area
             bed = Windkessel(zc, bed.r2 - zc, bed.c)
         segs.append(dataclasses.replace(seg, bed=bed))
@@ -276,13 +534,23 @@ def _baseline() -> tuple[Segment, ...]:
 BASELINE_TREE: tuple[Segment, ...] = _baseline()
 """Segments of the baseline subject (see the module docstring and `_TABLE`'s comments)."""
 
-AORTIC_PATH = ('ascending_aorta', 'aortic_arch_1', 'aortic_arch_2', 'thoracic_aorta_1',
-               'thoracic_aorta_2', 'abdominal_aorta_1', 'abdominal_aorta_2',
-               'abdominal_aorta_3', 'abdominal_aorta_4', 'abdominal_aorta_5')
+AORTIC_PATH = (
+    'ascending_aorta',
+    'aortic_arch_1',
+    'aortic_arch_2',
+    'thoracic_aorta_1',
+    'thoracic_aorta_2',
+    'abdominal_aorta_1',
+    'abdominal_aorta_2',
+    'abdominal_aorta_3',
+    'abdominal_aorta_4',
+    'abdominal_aorta_5',
+)
 THORACIC = AORTIC_PATH[:5]
 ABDOMINAL = AORTIC_PATH[5:]
-LOWER_BODY = tuple(s.name for s in BASELINE_TREE
-                   if 'iliac' in s.name or 'femoral' in s.name or 'tibial' in s.name)
+LOWER_BODY = tuple(
+    s.name for s in BASELINE_TREE if 'iliac' in s.name or 'femoral' in s.name or 'tibial' in s.name
+)
 """Segments below the iliac bifurcation (pelvis and legs)."""
 
 
@@ -366,10 +634,14 @@ class ArterialParams:
     wall_tau: float = WALL_TAU
 
     def __post_init__(self) -> None:
-        checks = {'abdominal_gradient': (0.6, 1.8),
-                  'length_scale': (0.7, 1.4), 'resistance_scale': (0.2, 5.0),
-                  'compliance_scale': (0.1, 5.0), 'distal_reflection': (0.35, 5.0),
-                  'wall_tau': (0.0, 0.02)}
+        checks = {
+            'abdominal_gradient': (0.6, 1.8),
+            'length_scale': (0.7, 1.4),
+            'resistance_scale': (0.2, 5.0),
+            'compliance_scale': (0.1, 5.0),
+            'distal_reflection': (0.35, 5.0),
+            'wall_tau': (0.0, 0.02),
+        }
         if self.aortic_pwv is not None:
             checks['aortic_pwv'] = (3.0, 25.0)
         in_ranges(self, checks, {'aortic_pwv': 'm/s', 'wall_tau': 's'})
@@ -401,11 +673,12 @@ class ArterialTree:
     driven by a pressure (`pressure_transfer`) or a flow (`input_impedance`).
     """
 
-    def __init__(self, params: ArterialParams | None = None,
-                 segments: Sequence[Segment] = BASELINE_TREE) -> None:
+    def __init__(
+        self, params: ArterialParams | None = None, segments: Sequence[Segment] = BASELINE_TREE
+    ) -> None:
         self.params = params if params is not None else ArterialParams()
         self.segments = _apply(tuple(segments), self.params)
-        self._cache: dict[bytes, dict[str, tuple]] = {}   # solutions by frequency grid
+        self._cache: dict[bytes, dict[str, tuple]] = {}  # solutions by frequency grid
         self._by_name = {s.name: s for s in self.segments}
         self._children: dict[str, list[str]] = {s.name: [] for s in self.segments}
         roots = []
@@ -421,8 +694,10 @@ class ArterialTree:
         self.root = roots[0]
         for s in self.segments:
             if s.bed is None and not self._children[s.name]:
-                raise ValueError(f'segment {s.name!r} has no children and no bed: a terminal '
-                                 'segment must end in a Windkessel')
+                raise ValueError(
+                    f'segment {s.name!r} has no children and no bed: a terminal '
+                    'segment must end in a Windkessel'
+                )
 
     # --- geometry ---------------------------------------------------------------------------
     def segment(self, name: str) -> Segment:
@@ -442,16 +717,20 @@ class ArterialTree:
         """Path length from the aortic root to a site, m."""
         s = _site(site)
         path = self.path_to(s.segment)
-        return (sum(self.segment(n).length for n in path[:-1])
-                + s.fraction * self.segment(s.segment).length)
+        return (
+            sum(self.segment(n).length for n in path[:-1])
+            + s.fraction * self.segment(s.segment).length
+        )
 
     def site_transit(self, site: str | Site) -> float:
         """Sum of Moens-Korteweg transit times root -> site (the wave-front delay), s."""
         s = _site(site)
         path = self.path_to(s.segment)
         last = self.segment(s.segment)
-        return (sum(self.segment(n).length / self.segment(n).wave_speed for n in path[:-1])
-                + s.fraction * last.length / last.wave_speed)
+        return (
+            sum(self.segment(n).length / self.segment(n).wave_speed for n in path[:-1])
+            + s.fraction * last.length / last.wave_speed
+        )
 
     @property
     def aortic_delays(self) -> tuple[float, float]:
@@ -480,13 +759,13 @@ class ArterialTree:
         rho, mu, a, r = BLOOD_DENSITY, BLOOD_VISCOSITY, seg.area, seg.radius
         z_long = np.empty(f.shape, dtype=complex)
         zero = w == 0
-        z_long[zero] = 8 * mu / (math.pi * r ** 4)
+        z_long[zero] = 8 * mu / (math.pi * r**4)
         wn = w[~zero]
         alpha = r * np.sqrt(wn * rho / mu)
-        z = alpha * np.exp(0.75j * np.pi)                   # i^(3/2) alpha
+        z = alpha * np.exp(0.75j * np.pi)  # i^(3/2) alpha
         f10 = 2 * special.jve(1, z) / (z * special.jve(0, z))
         z_long[~zero] = 1j * wn * rho / (a * (1 - f10))
-        c_per_length = a / (rho * seg.wave_speed ** 2)
+        c_per_length = a / (rho * seg.wave_speed**2)
         tau = self.params.wall_tau
         y_tr = 1j * w * c_per_length * (1 + 1j * w * tau / 3.0) / (1 + 1j * w * tau)
         with np.errstate(divide='ignore', invalid='ignore'):
@@ -508,14 +787,14 @@ class ArterialTree:
         def visit(name: str) -> np.ndarray:
             seg = self._by_name[name]
             y = sum(1.0 / visit(c) for c in self._children[name])
-            if seg.bed is not None:                         # a bed at the end, in parallel
+            if seg.bed is not None:  # a bed at the end, in parallel
                 y = y + 1.0 / seg.bed.impedance(f)
             z_load = 1.0 / y
             gamma, zc = self._line(seg, f)
             g = (z_load - zc) / (z_load + zc)
             e2 = np.exp(-2 * gamma * seg.length)
             z_in = zc * (1 + g * e2) / (1 - g * e2)
-            z_in[zero] = z_load[zero] + zc[zero]             # DC: series Poiseuille resistance
+            z_in[zero] = z_load[zero] + zc[zero]  # DC: series Poiseuille resistance
             out[name] = (gamma, zc, z_load, z_in, g)
             return z_in
 
@@ -551,7 +830,7 @@ class ArterialTree:
             den = 1 + g * np.exp(-2 * gamma * seg.length)
             ratio = num / den
             # DC: a resistive divider along the segment
-            ratio[zero] = ((z_load[zero] + zc[zero] * (1 - x / seg.length)) / z_in[zero])
+            ratio[zero] = (z_load[zero] + zc[zero] * (1 - x / seg.length)) / z_in[zero]
             h = h * ratio
         return h
 
@@ -584,10 +863,11 @@ PERIPHERAL_STIFFENING = 0.35
 def _stiffen(s: Segment, k: float, aortic: bool) -> Segment:
     """A segment of a tree whose aortic PWV is k times higher (see `ArterialParams`)."""
     if aortic:
-        w = k ** AORTIC_WIDENING
-        return dataclasses.replace(s, young_modulus=s.young_modulus * k * k,
-                                   radius=s.radius * w, wall=s.wall * w)
-    kp = k ** PERIPHERAL_STIFFENING                      # Zc and c x kp; matched beds follow
+        w = k**AORTIC_WIDENING
+        return dataclasses.replace(
+            s, young_modulus=s.young_modulus * k * k, radius=s.radius * w, wall=s.wall * w
+        )
+    kp = k**PERIPHERAL_STIFFENING  # Zc and c x kp; matched beds follow
     bed = None if s.bed is None else dataclasses.replace(s.bed, r1=s.bed.r1 * kp)
     return dataclasses.replace(s, young_modulus=s.young_modulus * kp * kp, bed=bed)
 
@@ -599,19 +879,26 @@ def _apply(segments: tuple[Segment, ...], p: ArterialParams) -> tuple[Segment, .
     for s in segments:
         e = s.young_modulus
         if s.name in ABDOMINAL:
-            e *= p.abdominal_gradient ** 2
+            e *= p.abdominal_gradient**2
         k = p.distal_reflection if s.name in LOWER_BODY else 1.0
         bed = s.bed
         if bed is not None:
             r1 = bed.r1 * k
             bed = Windkessel(r1, bed.r2 * p.resistance_scale * k, bed.c * p.compliance_scale / k)
-        shrink = 1.0 / math.sqrt(k)               # area / k, h / r kept: same wave speed
-        out.append(dataclasses.replace(s, length=s.length * p.length_scale, young_modulus=e,
-                                       radius=s.radius * shrink, wall=s.wall * shrink,
-                                       bed=bed))
+        shrink = 1.0 / math.sqrt(k)  # area / k, h / r kept: same wave speed
+        out.append(
+            dataclasses.replace(
+                s,
+                length=s.length * p.length_scale,
+                young_modulus=e,
+                radius=s.radius * shrink,
+                wall=s.wall * shrink,
+                bed=bed,
+            )
+        )
     if p.aortic_pwv is not None:
         length, transit = _path_transit(out, AORTIC_PATH)
-        k2 = (p.aortic_pwv * transit / length) ** 2          # c ~ sqrt(E)
+        k2 = (p.aortic_pwv * transit / length) ** 2  # c ~ sqrt(E)
         k = math.sqrt(k2)
         out = [_stiffen(s, k, s.name in aortic) for s in out]
     return tuple(out)

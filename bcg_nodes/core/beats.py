@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.onsets import Onset, OnsetConfig, OnsetDetector, _median, savgol
 from bcg_nodes.core.spans import FlaggedSpan
-from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
 __all__ = ['Beat', 'BeatConfig', 'BeatSegmenter', 'segment_beats']
@@ -103,11 +103,15 @@ class BeatSegmenter:
     not) and the flagged spans of bad samples that became final, in order.
     """
 
-    def __init__(self, sample_rate: float, config: BeatConfig = BeatConfig(),
-                 onset_config: OnsetConfig = OnsetConfig()) -> None:
+    def __init__(
+        self,
+        sample_rate: float,
+        config: BeatConfig = BeatConfig(),
+        onset_config: OnsetConfig = OnsetConfig(),
+    ) -> None:
         self.config = config
         self.sample_rate = float(sample_rate)
-        self._pre = round(0.1 * self.sample_rate)   # end-diastole is sought this far back
+        self._pre = round(0.1 * self.sample_rate)  # end-diastole is sought this far back
         self._onsets = OnsetDetector(sample_rate, onset_config)
         self.reset()
 
@@ -126,7 +130,7 @@ class BeatSegmenter:
     def reset(self) -> None:
         """Forget the stream."""
         self._onsets.reset()
-        self._buf = np.empty(0)       # raw pressure from _buf_base on
+        self._buf = np.empty(0)  # raw pressure from _buf_base on
         self._buf_base = 0
         self._pending: Onset | None = None
         self._periods: list[float] = []
@@ -144,14 +148,17 @@ class BeatSegmenter:
         self._pending = None
         return beats, spans
 
-    def _take(self, onsets: list[Onset], spans: list[FlaggedSpan]
-              ) -> tuple[list[Beat], list[FlaggedSpan]]:
+    def _take(
+        self, onsets: list[Onset], spans: list[FlaggedSpan]
+    ) -> tuple[list[Beat], list[FlaggedSpan]]:
         beats: list[Beat] = []
         out_spans: list[FlaggedSpan] = list(spans)
-        events = sorted([(o.index, 0, o) for o in onsets] + [(s.start, 1, s) for s in spans],
-                        key=lambda e: (e[0], e[1]))
+        events = sorted(
+            [(o.index, 0, o) for o in onsets] + [(s.start, 1, s) for s in spans],
+            key=lambda e: (e[0], e[1]),
+        )
         for _, kind, item in events:
-            if kind == 1:            # a bad span: the pending onset starts no beat
+            if kind == 1:  # a bad span: the pending onset starts no beat
                 self._pending = None
                 continue
             if self._pending is not None:
@@ -171,28 +178,43 @@ class BeatSegmenter:
     def _judge(self, onset: Onset, nxt: Onset) -> Beat:
         cfg, fs, b = self.config, self.sample_rate, self._buf_base
         period = (nxt.index - onset.index) / fs
-        seg = self._buf[onset.sample_index - b:nxt.sample_index - b]
+        seg = self._buf[onset.sample_index - b : nxt.sample_index - b]
         number = self._count
         self._count += 1
         if seg.size < 3:
-            return Beat(number, onset, nxt.index, period, math.nan, math.nan, math.nan,
-                        False, 'beat too short')
-        around = self._buf[max(0, onset.sample_index - self._pre - b):
-                           onset.sample_index + self._pre // 2 - b]
-        diastolic = float(around.min())          # end-diastolic minimum at the foot
+            return Beat(
+                number,
+                onset,
+                nxt.index,
+                period,
+                math.nan,
+                math.nan,
+                math.nan,
+                False,
+                'beat too short',
+            )
+        around = self._buf[
+            max(0, onset.sample_index - self._pre - b) : onset.sample_index + self._pre // 2 - b
+        ]
+        diastolic = float(around.min())  # end-diastolic minimum at the foot
         systolic = float(seg.max())
         pulse = systolic - diastolic
         median = _median(self._periods) if self._periods else None
         reason = ''
         if not cfg.min_period_s <= period <= cfg.max_period_s:
-            reason = (f'beat duration {period:.2f} s outside '
-                      f'{cfg.min_period_s:g}-{cfg.max_period_s:g} s')
+            reason = (
+                f'beat duration {period:.2f} s outside {cfg.min_period_s:g}-{cfg.max_period_s:g} s'
+            )
         elif median is not None and abs(period - median) > cfg.max_period_change * median:
-            reason = (f'beat duration {period:.2f} s differs from the recent '
-                      f'{median:.2f} s by more than {cfg.max_period_change:.0%}')
+            reason = (
+                f'beat duration {period:.2f} s differs from the recent '
+                f'{median:.2f} s by more than {cfg.max_period_change:.0%}'
+            )
         elif not cfg.min_pulse_pa <= pulse <= cfg.max_pulse_pa:
-            reason = (f'pulse pressure {pulse / MMHG:.0f} mmHg outside '
-                      f'{cfg.min_pulse_pa / MMHG:.0f}-{cfg.max_pulse_pa / MMHG:.0f} mmHg')
+            reason = (
+                f'pulse pressure {pulse / MMHG:.0f} mmHg outside '
+                f'{cfg.min_pulse_pa / MMHG:.0f}-{cfg.max_pulse_pa / MMHG:.0f} mmHg'
+            )
         else:
             n = min(seg.size - (1 - seg.size % 2), max(5, round(0.04 * fs) | 1))
             smooth = savgol(seg, n, 2) if n >= 5 else seg
@@ -200,14 +222,18 @@ class BeatSegmenter:
             if peaks.size > cfg.max_peaks:
                 reason = f'{peaks.size} pressure peaks in one beat (oscillation or noise)'
         if not reason:
-            self._periods = (self._periods + [period])[-cfg.history:]
-        return Beat(number, onset, nxt.index, period, systolic, diastolic, pulse,
-                    not reason, reason)
+            self._periods = (self._periods + [period])[-cfg.history :]
+        return Beat(
+            number, onset, nxt.index, period, systolic, diastolic, pulse, not reason, reason
+        )
 
 
-def segment_beats(p0: np.ndarray, sample_rate: float, config: BeatConfig = BeatConfig(),
-                  onset_config: OnsetConfig = OnsetConfig()
-                  ) -> tuple[list[Beat], list[FlaggedSpan]]:
+def segment_beats(
+    p0: np.ndarray,
+    sample_rate: float,
+    config: BeatConfig = BeatConfig(),
+    onset_config: OnsetConfig = OnsetConfig(),
+) -> tuple[list[Beat], list[FlaggedSpan]]:
     """Beats and flagged spans of a whole pressure signal (Pa, shape (n,)) in one call."""
     seg = BeatSegmenter(sample_rate, config, onset_config)
     beats, spans = seg.process(p0)

@@ -30,39 +30,40 @@ from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
-from .checks import positive
 from numpy.typing import ArrayLike, NDArray
 
+from .checks import positive
+
 __all__ = [
-    "BodyParams",
-    "OUTPUTS",
-    "DISPLACEMENTS",
-    "PAIRS",
-    "StateSpace",
-    "Modes",
-    "mass_matrix",
-    "damping_matrix",
-    "stiffness_matrix",
-    "state_space",
-    "transfer_function",
-    "frequency_response",
-    "modes",
-    "dc_gain",
+    'BodyParams',
+    'OUTPUTS',
+    'DISPLACEMENTS',
+    'PAIRS',
+    'StateSpace',
+    'Modes',
+    'mass_matrix',
+    'damping_matrix',
+    'stiffness_matrix',
+    'state_space',
+    'transfer_function',
+    'frequency_response',
+    'modes',
+    'dc_gain',
 ]
 
 #: The paper's outputs: scale displacement x5 (H_s), wrist displacement x2, wrist
 #: acceleration a2 = d^2 x2 / dt^2 (H_w), eq. 2.
-OUTPUTS: tuple[str, ...] = ("x5", "x2", "a2")
+OUTPUTS: tuple[str, ...] = ('x5', 'x2', 'a2')
 #: All mass displacements, m1..m5.
-DISPLACEMENTS: tuple[str, ...] = ("x1", "x2", "x3", "x4", "x5")
+DISPLACEMENTS: tuple[str, ...] = ('x1', 'x2', 'x3', 'x4', 'x5')
 #: Spring-damper pairs as (suffix, i, j), 0-based mass indices; j = None is ground.
 PAIRS: tuple[tuple[str, int, int | None], ...] = (
-    ("12", 0, 1),
-    ("13", 0, 2),
-    ("14", 0, 3),
-    ("34", 2, 3),
-    ("45", 3, 4),
-    ("5", 4, None),
+    ('12', 0, 1),
+    ('13', 0, 2),
+    ('14', 0, 3),
+    ('34', 2, 3),
+    ('45', 3, 4),
+    ('5', 4, None),
 )
 
 _N_MASS = 5
@@ -150,8 +151,8 @@ class BodyParams:
         unknown = sorted(set(changes) - set(self.names()))
         if unknown:
             raise ValueError(
-                f"unknown BodyParams parameter(s) {', '.join(map(repr, unknown))}; "
-                f"valid names are: {', '.join(self.names())}"
+                f'unknown BodyParams parameter(s) {", ".join(map(repr, unknown))}; '
+                f'valid names are: {", ".join(self.names())}'
             )
         return dataclasses.replace(self, **changes)
 
@@ -161,8 +162,8 @@ class BodyParams:
 
 
 def _check_positive(name: str, value: Any) -> float:
-    unit = {"m": "kg", "c": "N*s/m", "k": "N/m"}[name[0]]
-    return positive("BodyParams", name, value, unit)
+    unit = {'m': 'kg', 'c': 'N*s/m', 'k': 'N/m'}[name[0]]
+    return positive('BodyParams', name, value, unit)
 
 
 def mass_matrix(params: BodyParams) -> NDArray[np.float64]:
@@ -184,12 +185,12 @@ def _coupling_matrix(params: BodyParams, prefix: str) -> NDArray[np.float64]:
 
 def damping_matrix(params: BodyParams) -> NDArray[np.float64]:
     """Damping matrix ``C`` (N*s/m), symmetric, shape ``(5, 5)``, topology :data:`PAIRS`."""
-    return _coupling_matrix(params, "c")
+    return _coupling_matrix(params, 'c')
 
 
 def stiffness_matrix(params: BodyParams) -> NDArray[np.float64]:
     """Stiffness matrix ``K`` (N/m), symmetric positive definite, shape ``(5, 5)``."""
-    return _coupling_matrix(params, "k")
+    return _coupling_matrix(params, 'k')
 
 
 class StateSpace(NamedTuple):
@@ -210,8 +211,8 @@ def _output_index(name: str) -> tuple[str, int]:
     if (
         not isinstance(name, str)
         or len(name) != 2
-        or name[0] not in "xva"
-        or name[1] not in "12345"
+        or name[0] not in 'xva'
+        or name[1] not in '12345'
     ):
         raise ValueError(
             f"unknown output {name!r}: use 'x1'..'x5' (displacement, m), 'v1'..'v5' "
@@ -264,9 +265,9 @@ def state_space(params: BodyParams, outputs: Sequence[str] = OUTPUTS) -> StateSp
     d = np.zeros((len(names), 1))
     for row, name in enumerate(names):
         kind, i = _output_index(name)
-        if kind == "x":
+        if kind == 'x':
             c[row, i] = 1.0
-        elif kind == "v":
+        elif kind == 'v':
             c[row, _N_MASS + i] = 1.0
         else:
             c[row] = a[_N_MASS + i]
@@ -290,7 +291,7 @@ def _poly_det(p: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def transfer_function(
-    params: BodyParams, output: str = "x5"
+    params: BodyParams, output: str = 'x5'
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Transfer function from the force BCG on m1 to one output, paper eq. 2.
 
@@ -318,15 +319,13 @@ def transfer_function(
     for analysis and display; evaluate responses with :func:`frequency_response`.
     """
     kind, j = _output_index(output)
-    z = np.stack(
-        [mass_matrix(params), damping_matrix(params), stiffness_matrix(params)], axis=-1
-    )
+    z = np.stack([mass_matrix(params), damping_matrix(params), stiffness_matrix(params)], axis=-1)
     den = _poly_det(z)
     minor = np.delete(np.delete(z, 0, axis=0), j, axis=1)
     num = _poly_det(minor) * (-1.0) ** j
-    num = np.polymul(num, {"x": [1.0], "v": [1.0, 0.0], "a": [1.0, 0.0, 0.0]}[kind])
+    num = np.polymul(num, {'x': [1.0], 'v': [1.0, 0.0], 'a': [1.0, 0.0, 0.0]}[kind])
     lead = den[0]
-    num = np.trim_zeros(np.asarray(num, dtype=float) / lead, "f")
+    num = np.trim_zeros(np.asarray(num, dtype=float) / lead, 'f')
     return (num if num.size else np.zeros(1)), np.asarray(den, dtype=float) / lead
 
 
@@ -363,7 +362,7 @@ def frequency_response(
     e1[:, 0, 0] = 1.0
     x = np.linalg.solve(z, e1)[..., 0]  # (n_f, 5)
     out = np.empty((len(names), w.size), dtype=complex)
-    factor = {"x": np.ones_like(w, dtype=complex), "v": 1j * w, "a": -(w**2) + 0j}
+    factor = {'x': np.ones_like(w, dtype=complex), 'v': 1j * w, 'a': -(w**2) + 0j}
     for row, name in enumerate(names):
         kind, i = _output_index(name)
         out[row] = factor[kind] * x[:, i]
@@ -392,7 +391,7 @@ def modes(params: BodyParams) -> Modes:
         Arrays of equal length (5 when every mode is underdamped, more when some
         eigenvalues are real), sorted by ``frequency_hz``.
     """
-    lam = np.linalg.eigvals(state_space(params, ("x1",)).A)
+    lam = np.linalg.eigvals(state_space(params, ('x1',)).A)
     lam = lam[lam.imag >= 0.0]
     lam = lam[np.argsort(np.abs(lam))]
     mag = np.abs(lam)
@@ -411,4 +410,4 @@ def dc_gain(params: BodyParams, outputs: Sequence[str] = OUTPUTS) -> NDArray[np.
     """
     names = _check_outputs(outputs)
     x = np.linalg.solve(stiffness_matrix(params), np.eye(_N_MASS)[:, 0])
-    return np.array([x[_output_index(n)[1]] if n[0] == "x" else 0.0 for n in names])
+    return np.array([x[_output_index(n)[1]] if n[0] == 'x' else 0.0 for n in names])

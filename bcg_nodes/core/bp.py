@@ -37,9 +37,14 @@ import numpy as np
 from scipy import interpolate, ndimage, optimize, stats
 
 from bcg_nodes.core.arteries import OUTFLOW_PRESSURE, ArterialParams, ArterialTree
-from bcg_nodes.core.propagation import (EjectionFlow, PressurePropagator, ejection_flow,
-                                        periodic_root_pressure, propagate_periodic,
-                                        root_pressure)
+from bcg_nodes.core.propagation import (
+    EjectionFlow,
+    PressurePropagator,
+    ejection_flow,
+    periodic_root_pressure,
+    propagate_periodic,
+    root_pressure,
+)
 from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
 
 __all__ = [
@@ -79,7 +84,7 @@ __all__ = [
 FS_RANGE: tuple[float, float] = (100.0, 10_000.0)
 """Sample rates (Hz) the generator accepts."""
 
-_MIN_DIASTOLE = 0.05       # s: shortest diastolic decay a beat may keep
+_MIN_DIASTOLE = 0.05  # s: shortest diastolic decay a beat may keep
 _MIN_PULSE = mmhg_to_pa(10.0)  # Pa: smallest pulse pressure of a generated beat
 
 RngLike = np.random.Generator | int | None
@@ -100,13 +105,15 @@ def _frozen_array(x: object, name: str, ndim: int = 1) -> np.ndarray:
 
 def _check_range(name: str, value: float, low: float, high: float, unit: str = '') -> None:
     if not (low <= value <= high):
-        raise ValueError(f'{name} = {value:g}{unit} is outside the allowed range '
-                         f'[{low:g}, {high:g}]{unit}')
+        raise ValueError(
+            f'{name} = {value:g}{unit} is outside the allowed range [{low:g}, {high:g}]{unit}'
+        )
 
 
 # ============================================================================================
 # P0: beat shape, schedule, generator
 # ============================================================================================
+
 
 def ejection_duration_weissler(heart_rate_bpm: float | np.ndarray) -> float | np.ndarray:
     """Left-ventricular ejection time from heart rate (Weissler et al., Circulation 1968).
@@ -193,13 +200,16 @@ class BeatShape:
             if self.ejection_duration <= self.foot_to_peak + 0.02:
                 raise ValueError(
                     f'ejection_duration {self.ejection_duration:g} s must exceed foot_to_peak '
-                    f'{self.foot_to_peak:g} s by at least 0.02 s')
+                    f'{self.foot_to_peak:g} s by at least 0.02 s'
+                )
         _check_range('notch_level', self.notch_level, 0.2, 0.8)
         _check_range('notch_depth', self.notch_depth, 0.02, 0.25)
         if self.notch_level + self.notch_depth > 0.9:
-            raise ValueError(f'notch_level + notch_depth = '
-                             f'{self.notch_level + self.notch_depth:g} must be <= 0.9 so the '
-                             'dicrotic wave stays below the systolic peak')
+            raise ValueError(
+                f'notch_level + notch_depth = '
+                f'{self.notch_level + self.notch_depth:g} must be <= 0.9 so the '
+                'dicrotic wave stays below the systolic peak'
+            )
         _check_range('rebound_duration', self.rebound_duration, 0.01, 0.1, ' s')
         _check_range('decline_exponent', self.decline_exponent, 1.0, 4.0)
         _check_range('upstroke_exponent', self.upstroke_exponent, 1.0, 2.0)
@@ -252,9 +262,15 @@ class Variability:
         """Resting short-term variability: HR sd 2 bpm, SBP sd 3 mmHg, DBP sd 2 mmHg,
         15 breaths/min with 3 bpm sinus arrhythmia and 3 / 1.5 mmHg SBP / DBP swing
         (short-term BP variability is a few mmHg; Parati et al., Nat Rev Cardiol 2013)."""
-        return cls(hr_sd_bpm=2.0, sbp_sd=mmhg_to_pa(3.0), dbp_sd=mmhg_to_pa(2.0),
-                   resp_rate=0.25, resp_hr_bpm=3.0, resp_sbp=mmhg_to_pa(3.0),
-                   resp_dbp=mmhg_to_pa(1.5))
+        return cls(
+            hr_sd_bpm=2.0,
+            sbp_sd=mmhg_to_pa(3.0),
+            dbp_sd=mmhg_to_pa(2.0),
+            resp_rate=0.25,
+            resp_hr_bpm=3.0,
+            resp_sbp=mmhg_to_pa(3.0),
+            resp_dbp=mmhg_to_pa(1.5),
+        )
 
     @property
     def is_random(self) -> bool:
@@ -289,9 +305,11 @@ class BeatSchedule:
             object.__setattr__(self, name, _frozen_array(getattr(self, name), name))
         k = self.sbp.size
         if k < 1 or self.onset_times.size != k + 1 or self.foot_pressure.size != k + 1:
-            raise ValueError(f'a schedule of {k} beats needs {k + 1} onset_times and '
-                             f'foot_pressure values, got {self.onset_times.size} and '
-                             f'{self.foot_pressure.size}')
+            raise ValueError(
+                f'a schedule of {k} beats needs {k + 1} onset_times and '
+                f'foot_pressure values, got {self.onset_times.size} and '
+                f'{self.foot_pressure.size}'
+            )
         if np.any(np.diff(self.onset_times) <= 0):
             raise ValueError('onset_times must increase strictly')
 
@@ -306,9 +324,17 @@ class BeatSchedule:
         return 60.0 / self.periods
 
 
-def beat_schedule(t_start: float, t_stop: float, *, heart_rate_bpm: float, sbp: float,
-                  dbp: float, variability: Variability | None = None, rng: RngLike = None,
-                  first_onset: float = 0.0) -> BeatSchedule:
+def beat_schedule(
+    t_start: float,
+    t_stop: float,
+    *,
+    heart_rate_bpm: float,
+    sbp: float,
+    dbp: float,
+    variability: Variability | None = None,
+    rng: RngLike = None,
+    first_onset: float = 0.0,
+) -> BeatSchedule:
     """Beats covering ``[t_start, t_stop]``, one foot exactly at `first_onset`.
 
     Beats from `first_onset` onward are drawn first, in order, then the beats before it
@@ -338,13 +364,15 @@ def beat_schedule(t_start: float, t_stop: float, *, heart_rate_bpm: float, sbp: 
     """
     _check_range('heart_rate_bpm', heart_rate_bpm, 30.0, 200.0, ' bpm')
     if sbp - dbp < _MIN_PULSE:
-        raise ValueError(f'sbp {pa_to_mmhg(sbp):.1f} mmHg must exceed dbp '
-                         f'{pa_to_mmhg(dbp):.1f} mmHg by at least '
-                         f'{pa_to_mmhg(_MIN_PULSE):.0f} mmHg')
+        raise ValueError(
+            f'sbp {pa_to_mmhg(sbp):.1f} mmHg must exceed dbp '
+            f'{pa_to_mmhg(dbp):.1f} mmHg by at least '
+            f'{pa_to_mmhg(_MIN_PULSE):.0f} mmHg'
+        )
     if t_stop < t_start:
         raise ValueError(f't_stop {t_stop:g} s is before t_start {t_start:g} s')
     var = variability if variability is not None else Variability()
-    forward, backward = (_rng(rng).spawn(2) if var.is_random else (None, None))
+    forward, backward = _rng(rng).spawn(2) if var.is_random else (None, None)
 
     def draw(t: float, gen: np.random.Generator | None) -> tuple[float, float, float]:
         z = gen.standard_normal(3) if gen is not None else np.zeros(3)
@@ -353,17 +381,21 @@ def beat_schedule(t_start: float, t_stop: float, *, heart_rate_bpm: float, sbp: 
         s = sbp + var.sbp_sd * z[1] + var.resp_sbp * resp
         d = dbp + var.dbp_sd * z[2] + var.resp_dbp * resp
         if not 30.0 <= hr <= 200.0:
-            raise ValueError(f'beat at t = {t:.3f} s drew heart rate {hr:.1f} bpm, outside '
-                             '30-200 bpm: reduce the heart-rate variability')
+            raise ValueError(
+                f'beat at t = {t:.3f} s drew heart rate {hr:.1f} bpm, outside '
+                '30-200 bpm: reduce the heart-rate variability'
+            )
         if s - d < _MIN_PULSE:
-            raise ValueError(f'beat at t = {t:.3f} s drew pulse pressure '
-                             f'{pa_to_mmhg(s - d):.1f} mmHg (< {pa_to_mmhg(_MIN_PULSE):.0f}):'
-                             ' reduce the pressure variability')
+            raise ValueError(
+                f'beat at t = {t:.3f} s drew pulse pressure '
+                f'{pa_to_mmhg(s - d):.1f} mmHg (< {pa_to_mmhg(_MIN_PULSE):.0f}):'
+                ' reduce the pressure variability'
+            )
         return 60.0 / hr, s, d
 
     onsets, sbps, feet = [], [], []
     t = first_onset
-    while True:                       # the reference foot and the beats after it
+    while True:  # the reference foot and the beats after it
         period, s, d = draw(t, forward)
         onsets.append(t)
         sbps.append(s)
@@ -371,25 +403,30 @@ def beat_schedule(t_start: float, t_stop: float, *, heart_rate_bpm: float, sbp: 
         if t > t_stop:
             break
         t += period
-    sbps.pop()                        # the last foot only closes the previous beat
+    sbps.pop()  # the last foot only closes the previous beat
     before_t, before_s, before_d = [], [], []
     t = first_onset
-    while t > t_start:                # beats before the reference foot, backwards
-        period, s, d = draw(t - 60.0 / heart_rate_bpm, backward)   # ~ at their onset
+    while t > t_start:  # beats before the reference foot, backwards
+        period, s, d = draw(t - 60.0 / heart_rate_bpm, backward)  # ~ at their onset
         t -= period
         before_t.append(t)
         before_s.append(s)
         before_d.append(d)
-    return BeatSchedule(onset_times=before_t[::-1] + onsets, sbp=before_s[::-1] + sbps,
-                        foot_pressure=before_d[::-1] + feet)
+    return BeatSchedule(
+        onset_times=before_t[::-1] + onsets,
+        sbp=before_s[::-1] + sbps,
+        foot_pressure=before_d[::-1] + feet,
+    )
 
 
 def _beat_geometry(schedule: BeatSchedule, shape: BeatShape) -> dict[str, np.ndarray]:
     """Per-beat landmark times and pressures; raises if a beat cannot hold the shape."""
     period = schedule.periods
-    ejection = (np.full(period.shape, shape.ejection_duration)
-                if shape.ejection_duration is not None
-                else ejection_duration_weissler(schedule.heart_rate_bpm))
+    ejection = (
+        np.full(period.shape, shape.ejection_duration)
+        if shape.ejection_duration is not None
+        else ejection_duration_weissler(schedule.heart_rate_bpm)
+    )
     d0, d1, s = schedule.foot_pressure[:-1], schedule.foot_pressure[1:], schedule.sbp
     pp = s - d0
     notch = d0 + shape.notch_level * pp
@@ -403,22 +440,36 @@ def _beat_geometry(schedule: BeatSchedule, shape: BeatShape) -> dict[str, np.nda
             f'bpm, period {period[k]:.3f} s) cannot hold the shape: foot_to_peak '
             f'{shape.foot_to_peak:g} s, ejection {ejection[k]:.3f} s, rebound '
             f'{shape.rebound_duration:g} s and >= {_MIN_DIASTOLE:g} s of diastole; lower the '
-            'heart rate or shorten ejection_duration / foot_to_peak')
+            'heart rate or shorten ejection_duration / foot_to_peak'
+        )
     bad = np.flatnonzero(rebound - d1 < 0.05 * pp)
     if bad.size:
         k = bad[0]
-        raise ValueError(f'beat {k} (t = {schedule.onset_times[k]:.3f} s): the next foot '
-                         f'pressure {pa_to_mmhg(d1[k]):.1f} mmHg is not below the dicrotic '
-                         f'wave {pa_to_mmhg(rebound[k]):.1f} mmHg; diastole must decay -- '
-                         'reduce the diastolic variability or raise notch_level')
+        raise ValueError(
+            f'beat {k} (t = {schedule.onset_times[k]:.3f} s): the next foot '
+            f'pressure {pa_to_mmhg(d1[k]):.1f} mmHg is not below the dicrotic '
+            f'wave {pa_to_mmhg(rebound[k]):.1f} mmHg; diastole must decay -- '
+            'reduce the diastolic variability or raise notch_level'
+        )
     e1 = np.exp(-diastole / shape.diastolic_tau)
     decay_slope = -(rebound - d1) / (shape.diastolic_tau * (1.0 - e1))
-    return dict(period=period, ejection=ejection, d0=d0, d1=d1, s=s, pp=pp, notch=notch,
-                rebound=rebound, e1=e1, decay_slope=decay_slope)
+    return dict(
+        period=period,
+        ejection=ejection,
+        d0=d0,
+        d1=d1,
+        s=s,
+        pp=pp,
+        notch=notch,
+        rebound=rebound,
+        e1=e1,
+        decay_slope=decay_slope,
+    )
 
 
-def evaluate_p0(t: np.ndarray, schedule: BeatSchedule, shape: BeatShape = BeatShape()
-                ) -> np.ndarray:
+def evaluate_p0(
+    t: np.ndarray, schedule: BeatSchedule, shape: BeatShape = BeatShape()
+) -> np.ndarray:
     """Aortic-root pressure of a beat schedule at arbitrary times (exact, no sampling).
 
     Parameters
@@ -439,8 +490,10 @@ def evaluate_p0(t: np.ndarray, schedule: BeatSchedule, shape: BeatShape = BeatSh
     on = schedule.onset_times
     k = np.searchsorted(on, t, side='right') - 1
     if np.any(k < 0) or np.any(k >= on.size - 1):
-        raise ValueError(f'times span [{t.min():.4f}, {t.max():.4f}] s, outside the schedule '
-                         f'[{on[0]:.4f}, {on[-1]:.4f}) s')
+        raise ValueError(
+            f'times span [{t.min():.4f}, {t.max():.4f}] s, outside the schedule '
+            f'[{on[0]:.4f}, {on[-1]:.4f}) s'
+        )
     geo = _beat_geometry(schedule, shape)
     tau = t - on[k]
     tp, td, tau_d = shape.foot_to_peak, shape.rebound_duration, shape.diastolic_tau
@@ -462,14 +515,16 @@ def evaluate_p0(t: np.ndarray, schedule: BeatSchedule, shape: BeatShape = BeatSh
     reb = ~up & ~late & (tau < geo['ejection'][k] + td)
     x, g = piece(reb)
     u = (x - g['ejection']) / td
-    out[reb] = ((2 * u**3 - 3 * u**2 + 1) * g['notch'] + (3 * u**2 - 2 * u**3) * g['rebound']
-                + (u**3 - u**2) * td * g['decay_slope'])
+    out[reb] = (
+        (2 * u**3 - 3 * u**2 + 1) * g['notch']
+        + (3 * u**2 - 2 * u**3) * g['rebound']
+        + (u**3 - u**2) * td * g['decay_slope']
+    )
 
     dia = ~up & ~late & ~reb
     x, g = piece(dia)
     u = x - g['ejection'] - td
-    out[dia] = g['d1'] + (g['rebound'] - g['d1']) * (np.exp(-u / tau_d) - g['e1']) / (
-        1.0 - g['e1'])
+    out[dia] = g['d1'] + (g['rebound'] - g['d1']) * (np.exp(-u / tau_d) - g['e1']) / (1.0 - g['e1'])
     return out
 
 
@@ -558,10 +613,19 @@ class GeneratedP0:
         return self.schedule.heart_rate_bpm[self._in_window]
 
 
-def generate_p0(fs: float, duration: float, *, heart_rate_bpm: float, sbp: float,
-                dbp: float, shape: BeatShape = BeatShape(),
-                variability: Variability | None = None, rng: RngLike = None,
-                first_onset: float = 0.0, start_time: float = 0.0) -> GeneratedP0:
+def generate_p0(
+    fs: float,
+    duration: float,
+    *,
+    heart_rate_bpm: float,
+    sbp: float,
+    dbp: float,
+    shape: BeatShape = BeatShape(),
+    variability: Variability | None = None,
+    rng: RngLike = None,
+    first_onset: float = 0.0,
+    start_time: float = 0.0,
+) -> GeneratedP0:
     """Continuous multi-beat aortic-root pressure with exact beat onsets.
 
     Parameters
@@ -601,11 +665,23 @@ def generate_p0(fs: float, duration: float, *, heart_rate_bpm: float, sbp: float
     _check_fs(fs)
     n = _n_samples(fs, duration)
     t = start_time + np.arange(n) / fs
-    schedule = beat_schedule(t[0], t[-1], heart_rate_bpm=heart_rate_bpm, sbp=sbp, dbp=dbp,
-                             variability=variability, rng=rng, first_onset=first_onset)
-    return GeneratedP0(fs=fs, start_time=start_time, p0=evaluate_p0(t, schedule, shape),
-                       schedule=schedule, shape=shape)
-
+    schedule = beat_schedule(
+        t[0],
+        t[-1],
+        heart_rate_bpm=heart_rate_bpm,
+        sbp=sbp,
+        dbp=dbp,
+        variability=variability,
+        rng=rng,
+        first_onset=first_onset,
+    )
+    return GeneratedP0(
+        fs=fs,
+        start_time=start_time,
+        p0=evaluate_p0(t, schedule, shape),
+        schedule=schedule,
+        shape=shape,
+    )
 
 
 # ============================================================================================
@@ -651,13 +727,14 @@ class AorticWaves:
         for name in ('p0', 'p1', 'p2'):
             object.__setattr__(self, name, _frozen_array(getattr(self, name), name))
         if not self.p0.shape == self.p1.shape == self.p2.shape:
-            raise ValueError(f'p0, p1, p2 must have one shape, got {self.p0.shape}, '
-                             f'{self.p1.shape}, {self.p2.shape}')
+            raise ValueError(
+                f'p0, p1, p2 must have one shape, got {self.p0.shape}, '
+                f'{self.p1.shape}, {self.p2.shape}'
+            )
         if self.fs <= 0:
             raise ValueError(f'fs must be > 0, got {self.fs:g}')
         if self.onset_times is not None:
-            object.__setattr__(self, 'onset_times',
-                               _frozen_array(self.onset_times, 'onset_times'))
+            object.__setattr__(self, 'onset_times', _frozen_array(self.onset_times, 'onset_times'))
 
     @property
     def n_samples(self) -> int:
@@ -685,11 +762,10 @@ class AorticWaves:
         return dataclasses.replace(self, **changes)
 
 
-
-
 # ============================================================================================
 # Subjects: ejection flow -> P0 -> P1, P2 through the arterial tree
 # ============================================================================================
+
 
 @dataclass(frozen=True)
 class Subject:
@@ -724,12 +800,16 @@ class Subject:
     def __post_init__(self) -> None:
         _check_range('heart_rate_bpm', self.heart_rate_bpm, 30.0, 200.0, ' bpm')
         if self.sbp - self.dbp < _MIN_PULSE:
-            raise ValueError(f'sbp {pa_to_mmhg(self.sbp):.1f} mmHg must exceed dbp '
-                             f'{pa_to_mmhg(self.dbp):.1f} mmHg by at least '
-                             f'{pa_to_mmhg(_MIN_PULSE):.0f} mmHg')
+            raise ValueError(
+                f'sbp {pa_to_mmhg(self.sbp):.1f} mmHg must exceed dbp '
+                f'{pa_to_mmhg(self.dbp):.1f} mmHg by at least '
+                f'{pa_to_mmhg(_MIN_PULSE):.0f} mmHg'
+            )
         if self.dbp <= OUTFLOW_PRESSURE:
-            raise ValueError(f'dbp {pa_to_mmhg(self.dbp):.1f} mmHg must exceed the beds\' '
-                             f'outflow pressure {pa_to_mmhg(OUTFLOW_PRESSURE):.1f} mmHg')
+            raise ValueError(
+                f"dbp {pa_to_mmhg(self.dbp):.1f} mmHg must exceed the beds' "
+                f'outflow pressure {pa_to_mmhg(OUTFLOW_PRESSURE):.1f} mmHg'
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -800,7 +880,8 @@ def fit_subject(subject: Subject) -> FittedSubject:
             f'{fitted.flow.stroke_volume * 1e6:.0f} ml, resistance x'
             f'{fitted.arteries.resistance_scale:.2f}, compliance x'
             f'{fitted.arteries.compliance_scale:.2f}): change the pressures, the stroke '
-            'volume or the PWV')
+            'volume or the PWV'
+        )
     return FittedSubject(fitted, p0, p2, float(miss))
 
 
@@ -813,9 +894,12 @@ def _fit_levels(subject: Subject) -> Subject:
     def make(x: np.ndarray) -> Subject:
         sv = float(np.exp(x[2])) if x.size > 2 else sv0
         return dataclasses.replace(
-            subject, flow=dataclasses.replace(subject.flow, stroke_volume=sv),
-            arteries=subject.arteries.replace(resistance_scale=float(np.exp(x[0])),
-                                              compliance_scale=float(np.exp(x[1]))))
+            subject,
+            flow=dataclasses.replace(subject.flow, stroke_volume=sv),
+            arteries=subject.arteries.replace(
+                resistance_scale=float(np.exp(x[0])), compliance_scale=float(np.exp(x[1]))
+            ),
+        )
 
     def levels(x: np.ndarray) -> np.ndarray:
         p0, _, _ = _steady_beat(make(x), n=256)
@@ -827,14 +911,17 @@ def _fit_levels(subject: Subject) -> Subject:
     if np.max(np.abs(res.fun)) <= 0.25:
         return make(res.x)
 
-    def with_volume(x: np.ndarray) -> np.ndarray:       # 10 % off the volume costs 0.2 mmHg
+    def with_volume(x: np.ndarray) -> np.ndarray:  # 10 % off the volume costs 0.2 mmHg
         return np.append(levels(x), 2.0 * (x[2] - math.log(sv0)))
 
     x1 = np.append(res.x, math.log(float(np.clip(sv0, *_SV_RANGE))))
-    res = optimize.least_squares(with_volume, x1,
-                                 bounds=(np.append(lo, math.log(_SV_RANGE[0])),
-                                         np.append(hi, math.log(_SV_RANGE[1]))),
-                                 xtol=1e-10, ftol=1e-10)
+    res = optimize.least_squares(
+        with_volume,
+        x1,
+        bounds=(np.append(lo, math.log(_SV_RANGE[0])), np.append(hi, math.log(_SV_RANGE[1]))),
+        xtol=1e-10,
+        ftol=1e-10,
+    )
     return make(res.x)
 
 
@@ -853,8 +940,16 @@ def _solve_distal(miss: Callable[[float], float], k0: float) -> float | None:
         if fa == 0.0:
             root = float(a)
         elif fa * fb < 0:
-            root = float(np.exp(optimize.brentq(lambda x: miss(float(np.clip(np.exp(x), lo, hi))), np.log(a),
-                                                np.log(b), xtol=1e-6)))
+            root = float(
+                np.exp(
+                    optimize.brentq(
+                        lambda x: miss(float(np.clip(np.exp(x), lo, hi))),
+                        np.log(a),
+                        np.log(b),
+                        xtol=1e-6,
+                    )
+                )
+            )
         else:
             continue
         if best is None or abs(np.log(root / k0)) < abs(np.log(best / k0)):
@@ -864,14 +959,21 @@ def _solve_distal(miss: Callable[[float], float], k0: float) -> float | None:
     return None if best is None else float(np.clip(best, lo, hi))
 
 
-_LEAD_IN = 12.0   # s of beats before the record: the tree reaches its steady state
-_DISTAL_RANGE = (0.35, 5.0)    # ArterialParams.distal_reflection bounds
-_SV_RANGE = (40e-6, 120e-6)    # m^3: physiological resting stroke volumes a fit may use
+_LEAD_IN = 12.0  # s of beats before the record: the tree reaches its steady state
+_DISTAL_RANGE = (0.35, 5.0)  # ArterialParams.distal_reflection bounds
+_SV_RANGE = (40e-6, 120e-6)  # m^3: physiological resting stroke volumes a fit may use
 
 
-def simulate(subject: Subject | FittedSubject, fs: float, duration: float, *,
-             variability: Variability | None = None, rng: RngLike = None,
-             first_onset: float = 0.0, start_time: float = 0.0) -> AorticWaves:
+def simulate(
+    subject: Subject | FittedSubject,
+    fs: float,
+    duration: float,
+    *,
+    variability: Variability | None = None,
+    rng: RngLike = None,
+    first_onset: float = 0.0,
+    start_time: float = 0.0,
+) -> AorticWaves:
     """Ejection flow -> P0 -> P1, P2 for a subject, with exact beat onsets.
 
     1. `fit_subject` (unless given a `FittedSubject`): resistance, compliance (and distal
@@ -909,9 +1011,16 @@ def simulate(subject: Subject | FittedSubject, fs: float, duration: float, *,
     n = _n_samples(fs, duration)
     n_lead = int(math.ceil(_LEAD_IN * fs))
     t = start_time + np.arange(-n_lead, n) / fs
-    schedule = beat_schedule(t[0], t[-1], heart_rate_bpm=subj.heart_rate_bpm, sbp=subj.sbp,
-                             dbp=subj.dbp, variability=variability, rng=rng,
-                             first_onset=first_onset)
+    schedule = beat_schedule(
+        t[0],
+        t[-1],
+        heart_rate_bpm=subj.heart_rate_bpm,
+        sbp=subj.sbp,
+        dbp=subj.dbp,
+        variability=variability,
+        rng=rng,
+        first_onset=first_onset,
+    )
     pulse = (schedule.sbp - schedule.foot_pressure[:-1]) / (subj.sbp - subj.dbp)
     q = ejection_flow(t, schedule.onset_times, subj.flow, volume_scale=pulse)
     tree = ArterialTree(subj.arteries)
@@ -919,16 +1028,22 @@ def simulate(subject: Subject | FittedSubject, fs: float, duration: float, *,
     p1, p2 = PressurePropagator(fs, tree).process(p0)
     on = schedule.onset_times
     inside = on[(on >= start_time) & (on < start_time + n / fs)]
-    return AorticWaves(fs=fs, p0=p0[n_lead:], p1=p1[n_lead:], p2=p2[n_lead:],
-                       start_time=start_time, onset_times=inside,
-                       delays=tree.aortic_delays,
-                       arteries=subj.arteries)
-
+    return AorticWaves(
+        fs=fs,
+        p0=p0[n_lead:],
+        p1=p1[n_lead:],
+        p2=p2[n_lead:],
+        start_time=start_time,
+        onset_times=inside,
+        delays=tree.aortic_delays,
+        arteries=subj.arteries,
+    )
 
 
 # ============================================================================================
 # Delays and perturbations
 # ============================================================================================
+
 
 def fractional_delay(x: np.ndarray, delay: float, *, periodic: bool = False) -> np.ndarray:
     """Delay a uniformly sampled signal by a (fractional) number of samples.
@@ -961,10 +1076,14 @@ def fractional_delay(x: np.ndarray, delay: float, *, periodic: bool = False) -> 
     return ndimage.shift(x, delay, order=5, mode='grid-wrap' if periodic else 'nearest')
 
 
-
-
-def estimate_delay(reference: np.ndarray, delayed: np.ndarray, fs: float, *,
-                   max_delay: float = 0.3, periodic: bool = False) -> float:
+def estimate_delay(
+    reference: np.ndarray,
+    delayed: np.ndarray,
+    fs: float,
+    *,
+    max_delay: float = 0.3,
+    periodic: bool = False,
+) -> float:
     """Delay of `delayed` behind `reference`, to a small fraction of a sample.
 
     The integer lag of the cross-correlation peak within ``+-max_delay`` is refined by
@@ -997,26 +1116,27 @@ def estimate_delay(reference: np.ndarray, delayed: np.ndarray, fs: float, *,
         raise ValueError(f'signals must be 1-D of one length, got {a.shape} and {b.shape}')
     margin = 0 if periodic else int(math.ceil(max_delay * fs)) + 2
     if a.size < 4 * margin or a.size < 8:
-        raise ValueError(f'signals of {a.size} samples are too short to search delays up to '
-                         f'{max_delay:g} s: need >= {max(8, 4 * margin)} samples')
+        raise ValueError(
+            f'signals of {a.size} samples are too short to search delays up to '
+            f'{max_delay:g} s: need >= {max(8, 4 * margin)} samples'
+        )
     inner = slice(margin, a.size - margin)
     ref = a[inner] - a[inner].mean()
 
-    def neg_corr(lag: float) -> float:          # -correlation coefficient at a lag (samples)
+    def neg_corr(lag: float) -> float:  # -correlation coefficient at a lag (samples)
         seg = fractional_delay(b, -lag, periodic=periodic)[inner]
         seg = seg - seg.mean()
         return -float(ref @ seg / math.sqrt((ref @ ref) * (seg @ seg)))
 
     m = a.size if periodic else 2 * a.size
     xc = np.fft.irfft(np.fft.rfft(b - b.mean(), m) * np.conj(np.fft.rfft(a - a.mean(), m)), m)
-    lags = np.fft.fftfreq(m, 1.0 / m)            # 0, 1, ..., -1 in samples
+    lags = np.fft.fftfreq(m, 1.0 / m)  # 0, 1, ..., -1 in samples
     allowed = np.abs(lags) <= max_delay * fs
     k0 = lags[allowed][np.argmax(xc[allowed])]
-    best = optimize.minimize_scalar(neg_corr, bounds=(k0 - 1.0, k0 + 1.0), method='bounded',
-                                    options={'xatol': 1e-5})
+    best = optimize.minimize_scalar(
+        neg_corr, bounds=(k0 - 1.0, k0 + 1.0), method='bounded', options={'xatol': 1e-5}
+    )
     return float(best.x) / fs
-
-
 
 
 def _propagate_waves(waves: AorticWaves, arteries: ArterialParams) -> tuple[np.ndarray, ...]:
@@ -1034,8 +1154,7 @@ def _pulse(p: np.ndarray, waves: AorticWaves) -> float:
     return float(np.mean([np.ptp(p[a:b]) for a, b in zip(idx[:-1], idx[1:]) if b > a + 1]))
 
 
-def perturb(waves: AorticWaves, *, pwv_change: float = 0.0,
-            ppa_change: float = 0.0) -> AorticWaves:
+def perturb(waves: AorticWaves, *, pwv_change: float = 0.0, ppa_change: float = 0.0) -> AorticWaves:
     """The paper's PWV / PPA perturbations (Fig. 5), as changes of the arterial tree.
 
     P0 is kept; P1 and P2 are propagated again from it through the changed tree (so P0 is
@@ -1066,12 +1185,16 @@ def perturb(waves: AorticWaves, *, pwv_change: float = 0.0,
         first sample: its first ~1 s is a warm-up (one periodic beat has none).
     """
     if not (-0.5 < pwv_change < 1.0 and -0.5 < ppa_change < 1.0):
-        raise ValueError(f'pwv_change ({pwv_change:g}) and ppa_change ({ppa_change:g}) must '
-                         'be in (-0.5, 1) (fractions: 0.2 means +20 %)')
+        raise ValueError(
+            f'pwv_change ({pwv_change:g}) and ppa_change ({ppa_change:g}) must '
+            'be in (-0.5, 1) (fractions: 0.2 means +20 %)'
+        )
     if waves.arteries is None:
-        raise ValueError('these waves carry no arterial tree (measured three-site waves?): '
-                         'perturb needs waves made by simulate / import of one site, or '
-                         'waves.replace(arteries=ArterialParams(...))')
+        raise ValueError(
+            'these waves carry no arterial tree (measured three-site waves?): '
+            'perturb needs waves made by simulate / import of one site, or '
+            'waves.replace(arteries=ArterialParams(...))'
+        )
     params = waves.arteries
     if pwv_change != 0.0:
         params = params.replace(aortic_pwv=ArterialTree(params).aortic_pwv * (1.0 + pwv_change))
@@ -1092,20 +1215,21 @@ def perturb(waves: AorticWaves, *, pwv_change: float = 0.0,
                 f'PPA {ppa_change:+.0%} is out of reach of this tree: its lower-body '
                 f'impedance x{_DISTAL_RANGE[0]:g}-{_DISTAL_RANGE[1]:g} moves '
                 f'PP(P2)/PP(P0) = {nominal:.3f} only by {lo:+.1%} to {hi:+.1%} '
-                '(see ppa_reach)')
+                '(see ppa_reach)'
+            )
         params = params.replace(distal_reflection=k)
         p1, p2 = _propagate_waves(waves, params)
-    return waves.replace(p1=p1, p2=p2, arteries=params,
-                         delays=ArterialTree(params).aortic_delays)
+    return waves.replace(p1=p1, p2=p2, arteries=params, delays=ArterialTree(params).aortic_delays)
 
 
 def ppa_reach(waves: AorticWaves, *, pwv_change: float = 0.0) -> tuple[float, float]:
     """The PPA changes `perturb` can make on these waves: (lowest, highest) fraction.
 
     The extremes of the pulse-pressure amplification P2 / P0 over
-    `ArterialParams.distal_reflection` (0.35-5, a 13-point log grid), relative to the waves' own tree (after a
-    `pwv_change`). A stiff aorta's amplification is bounded by its wavelength: at an aortic
-    PWV of ~10 m/s the reach is about -2 % to +9 %, short of the paper's +-20 %.
+    `ArterialParams.distal_reflection` (0.35-5, a 13-point log grid), relative to the waves'
+    own tree (after a `pwv_change`). A stiff aorta's amplification is bounded by its
+    wavelength: at an aortic PWV of ~10 m/s the reach is about -2 % to +9 %, short of the
+    paper's +-20 %.
     """
     if waves.arteries is None:
         raise ValueError('these waves carry no arterial tree: see perturb')
@@ -1113,15 +1237,20 @@ def ppa_reach(waves: AorticWaves, *, pwv_change: float = 0.0) -> tuple[float, fl
     params = base.arteries
     pp0 = _pulse(waves.p0, waves)
     nominal = _pulse(_propagate_waves(waves, params)[1], waves) / pp0
-    ends = [_pulse(_propagate_waves(waves, params.replace(distal_reflection=float(k)))[1],
-                   waves) / pp0 / nominal - 1.0
-            for k in np.clip(np.geomspace(*_DISTAL_RANGE, 13), *_DISTAL_RANGE)]
+    ends = [
+        _pulse(_propagate_waves(waves, params.replace(distal_reflection=float(k)))[1], waves)
+        / pp0
+        / nominal
+        - 1.0
+        for k in np.clip(np.geomspace(*_DISTAL_RANGE, 13), *_DISTAL_RANGE)
+    ]
     return float(min(ends)), float(max(ends))
 
 
 # ============================================================================================
 # Cohorts
 # ============================================================================================
+
 
 @dataclass(frozen=True)
 class Spread:
@@ -1149,13 +1278,11 @@ class Spread:
         if self.sd == 0:
             return np.full(size, self.mean)
         a, b = (self.low - self.mean) / self.sd, (self.high - self.mean) / self.sd
-        return stats.truncnorm.rvs(a, b, loc=self.mean, scale=self.sd, size=size,
-                                   random_state=rng)
+        return stats.truncnorm.rvs(a, b, loc=self.mean, scale=self.sd, size=size, random_state=rng)
 
 
 def _mmhg_spread(mean: float, sd: float, low: float, high: float) -> Spread:
     return Spread(mmhg_to_pa(mean), mmhg_to_pa(sd), mmhg_to_pa(low), mmhg_to_pa(high))
-
 
 
 @dataclass(frozen=True)
@@ -1197,7 +1324,7 @@ class CohortSpec:
 
 
 OLDER_CARDIAC_SURGERY = CohortSpec(
-    name='older cardiac-surgery patients (like the paper\'s Data 1: N=20, 64 +- 9 y)',
+    name="older cardiac-surgery patients (like the paper's Data 1: N=20, 64 +- 9 y)",
     heart_rate_bpm=Spread(72.0, 10.0, 50.0, 100.0),
     sbp=_mmhg_spread(118.0, 15.0, 95.0, 160.0),
     dbp=_mmhg_spread(64.0, 8.0, 50.0, 85.0),
@@ -1232,7 +1359,7 @@ OLDER_CARDIAC_SURGERY = CohortSpec(
 """
 
 YOUNG_HEALTHY = CohortSpec(
-    name='young healthy adults (like the paper\'s Data 2: N=10, 24 +- 2.3 y)',
+    name="young healthy adults (like the paper's Data 2: N=10, 24 +- 2.3 y)",
     heart_rate_bpm=Spread(68.0, 9.0, 50.0, 95.0),
     sbp=_mmhg_spread(105.0, 9.0, 90.0, 130.0),
     dbp=_mmhg_spread(68.0, 7.0, 55.0, 85.0),
@@ -1256,8 +1383,9 @@ YOUNG_HEALTHY = CohortSpec(
 """
 
 
-def generate_cohort(n: int = 20, spec: CohortSpec = OLDER_CARDIAC_SURGERY,
-                    rng: RngLike = None) -> tuple[FittedSubject, ...]:
+def generate_cohort(
+    n: int = 20, spec: CohortSpec = OLDER_CARDIAC_SURGERY, rng: RngLike = None
+) -> tuple[FittedSubject, ...]:
     """N subjects drawn independently from a population spread, each fitted.
 
     Every parameter is drawn from its `Spread` (truncated normal); SBP/DBP pairs whose
@@ -1292,19 +1420,35 @@ def generate_cohort(n: int = 20, spec: CohortSpec = OLDER_CARDIAC_SURGERY,
             if sbp - dbp >= spec.min_pulse_pressure:
                 break
         else:
-            raise ValueError(f'{spec.name}: cannot draw SBP/DBP pairs with pulse pressure >= '
-                             f'{pa_to_mmhg(spec.min_pulse_pressure):.0f} mmHg')
-        draw = {name: float(getattr(spec, name).sample(gen, 1)[0])
-                for name in ('aortic_pwv', 'abdominal_gradient', 'length_scale',
-                             'distal_reflection', 'peak_flow_time', 'stroke_volume')}
+            raise ValueError(
+                f'{spec.name}: cannot draw SBP/DBP pairs with pulse pressure >= '
+                f'{pa_to_mmhg(spec.min_pulse_pressure):.0f} mmHg'
+            )
+        draw = {
+            name: float(getattr(spec, name).sample(gen, 1)[0])
+            for name in (
+                'aortic_pwv',
+                'abdominal_gradient',
+                'length_scale',
+                'distal_reflection',
+                'peak_flow_time',
+                'stroke_volume',
+            )
+        }
         subject = Subject(
-            heart_rate_bpm=hr, sbp=sbp, dbp=dbp,
-            flow=EjectionFlow(peak_flow_time=draw['peak_flow_time'],
-                              stroke_volume=draw['stroke_volume']),
-            arteries=ArterialParams(aortic_pwv=draw['aortic_pwv'],
-                                    abdominal_gradient=draw['abdominal_gradient'],
-                                    length_scale=draw['length_scale'],
-                                    distal_reflection=draw['distal_reflection']))
+            heart_rate_bpm=hr,
+            sbp=sbp,
+            dbp=dbp,
+            flow=EjectionFlow(
+                peak_flow_time=draw['peak_flow_time'], stroke_volume=draw['stroke_volume']
+            ),
+            arteries=ArterialParams(
+                aortic_pwv=draw['aortic_pwv'],
+                abdominal_gradient=draw['abdominal_gradient'],
+                length_scale=draw['length_scale'],
+                distal_reflection=draw['distal_reflection'],
+            ),
+        )
         try:
             out.append(fit_subject(subject))
         except ValueError:
@@ -1320,29 +1464,32 @@ def mean_arteries(params: Sequence[ArterialParams]) -> ArterialParams:
         raise ValueError('no ArterialParams to average')
     values = {}
     for f in dataclasses.fields(ArterialParams):
-        xs = [getattr(p, f.name) if getattr(p, f.name) is not None
-              else ArterialTree(p).aortic_pwv for p in params]
+        xs = [
+            getattr(p, f.name) if getattr(p, f.name) is not None else ArterialTree(p).aortic_pwv
+            for p in params
+        ]
         values[f.name] = float(np.mean(xs))
     return ArterialParams(**values)
-
 
 
 # ============================================================================================
 # Representative waves and standardisation
 # ============================================================================================
 
+
 def _beat_windows(waves: AorticWaves) -> tuple[np.ndarray, np.ndarray]:
     """Whole beats of one recording: (onsets of each beat, periods), s, shape (n_beats,)."""
     if waves.periodic:
         return np.array([waves.start_time]), np.array([waves.duration])
     if waves.onset_times is None:
-        raise ValueError('the waves have no onset_times: detect the beat onsets first and '
-                         'pass them with waves.replace(onset_times=...)')
+        raise ValueError(
+            'the waves have no onset_times: detect the beat onsets first and '
+            'pass them with waves.replace(onset_times=...)'
+        )
     t = waves.time
     on = waves.onset_times[(waves.onset_times >= t[0]) & (waves.onset_times <= t[-1])]
     if on.size < 2:
-        raise ValueError(f'need >= 2 onsets inside the signal for one whole beat, got '
-                         f'{on.size}')
+        raise ValueError(f'need >= 2 onsets inside the signal for one whole beat, got {on.size}')
     return on[:-1], np.diff(on)
 
 
@@ -1351,10 +1498,11 @@ def _beats(waves: AorticWaves, n_out: int) -> np.ndarray:
     for (p0, p1, p2): a cubic spline of the samples, evaluated on each beat's own grid."""
     data = np.stack([waves.p0, waves.p1, waves.p2])
     t = waves.time
-    if waves.periodic:                   # close the period so the spline wraps smoothly
+    if waves.periodic:  # close the period so the spline wraps smoothly
         t = np.append(t, t[0] + waves.duration)
-        spline = interpolate.CubicSpline(t, np.concatenate([data, data[:, :1]], axis=1),
-                                         axis=1, bc_type='periodic')
+        spline = interpolate.CubicSpline(
+            t, np.concatenate([data, data[:, :1]], axis=1), axis=1, bc_type='periodic'
+        )
     else:
         spline = interpolate.CubicSpline(t, data, axis=1)
     onsets, periods = _beat_windows(waves)
@@ -1362,8 +1510,9 @@ def _beats(waves: AorticWaves, n_out: int) -> np.ndarray:
     return np.moveaxis(spline(grid), 0, 1)
 
 
-def representative_waves(recordings: AorticWaves | Sequence[AorticWaves], *,
-                         n_samples: int | None = None) -> AorticWaves:
+def representative_waves(
+    recordings: AorticWaves | Sequence[AorticWaves], *, n_samples: int | None = None
+) -> AorticWaves:
     """Onset-aligned ensemble average: one representative (periodic) beat of P0, P1, P2.
 
     Every beat (from one P0 foot to the next, the same window for all three sites) is
@@ -1399,16 +1548,31 @@ def representative_waves(recordings: AorticWaves | Sequence[AorticWaves], *,
     if n_out < 16:
         raise ValueError(f'n_samples = {n_out} is too small; use >= 16')
     means = [_beats(rec, n_out).mean(axis=0) for rec in recs]
-    delays = [np.asarray(rec.delays) / per for rec, per in zip(recs, periods)
-              if rec.delays is not None]                     # as fractions of a beat
+    delays = [
+        np.asarray(rec.delays) / per for rec, per in zip(recs, periods) if rec.delays is not None
+    ]  # as fractions of a beat
     avg = np.mean(means, axis=0)
-    rep_delays = (tuple(float(d) for d in np.mean(delays, axis=0) * period)
-                  if len(delays) == len(recs) else None)
-    arteries = (mean_arteries([rec.arteries for rec in recs])
-                if all(rec.arteries is not None for rec in recs) else None)
-    return AorticWaves(fs=n_out / period, p0=avg[0], p1=avg[1], p2=avg[2], start_time=0.0,
-                       onset_times=np.array([0.0]), delays=rep_delays, periodic=True,
-                       arteries=arteries)
+    rep_delays = (
+        tuple(float(d) for d in np.mean(delays, axis=0) * period)
+        if len(delays) == len(recs)
+        else None
+    )
+    arteries = (
+        mean_arteries([rec.arteries for rec in recs])
+        if all(rec.arteries is not None for rec in recs)
+        else None
+    )
+    return AorticWaves(
+        fs=n_out / period,
+        p0=avg[0],
+        p1=avg[1],
+        p2=avg[2],
+        start_time=0.0,
+        onset_times=np.array([0.0]),
+        delays=rep_delays,
+        periodic=True,
+        arteries=arteries,
+    )
 
 
 @dataclass(frozen=True)
@@ -1428,12 +1592,14 @@ class Standardisation:
 
     def apply(self, waves: AorticWaves) -> AorticWaves:
         """The waves with every site scaled (onsets, delays unchanged; PPA preserved)."""
-        return waves.replace(**{site: self.gain * getattr(waves, site) + self.offset
-                                for site in ('p0', 'p1', 'p2')})
+        return waves.replace(
+            **{site: self.gain * getattr(waves, site) + self.offset for site in ('p0', 'p1', 'p2')}
+        )
 
 
-def fit_standardisation(reference: AorticWaves, *, target_mean: float,
-                        target_diastolic: float, site: str = 'p0') -> Standardisation:
+def fit_standardisation(
+    reference: AorticWaves, *, target_mean: float, target_diastolic: float, site: str = 'p0'
+) -> Standardisation:
     """The paper's standardisation: match the group-average mean and diastolic levels.
 
     With ``M`` the mean and ``D`` the minimum (diastolic level) of `site` in the
@@ -1455,13 +1621,17 @@ def fit_standardisation(reference: AorticWaves, *, target_mean: float,
     Standardisation
     """
     if not reference.periodic:
-        raise ValueError('reference must be the group-average representative beat '
-                         '(representative_waves(...)), not a multi-beat recording')
+        raise ValueError(
+            'reference must be the group-average representative beat '
+            '(representative_waves(...)), not a multi-beat recording'
+        )
     if site not in ('p0', 'p1', 'p2'):
         raise ValueError(f"site must be 'p0', 'p1' or 'p2', got {site!r}")
     if target_mean <= target_diastolic:
-        raise ValueError(f'target_mean ({pa_to_mmhg(target_mean):.1f} mmHg) must exceed '
-                         f'target_diastolic ({pa_to_mmhg(target_diastolic):.1f} mmHg)')
+        raise ValueError(
+            f'target_mean ({pa_to_mmhg(target_mean):.1f} mmHg) must exceed '
+            f'target_diastolic ({pa_to_mmhg(target_diastolic):.1f} mmHg)'
+        )
     p = getattr(reference, site)
     mean, dia = float(p.mean()), float(p.min())
     gain = (target_mean - target_diastolic) / (mean - dia)

@@ -75,9 +75,15 @@ from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.bp import AorticWaves
 from bcg_nodes.core.propagation import PressurePropagator, central_from_peripheral
-from bcg_nodes.core.units import (PRESSURE_UNITS, UnknownUnitError, mmhg_to_pa, pa_to_mmhg,
-                                  pressure_unit, to_pa)
 from bcg_nodes.core.spans import FlaggedSpan
+from bcg_nodes.core.units import (
+    PRESSURE_UNITS,
+    UnknownUnitError,
+    mmhg_to_pa,
+    pa_to_mmhg,
+    pressure_unit,
+    to_pa,
+)
 
 __all__ = [
     'MIN_DURATION',
@@ -213,13 +219,15 @@ class BPRecord:
         mask = np.zeros(self.p0.size, dtype=bool)
         for f in self.flags:
             if reasons is None or f.reason in reasons:
-                mask[f.start:f.stop] = True
+                mask[f.start : f.stop] = True
         return mask
 
     def flagged_intervals(self) -> list[tuple[float, float]]:
         """The union of all flags as merged (start, end) intervals in s."""
-        return [(self.start_time + a / self.fs, self.start_time + b / self.fs)
-                for a, b in _runs(self.flagged_mask())]
+        return [
+            (self.start_time + a / self.fs, self.start_time + b / self.fs)
+            for a, b in _runs(self.flagged_mask())
+        ]
 
     @property
     def estimated(self) -> tuple[str, ...]:
@@ -231,11 +239,19 @@ class BPRecord:
         delays = None
         if self.arteries is not None:
             delays = ArterialTree(self.arteries).aortic_delays
-        return AorticWaves(fs=self.fs, p0=self.p0, p1=self.p1, p2=self.p2,
-                           start_time=self.start_time, delays=delays, arteries=self.arteries)
+        return AorticWaves(
+            fs=self.fs,
+            p0=self.p0,
+            p1=self.p1,
+            p2=self.p2,
+            start_time=self.start_time,
+            delays=delays,
+            arteries=self.arteries,
+        )
 
 
 # --- shared pipeline ------------------------------------------------------------------------
+
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) of each run of True."""
@@ -243,8 +259,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
-def fill_missing(p: np.ndarray, fs: float, *, max_fill: float = 0.2, channel: str = 'p0'
-                 ) -> tuple[np.ndarray, list[FlaggedSpan]]:
+def fill_missing(
+    p: np.ndarray, fs: float, *, max_fill: float = 0.2, channel: str = 'p0'
+) -> tuple[np.ndarray, list[FlaggedSpan]]:
     """Fill non-finite samples by linear interpolation and flag every run.
 
     Parameters
@@ -280,12 +297,21 @@ def fill_missing(p: np.ndarray, fs: float, *, max_fill: float = 0.2, channel: st
         for a, b in _runs(bad):
             what = f'{b - a} missing samples ({(b - a) / fs:.3f} s) from sample {a}'
             if (b - a) / fs > max_fill:
-                flags.append(FlaggedSpan(a, b, 'nan_gap', channel,
-                                         f'{what}: longer than {max_fill:g} s, bridged '
-                                         'linearly, not usable'))
+                flags.append(
+                    FlaggedSpan(
+                        a,
+                        b,
+                        'nan_gap',
+                        channel,
+                        f'{what}: longer than {max_fill:g} s, bridged linearly, not usable',
+                    )
+                )
             else:
-                flags.append(FlaggedSpan(a, b, 'nan_interpolated', channel,
-                                         f'{what}: filled by linear interpolation'))
+                flags.append(
+                    FlaggedSpan(
+                        a, b, 'nan_interpolated', channel, f'{what}: filled by linear interpolation'
+                    )
+                )
     return p, flags
 
 
@@ -301,8 +327,9 @@ def _close(mask: np.ndarray, gap: int) -> np.ndarray:
     return out
 
 
-def detect_artefacts(p: np.ndarray, fs: float, *, rules: ArtefactRules = ArtefactRules(),
-                     channel: str = 'p0') -> list[FlaggedSpan]:
+def detect_artefacts(
+    p: np.ndarray, fs: float, *, rules: ArtefactRules = ArtefactRules(), channel: str = 'p0'
+) -> list[FlaggedSpan]:
     """Flag physiologically implausible stretches of a (finite) pressure signal.
 
     Parameters
@@ -329,8 +356,9 @@ def detect_artefacts(p: np.ndarray, fs: float, *, rules: ArtefactRules = Artefac
         # Peak-to-peak of every whole window [c - w//2, c - w//2 + w) inside the signal; a
         # sample is flat if some flat window holds it (the union of the flat windows).
         ptp = ndimage.maximum_filter1d(p, w) - ndimage.minimum_filter1d(p, w)
-        starts = np.flatnonzero(ptp[w // 2:p.size - w + w // 2 + 1]
-                                < mmhg_to_pa(rules.min_pulse_mmhg))
+        starts = np.flatnonzero(
+            ptp[w // 2 : p.size - w + w // 2 + 1] < mmhg_to_pa(rules.min_pulse_mmhg)
+        )
         cover = np.zeros(p.size + 1, dtype=int)
         np.add.at(cover, starts, 1)
         np.add.at(cover, starts + w, -1)
@@ -340,15 +368,37 @@ def detect_artefacts(p: np.ndarray, fs: float, *, rules: ArtefactRules = Artefac
     fast[:-1] |= steps
     fast[1:] |= steps
     checks = [
-        ('implausible_low', p < lo, lambda s: f'below {rules.plausible_mmhg[0]:g} mmHg '
-         f'(min {pa_to_mmhg(s.min()):.1f} mmHg)'),
-        ('implausible_high', p > hi, lambda s: f'above {rules.plausible_mmhg[1]:g} mmHg '
-         f'(max {pa_to_mmhg(s.max()):.1f} mmHg)'),
-        ('no_pulsatility', flat, lambda s: f'peak-to-peak below {rules.min_pulse_mmhg:g} '
-         f'mmHg over {rules.pulse_window:g} s windows (range {pa_to_mmhg(s.min()):.1f} to '
-         f'{pa_to_mmhg(s.max()):.1f} mmHg)'),
-        ('slew', fast, lambda s: f'changes faster than {rules.max_slew_mmhg_per_s:g} mmHg/s '
-         f'(up to {pa_to_mmhg(np.abs(np.diff(s)).max() * fs):.0f} mmHg/s)'),
+        (
+            'implausible_low',
+            p < lo,
+            lambda s: (
+                f'below {rules.plausible_mmhg[0]:g} mmHg (min {pa_to_mmhg(s.min()):.1f} mmHg)'
+            ),
+        ),
+        (
+            'implausible_high',
+            p > hi,
+            lambda s: (
+                f'above {rules.plausible_mmhg[1]:g} mmHg (max {pa_to_mmhg(s.max()):.1f} mmHg)'
+            ),
+        ),
+        (
+            'no_pulsatility',
+            flat,
+            lambda s: (
+                f'peak-to-peak below {rules.min_pulse_mmhg:g} '
+                f'mmHg over {rules.pulse_window:g} s windows (range {pa_to_mmhg(s.min()):.1f} to '
+                f'{pa_to_mmhg(s.max()):.1f} mmHg)'
+            ),
+        ),
+        (
+            'slew',
+            fast,
+            lambda s: (
+                f'changes faster than {rules.max_slew_mmhg_per_s:g} mmHg/s '
+                f'(up to {pa_to_mmhg(np.abs(np.diff(s)).max() * fs):.0f} mmHg/s)'
+            ),
+        ),
     ]
     flags = []
     gap = int(round(rules.merge_gap * fs))
@@ -358,10 +408,17 @@ def detect_artefacts(p: np.ndarray, fs: float, *, rules: ArtefactRules = Artefac
     return flags
 
 
-def from_arrays(pressures: Sequence[np.ndarray], fs: float, unit: str, *,
-                start_time: float = 0.0, source: str = 'arrays', site: str = 'aortic_root',
-                arteries: ArterialParams = DEFAULT_ARTERIES,
-                rules: ArtefactRules = ArtefactRules()) -> BPRecord:
+def from_arrays(
+    pressures: Sequence[np.ndarray],
+    fs: float,
+    unit: str,
+    *,
+    start_time: float = 0.0,
+    source: str = 'arrays',
+    site: str = 'aortic_root',
+    arteries: ArterialParams = DEFAULT_ARTERIES,
+    rules: ArtefactRules = ArtefactRules(),
+) -> BPRecord:
     """Build a `BPRecord` from one (P0) or three (P0, P1, P2) pressure arrays.
 
     The pipeline every importer shares: checks, unit conversion, missing-sample filling,
@@ -392,39 +449,51 @@ def from_arrays(pressures: Sequence[np.ndarray], fs: float, unit: str, *,
     BPRecord
     """
     if site not in MEASUREMENT_SITES:
-        raise BPImportError(f'unknown measurement site {site!r}; use one of '
-                            f'{", ".join(MEASUREMENT_SITES)}')
+        raise BPImportError(
+            f'unknown measurement site {site!r}; use one of {", ".join(MEASUREMENT_SITES)}'
+        )
     if len(pressures) == 3 and site != 'aortic_root':
-        raise BPImportError('three pressures are the aortic P0, P1, P2: a measurement site '
-                            'applies to one-site records only')
+        raise BPImportError(
+            'three pressures are the aortic P0, P1, P2: a measurement site '
+            'applies to one-site records only'
+        )
     if len(pressures) not in (1, 3):
-        raise BPImportError(f'give one pressure (P0) or three (P0, P1, P2), got '
-                            f'{len(pressures)}')
+        raise BPImportError(f'give one pressure (P0) or three (P0, P1, P2), got {len(pressures)}')
     try:
         unit = pressure_unit(unit)
     except UnknownUnitError as e:
         raise BPImportError(str(e)) from None
     arrays = [np.asarray(p, dtype=float) for p in pressures]
     if any(a.ndim != 1 for a in arrays) or len({a.size for a in arrays}) != 1:
-        raise BPImportError(f'pressures must be 1-D of one length, got shapes '
-                            f'{[a.shape for a in arrays]}')
+        raise BPImportError(
+            f'pressures must be 1-D of one length, got shapes {[a.shape for a in arrays]}'
+        )
     if not (np.isfinite(fs) and fs >= MIN_FS):
         raise BPImportError(f'sample rate {fs:g} Hz is too low: the minimum is {MIN_FS:g} Hz')
     n = arrays[0].size
     if n / fs < MIN_DURATION:
-        raise BPImportError(f'{source}: record too short: {n / fs:.3f} s ({n} samples at '
-                            f'{fs:g} Hz); the minimum is {MIN_DURATION:g} s')
-    sites = SITES[:len(arrays)]
+        raise BPImportError(
+            f'{source}: record too short: {n / fs:.3f} s ({n} samples at '
+            f'{fs:g} Hz); the minimum is {MIN_DURATION:g} s'
+        )
+    sites = SITES[: len(arrays)]
     filled, flags = {}, []
     for name, a in zip(sites, arrays):
-        filled[name], missing = fill_missing(to_pa(a, unit), fs, max_fill=rules.max_fill,
-                                             channel=name)
+        filled[name], missing = fill_missing(
+            to_pa(a, unit), fs, max_fill=rules.max_fill, channel=name
+        )
         flags += missing + detect_artefacts(filled[name], fs, rules=rules, channel=name)
     if len(arrays) == 3:
-        return BPRecord(fs=float(fs), p0=filled['p0'], p1=filled['p1'], p2=filled['p2'],
-                        start_time=float(start_time), source=source,
-                        flags=tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason))),
-                        measured=sites)
+        return BPRecord(
+            fs=float(fs),
+            p0=filled['p0'],
+            p1=filled['p1'],
+            p2=filled['p2'],
+            start_time=float(start_time),
+            source=source,
+            flags=tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason))),
+            measured=sites,
+        )
     tree = ArterialTree(arteries)
     d2 = tree.site_transit('iliac_bifurcation')
     lag = int(math.ceil(d2 * fs))
@@ -438,43 +507,87 @@ def from_arrays(pressures: Sequence[np.ndarray], fs: float, unit: str, *,
         p0 = central_from_peripheral(filled['p0'], fs, site, tree)
         edge = min(n, int(math.ceil(max(1.0, 3 * transit) * fs)))
         flags = [dataclasses.replace(f, channel='p0') for f in flags]
-        method = (f'P0 estimated from the {ARTERIAL_SITES[site].description} pressure by the '
-                  f'inverse of the tree\'s root -> {site} transfer function (transit '
-                  f'{transit * 1e3:.0f} ms), band-limited to 10-15 Hz; ')
-        flags += [FlaggedSpan(0, edge, 'central_estimate_edge', 'p0',
-                              'the central estimate needs the peripheral pressure before the '
-                              'record (mirrored there)'),
-                  FlaggedSpan(max(0, n - edge), n, 'central_estimate_edge', 'p0',
-                              'the central estimate needs the peripheral pressure after the '
-                              'record (mirrored there)')]
+        method = (
+            f'P0 estimated from the {ARTERIAL_SITES[site].description} pressure by the '
+            f"inverse of the tree's root -> {site} transfer function (transit "
+            f'{transit * 1e3:.0f} ms), band-limited to 10-15 Hz; '
+        )
+        flags += [
+            FlaggedSpan(
+                0,
+                edge,
+                'central_estimate_edge',
+                'p0',
+                'the central estimate needs the peripheral pressure before the '
+                'record (mirrored there)',
+            ),
+            FlaggedSpan(
+                max(0, n - edge),
+                n,
+                'central_estimate_edge',
+                'p0',
+                'the central estimate needs the peripheral pressure after the '
+                'record (mirrored there)',
+            ),
+        ]
     propagator = PressurePropagator(fs, tree)
     p1, p2 = propagator.process(p0)
     warm = max(lag, propagator.settling_samples(0.01))
-    flags = [FlaggedSpan(max(0, f.start - before), min(n, f.stop + lag + after), f.reason,
-                         f.channel, f.detail + f'; extended by {before} / {lag + after} samples '
-                         'for the derived pressures')
-             if f.reason != 'central_estimate_edge' else f for f in flags]
-    flags.append(FlaggedSpan(0, min(n, warm), 'propagation_warmup', 'all',
-                             f'P1/P2 need P0 up to {d2 * 1e3:.1f} ms before the record and '
-                             f'settle to 1 % within {warm / fs:.2f} s: the tree starts at rest '
-                             'at P0\'s first value'))
+    flags = [
+        FlaggedSpan(
+            max(0, f.start - before),
+            min(n, f.stop + lag + after),
+            f.reason,
+            f.channel,
+            f.detail + f'; extended by {before} / {lag + after} samples for the derived pressures',
+        )
+        if f.reason != 'central_estimate_edge'
+        else f
+        for f in flags
+    ]
+    flags.append(
+        FlaggedSpan(
+            0,
+            min(n, warm),
+            'propagation_warmup',
+            'all',
+            f'P1/P2 need P0 up to {d2 * 1e3:.1f} ms before the record and '
+            f'settle to 1 % within {warm / fs:.2f} s: the tree starts at rest '
+            "at P0's first value",
+        )
+    )
     pwv = tree.aortic_pwv
-    method += (f'P1, P2 propagated from P0 through the arterial tree (PWDB baseline, aortic '
-               f'PWV {pwv:.1f} m/s, wave-front delays {tree.site_transit("arch") * 1e3:.1f} / '
-               f'{d2 * 1e3:.1f} ms to the arch / iliac bifurcation)')
+    method += (
+        f'P1, P2 propagated from P0 through the arterial tree (PWDB baseline, aortic '
+        f'PWV {pwv:.1f} m/s, wave-front delays {tree.site_transit("arch") * 1e3:.1f} / '
+        f'{d2 * 1e3:.1f} ms to the arch / iliac bifurcation)'
+    )
     measured = ('p0',) if site == 'aortic_root' else ()
-    source += (f'; measured at the {ARTERIAL_SITES[site].description}; '
-               f'{"P0 measured; " if measured else ""}{method}')
-    return BPRecord(fs=float(fs), p0=p0, p1=p1, p2=p2, start_time=float(start_time),
-                    source=source,
-                    flags=tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason))),
-                    measured=measured, site=site, arteries=arteries, method=method)
+    source += (
+        f'; measured at the {ARTERIAL_SITES[site].description}; '
+        f'{"P0 measured; " if measured else ""}{method}'
+    )
+    return BPRecord(
+        fs=float(fs),
+        p0=p0,
+        p1=p1,
+        p2=p2,
+        start_time=float(start_time),
+        source=source,
+        flags=tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason))),
+        measured=measured,
+        site=site,
+        arteries=arteries,
+        method=method,
+    )
 
 
 # --- CSV --------------------------------------------------------------------------------------
 
-_HEADER_FIELD = re.compile(r'^\s*(?P<name>[^\[\(]*?)\s*(?:[\[\(]\s*(?P<unit>[^\]\)]*?)\s*'
-                           r'[\]\)])?\s*$')
+_HEADER_FIELD = re.compile(
+    r'^\s*(?P<name>[^\[\(]*?)\s*(?:[\[\(]\s*(?P<unit>[^\]\)]*?)\s*'
+    r'[\]\)])?\s*$'
+)
 
 
 def _parse_header(fields: list[str], line: int) -> list[tuple[str, str | None]]:
@@ -482,8 +595,7 @@ def _parse_header(fields: list[str], line: int) -> list[tuple[str, str | None]]:
     for f in fields:
         m = _HEADER_FIELD.match(f)
         if m is None or not m['name']:
-            raise BPImportError(f'line {line}: header field {f!r} is not "name" or '
-                                '"name [unit]"')
+            raise BPImportError(f'line {line}: header field {f!r} is not "name" or "name [unit]"')
         out.append((m['name'].lower(), m['unit'] or None))
     names = [name for name, _ in out]
     for name in names:
@@ -491,9 +603,11 @@ def _parse_header(fields: list[str], line: int) -> list[tuple[str, str | None]]:
             float(name)
         except ValueError:
             continue
-        raise BPImportError(f'line {line}: no header: the first line must name the columns, '
-                            'e.g. "time [s],p0 [mmHg]" (lines starting with "#" are comments, '
-                            'so a header written as "# time,..." is not seen)')
+        raise BPImportError(
+            f'line {line}: no header: the first line must name the columns, '
+            'e.g. "time [s],p0 [mmHg]" (lines starting with "#" are comments, '
+            'so a header written as "# time,..." is not seen)'
+        )
     dup = sorted({name for name in names if names.count(name) > 1})
     if dup:
         raise BPImportError(f'line {line}: duplicate column name(s) {dup}')
@@ -504,8 +618,9 @@ def _column(names: list[str], wanted: str, line: int, role: str) -> int:
     try:
         return names.index(wanted.lower())
     except ValueError:
-        raise BPImportError(f'line {line}: no column {wanted!r} for {role}; the columns are '
-                            f'{names}') from None
+        raise BPImportError(
+            f'line {line}: no column {wanted!r} for {role}; the columns are {names}'
+        ) from None
 
 
 def _check_times(t: np.ndarray, lines: np.ndarray) -> None:
@@ -513,8 +628,10 @@ def _check_times(t: np.ndarray, lines: np.ndarray) -> None:
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
         i = bad[0] + 1
-        raise BPImportError(f'line {lines[i]}: time {t[i]:g} s is not after {t[i - 1]:g} s '
-                            f'(line {lines[i - 1]}): times must increase strictly')
+        raise BPImportError(
+            f'line {lines[i]}: time {t[i]:g} s is not after {t[i - 1]:g} s '
+            f'(line {lines[i - 1]}): times must increase strictly'
+        )
 
 
 def _regular_grid(t: np.ndarray) -> tuple[float, float, int | None]:
@@ -531,8 +648,9 @@ def _regular_grid(t: np.ndarray) -> tuple[float, float, int | None]:
     return float(icpt), float(slope), (int(far[0]) if far.size else None)
 
 
-def _resample(t: np.ndarray, values: list[np.ndarray], dt: float
-              ) -> tuple[np.ndarray, list[np.ndarray]]:
+def _resample(
+    t: np.ndarray, values: list[np.ndarray], dt: float
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """Linear interpolation onto ``t[0] + k dt``; points inside holes > 1.5 dt -> NaN."""
     grid = t[0] + np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1) * dt
     j = np.clip(np.searchsorted(t, grid, side='right') - 1, 0, t.size - 2)
@@ -540,17 +658,25 @@ def _resample(t: np.ndarray, values: list[np.ndarray], dt: float
     out = []
     for v in values:
         w = (grid - t[j]) / (t[j + 1] - t[j])
-        r = v[j] + w * (v[j + 1] - v[j])          # NaN neighbours give NaN
+        r = v[j] + w * (v[j + 1] - v[j])  # NaN neighbours give NaN
         r[hole] = np.nan
         out.append(r)
     return grid, out
 
 
-def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
-             unit: str | None = None, fs: float | None = None,
-             time_column: str | None = None, delimiter: str = ',', resample: bool = False,
-             site: str = 'aortic_root', arteries: ArterialParams = DEFAULT_ARTERIES,
-             rules: ArtefactRules = ArtefactRules()) -> BPRecord:
+def read_csv(
+    path: str | Path,
+    *,
+    columns: str | Sequence[str] = 'p0',
+    unit: str | None = None,
+    fs: float | None = None,
+    time_column: str | None = None,
+    delimiter: str = ',',
+    resample: bool = False,
+    site: str = 'aortic_root',
+    arteries: ArterialParams = DEFAULT_ARTERIES,
+    rules: ArtefactRules = ArtefactRules(),
+) -> BPRecord:
     """Import pressures from a CSV file.
 
     The first line that is neither blank nor a ``#`` comment is the header; fields are
@@ -615,12 +741,15 @@ def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
         if head_unit is None and unit is None:
             raise BPImportError(
                 f'line {header_line}: column {name!r} has no unit: pass unit= or write it in '
-                f'the header, e.g. "{name} [mmHg]"; allowed units: {", ".join(PRESSURE_UNITS)}')
+                f'the header, e.g. "{name} [mmHg]"; allowed units: {", ".join(PRESSURE_UNITS)}'
+            )
         try:
             col_unit = pressure_unit(head_unit if head_unit is not None else unit)
             if head_unit is not None and unit is not None and pressure_unit(unit) != col_unit:
-                raise BPImportError(f'line {header_line}: column {name!r} is in {head_unit} '
-                                    f'by its header but unit={unit!r} was passed')
+                raise BPImportError(
+                    f'line {header_line}: column {name!r} is in {head_unit} '
+                    f'by its header but unit={unit!r} was passed'
+                )
         except UnknownUnitError as e:
             raise BPImportError(f'line {header_line}: column {name!r}: {e}') from None
         units.append(col_unit)
@@ -628,24 +757,26 @@ def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
     if time_column is None and fs is None:
         found = [n for n in _TIME_NAMES if n in names]
         if not found:
-            raise BPImportError(f'{path}: no time column (named {" or ".join(_TIME_NAMES)}) '
-                                'and no sample rate: pass fs= or time_column=')
+            raise BPImportError(
+                f'{path}: no time column (named {" or ".join(_TIME_NAMES)}) '
+                'and no sample rate: pass fs= or time_column='
+            )
         time_column = found[0]
     t_idx = _column(names, time_column, header_line, 'time') if time_column else None
     t_scale = 1.0
     if t_idx is not None:
         t_unit = header[t_idx][1] or 's'
         if t_unit not in _TIME_UNITS:
-            raise BPImportError(f'line {header_line}: time unit {t_unit!r} is not one of '
-                                f'{", ".join(_TIME_UNITS)}')
+            raise BPImportError(
+                f'line {header_line}: time unit {t_unit!r} is not one of {", ".join(_TIME_UNITS)}'
+            )
         t_scale = _TIME_UNITS[t_unit]
 
     data = np.empty((len(rows), len(header)))
     needed = set(idx) | ({t_idx} if t_idx is not None else set())
     for r, (row, line) in enumerate(zip(rows, lines)):
         if len(row) != len(header):
-            raise BPImportError(f'line {line}: {len(row)} fields, the header has '
-                                f'{len(header)}')
+            raise BPImportError(f'line {line}: {len(row)} fields, the header has {len(header)}')
         for c in needed:
             cell = row[c].strip()
             if cell.lower() in _MISSING:
@@ -656,8 +787,9 @@ def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
             try:
                 data[r, c] = float(cell)
             except ValueError:
-                raise BPImportError(f'line {line}: column {names[c]!r}: {cell!r} is not a '
-                                    'number') from None
+                raise BPImportError(
+                    f'line {line}: column {names[c]!r}: {cell!r} is not a number'
+                ) from None
             if c == t_idx and not np.isfinite(data[r, c]):
                 raise BPImportError(f'line {line}: time {cell!r} is not finite')
     line_no = np.array(lines)
@@ -668,14 +800,21 @@ def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
         _check_times(t, line_no)
         start, dt, irregular = _regular_grid(t)
         if irregular is not None:
-            where = (f'line {line_no[irregular]}: time {t[irregular]:g} s breaks the '
-                     f'{dt:g} s sampling interval (median)')
+            where = (
+                f'line {line_no[irregular]}: time {t[irregular]:g} s breaks the '
+                f'{dt:g} s sampling interval (median)'
+            )
             if not resample:
-                raise BPImportError(f'{where}: irregular sampling. Fix the file, or pass '
-                                    f'resample=True to interpolate onto a uniform '
-                                    f'{1 / dt:g} Hz grid')
-            warnings.warn(f'{path}: {where}; resampled linearly onto a uniform {1 / dt:g} Hz '
-                          'grid', IrregularSamplingWarning, stacklevel=2)
+                raise BPImportError(
+                    f'{where}: irregular sampling. Fix the file, or pass '
+                    f'resample=True to interpolate onto a uniform '
+                    f'{1 / dt:g} Hz grid'
+                )
+            warnings.warn(
+                f'{path}: {where}; resampled linearly onto a uniform {1 / dt:g} Hz grid',
+                IrregularSamplingWarning,
+                stacklevel=2,
+            )
             grid, values = _resample(t, values, dt)
             start = float(grid[0])
         if fs is not None and abs(fs * dt - 1.0) > 1e-3:
@@ -689,17 +828,31 @@ def read_csv(path: str | Path, *, columns: str | Sequence[str] = 'p0',
     else:
         pressures, common = [to_pa(v, u) for v, u in zip(values, units)], 'Pa'
     described = ', '.join(f'{names[i]!r} ({u})' for i, u in zip(idx, units))
-    return from_arrays(pressures, fs, common, start_time=start_time,
-                       source=f'CSV {path}: {described} at {fs:g} Hz', site=site, arteries=arteries,
-                       rules=rules)
+    return from_arrays(
+        pressures,
+        fs,
+        common,
+        start_time=start_time,
+        source=f'CSV {path}: {described} at {fs:g} Hz',
+        site=site,
+        arteries=arteries,
+        rules=rules,
+    )
 
 
 # --- WFDB -------------------------------------------------------------------------------------
 
-def read_wfdb(record: str | Path, *, channels: str | int | Sequence[str | int] = 'ABP',
-              sampfrom: int = 0, sampto: int | None = None,
-              site: str = 'aortic_root', arteries: ArterialParams = DEFAULT_ARTERIES,
-              rules: ArtefactRules = ArtefactRules()) -> BPRecord:
+
+def read_wfdb(
+    record: str | Path,
+    *,
+    channels: str | int | Sequence[str | int] = 'ABP',
+    sampfrom: int = 0,
+    sampto: int | None = None,
+    site: str = 'aortic_root',
+    arteries: ArterialParams = DEFAULT_ARTERIES,
+    rules: ArtefactRules = ArtefactRules(),
+) -> BPRecord:
     """Import pressures from a PhysioNet WFDB record (``.hea`` + signal files).
 
     Parameters
@@ -741,8 +894,10 @@ def read_wfdb(record: str | Path, *, channels: str | int | Sequence[str | int] =
     for w in wanted:
         if isinstance(w, (int, np.integer)):
             if not 0 <= w < len(names):
-                raise BPImportError(f'{record}: channel index {w} out of range; the record '
-                                    f'has {len(names)} channels: {listing}')
+                raise BPImportError(
+                    f'{record}: channel index {w} out of range; the record '
+                    f'has {len(names)} channels: {listing}'
+                )
             idx.append(int(w))
         else:
             exact = [i for i, n in enumerate(names) if n == w]
@@ -758,13 +913,21 @@ def read_wfdb(record: str | Path, *, channels: str | int | Sequence[str | int] =
             raise BPImportError(
                 f'{record}: channel {names[i]!r} (index {i}) is in {units[i]!r}, not a '
                 f'pressure unit ({", ".join(PRESSURE_UNITS)}); choose a pressure channel: '
-                f'{listing}') from None
-    unique = sorted(set(idx))                  # wfdb cannot read a channel twice
+                f'{listing}'
+            ) from None
+    unique = sorted(set(idx))  # wfdb cannot read a channel twice
     rec = wfdb.rdrecord(str(record), channels=unique, sampfrom=sampfrom, sampto=sampto)
     signals = np.asarray(rec.p_signal, dtype=float)
     pressures = [to_pa(signals[:, unique.index(i)], u) for i, u in zip(idx, chan_units)]
     base = f', base time {rec.base_time}' if rec.base_time is not None else ''
     described = ', '.join(f'{names[i]!r} (index {i}, {units[i]})' for i in idx)
-    return from_arrays(pressures, float(rec.fs), 'Pa', start_time=sampfrom / float(rec.fs),
-                       source=f'WFDB record {record}: {described} at {rec.fs:g} Hz{base}',
-                       site=site, arteries=arteries, rules=rules)
+    return from_arrays(
+        pressures,
+        float(rec.fs),
+        'Pa',
+        start_time=sampfrom / float(rec.fs),
+        source=f'WFDB record {record}: {described} at {rec.fs:g} Hz{base}',
+        site=site,
+        arteries=arteries,
+        rules=rules,
+    )

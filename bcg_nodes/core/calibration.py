@@ -119,8 +119,8 @@ MISSING_FACTOR: float = 100.0
 #: Default bounds: ``[nominal / DEFAULT_RANGE, nominal * DEFAULT_RANGE]`` (0.25x .. 4x).
 DEFAULT_RANGE: float = 4.0
 
-_SCALE_UNIT = 1e6   # m -> um
-_WRIST_UNIT = 1e3   # m/s^2 -> mm/s^2
+_SCALE_UNIT = 1e6  # m -> um
+_WRIST_UNIT = 1e3  # m/s^2 -> mm/s^2
 #: Every amplitude term: name -> (signal, from wave or None for the onset, to wave).
 TERMS: dict[str, tuple[str, str | None, str]] = {
     'scale_ij': ('scale', 'I', 'J'),
@@ -140,6 +140,7 @@ _UNITS = {'scale': 'um', 'wrist': 'mm/s^2'}
 # ============================================================================================
 # Targets and the penalty (eq. 4)
 # ============================================================================================
+
 
 @dataclasses.dataclass(frozen=True)
 class Targets:
@@ -190,13 +191,15 @@ class Targets:
             if value is None:
                 continue
             unit = _UNITS[TERMS[name][0]]
-            real = not isinstance(value, bool) and isinstance(value, (int, float, np.integer,
-                                                                      np.floating))
+            real = not isinstance(value, bool) and isinstance(
+                value, (int, float, np.integer, np.floating)
+            )
             if not real or not math.isfinite(float(value)) or float(value) <= 0.0:
                 raise ValueError(
                     f'Targets.{name} = {value!r} is not allowed: a target amplitude must be '
                     f'finite and > 0 ({unit}), since eq. 4 divides by it; use None to leave '
-                    f'the term out')
+                    f'the term out'
+                )
             object.__setattr__(self, name, float(value))
         if not self.terms():
             raise ValueError('Targets: every term is None; set at least one target amplitude')
@@ -206,8 +209,9 @@ class Targets:
         return {name: getattr(self, name) for name in TERMS if getattr(self, name) is not None}
 
     @classmethod
-    def from_amplitudes(cls, amplitudes: Mapping[str, float],
-                        terms: Sequence[str] | None = None) -> Targets:
+    def from_amplitudes(
+        cls, amplitudes: Mapping[str, float], terms: Sequence[str] | None = None
+    ) -> Targets:
         """Targets equal to given (e.g. model) amplitudes; every other term None.
 
         Parameters
@@ -261,17 +265,24 @@ def penalty(model: Mapping[str, float], targets: Targets = Targets()) -> float:
 # The typical beat and its wave amplitudes
 # ============================================================================================
 
+
 class _Beat:
     """One period of the force BCG as Fourier coefficients; steady-state responses."""
 
-    def __init__(self, force: NDArray[np.float64], period: float, onset: float,
-                 n_out: int, specs: tuple[SignalSpec, SignalSpec]) -> None:
+    def __init__(
+        self,
+        force: NDArray[np.float64],
+        period: float,
+        onset: float,
+        n_out: int,
+        specs: tuple[SignalSpec, SignalSpec],
+    ) -> None:
         n_in = force.size
         coef = np.fft.rfft(force) / n_in
-        k_max = min((n_in - 1) // 2, (n_out - 1) // 2)    # drop Nyquist bins
-        coef = coef[:k_max + 1]
-        self.omega = 2.0 * np.pi * np.arange(k_max + 1) / period       # rad/s
-        coef = coef * np.exp(1j * self.omega * onset)      # onset moved to t = 0
+        k_max = min((n_in - 1) // 2, (n_out - 1) // 2)  # drop Nyquist bins
+        coef = coef[: k_max + 1]
+        self.omega = 2.0 * np.pi * np.arange(k_max + 1) / period  # rad/s
+        coef = coef * np.exp(1j * self.omega * onset)  # onset moved to t = 0
         self.coef = coef
         self.freq = self.omega / (2.0 * np.pi)
         self.period = period
@@ -280,19 +291,28 @@ class _Beat:
         self.specs = specs
 
     @classmethod
-    def prepare(cls, waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
-                fs: float | None, aorta: AortaParams,
-                specs: Mapping[str, SignalSpec] | None) -> _Beat:
-        spec = (SCALE, WRIST) if specs is None else (specs.get('scale', SCALE),
-                                                     specs.get('wrist', WRIST))
+    def prepare(
+        cls,
+        waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
+        fs: float | None,
+        aorta: AortaParams,
+        specs: Mapping[str, SignalSpec] | None,
+    ) -> _Beat:
+        spec = (
+            (SCALE, WRIST)
+            if specs is None
+            else (specs.get('scale', SCALE), specs.get('wrist', WRIST))
+        )
         if fs is not None and not (math.isfinite(fs) and fs > 0):
             raise ValueError(f'fs = {fs!r} Hz is not allowed: it must be finite and > 0')
         if isinstance(waves_or_force, AorticWaves) or (
-                isinstance(waves_or_force, Sequence) and waves_or_force
-                and all(isinstance(w, AorticWaves) for w in waves_or_force)):
+            isinstance(waves_or_force, Sequence)
+            and waves_or_force
+            and all(isinstance(w, AorticWaves) for w in waves_or_force)
+        ):
             waves = waves_or_force
             if not (isinstance(waves, AorticWaves) and waves.periodic):
-                waves = representative_waves(waves)          # type: ignore[arg-type]
+                waves = representative_waves(waves)  # type: ignore[arg-type]
             assert isinstance(waves, AorticWaves)
             onset = 0.0
             if waves.onset_times is not None and waves.onset_times.size:
@@ -305,8 +325,10 @@ class _Beat:
             if fs is None:
                 raise ValueError('fs (Hz) is required when the input is a force array')
             if force.ndim != 1 or force.size < 16:
-                raise ValueError(f'the force must be one period of the force BCG (N) as a '
-                                 f'1-D array of >= 16 samples, got shape {force.shape}')
+                raise ValueError(
+                    f'the force must be one period of the force BCG (N) as a '
+                    f'1-D array of >= 16 samples, got shape {force.shape}'
+                )
             if not np.isfinite(force).all():
                 raise ValueError('the force holds non-finite samples')
             period, onset, n_out = force.size / fs, 0.0, force.size
@@ -316,8 +338,7 @@ class _Beat:
 
     # -- responses ------------------------------------------------------------------------
 
-    def response(self, params: BodyParams) -> tuple[NDArray[np.complex128],
-                                                     NDArray[np.complex128]]:
+    def response(self, params: BodyParams) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
         """Fourier coefficients of x5 (um) and a2 (mm/s^2), k = 0..k_max."""
         h = frequency_response(params, self.freq, ('x5', 'a2'))
         return h[0] * self.coef * _SCALE_UNIT, h[1] * self.coef * _WRIST_UNIT
@@ -325,17 +346,19 @@ class _Beat:
     def samples(self, c: NDArray[np.complex128]) -> NDArray[np.float64]:
         """The periodic signal at ``n`` points of one period (t = 0 is the onset)."""
         full = np.zeros(self.n // 2 + 1, dtype=complex)
-        full[:c.size] = c
+        full[: c.size] = c
         return np.fft.irfft(full * self.n, n=self.n)
 
-    def _eval(self, c: NDArray[np.complex128], t: NDArray[np.float64], order: int
-              ) -> NDArray[np.float64]:
+    def _eval(
+        self, c: NDArray[np.complex128], t: NDArray[np.float64], order: int
+    ) -> NDArray[np.float64]:
         """``d^order y / dt^order`` at times ``t`` (s) of the Fourier series ``c``."""
         e = np.exp(1j * np.outer(t, self.omega)) @ (c * (1j * self.omega) ** order)
         return 2.0 * e.real - (c[0] * (0 if order else 1)).real
 
-    def refine(self, c: NDArray[np.complex128], t: NDArray[np.float64],
-               polarity: NDArray[np.float64]) -> NDArray[np.float64]:
+    def refine(
+        self, c: NDArray[np.complex128], t: NDArray[np.float64], polarity: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Values at the exact extrema of the series near times ``t`` (s).
 
         Newton steps on dy/dt, each within half a sample and all within one sample of the
@@ -356,8 +379,9 @@ class _Beat:
         tk = np.where(ok, tk, t)
         return self._eval(c, tk, 0)
 
-    def waves(self, c: NDArray[np.complex128], spec: SignalSpec
-              ) -> tuple[SignalResult, dict[str, float]]:
+    def waves(
+        self, c: NDArray[np.complex128], spec: SignalSpec
+    ) -> tuple[SignalResult, dict[str, float]]:
         """Detector result on the samples and the refined value of each found wave."""
         m = 3
         y = self.samples(c)
@@ -366,8 +390,11 @@ class _Beat:
         hits = [w for w in found.waves if w.found]
         if not hits:
             return found, {}
-        values = self.refine(c, np.array([w.time_after_onset for w in hits]),
-                             np.array([float(w.polarity) for w in hits]))
+        values = self.refine(
+            c,
+            np.array([w.time_after_onset for w in hits]),
+            np.array([float(w.polarity) for w in hits]),
+        )
         return found, {w.label: float(v) for w, v in zip(hits, values)}
 
     def amplitudes(self, params: BodyParams) -> dict[str, float]:
@@ -386,10 +413,14 @@ class _Beat:
         return {name: out[name] for name in TERMS}
 
 
-def model_amplitudes(params: BodyParams,
-                     waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
-                     fs: float | None = None, *, aorta: AortaParams = AortaParams(),
-                     specs: Mapping[str, SignalSpec] | None = None) -> dict[str, float]:
+def model_amplitudes(
+    params: BodyParams,
+    waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
+    fs: float | None = None,
+    *,
+    aorta: AortaParams = AortaParams(),
+    specs: Mapping[str, SignalSpec] | None = None,
+) -> dict[str, float]:
     """Wave amplitudes of the model's periodic steady-state typical beat.
 
     Parameters
@@ -419,22 +450,26 @@ def model_amplitudes(params: BodyParams,
     return _Beat.prepare(waves_or_force, fs, aorta, specs).amplitudes(params)
 
 
-def objective(params: BodyParams,
-              waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
-              fs: float | None = None, *, targets: Targets = Targets(),
-              aorta: AortaParams = AortaParams(),
-              specs: Mapping[str, SignalSpec] | None = None) -> float:
+def objective(
+    params: BodyParams,
+    waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
+    fs: float | None = None,
+    *,
+    targets: Targets = Targets(),
+    aorta: AortaParams = AortaParams(),
+    specs: Mapping[str, SignalSpec] | None = None,
+) -> float:
     """J of eq. 4 for one parameter set: ``penalty(model_amplitudes(...), targets)``.
 
     Arguments as in :func:`model_amplitudes`. Returns a finite float >= 0.
     """
-    return penalty(model_amplitudes(params, waves_or_force, fs, aorta=aorta, specs=specs),
-                   targets)
+    return penalty(model_amplitudes(params, waves_or_force, fs, aorta=aorta, specs=specs), targets)
 
 
 # ============================================================================================
 # Calibration
 # ============================================================================================
+
 
 @dataclasses.dataclass(frozen=True)
 class HistoryEntry:
@@ -515,38 +550,44 @@ class CalibrationResult:
 
     def summary(self) -> str:
         """A few lines: J before / after, the free parameters, the amplitudes vs targets."""
-        lines = [f'calibration ({self.method}, {self.n_iterations} iterations, '
-                 f'{self.n_evaluations} evaluations, success={self.success}): '
-                 f'J {self.j_before:.4g} -> {self.j_after:.4g}']
+        lines = [
+            f'calibration ({self.method}, {self.n_iterations} iterations, '
+            f'{self.n_evaluations} evaluations, success={self.success}): '
+            f'J {self.j_before:.4g} -> {self.j_after:.4g}'
+        ]
         for name in self.free:
             a, b = getattr(self.initial, name), getattr(self.params, name)
             flag = '  (at bound)' if name in self.at_bound else ''
             lines.append(f'  {name}: {a:.6g} -> {b:.6g} ({b / a:.4f}x){flag}')
         for name, target in self.targets.terms().items():
             unit = _UNITS[TERMS[name][0]]
-            lines.append(f'  {name}: {self.amplitudes_before[name]:.4g} -> '
-                         f'{self.amplitudes_after[name]:.4g} {unit} (target {target:.4g})')
+            lines.append(
+                f'  {name}: {self.amplitudes_before[name]:.4g} -> '
+                f'{self.amplitudes_after[name]:.4g} {unit} (target {target:.4g})'
+            )
         return '\n'.join(lines)
 
 
-def _resolve_bounds(params: BodyParams, free: tuple[str, ...],
-                    bounds: Mapping[str, tuple[float, float]] | None
-                    ) -> dict[str, tuple[float, float]]:
+def _resolve_bounds(
+    params: BodyParams, free: tuple[str, ...], bounds: Mapping[str, tuple[float, float]] | None
+) -> dict[str, tuple[float, float]]:
     out = {}
     given = dict(bounds or {})
     unknown = sorted(set(given) - set(free))
     if unknown:
-        raise ValueError(f'bounds given for {unknown}, which are not free parameters '
-                         f'{list(free)}')
+        raise ValueError(f'bounds given for {unknown}, which are not free parameters {list(free)}')
     for name in free:
         nominal = getattr(params, name)
         low, high = given.get(name, (nominal / DEFAULT_RANGE, nominal * DEFAULT_RANGE))
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
-            raise ValueError(f'bounds for {name} = ({low!r}, {high!r}) are not allowed: '
-                             f'they must be finite with 0 < low < high (SI units)')
+            raise ValueError(
+                f'bounds for {name} = ({low!r}, {high!r}) are not allowed: '
+                f'they must be finite with 0 < low < high (SI units)'
+            )
         if not low <= nominal <= high:
-            raise ValueError(f'the start {name} = {nominal:g} lies outside its bounds '
-                             f'({low:g}, {high:g})')
+            raise ValueError(
+                f'the start {name} = {nominal:g} lies outside its bounds ({low:g}, {high:g})'
+            )
         out[name] = (float(low), float(high))
     return out
 
@@ -557,8 +598,7 @@ METHODS: tuple[str, ...] = ('differential_evolution', 'Nelder-Mead', 'Powell', '
 
 def _default_options(method: str, n: int) -> dict[str, Any]:
     if method == 'differential_evolution':
-        return {'popsize': 15, 'tol': 1e-7, 'atol': 0.0, 'maxiter': 300, 'init': 'sobol',
-                'rng': 0}
+        return {'popsize': 15, 'tol': 1e-7, 'atol': 0.0, 'maxiter': 300, 'init': 'sobol', 'rng': 0}
     if method == 'Nelder-Mead':
         return {'xatol': 1e-8, 'fatol': 1e-14, 'maxiter': 400 * n, 'adaptive': n > 3}
     if method == 'Powell':
@@ -566,14 +606,19 @@ def _default_options(method: str, n: int) -> dict[str, Any]:
     return {'ftol': 1e-15, 'gtol': 1e-12, 'eps': 1e-7}
 
 
-def calibrate(waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
-              fs: float | None = None, *, params: BodyParams = BodyParams(),
-              free: Sequence[str] = DEFAULT_FREE,
-              bounds: Mapping[str, tuple[float, float]] | None = None,
-              targets: Targets = Targets(), method: str = 'differential_evolution',
-              aorta: AortaParams = AortaParams(),
-              specs: Mapping[str, SignalSpec] | None = None,
-              options: Mapping[str, Any] | None = None) -> CalibrationResult:
+def calibrate(
+    waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
+    fs: float | None = None,
+    *,
+    params: BodyParams = BodyParams(),
+    free: Sequence[str] = DEFAULT_FREE,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    targets: Targets = Targets(),
+    method: str = 'differential_evolution',
+    aorta: AortaParams = AortaParams(),
+    specs: Mapping[str, SignalSpec] | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> CalibrationResult:
     """Tune some body parameters to minimise J (eq. 4) on the typical beat (Section 2.4).
 
     The optimiser works on ``u_i = ln(theta_i / theta_i0)`` (``theta_i0`` = the start) within
@@ -632,8 +677,9 @@ def calibrate(waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
         raise ValueError('free is empty: name at least one BodyParams parameter')
     unknown = sorted(set(free) - set(BodyParams.names()))
     if unknown:
-        raise ValueError(f'unknown free parameter(s) {unknown}; valid names: '
-                         f'{", ".join(BodyParams.names())}')
+        raise ValueError(
+            f'unknown free parameter(s) {unknown}; valid names: {", ".join(BodyParams.names())}'
+        )
     if len(set(free)) != len(free):
         raise ValueError(f'free names a parameter twice: {list(free)}')
     if method not in METHODS:
@@ -651,8 +697,13 @@ def calibrate(waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
         values = {}
         for n, s, x, lo, hi in zip(free, start, u, lows, highs):
             # on (or within rounding of) a bound: the bound itself, exactly
-            values[n] = (box[n][0] if x <= lo + 1e-12 else box[n][1] if x >= hi - 1e-12
-                         else float(s * math.exp(x)))
+            values[n] = (
+                box[n][0]
+                if x <= lo + 1e-12
+                else box[n][1]
+                if x >= hi - 1e-12
+                else float(s * math.exp(x))
+            )
         return params.replace(**values)
 
     cache: dict[bytes, float] = {}
@@ -673,56 +724,83 @@ def calibrate(waves_or_force: AorticWaves | Sequence[AorticWaves] | ArrayLike,
     def record(u: NDArray[np.float64], stage: str) -> None:
         u = np.clip(np.asarray(u, dtype=np.float64), lows, highs)
         p = to_params(u)
-        history.append(HistoryEntry(len(history), fun(u), {n: getattr(p, n) for n in free},
-                                    len(cache), stage))
+        history.append(
+            HistoryEntry(len(history), fun(u), {n: getattr(p, n) for n in free}, len(cache), stage)
+        )
 
     def callback_for(stage: str) -> Any:
         def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
             record(intermediate_result.x, stage)
+
         return callback
 
     u0 = np.zeros(len(free))
     record(u0, 'start')
     opts = _default_options(method, len(free))
-    if method == 'differential_evolution':      # an exact fit (J -> 0) also stops the search
+    if method == 'differential_evolution':  # an exact fit (J -> 0) also stops the search
         opts['atol'] = 1e-10 * history[0].j
     opts.update(options or {})
     if method == 'differential_evolution':
         glob = scipy.optimize.differential_evolution(
-            fun, log_bounds, x0=u0, polish=False, callback=callback_for('global'), **opts)
-        polish = _nelder_mead(fun, best[1], log_bounds, 0.02, callback_for('polish'),
-                              _default_options('Nelder-Mead', len(free)))
+            fun, log_bounds, x0=u0, polish=False, callback=callback_for('global'), **opts
+        )
+        polish = _nelder_mead(
+            fun,
+            best[1],
+            log_bounds,
+            0.02,
+            callback_for('polish'),
+            _default_options('Nelder-Mead', len(free)),
+        )
         success = bool(polish.success)
         message = f'global: {glob.message}; polish: {polish.message}'
     elif method == 'Nelder-Mead':
         res = _nelder_mead(fun, u0, log_bounds, 0.1, callback_for('local'), opts)
         success, message = bool(res.success), str(res.message)
     else:
-        res = scipy.optimize.minimize(fun, u0, method=method, bounds=log_bounds,
-                                      callback=callback_for('local'), options=opts)
+        res = scipy.optimize.minimize(
+            fun, u0, method=method, bounds=log_bounds, callback=callback_for('local'), options=opts
+        )
         success, message = bool(res.success), str(res.message)
     u_best = best[1]
-    if history[-1].j > best[0]:          # the best evaluated point ends the history
+    if history[-1].j > best[0]:  # the best evaluated point ends the history
         record(u_best, 'best')
     final = to_params(u_best)
     amps_after = beat.amplitudes(final)
     amps_before = beat.amplitudes(params)
     terms = targets.terms()
-    at_bound = tuple(n for n, x, lo, hi in zip(free, u_best, lows, highs)
-                     if min(x - lo, hi - x) < 1e-3)
+    at_bound = tuple(
+        n for n, x, lo, hi in zip(free, u_best, lows, highs) if min(x - lo, hi - x) < 1e-3
+    )
     return CalibrationResult(
-        params=final, initial=params, free=free, bounds=box,
-        j_before=history[0].j, j_after=penalty(amps_after, targets),
+        params=final,
+        initial=params,
+        free=free,
+        bounds=box,
+        j_before=history[0].j,
+        j_after=penalty(amps_after, targets),
         amplitudes_before={n: amps_before[n] for n in terms},
         amplitudes_after={n: amps_after[n] for n in terms},
-        targets=targets, history=tuple(history), success=success, message=message,
-        method=method, n_iterations=len(history) - 1, n_evaluations=len(cache),
-        at_bound=at_bound, sample_rate=beat.fs)
+        targets=targets,
+        history=tuple(history),
+        success=success,
+        message=message,
+        method=method,
+        n_iterations=len(history) - 1,
+        n_evaluations=len(cache),
+        at_bound=at_bound,
+        sample_rate=beat.fs,
+    )
 
 
-def _nelder_mead(fun: Any, u0: NDArray[np.float64], bounds: list[tuple[float, float]],
-                 step: float, callback: Any, options: dict[str, Any]
-                 ) -> scipy.optimize.OptimizeResult:
+def _nelder_mead(
+    fun: Any,
+    u0: NDArray[np.float64],
+    bounds: list[tuple[float, float]],
+    step: float,
+    callback: Any,
+    options: dict[str, Any],
+) -> scipy.optimize.OptimizeResult:
     """Bounded Nelder-Mead with an initial simplex of ``step`` along each axis (inward)."""
     opts = dict(options)
     if 'initial_simplex' not in opts:
@@ -732,13 +810,15 @@ def _nelder_mead(fun: Any, u0: NDArray[np.float64], bounds: list[tuple[float, fl
             v[i] = v[i] + step if v[i] + step <= hi else v[i] - step
             simplex.append(np.clip(v, lo, hi))
         opts['initial_simplex'] = np.array(simplex)
-    return scipy.optimize.minimize(fun, u0, method='Nelder-Mead', bounds=bounds,
-                                   callback=callback, options=opts)
+    return scipy.optimize.minimize(
+        fun, u0, method='Nelder-Mead', bounds=bounds, callback=callback, options=opts
+    )
 
 
 # ============================================================================================
 # Plot
 # ============================================================================================
+
 
 def plot_convergence(result: CalibrationResult, path: str | Path) -> Path:
     """Save a PNG: J vs iteration (log y) and each free parameter vs iteration.
@@ -757,23 +837,34 @@ def plot_convergence(result: CalibrationResult, path: str | Path) -> Path:
     ax_j, ax_p = fig.subplots(2, 1, sharex=True)
     ax_j.semilogy(it, np.maximum(j, floor), 'o-', ms=3)
     ax_j.set_ylabel('J (eq. 4)')
-    ax_j.set_title(f'calibration ({result.method}): J {result.j_before:.3g} -> '
-                   f'{result.j_after:.3g}')
+    ax_j.set_title(
+        f'calibration ({result.method}): J {result.j_before:.3g} -> {result.j_after:.3g}'
+    )
     ax_j.grid(True, which='both', alpha=0.3)
-    for k, name in enumerate(result.free):
+    for name in result.free:
         start = getattr(result.initial, name)
         ratio = np.array([h.values[name] for h in result.history]) / start
-        line, = ax_p.semilogy(it, ratio, 'o-', ms=3,
-                              label=f'{name} (start {start:.4g}, end '
-                                    f'{getattr(result.params, name):.4g})')
+        (line,) = ax_p.semilogy(
+            it,
+            ratio,
+            'o-',
+            ms=3,
+            label=f'{name} (start {start:.4g}, end {getattr(result.params, name):.4g})',
+        )
         for b in result.bounds[name]:
             ax_p.axhline(b / start, color=line.get_color(), ls='--', lw=0.8, alpha=0.5)
     polish = [h.iteration for h in result.history if h.stage == 'polish']
     if polish:
         for ax in (ax_j, ax_p):
             ax.axvline(polish[0] - 0.5, color='0.5', lw=0.8, ls=':')
-        ax_j.annotate('polish', (polish[0], 1.0), xycoords=('data', 'axes fraction'),
-                      va='top', fontsize='small', color='0.4')
+        ax_j.annotate(
+            'polish',
+            (polish[0], 1.0),
+            xycoords=('data', 'axes fraction'),
+            va='top',
+            fontsize='small',
+            color='0.4',
+        )
     ax_p.set_xlabel('iteration')
     ax_p.set_ylabel('parameter / start')
     ax_p.grid(True, which='both', alpha=0.3)

@@ -19,11 +19,11 @@ def positive(owner: str, name: str, value: Any, unit: str, hint: str = '') -> fl
         ``"Owner.name = value is not allowed: it must be finite and > 0 (unit)"``, with
         ``hint`` appended (e.g. what a typical value is).
     """
-    real = not isinstance(value, bool) and isinstance(value, (int, float, np.integer,
-                                                              np.floating))
+    real = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
     if not real or not math.isfinite(float(value)) or float(value) <= 0.0:
-        raise ValueError(f'{owner}.{name} = {value!r} is not allowed: it must be finite '
-                         f'and > 0 ({unit}){hint}')
+        raise ValueError(
+            f'{owner}.{name} = {value!r} is not allowed: it must be finite and > 0 ({unit}){hint}'
+        )
     return float(value)
 
 
@@ -34,8 +34,9 @@ def positive_fields(obj: Any, units: dict[str, str] | None = None) -> None:
         positive(owner, name, value, (units or {}).get(name, 'SI units'))
 
 
-def in_ranges(obj: Any, ranges: dict[str, tuple[float, float]],
-              units: dict[str, str] | None = None) -> None:
+def in_ranges(
+    obj: Any, ranges: dict[str, tuple[float, float]], units: dict[str, str] | None = None
+) -> None:
     """Check fields of a dataclass are finite reals within ``[low, high]`` (``__post_init__``).
 
     Raises
@@ -46,9 +47,12 @@ def in_ranges(obj: Any, ranges: dict[str, tuple[float, float]],
     owner = type(obj).__name__
     for name, (low, high) in ranges.items():
         value = getattr(obj, name)
-        real = not isinstance(value, bool) and isinstance(value, (int, float, np.integer,
-                                                                  np.floating))
+        real = not isinstance(value, bool) and isinstance(
+            value, (int, float, np.integer, np.floating)
+        )
         if not real or not math.isfinite(float(value)) or not low <= float(value) <= high:
             unit = (units or {}).get(name, '')
-            raise ValueError(f'{owner}.{name} = {value!r} is outside [{low:g}, {high:g}]'
-                             f'{" " + unit if unit else ""}')
+            raise ValueError(
+                f'{owner}.{name} = {value!r} is outside [{low:g}, {high:g}]'
+                f'{" " + unit if unit else ""}'
+            )

@@ -128,8 +128,7 @@ class Onset:
     pulse_pa: float
 
 
-_REASONS = {1: 'non-finite samples', 2: 'pressure outside the physiological range',
-            3: 'flat line'}
+_REASONS = {1: 'non-finite samples', 2: 'pressure outside the physiological range', 3: 'flat line'}
 
 
 class OnsetDetector:
@@ -147,8 +146,10 @@ class OnsetDetector:
 
     def __init__(self, sample_rate: float, config: OnsetConfig = OnsetConfig()) -> None:
         if not (math.isfinite(sample_rate) and sample_rate >= 4 * config.lowpass_hz):
-            raise ValueError(f'sample_rate must be finite and >= {4 * config.lowpass_hz:g} Hz '
-                             f'(4 x the low-pass cut-off), got {sample_rate!r}')
+            raise ValueError(
+                f'sample_rate must be finite and >= {4 * config.lowpass_hz:g} Hz '
+                f'(4 x the low-pass cut-off), got {sample_rate!r}'
+            )
         self.sample_rate = fs = float(sample_rate)
         self.config = config
         self._sos = signal.butter(2, config.lowpass_hz, fs=fs, output='sos')
@@ -182,21 +183,21 @@ class OnsetDetector:
 
     def reset(self) -> None:
         """Forget the stream: the next sample is index 0 and the threshold is learnt again."""
-        self._raw = np.empty(0)                 # pressure, NaN where not finite (Pa)
-        self._ssf = np.empty(0)                 # slope sum function
-        self._reason = np.empty(0, np.int8)     # artefact code per sample (0 = good)
-        self._base = 0                          # stream index of buffer element 0
-        self._n = 0                             # samples received
-        self._zi = None                         # low-pass state
+        self._raw = np.empty(0)  # pressure, NaN where not finite (Pa)
+        self._ssf = np.empty(0)  # slope sum function
+        self._reason = np.empty(0, np.int8)  # artefact code per sample (0 = good)
+        self._base = 0  # stream index of buffer element 0
+        self._n = 0  # samples received
+        self._zi = None  # low-pass state
         self._last_low = 0.0
         self._last_good = None
-        self._ssf_zi = np.zeros(self._w - 1)    # slope-sum (moving sum) state
-        self._peaks: list[float] = []           # SSF peaks of recent beats
-        self._learn_at = 0                      # start of the next learning window
-        self._scan = 0                          # next index to look for a crossing at
-        self._last_event = 0                    # last beat or learning (index)
-        self._spans_upto = 0                    # spans are reported up to this index
-        self._open_code = 0                     # artefact run still open at _spans_upto
+        self._ssf_zi = np.zeros(self._w - 1)  # slope-sum (moving sum) state
+        self._peaks: list[float] = []  # SSF peaks of recent beats
+        self._learn_at = 0  # start of the next learning window
+        self._scan = 0  # next index to look for a crossing at
+        self._last_event = 0  # last beat or learning (index)
+        self._spans_upto = 0  # spans are reported up to this index
+        self._open_code = 0  # artefact run still open at _spans_upto
         self._open_start = 0
 
     def process(self, p0: np.ndarray) -> tuple[list[Onset], list[FlaggedSpan]]:
@@ -215,7 +216,7 @@ class OnsetDetector:
     def _append(self, x: np.ndarray) -> None:
         cfg = self.config
         lo, hi = (float(x.min()), float(x.max())) if x.size else (math.nan, math.nan)
-        clean = lo >= cfg.min_pa and hi <= cfg.max_pa     # all finite and in range (NaN: no)
+        clean = lo >= cfg.min_pa and hi <= cfg.max_pa  # all finite and in range (NaN: no)
         if clean:
             reason = np.zeros(x.size, np.int8)
         else:
@@ -230,7 +231,7 @@ class OnsetDetector:
         # window is marked whole (never behind the look-ahead: flat_s < latency_s)
         self._raw = np.concatenate((self._raw, x))
         self._reason = np.concatenate((self._reason, reason))
-        tail = self._raw[max(0, self._raw.size - x.size - self._flat_n + 1):]
+        tail = self._raw[max(0, self._raw.size - x.size - self._flat_n + 1) :]
         if tail.size >= self._flat_n:
             flat = _flat_windows(tail, self._flat_n, cfg.flat_tolerance_pa)
             if flat.size:
@@ -241,7 +242,7 @@ class OnsetDetector:
                 covered = np.cumsum(mark[:-1]) > 0
                 seg = self._reason[start:]
                 seg[covered & (seg == 0)] = 3
-        if clean and self._zi is not None:   # the usual chunk: nothing to hold or flag
+        if clean and self._zi is not None:  # the usual chunk: nothing to hold or flag
             self._last_good = float(x[-1])
             low, self._zi = _sosfilt(self._sos, x, self._zi)
             du = np.empty(x.size)
@@ -261,7 +262,7 @@ class OnsetDetector:
             self._last_good = float(held[good[-1]])
         if self._zi is None and good.size:
             first = held[good[0]]
-            held[:good[0]] = first
+            held[: good[0]] = first
             self._zi = signal.sosfilt_zi(self._sos) * first
             self._last_low = float(first)
         if self._zi is None:
@@ -276,8 +277,8 @@ class OnsetDetector:
     def _add_ssf(self, du: np.ndarray) -> None:
         # the moving sum, as lfilter(ones, 1.0, du, zi) computes it (its FIR path)
         full = np.convolve(self._ones, du)
-        full[:self._w - 1] += self._ssf_zi
-        ssf, self._ssf_zi = full[:du.size], full[du.size:]
+        full[: self._w - 1] += self._ssf_zi
+        ssf, self._ssf_zi = full[: du.size], full[du.size :]
         self._ssf = np.concatenate((self._ssf, ssf))
 
     # -- detection ------------------------------------------------------------------------
@@ -287,12 +288,12 @@ class OnsetDetector:
         b = self._base
         relearn_n = 2 * self._learn_n
         while True:
-            if not self._peaks:                       # learn the threshold
+            if not self._peaks:  # learn the threshold
                 ws = self._learn_at
                 if ws + self._learn_n > horizon and not (final and ws < horizon):
                     break
                 we = min(ws + self._learn_n, self._n)
-                good = self._ssf[ws - b:we - b][self._reason[ws - b:we - b] == 0]
+                good = self._ssf[ws - b : we - b][self._reason[ws - b : we - b] == 0]
                 self._learn_at = we
                 if good.size >= (we - ws) // 2 and good.max() > 0:
                     self._peaks = [float(good.max())]
@@ -303,10 +304,10 @@ class OnsetDetector:
             if lo >= horizon:
                 break
             thr = self.config.threshold_fraction * _median(self._peaks)
-            stale = self._last_event + relearn_n      # no beat for this long: learn again
+            stale = self._last_event + relearn_n  # no beat for this long: learn again
             # a crossing at or after `stale` counts as none: search no further (this keeps
             # each search bounded on long inputs)
-            s = self._ssf[lo - 1 - b:min(horizon, stale + 1) - b]
+            s = self._ssf[lo - 1 - b : min(horizon, stale + 1) - b]
             up = np.flatnonzero((s[1:] > thr) & (s[:-1] <= thr))
             if up.size == 0 or lo + int(up[0]) >= stale:
                 if stale <= horizon:
@@ -331,39 +332,43 @@ class OnsetDetector:
         """Locate the foot of the pulse whose SSF crossed the threshold at ``cross``."""
         cfg, fs, b = self.config, self.sample_rate, self._base
         start = max(b, cross - self._back_n)
-        if self._reason[start - b:end - b].any():
+        if self._reason[start - b : end - b].any():
             return None
-        peak = float(self._ssf[cross - b:end - b].max())
+        peak = float(self._ssf[cross - b : end - b].max())
         if peak < cfg.min_pulse_fraction * _median(self._peaks):
             return None
-        raw = self._raw[start - b:end - b]
+        raw = self._raw[start - b : end - b]
         if raw.size < self._slope_n + 2:
             return None
         slope = savgol(raw, self._slope_n, 2, deriv=1, delta=1.0 / fs)
         smooth = savgol(raw, self._slope_n, 2)
-        top = cross - start + int(np.argmax(smooth[cross - start:]))  # end of the upstroke
-        k = int(np.argmax(slope[:top + 1]))                           # steepest point
+        top = cross - start + int(np.argmax(smooth[cross - start :]))  # end of the upstroke
+        k = int(np.argmax(slope[: top + 1]))  # steepest point
         if slope[k] <= 0:
             return None
-        j = int(np.argmin(smooth[:k + 1]))                            # minimum before it
+        j = int(np.argmin(smooth[: k + 1]))  # minimum before it
         foot = min(float(k), max(float(j), k + float((smooth[j] - smooth[k]) / slope[k] * fs)))
         self._peaks = (self._peaks + [peak])[-8:]
         index = start + foot
-        return Onset(index, int(round(index)), index / fs, start + k,
-                     float(smooth[top] - smooth[j]))
+        return Onset(
+            index, int(round(index)), index / fs, start + k, float(smooth[top] - smooth[j])
+        )
 
     def _spans(self, horizon: int, final: bool) -> list[FlaggedSpan]:
         """Flagged spans that ended before ``horizon`` (all of them when ``final``)."""
         b, lo = self._base, self._spans_upto
         hi = self._n if final else max(lo, horizon)
-        codes = self._reason[lo - b:hi - b]
+        codes = self._reason[lo - b : hi - b]
         spans: list[FlaggedSpan] = []
-        if not self._open_code and not final and not codes.any():   # nothing flagged
+        if not self._open_code and not final and not codes.any():  # nothing flagged
             self._spans_upto = hi
             return spans
         # the indices where the artefact code changes (vs the one still open before lo)
-        changes = np.flatnonzero(codes != np.concatenate(([self._open_code], codes[:-1]))) \
-            if codes.size else []
+        changes = (
+            np.flatnonzero(codes != np.concatenate(([self._open_code], codes[:-1])))
+            if codes.size
+            else []
+        )
         for i in list(changes):
             code = int(codes[i])
             if self._open_code:
@@ -377,8 +382,12 @@ class OnsetDetector:
 
     def _trim(self) -> None:
         """Drop samples no search, learning window or span report can need again."""
-        needed = [self._n - self._keep, self._scan - self._back_n, self._spans_upto,
-                  self._learn_at if not self._peaks else self._last_event + self._learn_n]
+        needed = [
+            self._n - self._keep,
+            self._scan - self._back_n,
+            self._spans_upto,
+            self._learn_at if not self._peaks else self._last_event + self._learn_n,
+        ]
         drop = min(needed) - self._base
         if drop > 0:
             self._raw, self._ssf = self._raw[drop:], self._ssf[drop:]
@@ -387,54 +396,58 @@ class OnsetDetector:
 
 
 @functools.lru_cache(maxsize=64)
-def _savgol_operator(window: int, polyorder: int, deriv: int, delta: float
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _savgol_operator(
+    window: int, polyorder: int, deriv: int, delta: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Savitzky-Golay coefficients (scipy's) and the linear maps that give the
     ``window // 2`` edge values of mode 'interp' (the fitted polynomial's value or
     derivative) from the first / last ``window`` samples."""
     from scipy.ndimage import convolve1d  # noqa: F401  (imported once, here)
+
     coeffs = signal.savgol_coeffs(window, polyorder, deriv=deriv, delta=delta)
     t = np.arange(window, dtype=np.float64)
     fit = np.linalg.pinv(np.vander(t, polyorder + 1, increasing=True))  # x -> coefficients
     half = window // 2
 
-    def evaluate(points: np.ndarray) -> np.ndarray:   # coefficients -> deriv-th derivative
+    def evaluate(points: np.ndarray) -> np.ndarray:  # coefficients -> deriv-th derivative
         powers = np.arange(polyorder + 1)
         factor = np.ones(polyorder + 1)
         for d in range(deriv):
             factor = factor * np.maximum(powers - d, 0)
         expo = np.maximum(powers - deriv, 0)
-        return factor * points[:, None] ** expo / delta ** deriv
+        return factor * points[:, None] ** expo / delta**deriv
 
     head = evaluate(t[:half]) @ fit
-    tail = evaluate(t[window - half:]) @ fit
+    tail = evaluate(t[window - half :]) @ fit
     for a in (coeffs, head, tail):
         a.setflags(write=False)
     return coeffs, head, tail
 
 
-def savgol(x: np.ndarray, window: int, polyorder: int, deriv: int = 0,
-           delta: float = 1.0) -> np.ndarray:
+def savgol(
+    x: np.ndarray, window: int, polyorder: int, deriv: int = 0, delta: float = 1.0
+) -> np.ndarray:
     """``scipy.signal.savgol_filter(x, window, polyorder, deriv, delta, mode='interp')`` for
     a 1-D float64 ``x``, to rounding (~1e-15 relative): scipy's coefficients, the interior
     by direct convolution, the edges from the same least-squares polynomial by a cached
     linear map instead of a polyfit per call."""
     from scipy.ndimage import convolve1d
+
     x = np.asarray(x, dtype=np.float64)
     if window > x.size:
-        raise ValueError("If mode is 'interp', window_length must be less than or equal to "
-                         "the size of x.")
-    coeffs, head, tail = _savgol_operator(int(window), int(polyorder), int(deriv),
-                                          float(delta))
+        raise ValueError(
+            "If mode is 'interp', window_length must be less than or equal to the size of x."
+        )
+    coeffs, head, tail = _savgol_operator(int(window), int(polyorder), int(deriv), float(delta))
     half = window // 2
-    if window % 2:                   # the interior by numpy's direct convolution (cheaper
-        y = np.empty(x.size)         # per call than ndimage's; equal to rounding)
-        y[half:x.size - half] = np.convolve(x, coeffs, 'valid')
+    if window % 2:  # the interior by numpy's direct convolution (cheaper
+        y = np.empty(x.size)  # per call than ndimage's; equal to rounding)
+        y[half : x.size - half] = np.convolve(x, coeffs, 'valid')
     else:
         y = convolve1d(x, coeffs, mode='constant')
     if half:
         y[:half] = head @ x[:window]
-        y[x.size - half:] = tail @ x[x.size - window:]
+        y[x.size - half :] = tail @ x[x.size - window :]
     return y
 
 
@@ -445,7 +458,7 @@ def _median(values: list[float]) -> float:
     n = len(v)
     if n % 2:
         return float(v[n // 2])
-    return (float(v[n // 2 - 1]) + float(v[n // 2])) / 2.0   # np.mean of the two
+    return (float(v[n // 2 - 1]) + float(v[n // 2])) / 2.0  # np.mean of the two
 
 
 def _flat_windows(x: np.ndarray, n: int, tolerance: float) -> np.ndarray:
@@ -460,25 +473,26 @@ def _flat_windows(x: np.ndarray, n: int, tolerance: float) -> np.ndarray:
     for g in range(0, count, group):
         m = min(group, count - g)
         with np.errstate(invalid='ignore'):
-            shared = x[g + m - 1:g + n]
+            shared = x[g + m - 1 : g + n]
             if float(shared.max()) - float(shared.min()) >= tolerance:
                 continue
-            found.append(g + np.flatnonzero(_window_range(x[g:g + m + n - 1], n) < tolerance))
+            found.append(g + np.flatnonzero(_window_range(x[g : g + m + n - 1], n) < tolerance))
     return np.concatenate(found) if found else np.empty(0, np.int64)
 
 
 def _window_range(x: np.ndarray, n: int) -> np.ndarray:
     """max - min of every window of ``n`` consecutive samples (NaN if one is NaN), as
     ``np.ptp(sliding_window_view(x, n), axis=1)``."""
-    windows = np.lib.stride_tricks.as_strided(x, (x.size - n + 1, n), (x.strides[0],) * 2,
-                                              writeable=False)
+    windows = np.lib.stride_tricks.as_strided(
+        x, (x.size - n + 1, n), (x.strides[0],) * 2, writeable=False
+    )
     with np.errstate(invalid='ignore'):
         return windows.max(axis=1) - windows.min(axis=1)
 
 
-try:                                   # scipy's compiled second-order-section loop
+try:  # scipy's compiled second-order-section loop
     from scipy.signal._sosfilt import _sosfilt as _sosfilt_kernel
-except ImportError:                    # pragma: no cover - another scipy layout
+except ImportError:  # pragma: no cover - another scipy layout
     _sosfilt_kernel = None
 
 
@@ -506,8 +520,9 @@ def _hold_last(x: np.ndarray, last: float | None) -> np.ndarray:
     return np.where(bad, fill, out)
 
 
-def detect_onsets(p0: np.ndarray, sample_rate: float,
-                  config: OnsetConfig = OnsetConfig()) -> tuple[list[Onset], list[FlaggedSpan]]:
+def detect_onsets(
+    p0: np.ndarray, sample_rate: float, config: OnsetConfig = OnsetConfig()
+) -> tuple[list[Onset], list[FlaggedSpan]]:
     """Onsets and flagged spans of a whole pressure signal (Pa, shape (n,)) in one call."""
     detector = OnsetDetector(sample_rate, config)
     onsets, spans = detector.process(p0)

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bcg_nodes.core.aorta import AortaParams, ascending_component, descending_component
 from bcg_nodes.core.analysis import BeatRecord, analyse
+from bcg_nodes.core.aorta import AortaParams, ascending_component, descending_component
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.streaming import simulate as body_response
@@ -62,17 +62,22 @@ class Simulation:
 
     def features(self) -> tuple[list[BeatRecord], list[FlaggedSpan]]:
         """Per-beat features and flagged spans (beats from P0, waves from the BCG)."""
-        return analyse(self.sample_rate, self.p0, self.scale_displacement,
-                       self.wrist_acceleration, self.force)
+        return analyse(
+            self.sample_rate, self.p0, self.scale_displacement, self.wrist_acceleration, self.force
+        )
 
 
-def run_model(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, sample_rate: float,
-              params: ModelParams = ModelParams()) -> Simulation:
+def run_model(
+    p0: np.ndarray,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    sample_rate: float,
+    params: ModelParams = ModelParams(),
+) -> Simulation:
     """Run eq. 1 and the discretised 5-DOF model (eq. 2) on whole pressure arrays (Pa)."""
     p0, p1, p2 = (np.asarray(p, dtype=np.float64) for p in (p0, p1, p2))
     asc = ascending_component(p0, p1, params.aorta)
     desc = descending_component(p1, p2, params.aorta)
     force = asc + desc
     limb = body_response(force, sample_rate, params.body)
-    return Simulation(float(sample_rate), p0, p1, p2, force, asc, desc, limb.x5, limb.x2,
-                      limb.a2)
+    return Simulation(float(sample_rate), p0, p1, p2, force, asc, desc, limb.x5, limb.x2, limb.a2)

@@ -56,10 +56,12 @@ BAND_CAP_HZ = 500.0
 wall and the viscous friction have removed the wave) and the root input impedance as the
 root segment's characteristic impedance (its reflections have died out)."""
 
-_TAPER = 0.1   # raised-cosine taper over the top 10 % of the computed band
+_TAPER = 0.1  # raised-cosine taper over the top 10 % of the computed band
 
 
-def frequency_grid(fs: float, seconds: float = DESIGN_SECONDS) -> tuple[np.ndarray, int, np.ndarray]:
+def frequency_grid(
+    fs: float, seconds: float = DESIGN_SECONDS
+) -> tuple[np.ndarray, int, np.ndarray]:
     """The design grid: (frequencies Hz of the computed band, FFT length, band taper).
 
     The grid is ``rfftfreq(n, 1 / fs)`` with ``n = next_fast_len(seconds * fs)``, cut at
@@ -79,16 +81,17 @@ def frequency_grid(fs: float, seconds: float = DESIGN_SECONDS) -> tuple[np.ndarr
     return f, n, taper
 
 
-def _impulse(values: np.ndarray, n: int, taper: np.ndarray,
-             beyond: np.ndarray | None = None) -> np.ndarray:
+def _impulse(
+    values: np.ndarray, n: int, taper: np.ndarray, beyond: np.ndarray | None = None
+) -> np.ndarray:
     """Impulse response (length n, circular) of a response computed on the band, tapered
     to 0 at its top -- or continued by `beyond` above the band, untapered."""
     spectrum = np.zeros(n // 2 + 1, dtype=complex)
     if beyond is None:
-        spectrum[:values.size] = values * taper
+        spectrum[: values.size] = values * taper
     else:
-        spectrum[:values.size] = values
-        spectrum[values.size:] = beyond
+        spectrum[: values.size] = values
+        spectrum[values.size :] = beyond
     return np.fft.irfft(spectrum, n)
 
 
@@ -134,9 +137,15 @@ class PressurePropagator:
     rest at that pressure), so a stream starts without a transient from zero.
     """
 
-    def __init__(self, fs: float, arteries: ArterialTree | ArterialParams | None = None,
-                 sites: Sequence[str] = ('arch', 'iliac_bifurcation'), *,
-                 p_out: float = OUTFLOW_PRESSURE, tolerance: float = 1e-9) -> None:
+    def __init__(
+        self,
+        fs: float,
+        arteries: ArterialTree | ArterialParams | None = None,
+        sites: Sequence[str] = ('arch', 'iliac_bifurcation'),
+        *,
+        p_out: float = OUTFLOW_PRESSURE,
+        tolerance: float = 1e-9,
+    ) -> None:
         tree = _tree(arteries)
         self.fs = float(fs)
         self.sites = tuple(sites)
@@ -153,16 +162,16 @@ class PressurePropagator:
             energy = float(h @ h)
             acausal.append(float(h[half:] @ h[half:]) / energy)
             causal = h[:half]
-            tail = np.cumsum((causal ** 2)[::-1])[::-1]          # energy from k on
+            tail = np.cumsum((causal**2)[::-1])[::-1]  # energy from k on
             keep = int(np.searchsorted(-tail, -tolerance * energy))
-            causal = causal[:max(keep, 2)].copy()
-            causal *= float(h_f[0].real) / causal.sum()           # exact mean transfer
+            causal = causal[: max(keep, 2)].copy()
+            causal *= float(h_f[0].real) / causal.sum()  # exact mean transfer
             taps.append(causal)
             dc.append(float(h_f[0].real))
         width = max(t.size for t in taps)
         self.taps = np.zeros((len(taps), width))
         for i, t in enumerate(taps):
-            self.taps[i, :t.size] = t
+            self.taps[i, : t.size] = t
         self.taps.setflags(write=False)
         self.acausal_fraction = np.array(acausal)
         self.dc_gain = np.array(dc)
@@ -204,9 +213,11 @@ class PressurePropagator:
             return np.empty((len(self.sites), 0))
         bad = ~np.isfinite(x)
         if bad.any():
-            raise ValueError(f'p0 sample {int(np.argmax(bad))} of the chunk is '
-                             f'{float(x[bad][0])}: pressures must be finite (Pa); fill or '
-                             'split the stream at gaps first')
+            raise ValueError(
+                f'p0 sample {int(np.argmax(bad))} of the chunk is '
+                f'{float(x[bad][0])}: pressures must be finite (Pa); fill or '
+                'split the stream at gaps first'
+            )
         x = x - self.p_out
         if self._history is None:
             self._history = np.full(self.n_taps - 1, x[0])
@@ -218,13 +229,18 @@ class PressurePropagator:
                 out[i] = signal.oaconvolve(full, h, mode='valid')
             else:
                 out[i] = np.convolve(full, h, mode='valid')
-        self._history = full[full.size - (self.n_taps - 1):].copy()
+        self._history = full[full.size - (self.n_taps - 1) :].copy()
         return out + self.p_out
 
 
-def propagate(p0: np.ndarray, fs: float, arteries: ArterialTree | ArterialParams | None = None,
-              sites: Sequence[str] = ('arch', 'iliac_bifurcation'), *,
-              p_out: float = OUTFLOW_PRESSURE) -> np.ndarray:
+def propagate(
+    p0: np.ndarray,
+    fs: float,
+    arteries: ArterialTree | ArterialParams | None = None,
+    sites: Sequence[str] = ('arch', 'iliac_bifurcation'),
+    *,
+    p_out: float = OUTFLOW_PRESSURE,
+) -> np.ndarray:
     """Site pressures of a whole root-pressure record (one `PressurePropagator` call).
 
     Returns
@@ -236,10 +252,14 @@ def propagate(p0: np.ndarray, fs: float, arteries: ArterialTree | ArterialParams
     return PressurePropagator(fs, arteries, sites, p_out=p_out).process(p0)
 
 
-def propagate_periodic(p0: np.ndarray, fs: float,
-                       arteries: ArterialTree | ArterialParams | None = None,
-                       sites: Sequence[str] = ('arch', 'iliac_bifurcation'), *,
-                       p_out: float = OUTFLOW_PRESSURE) -> np.ndarray:
+def propagate_periodic(
+    p0: np.ndarray,
+    fs: float,
+    arteries: ArterialTree | ArterialParams | None = None,
+    sites: Sequence[str] = ('arch', 'iliac_bifurcation'),
+    *,
+    p_out: float = OUTFLOW_PRESSURE,
+) -> np.ndarray:
     """Site pressures of one period of a periodic root pressure, exact on its harmonics.
 
     Parameters
@@ -256,13 +276,16 @@ def propagate_periodic(p0: np.ndarray, fs: float,
     n = x.size
     f = np.fft.rfftfreq(n, 1.0 / fs)
     spec = np.fft.rfft(x)
-    return np.stack([np.fft.irfft(spec * tree.pressure_transfer(f, s), n)
-                     for s in sites]) + p_out
+    return np.stack([np.fft.irfft(spec * tree.pressure_transfer(f, s), n) for s in sites]) + p_out
 
 
-def root_pressure(q0: np.ndarray, fs: float,
-                  arteries: ArterialTree | ArterialParams | None = None, *,
-                  p_out: float = OUTFLOW_PRESSURE) -> np.ndarray:
+def root_pressure(
+    q0: np.ndarray,
+    fs: float,
+    arteries: ArterialTree | ArterialParams | None = None,
+    *,
+    p_out: float = OUTFLOW_PRESSURE,
+) -> np.ndarray:
     """Aortic-root pressure from the ejection flow, ``P0 = p_out + z * Q0`` (offline).
 
     Parameters
@@ -282,18 +305,22 @@ def root_pressure(q0: np.ndarray, fs: float,
     f, n, taper = frequency_grid(fs)
     f_all = np.fft.rfftfreq(n, 1.0 / fs)
     z_in = tree.input_impedance(f)
-    z = _impulse(z_in, n, taper, beyond=tree.root_characteristic_impedance(f_all[f.size:]))
-    z = z[:n - n // 20]                    # the last 5 % is negative time: ~0 (causal z)
-    z *= float(z_in[0].real) / z.sum()     # exact mean: P0 - p_out = R_total Q at DC
+    z = _impulse(z_in, n, taper, beyond=tree.root_characteristic_impedance(f_all[f.size :]))
+    z = z[: n - n // 20]  # the last 5 % is negative time: ~0 (causal z)
+    z *= float(z_in[0].real) / z.sum()  # exact mean: P0 - p_out = R_total Q at DC
     q = np.asarray(q0, dtype=float)
     if not np.all(np.isfinite(q)):
         raise ValueError('the flow must be finite (m^3/s)')
-    return p_out + signal.oaconvolve(q, z)[:q.size]
+    return p_out + signal.oaconvolve(q, z)[: q.size]
 
 
-def periodic_root_pressure(q0: np.ndarray, fs: float,
-                           arteries: ArterialTree | ArterialParams | None = None, *,
-                           p_out: float = OUTFLOW_PRESSURE) -> np.ndarray:
+def periodic_root_pressure(
+    q0: np.ndarray,
+    fs: float,
+    arteries: ArterialTree | ArterialParams | None = None,
+    *,
+    p_out: float = OUTFLOW_PRESSURE,
+) -> np.ndarray:
     """Steady-state P0 of one period of a periodic flow (exact on its harmonics), Pa."""
     tree = _tree(arteries)
     q = np.asarray(q0, dtype=float)
@@ -301,10 +328,15 @@ def periodic_root_pressure(q0: np.ndarray, fs: float,
     return p_out + np.fft.irfft(np.fft.rfft(q) * tree.input_impedance(f), q.size)
 
 
-def central_from_peripheral(p: np.ndarray, fs: float, site: str,
-                            arteries: ArterialTree | ArterialParams | None = None, *,
-                            band_hz: tuple[float, float] = (10.0, 15.0),
-                            p_out: float = OUTFLOW_PRESSURE) -> np.ndarray:
+def central_from_peripheral(
+    p: np.ndarray,
+    fs: float,
+    site: str,
+    arteries: ArterialTree | ArterialParams | None = None,
+    *,
+    band_hz: tuple[float, float] = (10.0, 15.0),
+    p_out: float = OUTFLOW_PRESSURE,
+) -> np.ndarray:
     """Aortic-root pressure estimated from a peripheral one: the tree's transfer inverted.
 
     ``P0 = p_out + F^-1[ W(f) (P - p_out)(f) / H_site(f) ]`` on the whole record, with ``W``
@@ -341,18 +373,20 @@ def central_from_peripheral(p: np.ndarray, fs: float, site: str,
     padded = np.concatenate([x[::-1], x, x[::-1]])
     n = sfft.next_fast_len(padded.size, real=True)
     f = np.fft.rfftfreq(n, 1.0 / fs)
-    w = np.where(f <= lo, 1.0, np.where(f >= hi, 0.0,
-                                         0.5 * (1 + np.cos(np.pi * (f - lo) / (hi - lo)))))
+    w = np.where(
+        f <= lo, 1.0, np.where(f >= hi, 0.0, 0.5 * (1 + np.cos(np.pi * (f - lo) / (hi - lo))))
+    )
     keep = w > 0
     inv = np.zeros(f.size, dtype=complex)
     inv[keep] = w[keep] / tree.pressure_transfer(f[keep], site)
     y = np.fft.irfft(np.fft.rfft(padded, n) * inv, n)
-    return y[x.size:2 * x.size] + p_out
+    return y[x.size : 2 * x.size] + p_out
 
 
 # --------------------------------------------------------------------------------------------
 # Ejection flow
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class EjectionFlow:
@@ -388,19 +422,29 @@ class EjectionFlow:
     reverse_duration: float = 0.03
 
     def __post_init__(self) -> None:
-        checks = {'stroke_volume': (10e-6, 200e-6), 'peak_flow_time': (0.04, 0.15),
-                  'decline_exponent': (1.0, 4.0), 'reverse_volume': (0.0, 10e-6),
-                  'reverse_duration': (0.005, 0.08)}
+        checks = {
+            'stroke_volume': (10e-6, 200e-6),
+            'peak_flow_time': (0.04, 0.15),
+            'decline_exponent': (1.0, 4.0),
+            'reverse_volume': (0.0, 10e-6),
+            'reverse_duration': (0.005, 0.08),
+        }
         if self.ejection_duration is not None:
             checks['ejection_duration'] = (0.12, 0.5)
-        in_ranges(self, checks, {'stroke_volume': 'm^3', 'reverse_volume': 'm^3',
-                                 'decline_exponent': ''}
-                  | {k: 's' for k in ('peak_flow_time', 'reverse_duration',
-                                      'ejection_duration')})
+        in_ranges(
+            self,
+            checks,
+            {'stroke_volume': 'm^3', 'reverse_volume': 'm^3', 'decline_exponent': ''}
+            | {k: 's' for k in ('peak_flow_time', 'reverse_duration', 'ejection_duration')},
+        )
 
 
-def ejection_flow(t: np.ndarray, onsets: np.ndarray, flow: EjectionFlow = EjectionFlow(),
-                  volume_scale: np.ndarray | None = None) -> np.ndarray:
+def ejection_flow(
+    t: np.ndarray,
+    onsets: np.ndarray,
+    flow: EjectionFlow = EjectionFlow(),
+    volume_scale: np.ndarray | None = None,
+) -> np.ndarray:
     """Aortic inflow at times `t` for beats starting at `onsets`.
 
     Parameters
@@ -427,12 +471,17 @@ def ejection_flow(t: np.ndarray, onsets: np.ndarray, flow: EjectionFlow = Ejecti
     kk = k[inside]
     tau = t[inside] - on[kk]
     hr = 60.0 / periods
-    te = (np.full(periods.shape, flow.ejection_duration) if flow.ejection_duration
-          else 0.413 - 0.0017 * hr)
+    te = (
+        np.full(periods.shape, flow.ejection_duration)
+        if flow.ejection_duration
+        else 0.413 - 0.0017 * hr
+    )
     tp, m, tr = flow.peak_flow_time, flow.decline_exponent, flow.reverse_duration
     if np.any(te <= tp + 0.02) or np.any(te + tr >= periods):
-        raise ValueError('a beat cannot hold the ejection: need peak_flow_time + 0.02 s < '
-                         'ejection duration and ejection + reverse flow < the beat period')
+        raise ValueError(
+            'a beat cannot hold the ejection: need peak_flow_time + 0.02 s < '
+            'ejection duration and ejection + reverse flow < the beat period'
+        )
     # unit-peak forward volume: tp 2/pi + (te - tp) m/(m+1)
     forward = tp * 2 / np.pi + (te - tp) * m / (m + 1)
     scale = np.ones(periods.shape) if volume_scale is None else np.asarray(volume_scale)
@@ -445,7 +494,7 @@ def ejection_flow(t: np.ndarray, onsets: np.ndarray, flow: EjectionFlow = Ejecti
     out = np.zeros(tau.shape)
     out[rise] = qp_k[rise] * np.sin(0.5 * np.pi * tau[rise] / tp)
     u = (tau[fall] - tp) / (te_k[fall] - tp)
-    out[fall] = qp_k[fall] * (1 - u ** m)
+    out[fall] = qp_k[fall] * (1 - u**m)
     out[back] = -qr * np.sin(np.pi * (tau[back] - te_k[back]) / tr)
     q[inside] = out
     return q

@@ -22,8 +22,7 @@ from scipy import optimize
 
 from bcg_nodes.core.onsets import detect_onsets
 
-__all__ = ['BeatLevels', 'DiastolicDecay', 'beat_levels', 'diastolic_decay', 'feet',
-           'foot_delay']
+__all__ = ['BeatLevels', 'DiastolicDecay', 'beat_levels', 'diastolic_decay', 'feet', 'foot_delay']
 
 
 @dataclass(frozen=True)
@@ -53,8 +52,13 @@ def beat_levels(p: np.ndarray, onset_indices: np.ndarray) -> BeatLevels:
     if not beats:
         raise ValueError('need at least two onsets inside the signal for one whole beat')
     sys_, dia = np.mean([b.max() for b in beats]), np.mean([b.min() for b in beats])
-    return BeatLevels(float(sys_), float(dia), float(np.mean([b.mean() for b in beats])),
-                      float(np.mean([np.ptp(b) for b in beats])), len(beats))
+    return BeatLevels(
+        float(sys_),
+        float(dia),
+        float(np.mean([b.mean() for b in beats])),
+        float(np.mean([np.ptp(b) for b in beats])),
+        len(beats),
+    )
 
 
 def feet(p: np.ndarray, fs: float) -> np.ndarray:
@@ -62,8 +66,14 @@ def feet(p: np.ndarray, fs: float) -> np.ndarray:
     return np.array([o.time for o in detect_onsets(np.asarray(p, dtype=float), fs)[0]])
 
 
-def foot_delay(reference: np.ndarray, delayed: np.ndarray, fs: float, *,
-               max_delay: float = 0.3, min_pairs: int = 3) -> float:
+def foot_delay(
+    reference: np.ndarray,
+    delayed: np.ndarray,
+    fs: float,
+    *,
+    max_delay: float = 0.3,
+    min_pairs: int = 3,
+) -> float:
     """Median foot-to-foot delay of `delayed` behind `reference`, s (NaN if fewer than
     `min_pairs` pairs).
 
@@ -102,8 +112,9 @@ class DiastolicDecay:
         return self.rms_line / max(self.rms_exponential, 1e-12)
 
 
-def diastolic_decay(beat: np.ndarray, fs: float, *, start_fraction: float = 0.45,
-                    end_margin: float = 0.02) -> DiastolicDecay:
+def diastolic_decay(
+    beat: np.ndarray, fs: float, *, start_fraction: float = 0.45, end_margin: float = 0.02
+) -> DiastolicDecay:
     """Fit the late diastole of one beat (from `start_fraction` of it to `end_margin` s
     before its end, after the dicrotic wave): an exponential with an asymptote, and a line.
 
@@ -126,11 +137,16 @@ def diastolic_decay(beat: np.ndarray, fs: float, *, start_fraction: float = 0.45
         return a * np.exp(-s / k) + c
 
     try:
-        (a, tau, c), _ = optimize.curve_fit(model, x, y, p0=(y[0] - y[-1], 1.0, y[-1]),
-                                            bounds=([-np.inf, 0.05, -np.inf],
-                                                    [np.inf, 20.0, np.inf]), maxfev=20000)
+        (a, tau, c), _ = optimize.curve_fit(
+            model,
+            x,
+            y,
+            p0=(y[0] - y[-1], 1.0, y[-1]),
+            bounds=([-np.inf, 0.05, -np.inf], [np.inf, 20.0, np.inf]),
+            maxfev=20000,
+        )
         expo = model(x, a, tau, c)
-    except RuntimeError:                       # no convergence: report the line's fit
+    except RuntimeError:  # no convergence: report the line's fit
         tau, expo = math.nan, line
-    rms = lambda r: float(np.sqrt(np.mean(r ** 2)))      # noqa: E731
+    rms = lambda r: float(np.sqrt(np.mean(r**2)))  # noqa: E731
     return DiastolicDecay(float(tau), rms(y - expo), rms(y - line))

@@ -68,43 +68,43 @@ from numpy.typing import ArrayLike, NDArray
 from .body import PAIRS, BodyParams, damping_matrix, mass_matrix, stiffness_matrix
 
 __all__ = [
-    "GROUPS",
-    "DEFAULT_BAND",
-    "Weighting",
-    "PAPER_MOST_CRITICAL",
-    "derivative",
-    "sensitivity",
-    "typical_force_spectrum",
-    "criticality",
-    "rank",
-    "most_critical",
-    "compare_with_paper",
-    "plot_sensitivities",
+    'GROUPS',
+    'DEFAULT_BAND',
+    'Weighting',
+    'PAPER_MOST_CRITICAL',
+    'derivative',
+    'sensitivity',
+    'typical_force_spectrum',
+    'criticality',
+    'rank',
+    'most_critical',
+    'compare_with_paper',
+    'plot_sensitivities',
 ]
 
 #: Parameter groups of the paper's ranking: masses, dampers (damping), springs (stiffness).
 GROUPS: dict[str, tuple[str, ...]] = {
-    "mass": ("m1", "m2", "m3", "m4", "m5"),
-    "damping": ("c12", "c13", "c14", "c34", "c45", "c5"),
-    "stiffness": ("k12", "k13", "k14", "k34", "k45", "k5"),
+    'mass': ('m1', 'm2', 'm3', 'm4', 'm5'),
+    'damping': ('c12', 'c13', 'c14', 'c34', 'c45', 'c5'),
+    'stiffness': ('k12', 'k13', 'k14', 'k34', 'k45', 'k5'),
 }
 
 #: The paper's most critical parameters per output (Results, sensitivity paragraph).
 PAPER_MOST_CRITICAL: dict[str, dict[str, str]] = {
-    "x5": {"mass": "m2", "damping": "c14", "stiffness": "k5"},
-    "a2": {"mass": "m2", "damping": "c14", "stiffness": "k12"},
+    'x5': {'mass': 'm2', 'damping': 'c14', 'stiffness': 'k5'},
+    'a2': {'mass': 'm2', 'damping': 'c14', 'stiffness': 'k12'},
 }
 
 #: Default band (Hz) where the BCG carries its energy.
 DEFAULT_BAND: tuple[float, float] = (0.5, 25.0)
 
-Weighting = Literal["bcg", "flat"] | Callable[[NDArray[np.float64]], NDArray[np.float64]]
+Weighting = Literal['bcg', 'flat'] | Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 _N_MASS = 5
 _N_GRID = 2000
 _OUTPUT_LABEL = {
-    "x5": "scale displacement $x_5$ ($H_s$)",
-    "a2": "wrist acceleration $\\ddot x_2$ ($H_w$)",
+    'x5': 'scale displacement $x_5$ ($H_s$)',
+    'a2': 'wrist acceleration $\\ddot x_2$ ($H_w$)',
 }
 
 
@@ -113,14 +113,14 @@ def _parse_output(output: str) -> tuple[int, int]:
     if (
         not isinstance(output, str)
         or len(output) != 2
-        or output[0] not in "xva"
-        or output[1] not in "12345"
+        or output[0] not in 'xva'
+        or output[1] not in '12345'
     ):
         raise ValueError(
             f"unknown output {output!r}: use 'x5' (scale displacement, H_s), 'a2' (wrist "
             f"acceleration, H_w) or any of 'x1'..'x5', 'v1'..'v5', 'a1'..'a5'"
         )
-    return "xva".index(output[0]), int(output[1]) - 1
+    return 'xva'.index(output[0]), int(output[1]) - 1
 
 
 def _solve(
@@ -129,7 +129,7 @@ def _solve(
     """``s``, ``x = Z^-1 e1`` and ``u = Z^-1 e_index``, flattened over frequency."""
     f = np.asarray(f_hz, dtype=float)
     if not np.all(np.isfinite(f)):
-        raise ValueError("f_hz must be finite (Hz)")
+        raise ValueError('f_hz must be finite (Hz)')
     s = 2j * np.pi * f.ravel()
     z = (
         (s**2)[:, None, None] * mass_matrix(params)
@@ -148,18 +148,18 @@ def _dx(
 ) -> dict[str, NDArray[np.complex128]]:
     """``d X_o / d theta`` per newton (before the output's ``s^p``), shape ``(n_f,)``."""
     out: dict[str, NDArray[np.complex128]] = {}
-    for i, name in enumerate(GROUPS["mass"]):
+    for i, name in enumerate(GROUPS['mass']):
         out[name] = -(s**2) * u[:, i] * x[:, i]
     for suffix, i, j in PAIRS:
         du = u[:, i] if j is None else u[:, i] - u[:, j]
         dx = x[:, i] if j is None else x[:, i] - x[:, j]
-        out["c" + suffix] = -s * du * dx
-        out["k" + suffix] = -du * dx
+        out['c' + suffix] = -s * du * dx
+        out['k' + suffix] = -du * dx
     return {name: out[name] for name in BodyParams.names()}
 
 
 def derivative(
-    params: BodyParams, f_hz: ArrayLike, output: str = "x5"
+    params: BodyParams, f_hz: ArrayLike, output: str = 'x5'
 ) -> dict[str, NDArray[np.complex128]]:
     """Analytic partial derivatives :math:`\\partial H(j2\\pi f)/\\partial\\theta` (eq. 3).
 
@@ -190,7 +190,7 @@ def derivative(
 
 
 def sensitivity(
-    params: BodyParams, f_hz: ArrayLike, output: str = "x5"
+    params: BodyParams, f_hz: ArrayLike, output: str = 'x5'
 ) -> dict[str, NDArray[np.complex128]]:
     """Normalised parametric sensitivity functions :math:`S_\\theta(j2\\pi f)`, paper eq. 3.
 
@@ -292,15 +292,15 @@ def typical_force_spectrum(f_hz: ArrayLike) -> NDArray[np.float64]:
 def _check_band(band: Sequence[float]) -> tuple[float, float]:
     lo, hi = (float(b) for b in band)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
-        raise ValueError(f"band must be (low, high) Hz with 0 < low < high, got {band!r}")
+        raise ValueError(f'band must be (low, high) Hz with 0 < low < high, got {band!r}')
     return lo, hi
 
 
 def criticality(
     params: BodyParams,
-    output: str = "x5",
+    output: str = 'x5',
     band: Sequence[float] = DEFAULT_BAND,
-    weighting: Weighting = "bcg",
+    weighting: Weighting = 'bcg',
 ) -> dict[str, float]:
     """Scalar criticality metric per parameter (band RMS of :math:`|S_\\theta|`, eq. 3).
 
@@ -333,11 +333,11 @@ def criticality(
     lo, hi = _check_band(band)
     f = np.geomspace(lo, hi, _N_GRID)
     sens = sensitivity(params, f, output)
-    if isinstance(weighting, str) and weighting == "flat":
+    if isinstance(weighting, str) and weighting == 'flat':
         w = np.ones_like(f)
         measure = np.log(f)
     else:
-        if isinstance(weighting, str) and weighting == "bcg":
+        if isinstance(weighting, str) and weighting == 'bcg':
             force = _force_on_grid(lo, hi)
         elif callable(weighting) and not isinstance(weighting, str):
             force = np.asarray(weighting(f), dtype=float)
@@ -348,7 +348,7 @@ def criticality(
         h = (2j * np.pi * f) ** power * x[:, index]
         w = np.abs(h) ** 2 * force
         if w.shape != f.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
-            raise ValueError("the weighting spectrum must be finite, >= 0 and not all 0")
+            raise ValueError('the weighting spectrum must be finite, >= 0 and not all 0')
         measure = f
     norm = np.trapezoid(w, measure)
     return {
@@ -359,9 +359,9 @@ def criticality(
 
 def rank(
     params: BodyParams,
-    output: str = "x5",
+    output: str = 'x5',
     band: Sequence[float] = DEFAULT_BAND,
-    weighting: Weighting = "bcg",
+    weighting: Weighting = 'bcg',
 ) -> list[tuple[str, float]]:
     """All 17 parameters sorted by :func:`criticality`, most critical first.
 
@@ -381,9 +381,9 @@ def rank(
 
 def most_critical(
     params: BodyParams,
-    output: str = "x5",
+    output: str = 'x5',
     band: Sequence[float] = DEFAULT_BAND,
-    weighting: Weighting = "bcg",
+    weighting: Weighting = 'bcg',
 ) -> dict[str, str]:
     """The most critical mass, damping and stiffness parameter for one output.
 
@@ -439,23 +439,23 @@ def compare_with_paper(
     params = BodyParams() if params is None else params
     lo, hi = _check_band(band)
     result: dict[str, Any] = {
-        "note": (
-            "Evaluated at the given parameters (default: the calibrated Table 1 values). "
+        'note': (
+            'Evaluated at the given parameters (default: the calibrated Table 1 values). '
             "The paper's pre-calibration nominal values are not printed; its calibration "
-            "changed only c14, c5 and k5, which the scan varies by the given factors."
+            'changed only c14, c5 and k5, which the scan varies by the given factors.'
         ),
-        "band_hz": [lo, hi],
-        "params": params.as_dict(),
-        "scan_factors": [float(x) for x in scan_factors],
+        'band_hz': [lo, hi],
+        'params': params.as_dict(),
+        'scan_factors': [float(x) for x in scan_factors],
     }
     values = params.as_dict()
     grid = [
-        params.replace(c14=values["c14"] * a, c5=values["c5"] * b, k5=values["k5"] * c)
+        params.replace(c14=values['c14'] * a, c5=values['c5'] * b, k5=values['k5'] * c)
         for a, b, c in itertools.product(scan_factors, repeat=3)
     ]
     for output, paper in PAPER_MOST_CRITICAL.items():
-        entry: dict[str, Any] = {"paper": dict(paper)}
-        for weighting in ("bcg", "flat"):
+        entry: dict[str, Any] = {'paper': dict(paper)}
+        for weighting in ('bcg', 'flat'):
             metric = criticality(params, output, (lo, hi), weighting)
             ours = {g: max(names, key=lambda n: metric[n]) for g, names in GROUPS.items()}
             winners: dict[str, dict[str, int]] = {g: {} for g in GROUPS}
@@ -464,16 +464,14 @@ def compare_with_paper(
                 for g in GROUPS:
                     winners[g][picks[g]] = winners[g].get(picks[g], 0) + 1
             entry[weighting] = {
-                "ours": ours,
-                "agree": {g: ours[g] == paper[g] for g in GROUPS},
-                "top3": _grouped(metric, 3),
-                "paper_over_top": {
-                    g: round(metric[paper[g]] / metric[ours[g]], 4) for g in GROUPS
-                },
-                "scan_paper_pick_is_top": {
+                'ours': ours,
+                'agree': {g: ours[g] == paper[g] for g in GROUPS},
+                'top3': _grouped(metric, 3),
+                'paper_over_top': {g: round(metric[paper[g]] / metric[ours[g]], 4) for g in GROUPS},
+                'scan_paper_pick_is_top': {
                     g: winners[g].get(paper[g], 0) / len(grid) for g in GROUPS
                 },
-                "scan_winners": winners,
+                'scan_winners': winners,
             }
         result[output] = entry
     return result
@@ -483,7 +481,7 @@ def plot_sensitivities(
     params: BodyParams,
     path: str | Path,
     band: Sequence[float] = DEFAULT_BAND,
-    outputs: Sequence[str] = ("x5", "a2"),
+    outputs: Sequence[str] = ('x5', 'a2'),
     f_range: Sequence[float] = (0.1, 100.0),
 ) -> Path:
     """Bode magnitude plots of the sensitivity functions (eq. 3), saved as PNG.
@@ -516,7 +514,7 @@ def plot_sensitivities(
     f = np.geomspace(f0, f1, 1500)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    titles = {"mass": "masses", "damping": "dampers", "stiffness": "springs"}
+    titles = {'mass': 'masses', 'damping': 'dampers', 'stiffness': 'springs'}
     fig = Figure(figsize=(13, 3.6 * len(outputs)))
     axes = fig.subplots(len(outputs), 3, sharex=True, squeeze=False)
     for row, output in enumerate(outputs):
@@ -525,17 +523,17 @@ def plot_sensitivities(
             ax = axes[row, col]
             for name in names:
                 mag = np.abs(sens[name])
-                ax.loglog(f, np.where(mag > 0, mag, np.nan), label=f"${name[0]}_{{{name[1:]}}}$")
-            ax.axvspan(lo, hi, color="0.92", zorder=0)
+                ax.loglog(f, np.where(mag > 0, mag, np.nan), label=f'${name[0]}_{{{name[1:]}}}$')
+            ax.axvspan(lo, hi, color='0.92', zorder=0)
             ax.set_ylim(1e-4, None)
-            ax.grid(True, which="both", alpha=0.3)
-            ax.set_title(f"{_OUTPUT_LABEL.get(output, output)}: {titles[group]}", fontsize=9)
-            ax.legend(fontsize=7, ncol=2, loc="best")
+            ax.grid(True, which='both', alpha=0.3)
+            ax.set_title(f'{_OUTPUT_LABEL.get(output, output)}: {titles[group]}', fontsize=9)
+            ax.legend(fontsize=7, ncol=2, loc='best')
             if col == 0:
-                ax.set_ylabel(r"$|S_\theta(jf)|$ (dimensionless)")
+                ax.set_ylabel(r'$|S_\theta(jf)|$ (dimensionless)')
             if row == len(outputs) - 1:
-                ax.set_xlabel("frequency $f$ (Hz)")
-    fig.suptitle("Parametric sensitivity functions, eq. 3 (shaded: band %g-%g Hz)" % (lo, hi))
+                ax.set_xlabel('frequency $f$ (Hz)')
+    fig.suptitle(f'Parametric sensitivity functions, eq. 3 (shaded: band {lo:g}-{hi:g} Hz)')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path

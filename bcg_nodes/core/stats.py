@@ -37,8 +37,8 @@ class MeanSE:
     def as_dict(self) -> dict[str, float | int | None]:
         def clean(v: float) -> float | None:
             return None if not math.isfinite(v) else float(v)
-        return {'mean': clean(self.mean), 'se': clean(self.se), 'sd': clean(self.sd),
-                'n': self.n}
+
+        return {'mean': clean(self.mean), 'se': clean(self.se), 'sd': clean(self.sd), 'n': self.n}
 
 
 def mean_se(values: Iterable[float]) -> MeanSE:
@@ -47,8 +47,9 @@ def mean_se(values: Iterable[float]) -> MeanSE:
     if a.size == 0:
         return MeanSE(math.nan, math.nan, math.nan, 0)
     sd = float(a.std(ddof=1)) if a.size > 1 else math.nan
-    return MeanSE(float(a.mean()), sd / math.sqrt(a.size) if a.size > 1 else math.nan, sd,
-                  int(a.size))
+    return MeanSE(
+        float(a.mean()), sd / math.sqrt(a.size) if a.size > 1 else math.nan, sd, int(a.size)
+    )
 
 
 def summarise_beats(records: Sequence[BeatRecord]) -> dict[str, Any]:
@@ -60,9 +61,11 @@ def summarise_beats(records: Sequence[BeatRecord]) -> dict[str, Any]:
     """
     valid = [r for r in records if r.valid]
     out: dict[str, Any] = {
-        'beats': len(records), 'valid_beats': len(valid),
+        'beats': len(records),
+        'valid_beats': len(valid),
         'heart_rate_bpm': mean_se(60.0 / r.duration for r in valid).as_dict(),
-        'signals': {}}
+        'signals': {},
+    }
     for field in SIGNAL_FIELDS:
         results = [getattr(r, field) for r in valid]
         if not results:
@@ -72,15 +75,18 @@ def summarise_beats(records: Sequence[BeatRecord]) -> dict[str, Any]:
         for i, w in enumerate(first.waves):
             found = [res.waves[i] for res in results if res.waves[i].found]
             waves[w.label] = {
-                'presence': len(found) / len(results), 'found': len(found),
+                'presence': len(found) / len(results),
+                'found': len(found),
                 'time_s': mean_se(x.time_after_onset for x in found).as_dict(),
-                'amplitude': mean_se(x.amplitude for x in found).as_dict()}
+                'amplitude': mean_se(x.amplitude for x in found).as_dict(),
+            }
         pairs = {}
         for i, p in enumerate(first.pairs):
             ok = [res.pairs[i] for res in results if res.pairs[i].valid]
             pairs[f'{p.from_label}-{p.to_label}'] = {
                 'interval_s': mean_se(x.interval for x in ok).as_dict(),
-                'amplitude': mean_se(x.amplitude for x in ok).as_dict()}
+                'amplitude': mean_se(x.amplitude for x in ok).as_dict(),
+            }
         out['signals'][first.signal] = {'unit': first.unit, 'waves': waves, 'pairs': pairs}
     return out
 
@@ -101,16 +107,17 @@ def summarise_subjects(summaries: Mapping[str, Mapping[str, Any]]) -> dict[str, 
         for label in first['waves']:
             present = [r['waves'][label]['presence'] >= 0.5 for r in rows]
             waves[label] = {
-                'present_in': int(sum(present)), 'presence': sum(present) / len(rows),
+                'present_in': int(sum(present)),
+                'presence': sum(present) / len(rows),
                 'time_s': mean_se(_mean(r['waves'][label]['time_s']) for r in rows).as_dict(),
-                'amplitude': mean_se(_mean(r['waves'][label]['amplitude'])
-                                     for r in rows).as_dict()}
+                'amplitude': mean_se(_mean(r['waves'][label]['amplitude']) for r in rows).as_dict(),
+            }
         pairs = {}
         for key in first['pairs']:
             pairs[key] = {
-                'interval_s': mean_se(_mean(r['pairs'][key]['interval_s'])
-                                      for r in rows).as_dict(),
-                'amplitude': mean_se(_mean(r['pairs'][key]['amplitude']) for r in rows).as_dict()}
+                'interval_s': mean_se(_mean(r['pairs'][key]['interval_s']) for r in rows).as_dict(),
+                'amplitude': mean_se(_mean(r['pairs'][key]['amplitude']) for r in rows).as_dict(),
+            }
         out['signals'][name] = {'unit': first['unit'], 'waves': waves, 'pairs': pairs}
     return out
 

@@ -96,19 +96,19 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg
 import scipy.signal
-from scipy.signal._sigtools import _linear_filter  # lfilter's kernel, without its checks
 from numpy.typing import ArrayLike, NDArray
+from scipy.signal._sigtools import _linear_filter  # lfilter's kernel, without its checks
 
 from .body import DISPLACEMENTS, OUTPUTS, BodyParams, state_space
 
 __all__ = [
-    "EQUALISER_TAPS",
-    "LATENCY",
-    "Discretisation",
-    "discretise",
-    "StreamOutput",
-    "StreamingBodyFilter",
-    "simulate",
+    'EQUALISER_TAPS',
+    'LATENCY',
+    'Discretisation',
+    'discretise',
+    'StreamOutput',
+    'StreamingBodyFilter',
+    'simulate',
 ]
 
 _N_EQ = 7  # equaliser taps (symmetric)
@@ -122,14 +122,17 @@ _RESAMPLE_SPAN_S = 0.05  # input kept for rebuilding history at a new sample rat
 
 # Cubic B-spline beta_3 on its four unit pieces [j, j+1], j = -2..1, as polynomials in
 # tau = t - j (ascending powers).
-_SPLINE_PIECES = np.array(
-    [
-        [0.0, 0.0, 0.0, 1.0],
-        [1.0, 3.0, 3.0, -3.0],
-        [4.0, 0.0, -6.0, 3.0],
-        [1.0, -3.0, 3.0, -1.0],
-    ]
-) / 6.0
+_SPLINE_PIECES = (
+    np.array(
+        [
+            [0.0, 0.0, 0.0, 1.0],
+            [1.0, 3.0, 3.0, -3.0],
+            [4.0, 0.0, -6.0, 3.0],
+            [1.0, -3.0, 3.0, -1.0],
+        ]
+    )
+    / 6.0
+)
 
 
 def _design_equaliser(n_taps: int = _N_EQ, band: float = _EQ_BAND) -> NDArray[np.float64]:
@@ -167,11 +170,11 @@ def _check_fs(fs: float) -> float:
     try:
         value = float(fs)
     except (TypeError, ValueError):
-        raise ValueError(f"fs = {fs!r} is not a sample rate: give a number in Hz") from None
+        raise ValueError(f'fs = {fs!r} is not a sample rate: give a number in Hz') from None
     if not math.isfinite(value) or value <= 0.0:
         raise ValueError(
-            f"fs = {fs!r} Hz is not allowed: the sample rate must be finite and > 0 "
-            f"(accuracy is verified for 100 Hz .. 10 kHz)"
+            f'fs = {fs!r} Hz is not allowed: the sample rate must be finite and > 0 '
+            f'(accuracy is verified for 100 Hz .. 10 kHz)'
         )
     return value
 
@@ -276,16 +279,16 @@ def discretise(
     """
     params = BodyParams() if params is None else params
     if not isinstance(params, BodyParams):
-        raise TypeError(f"params must be a BodyParams, got {type(params).__name__}")
+        raise TypeError(f'params must be a BodyParams, got {type(params).__name__}')
     fs = _check_fs(fs)
     ss = state_space(params, outputs)
     lam, v = np.linalg.eig(ss.A)
     cond = np.linalg.cond(v)
     if not np.isfinite(cond) or cond > 1e10:
         raise ValueError(
-            f"the parameters give a (nearly) repeated eigenvalue (eigenvector condition "
-            f"number {cond:.3g}); the modal discretisation would be inaccurate -- change a "
-            f"damping or stiffness value by a small relative amount (e.g. 1e-6)"
+            f'the parameters give a (nearly) repeated eigenvalue (eigenvector condition '
+            f'number {cond:.3g}); the modal discretisation would be inaccurate -- change a '
+            f'damping or stiffness value by a small relative amount (e.g. 1e-6)'
         )
     v_inv = np.linalg.inv(v)
     b = v_inv @ ss.B[:, 0]
@@ -384,11 +387,11 @@ class _Modal:
         rep = np.flatnonzero(disc.poles.imag >= 0.0)
         weight = np.where(disc.poles[rep].imag > 0.0, 2.0, 1.0)
         self.disc = disc
-        a = disc.poles[rep] * (1.0 / disc.fs)            # p T
+        a = disc.poles[rep] * (1.0 / disc.fs)  # p T
         self.lam = np.exp(a)
         nm = self.nm = self.lam.size
-        drive = disc.drive[:, rep]                       # (10, nm) complex
-        out = disc.output_matrix[:, rep] * weight        # (p, nm)
+        drive = disc.drive[:, rep]  # (10, nm) complex
+        out = disc.output_matrix[:, rep] * weight  # (p, nm)
         p = self.n_out = out.shape[0]
         basis = disc.modal_basis[:, rep] * weight
         self.basis_re = np.ascontiguousarray(basis.real)
@@ -397,26 +400,26 @@ class _Modal:
         feed = disc.feedthrough if np.any(disc.feedthrough) else None
 
         big = _DIRECT
-        width = big + _WINDOW - 1                        # inputs seen by `big` outputs
+        width = big + _WINDOW - 1  # inputs seen by `big` outputs
         # g[j, t]: drive of input t into q after output j, from q = 0 (complex, per mode)
         g = np.zeros((big, width, nm), dtype=complex)
         for j in range(big):
             if j:
                 g[j] = self.lam * g[j - 1]
-            g[j, j:j + _WINDOW] += drive
-        powers = np.exp(np.arange(1, big + 1)[:, None] * a)   # lambda^(j+1), (big, nm)
-        h = np.einsum('ci,jti->jct', out, g).real        # output j from the inputs
+            g[j, j : j + _WINDOW] += drive
+        powers = np.exp(np.arange(1, big + 1)[:, None] * a)  # lambda^(j+1), (big, nm)
+        h = np.einsum('ci,jti->jct', out, g).real  # output j from the inputs
         if feed is not None:
             for j in range(big):
-                h[j, :, j:j + _WINDOW] += np.outer(feed, disc.feed_kernel)
-        s = out[None] * powers[:, None, :]               # (big, p, nm): from the anchor q
+                h[j, :, j : j + _WINDOW] += np.outer(feed, disc.feed_kernel)
+        s = out[None] * powers[:, None, :]  # (big, p, nm): from the anchor q
         k = 2 * nm + width
         # direct[j] @ [q (interleaved), inputs]: the p outputs at j
         self.direct = np.zeros((big, p, k))
-        self.direct[:, :, 0:2 * nm:2] = s.real
-        self.direct[:, :, 1:2 * nm:2] = -s.imag
-        self.direct[:, :, 2 * nm:] = h
-        self.direct2 = self.direct.reshape(big * p, k)   # rows: (output j, channel)
+        self.direct[:, :, 0 : 2 * nm : 2] = s.real
+        self.direct[:, :, 1 : 2 * nm : 2] = -s.imag
+        self.direct[:, :, 2 * nm :] = h
+        self.direct2 = self.direct.reshape(big * p, k)  # rows: (output j, channel)
         # advance[j] @ [q, inputs]: q (interleaved) after output j
         self.advance = np.zeros((big, 2 * nm, k))
         i = np.arange(nm)
@@ -424,36 +427,36 @@ class _Modal:
         self.advance[:, 2 * i, 2 * i + 1] = -powers.imag
         self.advance[:, 2 * i + 1, 2 * i] = powers.imag
         self.advance[:, 2 * i + 1, 2 * i + 1] = powers.real
-        self.advance[:, 0:2 * nm:2, 2 * nm:] = g.real.transpose(0, 2, 1)
-        self.advance[:, 1:2 * nm:2, 2 * nm:] = g.imag.transpose(0, 2, 1)
+        self.advance[:, 0 : 2 * nm : 2, 2 * nm :] = g.real.transpose(0, 2, 1)
+        self.advance[:, 1 : 2 * nm : 2, 2 * nm :] = g.imag.transpose(0, 2, 1)
         # blocks of B outputs from the block's B + 9 inputs (window w) and its starting
         # state: the end drive of the block (2 nm) from w, then the outputs (p x B) from
         # [w, starting state]
         b = _BLOCK
         span = b + _WINDOW - 1
         self.block_drive = np.ascontiguousarray(
-            self.advance[b - 1, :, 2 * nm:2 * nm + span].T)           # (B + 9, 2 nm)
+            self.advance[b - 1, :, 2 * nm : 2 * nm + span].T
+        )  # (B + 9, 2 nm)
         from_inputs = h[:b, :, :span].transpose(2, 1, 0).reshape(span, p * b)
-        from_state = self.direct[:b, :, :2 * nm].transpose(2, 1, 0).reshape(2 * nm, p * b)
-        both = np.concatenate([from_inputs, from_state])          # (B + 9 + 2 nm, p B)
+        from_state = self.direct[:b, :, : 2 * nm].transpose(2, 1, 0).reshape(2 * nm, p * b)
+        both = np.concatenate([from_inputs, from_state])  # (B + 9 + 2 nm, p B)
         self.block_out = np.ascontiguousarray(both.reshape(-1, p, b).transpose(1, 0, 2))
-        mu = np.exp(b * a)                               # lambda^B
         lag = np.arange(_SCAN_BLOCKS)[:, None] - np.arange(_SCAN_BLOCKS)[None, :]
         mu_pow = np.exp(np.maximum(lag, 0)[None] * b * a[:, None, None])
-        self.scan = np.where(lag[None] >= 0, mu_pow, 0.0)           # (nm, K, K)
+        self.scan = np.where(lag[None] >= 0, mu_pow, 0.0)  # (nm, K, K)
         self.scan_first = np.exp(np.arange(1, _SCAN_BLOCKS + 1)[None, :] * b * a[:, None])
         g_ = _GROUP
         self.group_first = np.ascontiguousarray(self.scan_first[:, None, :g_])  # mu^(r+1)
         # local (Re, Im interleaved, blocks of a group) @ group_scan_real = the states after
         # each block of the group from a zero start: T[r, j] = mu^(r - j), r >= j
-        t = self.scan[:, :g_, :g_]                       # (nm, r, j)
+        t = self.scan[:, :g_, :g_]  # (nm, r, j)
         real = np.zeros((nm, 2 * g_, 2 * g_))
         real[:, 0::2, 0::2] = t.real.transpose(0, 2, 1)  # [j re, r re]
         real[:, 0::2, 1::2] = t.imag.transpose(0, 2, 1)  # [j re, r im]
         real[:, 1::2, 0::2] = -t.imag.transpose(0, 2, 1)
         real[:, 1::2, 1::2] = t.real.transpose(0, 2, 1)
         self.group_scan_real = real
-        self.group_step = np.exp(g_ * b * a)             # lambda^(B G)
+        self.group_step = np.exp(g_ * b * a)  # lambda^(B G)
         self._stacked: dict[int, NDArray[np.float64]] = {}
         self._lf_b = np.array([1.0 + 0.0j])
         self._lf_a = [np.array([1.0 + 0.0j, -m]) for m in self.group_step]
@@ -464,7 +467,7 @@ class _Modal:
         fixed-size chunks uses one); None for others (memory stays bounded)."""
         m = self._stacked.get(n)
         if m is None and len(self._stacked) < 4:
-            m = np.concatenate([self.direct2[:n * self.n_out], self.advance[n - 1]])
+            m = np.concatenate([self.direct2[: n * self.n_out], self.advance[n - 1]])
             m.setflags(write=False)
             self._stacked[n] = m
         return m
@@ -475,25 +478,29 @@ class _Modal:
     def to_modes(self, z: NDArray[np.float64]) -> NDArray[np.complex128]:
         return self.inverse @ z
 
-    def _vector(self, q: NDArray[np.complex128], buf: NDArray[np.float64]
-                ) -> NDArray[np.float64]:
+    def _vector(self, q: NDArray[np.complex128], buf: NDArray[np.float64]) -> NDArray[np.float64]:
         v = np.zeros(self.direct.shape[2])
-        v[:2 * self.nm] = np.ascontiguousarray(q).view(np.float64)
-        v[2 * self.nm:2 * self.nm + buf.size] = buf
+        v[: 2 * self.nm] = np.ascontiguousarray(q).view(np.float64)
+        v[2 * self.nm : 2 * self.nm + buf.size] = buf
         return v
 
-    def advanced(self, q: NDArray[np.complex128], buf: NDArray[np.float64],
-                 m: int) -> NDArray[np.complex128]:
+    def advanced(
+        self, q: NDArray[np.complex128], buf: NDArray[np.float64], m: int
+    ) -> NDArray[np.complex128]:
         """The state ``m`` (>= 1) outputs after the anchor state ``q``; ``buf`` = inputs
         from the anchor on (at least m + 9)."""
         while m > _DIRECT:
-            q = (self.advance[_DIRECT - 1] @ self._vector(q, buf[:_DIRECT + _WINDOW - 1])
-                 ).view(complex)
+            q = (self.advance[_DIRECT - 1] @ self._vector(q, buf[: _DIRECT + _WINDOW - 1])).view(
+                complex
+            )
             buf, m = buf[_DIRECT:], m - _DIRECT
-        return (self.advance[m - 1] @ self._vector(q, buf[:m + _WINDOW - 1])).view(complex)
+        return (self.advance[m - 1] @ self._vector(q, buf[: m + _WINDOW - 1])).view(complex)
 
     def run(
-        self, buf: NDArray[np.float64], q: NDArray[np.complex128], since: int,
+        self,
+        buf: NDArray[np.float64],
+        q: NDArray[np.complex128],
+        since: int,
         out: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.complex128], int]:
         """Outputs ``since .. n-1`` after the anchor state ``q`` for the inputs ``buf``
@@ -503,32 +510,36 @@ class _Modal:
         n = buf.size - _WINDOW + 1
         if n <= _DIRECT:
             v = self._vector(q, buf)
-            y = self.direct2[since * self.n_out:n * self.n_out] @ v   # (n - since) x p
+            y = self.direct2[since * self.n_out : n * self.n_out] @ v  # (n - since) x p
             return y.reshape(n - since, self.n_out).T, (self.advance[n - 1] @ v).view(complex), n
         b, nm, p = _BLOCK, self.nm, self.n_out
         span = b + _WINDOW - 1
-        nb = -(-n // b)                                  # blocks, the last maybe partial
+        nb = -(-n // b)  # blocks, the last maybe partial
         full = n // b
         # per block: [its B + 9 inputs, its starting state (filled in below)]; the blocks
         # whose inputs are all there straight from buf, the last one or two zero-padded
         rows = np.empty((nb, span + 2 * nm))
         whole_rows = min(nb, (buf.size - span) // b + 1)
         rows[:whole_rows, :span] = np.lib.stride_tricks.as_strided(
-            buf, (whole_rows, span), (b * buf.strides[0], buf.strides[0]), writeable=False)
+            buf, (whole_rows, span), (b * buf.strides[0], buf.strides[0]), writeable=False
+        )
         if whole_rows < nb:
             rest = np.zeros((nb - whole_rows) * b + _WINDOW - 1)
-            tail_in = buf[whole_rows * b:]
-            rest[:tail_in.size] = tail_in
+            tail_in = buf[whole_rows * b :]
+            rest[: tail_in.size] = tail_in
             rows[whole_rows:, :span] = np.lib.stride_tricks.as_strided(
-                rest, (nb - whole_rows, span), (b * rest.strides[0], rest.strides[0]),
-                writeable=False)
-        e = (rows[:, :span] @ self.block_drive).view(complex)   # (nb, nm) end drives
-        starts = rows[:, span:].view(complex)            # q before each block
+                rest,
+                (nb - whole_rows, span),
+                (b * rest.strides[0], rest.strides[0]),
+                writeable=False,
+            )
+        e = (rows[:, :span] @ self.block_drive).view(complex)  # (nb, nm) end drives
+        starts = rows[:, span:].view(complex)  # q before each block
         starts[0] = q
-        if full <= _SCAN_BLOCKS:                         # q after blocks 0 .. full-1
+        if full <= _SCAN_BLOCKS:  # q after blocks 0 .. full-1
             ends = (self.scan[:, :full, :full] @ e[:full].T[:, :, None])[:, :, 0]
             ends = (ends + self.scan_first[:, :full] * q[:, None]).T
-            starts[1:] = ends[:nb - 1]
+            starts[1:] = ends[: nb - 1]
             anchor, shift = ends[full - 1].copy(), full * b
         else:
             # groups of G blocks on the grid from the anchor: a matrix within a group from
@@ -536,29 +547,35 @@ class _Modal:
             # grid), then each block's state = within-group part + lambda^(B (r+1)) start
             g_ = _GROUP
             ng = -(-nb // g_)
-            whole = full // g_                           # complete groups
+            whole = full // g_  # complete groups
             local = np.zeros((nm, ng * g_), dtype=complex)
             local[:, :full] = e[:full].T
             # (mode, group, block in group): the within-group states, one real matrix
             # product per mode with the groups as rows (so a group's result does not
             # depend on how many groups the run holds)
-            local = (local.view(np.float64).reshape(nm, ng, 2 * g_) @ self.group_scan_real
-                     ).view(complex)
+            local = (local.view(np.float64).reshape(nm, ng, 2 * g_) @ self.group_scan_real).view(
+                complex
+            )
             group_start = np.empty((nm, ng), dtype=complex)
             group_end = np.empty((nm, ng), dtype=complex)
             for i in range(nm):
-                group_end[i], _ = _linear_filter(self._lf_b, self._lf_a[i], local[i, :, g_ - 1],
-                                                 -1, np.array([self.group_step[i] * q[i]]))
+                group_end[i], _ = _linear_filter(
+                    self._lf_b,
+                    self._lf_a[i],
+                    local[i, :, g_ - 1],
+                    -1,
+                    np.array([self.group_step[i] * q[i]]),
+                )
             group_start[:, 0] = q
-            group_start[:, 1:] = group_end[:, :ng - 1]
+            group_start[:, 1:] = group_end[:, : ng - 1]
             block_end = local + self.group_first * group_start[:, :, None]  # (nm, ng, G)
             block_end = block_end.reshape(nm, ng * g_).T
-            starts[1:] = block_end[:nb - 1]
+            starts[1:] = block_end[: nb - 1]
             anchor, shift = group_end[:, whole - 1].copy(), whole * g_ * b
         if out is not None and since == 0 and n == nb * b:
-            y = out.reshape(p, nb, b)                    # written in place
+            y = out.reshape(p, nb, b)  # written in place
         else:
-            y = np.empty((p, nb, b))                     # each output: (blocks, B)
+            y = np.empty((p, nb, b))  # each output: (blocks, B)
         for c in range(p):
             np.matmul(rows, self.block_out[c], out=y[c])
         return y.reshape(p, nb * b)[:, since:n], anchor, shift
@@ -574,7 +591,7 @@ def _modal(params: BodyParams | None, fs: float, outputs: Sequence[str]) -> _Mod
     its matrices are read-only)."""
     params = BodyParams() if params is None else params
     if not isinstance(params, BodyParams):
-        raise TypeError(f"params must be a BodyParams, got {type(params).__name__}")
+        raise TypeError(f'params must be a BodyParams, got {type(params).__name__}')
     return _modal_cached(params, _check_fs(fs), tuple(outputs))
 
 
@@ -632,8 +649,8 @@ class StreamingBodyFilter:
         transition = float(transition)
         if not math.isfinite(transition) or transition < 0.0:
             raise ValueError(
-                f"transition = {transition!r} s is not allowed: give a crossfade time >= 0 "
-                f"(0 switches parameters at once)"
+                f'transition = {transition!r} s is not allowed: give a crossfade time >= 0 '
+                f'(0 switches parameters at once)'
             )
         self._transition = transition
         self._displacements = bool(displacements)
@@ -679,8 +696,7 @@ class StreamingBodyFilter:
         During a crossfade this is the state of the newest model.
         """
         track = self._tracks[-1]
-        q = track.q if not self._since else track.modal.advanced(track.q, self._tail,
-                                                                 self._since)
+        q = track.q if not self._since else track.modal.advanced(track.q, self._tail, self._since)
         return track.modal.to_state(q)
 
     # -- stream control -------------------------------------------------------------------
@@ -692,15 +708,15 @@ class StreamingBodyFilter:
         z = np.zeros(10) if state is None else np.asarray(state, dtype=float)
         if z.shape != (10,) or not np.all(np.isfinite(z)):
             raise ValueError(
-                f"state must be 10 finite numbers [x1..x5 (m), v1..v5 (m/s)], got shape "
-                f"{z.shape}" + ("" if z.shape != (10,) else " with non-finite values")
+                f'state must be 10 finite numbers [x1..x5 (m), v1..v5 (m/s)], got shape '
+                f'{z.shape}' + ('' if z.shape != (10,) else ' with non-finite values')
             )
         modal = self._tracks[-1].modal
         self._tracks = [_Track(modal, modal.to_modes(z))]
         self._keep = max(_HISTORY, math.ceil(_RESAMPLE_SPAN_S * self.fs) + 1)
-        self._tail = np.zeros(_HISTORY)   # inputs from 5 before the anchor on
-        self._since = 0                   # outputs emitted after the anchor
-        self._recent_parts: list[NDArray[np.float64]] = []   # the last inputs (>= _keep)
+        self._tail = np.zeros(_HISTORY)  # inputs from 5 before the anchor on
+        self._since = 0  # outputs emitted after the anchor
+        self._recent_parts: list[NDArray[np.float64]] = []  # the last inputs (>= _keep)
         self._recent_n = 0
         self._n_in = 0
         self._n_out = 0
@@ -710,7 +726,7 @@ class StreamingBodyFilter:
         if self._since:
             for track in self._tracks:
                 track.q = track.modal.advanced(track.q, self._tail, self._since)
-            self._tail = self._tail[self._since:].copy()
+            self._tail = self._tail[self._since :].copy()
             self._since = 0
 
     def set_params(self, params: BodyParams) -> None:
@@ -721,7 +737,7 @@ class StreamingBodyFilter:
         running model(s) to the new one, then only the new one runs.
         """
         if not isinstance(params, BodyParams):
-            raise TypeError(f"params must be a BodyParams, got {type(params).__name__}")
+            raise TypeError(f'params must be a BodyParams, got {type(params).__name__}')
         self._reanchor()
         z = self.state
         modal = _modal(params, self.fs, self._outputs)
@@ -793,13 +809,13 @@ class StreamingBodyFilter:
         u = self._check_chunk(chunk)
         self._n_in += u.size
         if u.size > 2 * _RUN_BLOCK:
-            self._remember(u[-self._keep:].copy())
+            self._remember(u[-self._keep :].copy())
             return self._emit_long(u, dest)
-        n = self._tail.size + u.size - _WINDOW + 1     # outputs after the anchor
+        n = self._tail.size + u.size - _WINDOW + 1  # outputs after the anchor
         if dest is None and self._since < n <= _DIRECT and len(self._tracks) == 1:
             return self._emit_short(u, n)
         buf = np.concatenate([self._tail, u])
-        self._remember(buf[self._tail.size:])
+        self._remember(buf[self._tail.size :])
         if n <= self._since:
             self._tail = buf
             return self._pack(np.zeros((len(self._outputs), 0)))
@@ -815,19 +831,19 @@ class StreamingBodyFilter:
         nm2, t, p, since = 2 * modal.nm, self._tail.size, modal.n_out, self._since
         v = np.zeros(modal.direct.shape[2])
         v[:nm2] = track.q.view(np.float64)
-        v[nm2:nm2 + t] = self._tail
+        v[nm2 : nm2 + t] = self._tail
         end = nm2 + t + u.size
-        v[nm2 + t:end] = u
-        self._remember(v[nm2 + t:end])
+        v[nm2 + t : end] = u
+        self._remember(v[nm2 + t : end])
         both = None if since else modal.stacked(n)
         if both is None:
-            y = (modal.direct2[since * p:n * p] @ v).reshape(n - since, p).T
+            y = (modal.direct2[since * p : n * p] @ v).reshape(n - since, p).T
             track.q = (modal.advance[n - 1] @ v).view(complex)
-        else:                         # the usual case: one product for outputs and state
+        else:  # the usual case: one product for outputs and state
             w = both @ v
-            y = w[:n * p].reshape(n, p).T
-            track.q = w[n * p:].view(complex)
-        self._tail = v[nm2 + n:end].copy()
+            y = w[: n * p].reshape(n, p).T
+            track.q = w[n * p :].view(complex)
+        self._tail = v[nm2 + n : end].copy()
         self._since = 0
         return self._pack(y)
 
@@ -845,34 +861,35 @@ class StreamingBodyFilter:
         """The last :attr:`_keep` inputs (fewer at the stream start)."""
         if not self._recent_parts:
             return np.zeros(0)
-        return np.concatenate(self._recent_parts)[-self._keep:]
+        return np.concatenate(self._recent_parts)[-self._keep :]
 
     def _check_chunk(self, chunk: ArrayLike) -> NDArray[np.float64]:
         if type(chunk) is np.ndarray and chunk.dtype == np.float64 and chunk.ndim == 1:
-            if math.isfinite(chunk @ chunk):   # the usual case: all finite, one pass
+            if math.isfinite(chunk @ chunk):  # the usual case: all finite, one pass
                 return chunk
             u = chunk
         elif np.iscomplexobj(chunk):
-            raise ValueError("force chunk is complex: give real force samples in N")
+            raise ValueError('force chunk is complex: give real force samples in N')
         else:
             u = np.asarray(chunk, dtype=np.float64)
         if u.ndim != 1:
             raise ValueError(
-                f"force chunk must be 1-D (samples in N), got shape {u.shape}; "
-                f"use np.ravel() for a single channel"
+                f'force chunk must be 1-D (samples in N), got shape {u.shape}; '
+                f'use np.ravel() for a single channel'
             )
         bad = ~np.isfinite(u)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(
-                f"force sample {self._n_in + i} of the stream (index {i} in this chunk) is "
-                f"{float(u[i])!r}; the filter accepts finite values only -- fill or drop "
-                f"gaps before streaming (nothing of this chunk was used)"
+                f'force sample {self._n_in + i} of the stream (index {i} in this chunk) is '
+                f'{float(u[i])!r}; the filter accepts finite values only -- fill or drop '
+                f'gaps before streaming (nothing of this chunk was used)'
             )
         return u
 
-    def _emit(self, buf: NDArray[np.float64], dest: NDArray[np.float64] | None = None
-              ) -> StreamOutput:
+    def _emit(
+        self, buf: NDArray[np.float64], dest: NDArray[np.float64] | None = None
+    ) -> StreamOutput:
         """The outputs not yet emitted for ``buf`` (the inputs from 5 before the anchor on),
         written into ``dest`` (p, n) when given; keeps what the next call needs."""
         since = self._since
@@ -885,12 +902,12 @@ class StreamingBodyFilter:
             piece = buf[: _RUN_BLOCK + _WINDOW - 1]
             target = None
             if out is not None and len(self._tracks) == 1:
-                target = out[:, done:done + piece.size - _WINDOW + 1]
+                target = out[:, done : done + piece.size - _WINDOW + 1]
             y, shift = self._run(piece, since, target)
-            if out is None:                              # one run: its array as it is
+            if out is None:  # one run: its array as it is
                 out = y
             elif target is None or not np.may_share_memory(y, target):
-                out[:, done:done + y.shape[1]] = y
+                out[:, done : done + y.shape[1]] = y
             done += y.shape[1]
             since = piece.size - _WINDOW + 1 - shift
             buf = buf[shift:]
@@ -898,8 +915,7 @@ class StreamingBodyFilter:
         self._since = since
         return self._pack(out)
 
-    def _emit_long(self, u: NDArray[np.float64], dest: NDArray[np.float64] | None
-                   ) -> StreamOutput:
+    def _emit_long(self, u: NDArray[np.float64], dest: NDArray[np.float64] | None) -> StreamOutput:
         """:meth:`_emit` of ``[tail, u]`` for a long ``u`` without copying it: the first
         run from a joined copy, then views of ``u`` (the anchor has moved into it)."""
         tail = self._tail
@@ -912,7 +928,7 @@ class StreamingBodyFilter:
         # the anchor is now `consumed` samples into [tail, u]; self._tail holds the rest of
         # head, which is u[consumed - tail.size:head.size - tail.size]
         consumed = head.size - self._tail.size
-        rest = u[consumed - tail.size:]
+        rest = u[consumed - tail.size :]
         self._tail = rest[:0]
         last = self._emit(rest, out[:, done:])
         del last
@@ -923,8 +939,9 @@ class StreamingBodyFilter:
         self._n_out -= n
         return self._pack(out)
 
-    def _run(self, buf: NDArray[np.float64], since: int,
-             out: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], int]:
+    def _run(
+        self, buf: NDArray[np.float64], since: int, out: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], int]:
         """Advance every track over the inputs; blend crossfades; drop finished ones."""
         base = self._tracks[0]
         y, base.q, shift = base.modal.run(buf, base.q, since, out)
@@ -984,8 +1001,9 @@ def simulate(
     filt = StreamingBodyFilter(fs, params, displacements=displacements, state=state)
     force = np.asarray(force, dtype=np.float64) if not np.iscomplexobj(force) else force
     n = np.size(force)
-    y = np.empty((len(filt._outputs), n))            # process() then flush(), in place
-    head = filt._process(force, y[:, :max(0, n - LATENCY)])
-    filt._flush(y[:, len(head):])
-    return StreamOutput(x5=y[0], x2=y[1], a2=y[2],
-                        x=y[3:8].T.copy() if displacements else None, fs=filt.fs, start=0)
+    y = np.empty((len(filt._outputs), n))  # process() then flush(), in place
+    head = filt._process(force, y[:, : max(0, n - LATENCY)])
+    filt._flush(y[:, len(head) :])
+    return StreamOutput(
+        x5=y[0], x2=y[1], a2=y[2], x=y[3:8].T.copy() if displacements else None, fs=filt.fs, start=0
+    )

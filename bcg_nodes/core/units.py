@@ -36,14 +36,23 @@ PA_PER_MMHG: float = 133.322387415
 PA_PER_KPA: float = 1000.0
 
 PRESSURE_UNITS: Mapping[str, float] = MappingProxyType(
-    {'Pa': 1.0, 'kPa': PA_PER_KPA, 'mmHg': PA_PER_MMHG})
+    {'Pa': 1.0, 'kPa': PA_PER_KPA, 'mmHg': PA_PER_MMHG}
+)
 
 # Spellings met in files and headers (compared case-insensitively, spaces and '_' removed).
-_ALIASES: Mapping[str, str] = MappingProxyType({
-    'pa': 'Pa', 'pascal': 'Pa', 'pascals': 'Pa',
-    'kpa': 'kPa', 'kilopascal': 'kPa', 'kilopascals': 'kPa',
-    'mmhg': 'mmHg', 'mm[hg]': 'mmHg', 'torr': 'mmHg',
-})
+_ALIASES: Mapping[str, str] = MappingProxyType(
+    {
+        'pa': 'Pa',
+        'pascal': 'Pa',
+        'pascals': 'Pa',
+        'kpa': 'kPa',
+        'kilopascal': 'kPa',
+        'kilopascals': 'kPa',
+        'mmhg': 'mmHg',
+        'mm[hg]': 'mmHg',
+        'torr': 'mmHg',
+    }
+)
 
 T = TypeVar('T', float, np.ndarray)
 
@@ -77,7 +86,8 @@ def pressure_unit(name: str) -> str:
     except KeyError:
         allowed = ', '.join(PRESSURE_UNITS)
         raise UnknownUnitError(
-            f'unknown pressure unit {name!r}: allowed units are {allowed}') from None
+            f'unknown pressure unit {name!r}: allowed units are {allowed}'
+        ) from None
 
 
 def to_pa(value: T, unit: str) -> T:

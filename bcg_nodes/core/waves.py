@@ -69,8 +69,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['FORCE', 'PEAK', 'PICKS', 'SCALE', 'SIGNALS', 'VALLEY', 'WRIST', 'PairResult',
-           'SignalResult', 'SignalSpec', 'WaveResult', 'WaveSpec', 'detect_waves', 'prominences']
+__all__ = [
+    'FORCE',
+    'PEAK',
+    'PICKS',
+    'SCALE',
+    'SIGNALS',
+    'VALLEY',
+    'WRIST',
+    'PairResult',
+    'SignalResult',
+    'SignalSpec',
+    'WaveResult',
+    'WaveSpec',
+    'detect_waves',
+    'prominences',
+]
 
 PEAK, VALLEY = 1, -1
 PICKS = ('extreme', 'first')
@@ -109,19 +123,27 @@ class WaveSpec:
 
     def __post_init__(self) -> None:
         if self.polarity not in (PEAK, VALLEY):
-            raise ValueError(f'wave {self.label}: polarity must be PEAK (1) or VALLEY (-1), '
-                             f'got {self.polarity!r}')
-        if not (math.isfinite(self.start_s) and math.isfinite(self.end_s)
-                and 0 <= self.start_s < self.end_s):
-            raise ValueError(f'wave {self.label}: window must satisfy 0 <= start_s < end_s, '
-                             f'got {self.start_s!r}..{self.end_s!r} s')
+            raise ValueError(
+                f'wave {self.label}: polarity must be PEAK (1) or VALLEY (-1), '
+                f'got {self.polarity!r}'
+            )
+        if not (
+            math.isfinite(self.start_s)
+            and math.isfinite(self.end_s)
+            and 0 <= self.start_s < self.end_s
+        ):
+            raise ValueError(
+                f'wave {self.label}: window must satisfy 0 <= start_s < end_s, '
+                f'got {self.start_s!r}..{self.end_s!r} s'
+            )
         if self.pick not in PICKS:
-            raise ValueError(f'wave {self.label}: pick must be one of {PICKS}, '
-                             f'got {self.pick!r}')
+            raise ValueError(f'wave {self.label}: pick must be one of {PICKS}, got {self.pick!r}')
         if not (math.isfinite(self.min_prominence) and 0 <= self.min_prominence < 1):
-            raise ValueError(f'wave {self.label}: min_prominence is a fraction of the beat\'s '
-                             f'peak-to-peak range, 0 <= min_prominence < 1, '
-                             f'got {self.min_prominence!r}')
+            raise ValueError(
+                f"wave {self.label}: min_prominence is a fraction of the beat's "
+                f'peak-to-peak range, 0 <= min_prominence < 1, '
+                f'got {self.min_prominence!r}'
+            )
 
 
 @dataclass(frozen=True)
@@ -137,36 +159,61 @@ class SignalSpec:
 
         Each wave keeps its ``pick`` and ``min_prominence``.
         """
-        return self._replaced({
-            label: {'start_s': lo_hi[0], 'end_s': lo_hi[1]} for label, lo_hi in windows.items()})
+        return self._replaced(
+            {label: {'start_s': lo_hi[0], 'end_s': lo_hi[1]} for label, lo_hi in windows.items()}
+        )
 
     def with_picks(self, **picks: tuple[str, float]) -> SignalSpec:
         """A copy with some waves' ``(pick, min_prominence)`` changed, e.g.
         ``SCALE.with_picks(K=('first', 0.05))``; windows are kept."""
-        return self._replaced({
-            label: {'pick': rule[0], 'min_prominence': rule[1]} for label, rule in picks.items()})
+        return self._replaced(
+            {label: {'pick': rule[0], 'min_prominence': rule[1]} for label, rule in picks.items()}
+        )
 
     def _replaced(self, changes: dict[str, dict[str, object]]) -> SignalSpec:
         labels = [w.label for w in self.waves]
         unknown = sorted(set(changes) - set(labels))
         if unknown:
             raise ValueError(f'{self.signal} has waves {", ".join(labels)}, not {unknown}')
-        return SignalSpec(self.signal, self.unit, tuple(
-            dataclasses.replace(w, **changes.get(w.label, {}))  # type: ignore[arg-type]
-            for w in self.waves))
+        return SignalSpec(
+            self.signal,
+            self.unit,
+            tuple(
+                dataclasses.replace(w, **changes.get(w.label, {}))  # type: ignore[arg-type]
+                for w in self.waves
+            ),
+        )
 
 
-SCALE = SignalSpec('scale_displacement', 'm', (
-    WaveSpec('I', VALLEY, 0.0, 0.15), WaveSpec('J', PEAK, 0.02, 0.15),
-    WaveSpec('K', VALLEY, 0.02, 0.15)))
+SCALE = SignalSpec(
+    'scale_displacement',
+    'm',
+    (
+        WaveSpec('I', VALLEY, 0.0, 0.15),
+        WaveSpec('J', PEAK, 0.02, 0.15),
+        WaveSpec('K', VALLEY, 0.02, 0.15),
+    ),
+)
 """Scale displacement x5: I (valley), J (peak), K (valley)."""
-WRIST = SignalSpec('wrist_acceleration', 'm/s^2', (
-    WaveSpec('J', PEAK, 0.02, 0.15), WaveSpec('K', VALLEY, 0.02, 0.12),
-    WaveSpec('L', PEAK, 0.02, 0.15)))
+WRIST = SignalSpec(
+    'wrist_acceleration',
+    'm/s^2',
+    (
+        WaveSpec('J', PEAK, 0.02, 0.15),
+        WaveSpec('K', VALLEY, 0.02, 0.12),
+        WaveSpec('L', PEAK, 0.02, 0.15),
+    ),
+)
 """Wrist acceleration ẍ2: J (peak), K (valley), L (peak)."""
-FORCE = SignalSpec('force', 'N', (
-    WaveSpec('I', VALLEY, 0.0, 0.10), WaveSpec('J', PEAK, 0.02, 0.15),
-    WaveSpec('K', VALLEY, 0.02, 0.25, pick='first', min_prominence=0.05)))
+FORCE = SignalSpec(
+    'force',
+    'N',
+    (
+        WaveSpec('I', VALLEY, 0.0, 0.10),
+        WaveSpec('J', PEAK, 0.02, 0.15),
+        WaveSpec('K', VALLEY, 0.02, 0.25, pick='first', min_prominence=0.05),
+    ),
+)
 """Force BCG: I (valley), J (peak), K (the first valley after J with a prominence of at least
 5 % of the beat's peak-to-peak force; module docstring)."""
 SIGNALS = {'scale': SCALE, 'wrist': WRIST, 'force': FORCE}
@@ -180,8 +227,8 @@ class WaveResult:
     polarity: int
     found: bool
     missing_reason: str
-    time_after_onset: float   # s; NaN when not found
-    amplitude: float          # signal value at the wave (signal unit); NaN when not found
+    time_after_onset: float  # s; NaN when not found
+    amplitude: float  # signal value at the wave (signal unit); NaN when not found
 
 
 @dataclass(frozen=True)
@@ -191,8 +238,8 @@ class PairResult:
     from_label: str
     to_label: str
     valid: bool
-    interval: float           # s; NaN when not valid
-    amplitude: float          # to-wave minus from-wave value (signal unit); NaN when not valid
+    interval: float  # s; NaN when not valid
+    amplitude: float  # to-wave minus from-wave value (signal unit); NaN when not valid
 
 
 @dataclass(frozen=True)
@@ -210,12 +257,12 @@ class SignalResult:
 
     def pair(self, from_label: str, to_label: str) -> PairResult:
         """The pair from_label-to_label, e.g. ``pair('I', 'J')``."""
-        return next(p for p in self.pairs
-                    if (p.from_label, p.to_label) == (from_label, to_label))
+        return next(p for p in self.pairs if (p.from_label, p.to_label) == (from_label, to_label))
 
 
-def detect_waves(x: np.ndarray, sample_rate: float, onset: float, spec: SignalSpec,
-                 end: float | None = None) -> SignalResult:
+def detect_waves(
+    x: np.ndarray, sample_rate: float, onset: float, spec: SignalSpec, end: float | None = None
+) -> SignalResult:
     """Find the waves of ``spec`` in one beat of a signal.
 
     Parameters
@@ -260,8 +307,10 @@ def detect_waves(x: np.ndarray, sample_rate: float, onset: float, spec: SignalSp
             reason = f'no local {kind} {where}'
             if n_weak:
                 kinds = kind if n_weak == 1 else kind[:-2] + 'a'
-                reason += (f' with prominence >= {100 * w.min_prominence:g} % of the beat\'s '
-                           f'peak-to-peak range ({n_weak} local {kinds} below it)')
+                reason += (
+                    f" with prominence >= {100 * w.min_prominence:g} % of the beat's "
+                    f'peak-to-peak range ({n_weak} local {kinds} below it)'
+                )
             waves.append(_missing(w, reason))
             anchor, anchor_name = None, w.label
             continue
@@ -297,9 +346,9 @@ def _prominence(s: np.ndarray, k: int) -> float:
     """Prominence of the local maximum ``s[k]`` (see :func:`prominences`)."""
     v = s[k]
     higher = np.flatnonzero(s[:k] > v)
-    left = s[(int(higher[-1]) + 1 if higher.size else 0):k + 1].min()
-    higher = np.flatnonzero(s[k + 1:] > v)
-    right = s[k:(k + 1 + int(higher[0]) if higher.size else s.size)].min()
+    left = s[(int(higher[-1]) + 1 if higher.size else 0) : k + 1].min()
+    higher = np.flatnonzero(s[k + 1 :] > v)
+    right = s[k : (k + 1 + int(higher[0]) if higher.size else s.size)].min()
     return float(v - max(left, right))
 
 
@@ -315,7 +364,7 @@ class _BeatSpan:
         """The beat's samples times ``polarity`` (valleys become peaks)."""
         seg = self._signed.get(polarity)
         if seg is None:
-            seg = self.x[self.first:self.last + 1]
+            seg = self.x[self.first : self.last + 1]
             seg = self._signed[polarity] = seg if polarity > 0 else -seg
         return seg
 
@@ -331,8 +380,9 @@ class _BeatSpan:
         return _prominence(self.signed(polarity), k - self.first)
 
 
-def _extremum(x: np.ndarray, lo: int, hi: int, w: WaveSpec, beat: _BeatSpan
-              ) -> tuple[tuple[float, float] | None, int]:
+def _extremum(
+    x: np.ndarray, lo: int, hi: int, w: WaveSpec, beat: _BeatSpan
+) -> tuple[tuple[float, float] | None, int]:
     """The local extremum of wave ``w`` in x[lo..hi] (inclusive), refined by a parabola.
 
     Returns ``((position, value) or None, n)``, ``n`` = local extrema rejected for too small
@@ -341,7 +391,7 @@ def _extremum(x: np.ndarray, lo: int, hi: int, w: WaveSpec, beat: _BeatSpan
     lo, hi = max(lo, 1), min(hi, x.size - 2)
     if hi < lo:
         return None, 0
-    s = x[lo - 1:hi + 2] if w.polarity > 0 else -x[lo - 1:hi + 2]
+    s = x[lo - 1 : hi + 2] if w.polarity > 0 else -x[lo - 1 : hi + 2]
     mid = s[1:-1]
     is_turn = (mid > s[:-2]) & (mid >= s[2:])
     n_weak = 0
@@ -353,7 +403,7 @@ def _extremum(x: np.ndarray, lo: int, hi: int, w: WaveSpec, beat: _BeatSpan
         k += lo
     else:
         turns = np.flatnonzero(is_turn)
-        if w.pick == 'extreme':    # most extreme first, earlier first on ties
+        if w.pick == 'extreme':  # most extreme first, earlier first on ties
             turns = turns[np.argsort(-mid[turns], kind='stable')]
         need = w.min_prominence * beat.ptp()
         for t in turns:
@@ -375,6 +425,11 @@ def _missing(w: WaveSpec, reason: str) -> WaveResult:
 
 def _pair(a: WaveResult, b: WaveResult) -> PairResult:
     if a.found and b.found:
-        return PairResult(a.label, b.label, True, b.time_after_onset - a.time_after_onset,
-                          b.amplitude - a.amplitude)
+        return PairResult(
+            a.label,
+            b.label,
+            True,
+            b.time_after_onset - a.time_after_onset,
+            b.amplitude - a.amplitude,
+        )
     return PairResult(a.label, b.label, False, math.nan, math.nan)

@@ -22,8 +22,7 @@ import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.aorta import AortaParams
-from bcg_nodes.nodes.common import WARN, BcgNode, ChunkInput, Param, chunk_bytes, \
-    finite_positive
+from bcg_nodes.nodes.common import WARN, BcgNode, ChunkInput, Param, chunk_bytes, finite_positive
 
 __all__ = ['AortaNode', 'main']
 
@@ -32,30 +31,49 @@ class AortaNode(BcgNode):
     """Thin adapter: parameters -> :class:`AortaParams` -> eq. 1 per chunk."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('aorta', [
-            Param('input_topic', '/bp/aortic', 'PressureChunk topic to read', read_only=True),
-            Param('output_topic', '/bcg/force', 'ForceChunk topic to write', read_only=True),
-            Param('components', True, 'also publish the ascending / descending components',
-                  read_only=True),
-            Param('area_ascending', AortaParams().area_ascending,
-                  'ascending aortic cross-sectional area A_A (m^2)', finite_positive),
-            Param('area_descending', AortaParams().area_descending,
-                  'descending aortic cross-sectional area A_D (m^2)', finite_positive),
-        ], **kwargs)
+        super().__init__(
+            'aorta',
+            [
+                Param('input_topic', '/bp/aortic', 'PressureChunk topic to read', read_only=True),
+                Param('output_topic', '/bcg/force', 'ForceChunk topic to write', read_only=True),
+                Param(
+                    'components',
+                    True,
+                    'also publish the ascending / descending components',
+                    read_only=True,
+                ),
+                Param(
+                    'area_ascending',
+                    AortaParams().area_ascending,
+                    'ascending aortic cross-sectional area A_A (m^2)',
+                    finite_positive,
+                ),
+                Param(
+                    'area_descending',
+                    AortaParams().area_descending,
+                    'descending aortic cross-sectional area A_D (m^2)',
+                    finite_positive,
+                ),
+            ],
+            **kwargs,
+        )
         from bcg_msgs.msg import ForceChunk, PressureChunk
+
         self.areas = AortaParams(self.param('area_ascending'), self.param('area_descending'))
         out = self.param('output_topic')
         qos = self.qos()
         self._pub = self.create_publisher(ForceChunk, out, qos)
         self._parts = {}
         if self.param('components'):
-            self._parts = {'ascending': self.create_publisher(ForceChunk, out + '/ascending', qos),
-                           'descending': self.create_publisher(ForceChunk, out + '/descending',
-                                                               qos)}
+            self._parts = {
+                'ascending': self.create_publisher(ForceChunk, out + '/ascending', qos),
+                'descending': self.create_publisher(ForceChunk, out + '/descending', qos),
+            }
         self._input = ChunkInput(self.counters, 'pressure')
         # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
-        self.create_subscription(PressureChunk, self.param('input_topic'), self._on_raw, qos,
-                                 raw=True)
+        self.create_subscription(
+            PressureChunk, self.param('input_topic'), self._on_raw, qos, raw=True
+        )
 
     def _on_raw(self, data: bytes) -> None:
         self._on_pressure(bm.chunk_from_cdr(bm.PRESSURE_CHUNK, data))
@@ -70,21 +88,27 @@ class AortaNode(BcgNode):
             return
         fs, frame = float(msg.sample_rate), msg.header.frame_id
         if event == 'end':
-            end = chunk_bytes(bm.FORCE_CHUNK, stamp_ns=bm.stamp_to_ns(msg.header.stamp),
-                              sample_rate=fs, first_sample_index=first, frame_id=frame,
-                              force=np.empty(0))
+            end = chunk_bytes(
+                bm.FORCE_CHUNK,
+                stamp_ns=bm.stamp_to_ns(msg.header.stamp),
+                sample_rate=fs,
+                first_sample_index=first,
+                frame_id=frame,
+                force=np.empty(0),
+            )
             for pub in (self._pub, *self._parts.values()):
                 pub.publish(end)
             return
         p0, p1, p2 = p['p0_inlet'], p['p1_arch'], p['p2_outlet']
-        if math.isfinite(p0.sum() + p1.sum() + p2.sum()):   # the usual case, one pass
+        if math.isfinite(p0.sum() + p1.sum() + p2.sum()):  # the usual case, one pass
             runs = [(0, len(p0))]
         else:
             good = np.isfinite(p0) & np.isfinite(p1) & np.isfinite(p2)
             if not good.all():
                 self.counters['skipped_samples'] += int((~good).sum())
-                self.set_health(WARN, 'non-finite pressure samples skipped (gaps in the force '
-                                'stream)')
+                self.set_health(
+                    WARN, 'non-finite pressure samples skipped (gaps in the force stream)'
+                )
             runs = _runs(good)
         a_asc, a_desc = self.areas.area_ascending, self.areas.area_descending
         for lo, hi in runs:
@@ -98,8 +122,16 @@ class AortaNode(BcgNode):
             if self._parts:
                 outputs += [(self._parts['ascending'], asc), (self._parts['descending'], desc)]
             for pub, force in outputs:
-                pub.publish(chunk_bytes(bm.FORCE_CHUNK, stamp_ns=stamp, sample_rate=fs,
-                                        first_sample_index=i, frame_id=frame, force=force))
+                pub.publish(
+                    chunk_bytes(
+                        bm.FORCE_CHUNK,
+                        stamp_ns=stamp,
+                        sample_rate=fs,
+                        first_sample_index=i,
+                        frame_id=frame,
+                        force=force,
+                    )
+                )
             self.counters['force_samples'] += hi - lo
 
 
@@ -111,6 +143,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bcg_nodes.nodes.runner import run_node
+
     return run_node(AortaNode, argv)
 
 

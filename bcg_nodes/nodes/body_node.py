@@ -48,6 +48,7 @@ def _body_check(name: str):
         except (ValueError, TypeError) as exc:
             return str(exc)
         return None
+
     return check
 
 
@@ -56,22 +57,35 @@ class BodyNode(BcgNode):
 
     def __init__(self, **kwargs: Any) -> None:
         defaults = BodyParams().as_dict()
-        super().__init__('body', [
-            Param('input_topic', '/bcg/force', 'ForceChunk topic to read', read_only=True),
-            Param('output_topic', '/bcg/limb', 'LimbBcgChunk topic to write', read_only=True),
-            *(Param(name, float(value), f'body model parameter {name} (SI: kg, N*s/m, N/m; '
-                    'paper Table 1)', _body_check(name)) for name, value in defaults.items()),
-        ], **kwargs)
+        super().__init__(
+            'body',
+            [
+                Param('input_topic', '/bcg/force', 'ForceChunk topic to read', read_only=True),
+                Param('output_topic', '/bcg/limb', 'LimbBcgChunk topic to write', read_only=True),
+                *(
+                    Param(
+                        name,
+                        float(value),
+                        f'body model parameter {name} (SI: kg, N*s/m, N/m; paper Table 1)',
+                        _body_check(name),
+                    )
+                    for name, value in defaults.items()
+                ),
+            ],
+            **kwargs,
+        )
         from bcg_msgs.msg import ForceChunk, LimbBcgChunk
+
         self._body = BodyParams.from_mapping({k: self.param(k) for k in defaults})
         self._filter: StreamingBodyFilter | None = None
         self._input = ChunkInput(self.counters, 'force')
-        self._next_out = 0           # stream index of the next output sample
+        self._next_out = 0  # stream index of the next output sample
         self._frame = ''
         self._pub = self.create_publisher(LimbBcgChunk, self.param('output_topic'), self.qos())
         # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
-        self.create_subscription(ForceChunk, self.param('input_topic'), self._on_raw,
-                                 self.qos(), raw=True)
+        self.create_subscription(
+            ForceChunk, self.param('input_topic'), self._on_raw, self.qos(), raw=True
+        )
         self._empty = {k: np.empty(0) for k in bm.chunk_signal_names(bm.LIMB_BCG_CHUNK)}
 
     def _on_raw(self, data: bytes) -> None:
@@ -86,7 +100,7 @@ class BodyNode(BcgNode):
 
     def _on_force(self, msg: Any) -> None:
         """One force chunk (a message of either flavour or a decoded Chunk)."""
-        before = (self._input.origin_ns, self._input.sample_rate)   # the stream so far
+        before = (self._input.origin_ns, self._input.sample_rate)  # the stream so far
         first, arrays, event = self._input.accept(msg)
         fs = float(msg.sample_rate)
         self._frame = msg.header.frame_id
@@ -95,9 +109,16 @@ class BodyNode(BcgNode):
         if event == 'end':
             if self._filter is not None:
                 self._publish(self._filter.flush())
-            self._pub.publish(chunk_bytes(
-                bm.LIMB_BCG_CHUNK, stamp_ns=bm.stamp_to_ns(msg.header.stamp), sample_rate=fs,
-                first_sample_index=first, frame_id=self._frame, **self._empty))
+            self._pub.publish(
+                chunk_bytes(
+                    bm.LIMB_BCG_CHUNK,
+                    stamp_ns=bm.stamp_to_ns(msg.header.stamp),
+                    sample_rate=fs,
+                    first_sample_index=first,
+                    frame_id=self._frame,
+                    **self._empty,
+                )
+            )
             return
         if self._filter is None:
             self._filter = StreamingBodyFilter(fs, self._body)
@@ -110,14 +131,15 @@ class BodyNode(BcgNode):
             self._publish(self._filter.set_sample_rate(fs), before)
         try:
             out = self._filter.process(arrays['force'])
-        except ValueError as exc:          # non-finite force: say so, keep running
+        except ValueError as exc:  # non-finite force: say so, keep running
             self.counters['rejected_chunks'] += 1
             self.get_logger().error(f'chunk at {first} rejected: {exc}')
             return
         self._publish(out)
 
-    def _publish(self, out: StreamOutput,
-                 stream: tuple[int | None, float | None] | None = None) -> None:
+    def _publish(
+        self, out: StreamOutput, stream: tuple[int | None, float | None] | None = None
+    ) -> None:
         """Publish filter output; ``stream`` = (origin stamp, rate) of the samples when they
         belong to the stream before a restart or rate change (default: the current one)."""
         if len(out) == 0:
@@ -129,10 +151,18 @@ class BodyNode(BcgNode):
             stamp = self._input.stamp_ns(first)
         else:
             stamp = stream[0] + round(first / (stream[1] or out.fs) * 1e9)
-        self._pub.publish(chunk_bytes(
-            bm.LIMB_BCG_CHUNK, stamp_ns=stamp, sample_rate=out.fs,
-            first_sample_index=first, frame_id=self._frame, scale_displacement=out.x5,
-            wrist_displacement=out.x2, wrist_acceleration=out.a2))
+        self._pub.publish(
+            chunk_bytes(
+                bm.LIMB_BCG_CHUNK,
+                stamp_ns=stamp,
+                sample_rate=out.fs,
+                first_sample_index=first,
+                frame_id=self._frame,
+                scale_displacement=out.x5,
+                wrist_displacement=out.x2,
+                wrist_acceleration=out.a2,
+            )
+        )
 
     def finish(self) -> None:
         """Publish what the filter still holds (the node is stopping)."""
@@ -142,6 +172,7 @@ class BodyNode(BcgNode):
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bcg_nodes.nodes.runner import run_node
+
     return run_node(BodyNode, argv)
 
 

@@ -26,30 +26,46 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['BcgNode', 'ChunkInput', 'Param', 'chunk_bytes', 'chunk_message', 'finite_positive',
-           'one_of', 'non_negative']
+__all__ = [
+    'BcgNode',
+    'ChunkInput',
+    'Param',
+    'chunk_bytes',
+    'chunk_message',
+    'finite_positive',
+    'one_of',
+    'non_negative',
+]
 
 Check = Callable[[Any], 'str | None']
 
 
 def finite_positive(value: Any) -> str | None:
     """A check: the value must be a finite number > 0."""
-    return None if isinstance(value, (int, float)) and math.isfinite(value) and value > 0 \
+    return (
+        None
+        if isinstance(value, (int, float)) and math.isfinite(value) and value > 0
         else f'must be a finite number > 0, got {value!r}'
+    )
 
 
 def non_negative(value: Any) -> str | None:
     """A check: the value must be a finite number >= 0."""
-    return None if isinstance(value, (int, float)) and math.isfinite(value) and value >= 0 \
+    return (
+        None
+        if isinstance(value, (int, float)) and math.isfinite(value) and value >= 0
         else f'must be a finite number >= 0, got {value!r}'
+    )
 
 
 def one_of(*allowed: str) -> Check:
     """A check: the value must be one of ``allowed``."""
+
     def check(value: Any) -> str | None:
         return None if value in allowed else f'must be one of {", ".join(allowed)}, got {value!r}'
+
     return check
 
 
@@ -65,12 +81,21 @@ class Param:
 
 
 _COMMON = (
-    Param('qos_reliability', 'reliable', 'QoS reliability of data topics: reliable or '
-          'best_effort (a best-effort publisher reaches no reliable subscriber)',
-          one_of('reliable', 'best_effort'), read_only=True),
-    Param('qos_depth', 1000, 'QoS history depth of data topics (messages)',
-          lambda v: None if isinstance(v, int) and v > 0 else f'must be an integer > 0, got {v!r}',
-          read_only=True),
+    Param(
+        'qos_reliability',
+        'reliable',
+        'QoS reliability of data topics: reliable or '
+        'best_effort (a best-effort publisher reaches no reliable subscriber)',
+        one_of('reliable', 'best_effort'),
+        read_only=True,
+    ),
+    Param(
+        'qos_depth',
+        1000,
+        'QoS history depth of data topics (messages)',
+        lambda v: None if isinstance(v, int) and v > 0 else f'must be an integer > 0, got {v!r}',
+        read_only=True,
+    ),
 )
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -99,8 +124,11 @@ class BcgNode(Node):
         super().__init__(name, **kwargs)
         self._param_specs = {p.name: p for p in (*_COMMON, *params)}
         for p in self._param_specs.values():
-            self.declare_parameter(p.name, p.default, ParameterDescriptor(
-                description=p.description, read_only=p.read_only))
+            self.declare_parameter(
+                p.name,
+                p.default,
+                ParameterDescriptor(description=p.description, read_only=p.read_only),
+            )
             reason = self._reason(p, self.get_parameter(p.name).value)
             if reason:
                 raise ValueError(f'{name}: parameter {p.name} {reason}')
@@ -109,8 +137,9 @@ class BcgNode(Node):
         self.counters: Counter[str] = Counter()
         self.health: tuple[int, str] = (OK, 'ok')
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics,
-                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._diag_timer = self.create_timer(
+            1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     # -- parameters -----------------------------------------------------------------------
 
@@ -138,8 +167,7 @@ class BcgNode(Node):
             if reason:
                 self.counters['parameter_updates_refused'] += 1
                 self.get_logger().warning(f'refused {param.name} = {param.value!r}: {reason}')
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} {reason}')
+                return SetParametersResult(successful=False, reason=f'{param.name} {reason}')
         return SetParametersResult(successful=True)
 
     def _accepted(self, params: list[Parameter]) -> None:
@@ -153,10 +181,13 @@ class BcgNode(Node):
     def qos(self) -> QoSProfile:
         """The data-topic QoS from ``qos_reliability`` and ``qos_depth``."""
         return QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=self.param('qos_depth'),
-            reliability=ReliabilityPolicy.RELIABLE if self.param('qos_reliability') ==
-            'reliable' else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.VOLATILE)
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.param('qos_depth'),
+            reliability=ReliabilityPolicy.RELIABLE
+            if self.param('qos_reliability') == 'reliable'
+            else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
 
     # -- diagnostics ----------------------------------------------------------------------
 
@@ -173,9 +204,11 @@ class BcgNode(Node):
         level, message = self.health
         status = DiagnosticStatus(
             level=bytes([level]) if isinstance(level, int) else level,
-            name=f'limb_bcg: {self.get_fully_qualified_name()}', message=message,
+            name=f'limb_bcg: {self.get_fully_qualified_name()}',
+            message=message,
             hardware_id=self.get_fully_qualified_name(),
-            values=[KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()])
+            values=[KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()],
+        )
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(msg)
@@ -200,7 +233,7 @@ class ChunkInput:
         self.counters, self.prefix = counters, prefix
         self.next_index: int | None = None
         self.sample_rate: float | None = None
-        self.origin_ns: int | None = None   # stamp of stream index 0 (from the first chunk)
+        self.origin_ns: int | None = None  # stamp of stream index 0 (from the first chunk)
 
     def accept(self, msg: Any) -> tuple[int, dict[str, Any], str]:
         """Returns ``(first_index, arrays, event)``; event is '', 'gap', 'rate', 'restart',
@@ -209,6 +242,7 @@ class ChunkInput:
         ``msg`` is a chunk message of either flavour or a :class:`bcg_msgs_py.Chunk`
         (decoded from a raw subscription's bytes)."""
         import bcg_msgs_py as bm
+
         first, rate = int(msg.first_sample_index), float(msg.sample_rate)
         arrays = bm.chunk_arrays(msg)
         n = len(next(iter(arrays.values())))
@@ -263,20 +297,49 @@ def _stamp_ns(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def chunk_bytes(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
-                frame_id: str = '', **arrays: Any) -> bytes:
+def chunk_bytes(
+    msgtype: str,
+    *,
+    stamp_ns: int,
+    sample_rate: float,
+    first_sample_index: int,
+    frame_id: str = '',
+    **arrays: Any,
+) -> bytes:
     """The CDR bytes of a chunk message from numpy arrays (what the nodes publish: rclpy
     takes ``bytes`` and skips building a message; equal to :func:`chunk_message`'s message
     serialized)."""
     import bcg_msgs_py as bm
-    return bm.chunk_to_cdr(msgtype, stamp_ns=max(0, stamp_ns), sample_rate=sample_rate,
-                           first_sample_index=first_sample_index, frame_id=frame_id, **arrays)
+
+    return bm.chunk_to_cdr(
+        msgtype,
+        stamp_ns=max(0, stamp_ns),
+        sample_rate=sample_rate,
+        first_sample_index=first_sample_index,
+        frame_id=frame_id,
+        **arrays,
+    )
 
 
-def chunk_message(msgtype: str, *, stamp_ns: int, sample_rate: float, first_sample_index: int,
-                  frame_id: str = '', **arrays: Any) -> Any:
+def chunk_message(
+    msgtype: str,
+    *,
+    stamp_ns: int,
+    sample_rate: float,
+    first_sample_index: int,
+    frame_id: str = '',
+    **arrays: Any,
+) -> Any:
     """An rclpy chunk message from numpy arrays (validated by bcg_msgs_py.make_chunk)."""
     import bcg_msgs_py as bm
-    return bm.to_rclpy(bm.make_chunk(msgtype, stamp_ns=max(0, stamp_ns), sample_rate=sample_rate,
-                                     first_sample_index=first_sample_index, frame_id=frame_id,
-                                     **arrays))
+
+    return bm.to_rclpy(
+        bm.make_chunk(
+            msgtype,
+            stamp_ns=max(0, stamp_ns),
+            sample_rate=sample_rate,
+            first_sample_index=first_sample_index,
+            frame_id=frame_id,
+            **arrays,
+        )
+    )

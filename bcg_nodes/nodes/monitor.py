@@ -78,16 +78,19 @@ DISCOVERY_PERIOD_S = 0.5
 
 # the bag-convention topic names and their types (bcg_nodes.bags)
 _CONVENTION = {
-    bags.PRESSURE: bm.PRESSURE_CHUNK, bags.FORCE: bm.FORCE_CHUNK,
-    bags.FORCE_ASCENDING: bm.FORCE_CHUNK, bags.FORCE_DESCENDING: bm.FORCE_CHUNK,
-    bags.LIMB: bm.LIMB_BCG_CHUNK, bags.BEATS: bm.BEAT_FEATURES, DIAGNOSTICS: DIAGNOSTIC_ARRAY,
+    bags.PRESSURE: bm.PRESSURE_CHUNK,
+    bags.FORCE: bm.FORCE_CHUNK,
+    bags.FORCE_ASCENDING: bm.FORCE_CHUNK,
+    bags.FORCE_DESCENDING: bm.FORCE_CHUNK,
+    bags.LIMB: bm.LIMB_BCG_CHUNK,
+    bags.BEATS: bm.BEAT_FEATURES,
+    DIAGNOSTICS: DIAGNOSTIC_ARRAY,
 }
 _CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
 
 
 def _topic_list(value: Any) -> str | None:
-    if isinstance(value, list) and value and all(isinstance(v, str) and v.strip()
-                                                 for v in value):
+    if isinstance(value, list) and value and all(isinstance(v, str) and v.strip() for v in value):
         return None
     return f"must be a non-empty list of topic names or '*', got {value!r}"
 
@@ -115,14 +118,25 @@ class MonitorNode(BcgNode):
     """
 
     def __init__(self, *, output: TextIO | None = None, **kwargs: Any) -> None:
-        super().__init__('monitor', (
-            Param('topics', ['*'], "topics to watch; '*' = every topic of a bcg_msgs type "
-                  'in the graph, and /diagnostics', _topic_list, read_only=True),
-            Param('window_s', 5.0, 'sliding window of rates and latencies (s)',
-                  finite_positive),
-            Param('refresh_s', 1.0, 'display period (s, steady time)', finite_positive),
-            Param('json', False, 'print one JSON line per refresh instead of the table'),
-        ), **kwargs)
+        super().__init__(
+            'monitor',
+            (
+                Param(
+                    'topics',
+                    ['*'],
+                    "topics to watch; '*' = every topic of a bcg_msgs type "
+                    'in the graph, and /diagnostics',
+                    _topic_list,
+                    read_only=True,
+                ),
+                Param(
+                    'window_s', 5.0, 'sliding window of rates and latencies (s)', finite_positive
+                ),
+                Param('refresh_s', 1.0, 'display period (s, steady time)', finite_positive),
+                Param('json', False, 'print one JSON line per refresh instead of the table'),
+            ),
+            **kwargs,
+        )
         self._output = output
         self._tty = bool(output is not None and getattr(output, 'isatty', lambda: False)())
         self._first_frame = True
@@ -140,10 +154,8 @@ class MonitorNode(BcgNode):
             if msgtype:
                 self._watch(topic, msgtype)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self.discover,
-                                                  clock=steady)
-        self._refresh_timer = self.create_timer(self.param('refresh_s'), self.refresh,
-                                                clock=steady)
+        self._discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
+        self._refresh_timer = self.create_timer(self.param('refresh_s'), self.refresh, clock=steady)
         self.discover()
 
     # -- subscriptions ---------------------------------------------------------------------
@@ -152,8 +164,11 @@ class MonitorNode(BcgNode):
         """Subscribe to new matching topics; move topics with best-effort publishers to BE."""
         for topic, types in self.get_topic_names_and_types():
             if self._auto and topic not in self._explicit:
-                wanted = [t for t in types if t in bm.MSG_TYPES
-                          or (topic == DIAGNOSTICS and t == DIAGNOSTIC_ARRAY)]
+                wanted = [
+                    t
+                    for t in types
+                    if t in bm.MSG_TYPES or (topic == DIAGNOSTICS and t == DIAGNOSTIC_ARRAY)
+                ]
             elif topic in self._explicit:
                 wanted = [t for t in types if t in self._store.types]
             else:
@@ -187,8 +202,9 @@ class MonitorNode(BcgNode):
         stats = self.monitor.topics.get(topic)
         if stats is not None and stats.msgtype != msgtype:
             self._skipped.add((topic, msgtype))
-            self.get_logger().warning(f'not watching {topic} as {msgtype}: already '
-                                      f'watched as {stats.msgtype}')
+            self.get_logger().warning(
+                f'not watching {topic} as {msgtype}: already watched as {stats.msgtype}'
+            )
             return
         profile: QoSProfile = self.qos()
         if qos_name == 'best_effort':
@@ -196,8 +212,12 @@ class MonitorNode(BcgNode):
         if current:
             self.destroy_subscription(current[0])
         sub = self.create_subscription(
-            cls, topic, lambda data, t=topic, m=msgtype: self._on_message(t, m, data),
-            profile, raw=True)
+            cls,
+            topic,
+            lambda data, t=topic, m=msgtype: self._on_message(t, m, data),
+            profile,
+            raw=True,
+        )
         self._subs[topic] = (sub, qos_name)
         self.monitor.watch(topic, msgtype, chunks=msgtype in bm.CHUNK_TYPES, qos=qos_name)
         self.counters['subscriptions'] += 1
@@ -210,16 +230,22 @@ class MonitorNode(BcgNode):
             msg = self._store.deserialize_cdr(data, msgtype)
         except Exception as exc:  # noqa: BLE001 - a bad message must not stop the monitor
             self.counters['messages_undecodable'] += 1
-            self.get_logger().warning(f'{topic}: cannot decode {msgtype}: {exc}',
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                f'{topic}: cannot decode {msgtype}: {exc}', throttle_duration_sec=5.0
+            )
             return
         header = getattr(msg, 'header', None)
         stamp = bm.stamp_to_ns(header.stamp) if hasattr(header, 'stamp') else None
         if msgtype in bm.CHUNK_TYPES:
-            self.monitor.add(topic, now, stamp_ns=stamp, nbytes=len(data),
-                             first_sample_index=msg.first_sample_index,
-                             samples=len(getattr(msg, bm.chunk_signal_names(msgtype)[0])),
-                             sample_rate=msg.sample_rate)
+            self.monitor.add(
+                topic,
+                now,
+                stamp_ns=stamp,
+                nbytes=len(data),
+                first_sample_index=msg.first_sample_index,
+                samples=len(getattr(msg, bm.chunk_signal_names(msgtype)[0])),
+                sample_rate=msg.sample_rate,
+            )
             return
         self.monitor.add(topic, now, stamp_ns=stamp, nbytes=len(data))
         if msgtype == bm.BEAT_FEATURES:
@@ -232,8 +258,10 @@ class MonitorNode(BcgNode):
     def snapshot(self) -> dict[str, Any]:
         """The current statistics as plain data (see :meth:`GraphMonitor.snapshot`), now on
         the node clock; ``node`` names this node."""
-        return {'node': self.get_fully_qualified_name(),
-                **self.monitor.snapshot(self.get_clock().now().nanoseconds)}
+        return {
+            'node': self.get_fully_qualified_name(),
+            **self.monitor.snapshot(self.get_clock().now().nanoseconds),
+        }
 
     def refresh(self) -> None:
         """Write one refresh to ``output`` (nothing when it is None)."""
@@ -243,8 +271,12 @@ class MonitorNode(BcgNode):
         if self.param('json'):
             text = to_json_line(snap) + '\n'
         elif self._tty:
-            text = (_CLEAR if self._first_frame else '') + _HOME + ''.join(
-                line + _EOL + '\n' for line in format_table(snap).split('\n')) + _EOS
+            text = (
+                (_CLEAR if self._first_frame else '')
+                + _HOME
+                + ''.join(line + _EOL + '\n' for line in format_table(snap).split('\n'))
+                + _EOS
+            )
             self._first_frame = False
         else:
             text = format_table(snap) + '\n\n'
@@ -260,8 +292,10 @@ class MonitorNode(BcgNode):
         if 'refresh_s' in changed:
             self.destroy_timer(self._refresh_timer)
             self._refresh_timer = self.create_timer(
-                float(changed['refresh_s']), self.refresh,
-                clock=Clock(clock_type=ClockType.STEADY_TIME))
+                float(changed['refresh_s']),
+                self.refresh,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
 
     def diagnostic_values(self) -> dict[str, str]:
         """The counters and the number of watched topics."""
@@ -276,23 +310,28 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     Ctrl-C (or SIGTERM, or a closed stdout); 2 for wrong usage or a bad parameter value.
     """
     from bcg_nodes.cli import ensure_local_discovery
+
     ensure_local_discovery()
     args = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
         prog='python -m bcg_nodes.nodes.monitor',
         description='Live view of the limb-bcg topics: rates, latency, gaps, last beat, '
-                    'node statuses.',
-        epilog="ROS arguments follow --ros-args, e.g. -p window_s:=10.0 "
-               "-p topics:=\"['/bp/aortic']\" -p qos_reliability:=best_effort")
-    parser.add_argument('--json', action='store_true',
-                        help='one JSON line per refresh (same as -p json:=true)')
+        'node statuses.',
+        epilog='ROS arguments follow --ros-args, e.g. -p window_s:=10.0 '
+        '-p topics:="[\'/bp/aortic\']" -p qos_reliability:=best_effort',
+    )
+    parser.add_argument(
+        '--json', action='store_true', help='one JSON line per refresh (same as -p json:=true)'
+    )
     opts = parser.parse_args(remove_ros_args(args))
     rclpy.init(args=args)
     node = None
     executor = SingleThreadedExecutor()
     try:
-        node = MonitorNode(output=sys.stdout, parameter_overrides=[Parameter('json', value=True)]
-                           if opts.json else None)
+        node = MonitorNode(
+            output=sys.stdout,
+            parameter_overrides=[Parameter('json', value=True)] if opts.json else None,
+        )
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -60,10 +60,16 @@ class _Chunk:
 
     __slots__ = ('first', 'stamp_ns', 'rate', 'frame', 'arrays')
 
-    def __init__(self, first: int, stamp_ns: int, rate: float, frame: str,
-                 arrays: dict[str, np.ndarray]) -> None:
-        self.first, self.stamp_ns, self.rate, self.frame, self.arrays = \
-            first, stamp_ns, rate, frame, arrays
+    def __init__(
+        self, first: int, stamp_ns: int, rate: float, frame: str, arrays: dict[str, np.ndarray]
+    ) -> None:
+        self.first, self.stamp_ns, self.rate, self.frame, self.arrays = (
+            first,
+            stamp_ns,
+            rate,
+            frame,
+            arrays,
+        )
 
     @property
     def n(self) -> int:
@@ -78,20 +84,23 @@ def rechunk(chunks: Iterator[_Chunk], size: int) -> Iterator[_Chunk]:
     pending: _Chunk | None = None
     for c in chunks:
         if pending is not None and (c.first != pending.first + pending.n or c.rate != pending.rate):
-            yield pending                       # a gap or a rate change: keep it visible
+            yield pending  # a gap or a rate change: keep it visible
             pending = None
         if pending is None:
             pending = _Chunk(c.first, c.stamp_ns, c.rate, c.frame, c.arrays)
         else:
-            pending.arrays = {k: np.concatenate([pending.arrays[k], c.arrays[k]])
-                              for k in _SIGNALS}
+            pending.arrays = {k: np.concatenate([pending.arrays[k], c.arrays[k]]) for k in _SIGNALS}
         while pending.n >= size:
             head = {k: v[:size] for k, v in pending.arrays.items()}
             yield _Chunk(pending.first, pending.stamp_ns, pending.rate, pending.frame, head)
             rest = {k: v[size:] for k, v in pending.arrays.items()}
-            pending = _Chunk(pending.first + size, pending.stamp_ns + round(size / pending.rate
-                                                                             * 1e9),
-                             pending.rate, pending.frame, rest)
+            pending = _Chunk(
+                pending.first + size,
+                pending.stamp_ns + round(size / pending.rate * 1e9),
+                pending.rate,
+                pending.frame,
+                rest,
+            )
     if pending is not None and pending.n:
         yield pending
 
@@ -100,75 +109,129 @@ def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
     """The PressureChunk messages of ``topic`` in a bag, in log-time order, decoded straight
     from their CDR bytes (lazily: one message at a time)."""
     from bcg_msgs_py.bag import BagError, read_raw
+
     for log_time, data in read_raw(path, topic):
         try:
             yield bm.chunk_from_cdr(bm.PRESSURE_CHUNK, data)
-        except Exception as exc:   # a corrupt message: say which
-            raise BagError(f'{path}: message on {topic} at {log_time} ns does not decode '
-                           f'as {bm.PRESSURE_CHUNK}: {exc}') from exc
+        except Exception as exc:  # a corrupt message: say which
+            raise BagError(
+                f'{path}: message on {topic} at {log_time} ns does not decode '
+                f'as {bm.PRESSURE_CHUNK}: {exc}'
+            ) from exc
 
 
 class PlaybackNode(BcgNode):
     """Thin adapter: bag -> re-chunked, timed PressureChunk messages (+ /clock)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('bp_playback', [
-            Param('bag', '', 'BP bag to play: rosbag2 directory or .mcap file',
-                  lambda v: None if v else 'must name a bag (rosbag2 directory or .mcap)',
-                  read_only=True),
-            Param('topic', '', 'PressureChunk topic in the bag (default: the only one)',
-                  read_only=True),
-            Param('output_topic', '/bp/aortic', 'topic to publish on', read_only=True),
-            Param('rate', 1.0, 'playback rate: 1.0 real time, 0 = as fast as the graph consumes',
-                  non_negative),
-            Param('loop', False, 'play again from the start at the end'),
-            Param('start_offset_s', 0.0, 'skip this much of the bag start (s)', non_negative,
-                  read_only=True),
-            Param('chunk_size', 0, 'samples per published chunk (0 = as recorded)',
-                  lambda v: None if v >= 0 else f'must be >= 0, got {v}', read_only=True),
-            Param('publish_clock', True, 'publish /clock at the data time'),
-            Param('pace_topics', [''], 'rate 0: chunk topics whose sample indices pace playback',
-                  read_only=True),
-            Param('wait_for_subscribers', 0, 'do not start before the output topic has this '
-                  'many subscribers (volatile topics lose what is sent before they connect)',
-                  lambda v: None if v >= 0 else f'must be >= 0, got {v}'),
-            Param('start_settle_s', START_SETTLE_S, 'with wait_for_subscribers and a '
-                  'subscriber in another process: start this long (s) after they are '
-                  'connected, so the graph between processes is connected too', non_negative),
-            Param('max_ahead_s', 5.0, 'rate 0: most data (s) published ahead of the pace topics',
-                  lambda v: None if v > 0 else f'must be > 0, got {v}'),
-        ], **kwargs)
+        super().__init__(
+            'bp_playback',
+            [
+                Param(
+                    'bag',
+                    '',
+                    'BP bag to play: rosbag2 directory or .mcap file',
+                    lambda v: None if v else 'must name a bag (rosbag2 directory or .mcap)',
+                    read_only=True,
+                ),
+                Param(
+                    'topic',
+                    '',
+                    'PressureChunk topic in the bag (default: the only one)',
+                    read_only=True,
+                ),
+                Param('output_topic', '/bp/aortic', 'topic to publish on', read_only=True),
+                Param(
+                    'rate',
+                    1.0,
+                    'playback rate: 1.0 real time, 0 = as fast as the graph consumes',
+                    non_negative,
+                ),
+                Param('loop', False, 'play again from the start at the end'),
+                Param(
+                    'start_offset_s',
+                    0.0,
+                    'skip this much of the bag start (s)',
+                    non_negative,
+                    read_only=True,
+                ),
+                Param(
+                    'chunk_size',
+                    0,
+                    'samples per published chunk (0 = as recorded)',
+                    lambda v: None if v >= 0 else f'must be >= 0, got {v}',
+                    read_only=True,
+                ),
+                Param('publish_clock', True, 'publish /clock at the data time'),
+                Param(
+                    'pace_topics',
+                    [''],
+                    'rate 0: chunk topics whose sample indices pace playback',
+                    read_only=True,
+                ),
+                Param(
+                    'wait_for_subscribers',
+                    0,
+                    'do not start before the output topic has this '
+                    'many subscribers (volatile topics lose what is sent before they connect)',
+                    lambda v: None if v >= 0 else f'must be >= 0, got {v}',
+                ),
+                Param(
+                    'start_settle_s',
+                    START_SETTLE_S,
+                    'with wait_for_subscribers and a '
+                    'subscriber in another process: start this long (s) after they are '
+                    'connected, so the graph between processes is connected too',
+                    non_negative,
+                ),
+                Param(
+                    'max_ahead_s',
+                    5.0,
+                    'rate 0: most data (s) published ahead of the pace topics',
+                    lambda v: None if v > 0 else f'must be > 0, got {v}',
+                ),
+            ],
+            **kwargs,
+        )
         from bcg_msgs.msg import PressureChunk
         from rosgraph_msgs.msg import Clock
+
         self._path = self.param('bag')
         self._topic = self.param('topic') or None
-        info = bm.bag_info(self._path)          # fails here, clearly, for a bad bag
-        wanted = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK and
-                  (self._topic is None or t.topic == self._topic)]
+        info = bm.bag_info(self._path)  # fails here, clearly, for a bad bag
+        wanted = [
+            t
+            for t in info.topics
+            if t.msgtype == bm.PRESSURE_CHUNK and (self._topic is None or t.topic == self._topic)
+        ]
         if not wanted:
-            raise ValueError(f'{self._path} has no PressureChunk topic'
-                             f'{" " + self._topic if self._topic else ""}; it holds: '
-                             f'{", ".join(t.topic for t in info.topics) or "nothing"}')
+            raise ValueError(
+                f'{self._path} has no PressureChunk topic'
+                f'{" " + self._topic if self._topic else ""}; it holds: '
+                f'{", ".join(t.topic for t in info.topics) or "nothing"}'
+            )
         if self._topic is None and len(wanted) > 1:
-            raise ValueError(f'{self._path} holds several PressureChunk topics '
-                             f'({", ".join(t.topic for t in wanted)}); set the topic parameter')
+            raise ValueError(
+                f'{self._path} holds several PressureChunk topics '
+                f'({", ".join(t.topic for t in wanted)}); set the topic parameter'
+            )
         self._topic = wanted[0].topic
         self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
         self._clock_pub = self.create_publisher(Clock, '/clock', 10)
         self._Clock = Clock
-        self._pace: dict[str, int] = {}       # samples seen on each pace topic
-        self._forgiven = 0                    # samples the graph dropped (see _may_publish)
+        self._pace: dict[str, int] = {}  # samples seen on each pace topic
+        self._forgiven = 0  # samples the graph dropped (see _may_publish)
         self._pace_subs: dict[str, Any] = {}
         self._index_offset = 0
         self._stamp_offset = 0
         self._passes = 0
         self._source = self._open()
         self._next: _Chunk | None = next(self._source, None)
-        self._t0: tuple[float, int] | None = None       # (wall s, data ns) at the start
+        self._t0: tuple[float, int] | None = None  # (wall s, data ns) at the start
         self.finished = False
         self.done = False
         self._settings()
-        self._settle_until: float | None = None     # start time once subscribers are there
+        self._settle_until: float | None = None  # start time once subscribers are there
         self._timer = self.create_timer(0.001, self._tick)
 
     def _settings(self) -> None:
@@ -203,8 +266,14 @@ class PlaybackNode(BcgNode):
                     arrays = {k: v[skip:] for k, v in arrays.items()}
                     stamp += round(skip / rate * 1e9)
                     first += skip
-                yield _Chunk(first + self._index_offset, stamp + self._stamp_offset, rate,
-                             m.header.frame_id, arrays)
+                yield _Chunk(
+                    first + self._index_offset,
+                    stamp + self._stamp_offset,
+                    rate,
+                    m.header.frame_id,
+                    arrays,
+                )
+
         return rechunk(raw(), self.param('chunk_size'))
 
     # -- pacing ---------------------------------------------------------------------------
@@ -217,25 +286,35 @@ class PlaybackNode(BcgNode):
             name = types[topic][0]
             pkg, _, cls = name.split('/')
             import importlib
+
             msg_class = getattr(importlib.import_module(f'{pkg}.msg'), cls)
             self._pace.setdefault(topic, -1)
             self._pace_subs[topic] = self.create_subscription(
-                msg_class, topic, lambda m, t=topic, k=name: self._on_pace(t, k, m), self.qos(),
-                raw=True)
+                msg_class,
+                topic,
+                lambda m, t=topic, k=name: self._on_pace(t, k, m),
+                self.qos(),
+                raw=True,
+            )
 
     def _on_pace(self, topic: str, msgtype: str, data: bytes) -> None:
         msg = bm.chunk_from_cdr(msgtype, data)
-        self._pace[topic] = self._pace.get(topic, 0) + len(msg)     # samples come out
+        self._pace[topic] = self._pace.get(topic, 0) + len(msg)  # samples come out
         self._pace_moved = time.monotonic()
 
     def _remote_subscribers(self) -> bool:
         """Whether a subscriber of the output is in another process (another DDS
         participant: the first 12 bytes of an endpoint GID name its participant)."""
         topic = self._pub.topic_name
-        own = {bytes(i.endpoint_gid)[:12] for i in self.get_publishers_info_by_topic(topic)
-               if i.node_name == self.get_name()}
-        return any(bytes(i.endpoint_gid)[:12] not in own
-                   for i in self.get_subscriptions_info_by_topic(topic))
+        own = {
+            bytes(i.endpoint_gid)[:12]
+            for i in self.get_publishers_info_by_topic(topic)
+            if i.node_name == self.get_name()
+        }
+        return any(
+            bytes(i.endpoint_gid)[:12] not in own
+            for i in self.get_subscriptions_info_by_topic(topic)
+        )
 
     def _may_publish(self, chunk: _Chunk) -> bool:
         rate = self._rate
@@ -271,13 +350,14 @@ class PlaybackNode(BcgNode):
         if self._t0 is None and self._wait_for:
             if self._settle_until is None:
                 self._settle_until = time.monotonic() + (
-                    self.param('start_settle_s') if self._remote_subscribers() else 0.0)
+                    self.param('start_settle_s') if self._remote_subscribers() else 0.0
+                )
             if time.monotonic() < self._settle_until:
                 return
         if self._t0 is None and self._next is not None:
             self._t0 = (time.monotonic(), self._next.stamp_ns)
             self._first_index = self._next.first
-            self._pace_moved = self._t0[0]     # a pacing stall counts from the start too
+            self._pace_moved = self._t0[0]  # a pacing stall counts from the start too
         budget = 1 if self._rate == 0 and not self._pace_list else 1000
         while self._next is not None and budget and self._may_publish(self._next):
             self._publish(self._next)
@@ -286,46 +366,68 @@ class PlaybackNode(BcgNode):
             if self._next is None and self._loop:
                 self._passes += 1
                 self._index_offset = (self._last.first + self._last.n) - self._bag_first
-                self._stamp_offset = self._last.stamp_ns + round(self._last.n / self._last.rate
-                                                                 * 1e9) - self._bag_stamp
+                self._stamp_offset = (
+                    self._last.stamp_ns
+                    + round(self._last.n / self._last.rate * 1e9)
+                    - self._bag_stamp
+                )
                 self._source = self._open()
                 self._next = next(self._source, None)
         if self._next is None and not self._loop:
             last = self._last
             end = last.first + last.n
-            self._pub.publish(chunk_bytes(
-                bm.PRESSURE_CHUNK, stamp_ns=last.stamp_ns + round(last.n / last.rate * 1e9),
-                sample_rate=last.rate, first_sample_index=end, frame_id=last.frame,
-                **{k: np.empty(0) for k in _SIGNALS}))
+            self._pub.publish(
+                chunk_bytes(
+                    bm.PRESSURE_CHUNK,
+                    stamp_ns=last.stamp_ns + round(last.n / last.rate * 1e9),
+                    sample_rate=last.rate,
+                    first_sample_index=end,
+                    frame_id=last.frame,
+                    **{k: np.empty(0) for k in _SIGNALS},
+                )
+            )
             self.finished = self.done = True
             self.set_health(self.health[0], 'finished')
 
     def _publish(self, c: _Chunk) -> None:
         if not hasattr(self, '_bag_first'):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
-        if self._publish_clock:     # rosgraph_msgs/Clock as CDR: header, sec, nanosec
-            self._clock_pub.publish(_CLOCK.pack(b'\x00\x01\x00\x00',
-                                                *divmod(c.stamp_ns, 1_000_000_000)))
-        self._pub.publish(chunk_bytes(bm.PRESSURE_CHUNK, stamp_ns=c.stamp_ns,
-                                      sample_rate=c.rate, first_sample_index=c.first,
-                                      frame_id=c.frame, **c.arrays))
+        if self._publish_clock:  # rosgraph_msgs/Clock as CDR: header, sec, nanosec
+            self._clock_pub.publish(
+                _CLOCK.pack(b'\x00\x01\x00\x00', *divmod(c.stamp_ns, 1_000_000_000))
+            )
+        self._pub.publish(
+            chunk_bytes(
+                bm.PRESSURE_CHUNK,
+                stamp_ns=c.stamp_ns,
+                sample_rate=c.rate,
+                first_sample_index=c.first,
+                frame_id=c.frame,
+                **c.arrays,
+            )
+        )
         self._last = c
         self.counters['chunks'] += 1
         self.counters['samples'] += c.n
 
     def destroy_node(self) -> None:
-        self._source.close()            # closes the bag reader
+        self._source.close()  # closes the bag reader
         super().destroy_node()
 
     def diagnostic_values(self) -> dict[str, str]:
         values = super().diagnostic_values()
-        values.update(bag=str(self._path), topic=str(self._topic), passes=str(self._passes),
-                      finished=str(self.finished).lower())
+        values.update(
+            bag=str(self._path),
+            topic=str(self._topic),
+            passes=str(self._passes),
+            finished=str(self.finished).lower(),
+        )
         return values
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bcg_nodes.nodes.runner import run_node
+
     return run_node(PlaybackNode, argv)
 
 

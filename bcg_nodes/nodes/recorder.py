@@ -50,20 +50,26 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                QosTime)
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 
 from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
-from bcg_nodes.nodes.common import OK, ERROR, BcgNode, Param, finite_positive
+from bcg_nodes.nodes.common import ERROR, OK, BcgNode, Param, finite_positive
 from bcg_nodes.recording import RecordingWriter
 
 __all__ = ['RecorderNode', 'main', 'record_main']
 
 NAME = 'recorder'
 DEFAULT_EXCLUDE = '/rosout|/parameter_events'
-_SHUTDOWN_GRACE_S = 0.5   # at most this long (s) to take messages already delivered on stop
-_QUIET_S = 0.1            # ... and stop early once nothing arrived for this long
+_SHUTDOWN_GRACE_S = 0.5  # at most this long (s) to take messages already delivered on stop
+_QUIET_S = 0.1  # ... and stop early once nothing arrived for this long
 
 
 def _regex(value: Any) -> str | None:
@@ -80,24 +86,52 @@ def _topic_names(value: Any) -> str | None:
 
 
 def _non_empty(value: Any) -> str | None:
-    return None if value.strip() else 'must name the bag directory to write (e.g. ' \
-        '-p output:=/tmp/run1)'
+    return (
+        None
+        if value.strip()
+        else 'must name the bag directory to write (e.g. -p output:=/tmp/run1)'
+    )
 
 
 PARAMS = (
-    Param('output', '', 'bag directory to write (required; must not exist unless overwrite)',
-          _non_empty, read_only=True),
-    Param('topics', [], 'topics to record (absolute names); with an empty regex too, empty '
-          'records every topic', _topic_names),
-    Param('regex', '', 'also record topics whose name matches this regular expression '
-          '(re.search)', _regex),
-    Param('exclude', DEFAULT_EXCLUDE, 'skip topics matching this regular expression, unless '
-          'listed in topics', _regex),
-    Param('discovery_period_s', 1.0, 'how often the graph is searched for new topics '
-          '(s, wall time)', finite_positive),
-    Param('flush_interval_s', 0.5, 'longest time a received message waits in memory before '
-          'it is on disk (s, wall time); a killed recorder loses at most ~1.5x this',
-          finite_positive),
+    Param(
+        'output',
+        '',
+        'bag directory to write (required; must not exist unless overwrite)',
+        _non_empty,
+        read_only=True,
+    ),
+    Param(
+        'topics',
+        [],
+        'topics to record (absolute names); with an empty regex too, empty records every topic',
+        _topic_names,
+    ),
+    Param(
+        'regex',
+        '',
+        'also record topics whose name matches this regular expression (re.search)',
+        _regex,
+    ),
+    Param(
+        'exclude',
+        DEFAULT_EXCLUDE,
+        'skip topics matching this regular expression, unless listed in topics',
+        _regex,
+    ),
+    Param(
+        'discovery_period_s',
+        1.0,
+        'how often the graph is searched for new topics (s, wall time)',
+        finite_positive,
+    ),
+    Param(
+        'flush_interval_s',
+        0.5,
+        'longest time a received message waits in memory before '
+        'it is on disk (s, wall time); a killed recorder loses at most ~1.5x this',
+        finite_positive,
+    ),
     Param('overwrite', False, 'replace an existing bag directory at output', read_only=True),
 )
 
@@ -116,25 +150,35 @@ def _enum(cls: Any, value: Any) -> Any:
 
 def _offered_qos(profile: QoSProfile) -> Qos:
     """An rclpy QoS profile as the rosbags ``Qos`` written into the bag."""
-    return Qos(_enum(QosHistory, profile.history), int(profile.depth),
-               _enum(QosReliability, profile.reliability),
-               _enum(QosDurability, profile.durability), _qos_time(profile.deadline),
-               _qos_time(profile.lifespan), _enum(QosLiveliness, profile.liveliness),
-               _qos_time(profile.liveliness_lease_duration),
-               bool(profile.avoid_ros_namespace_conventions))
+    return Qos(
+        _enum(QosHistory, profile.history),
+        int(profile.depth),
+        _enum(QosReliability, profile.reliability),
+        _enum(QosDurability, profile.durability),
+        _qos_time(profile.deadline),
+        _qos_time(profile.lifespan),
+        _enum(QosLiveliness, profile.liveliness),
+        _qos_time(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )
 
 
 def _subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
     """The QoS that hears every publisher: best effort, transient local only if all are."""
+
     def every(attr: str, value: Any) -> bool:
         return bool(offered) and all(getattr(p, attr) == value for p in offered)
 
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
         reliability=ReliabilityPolicy.BEST_EFFORT
-        if every('reliability', ReliabilityPolicy.BEST_EFFORT) else ReliabilityPolicy.RELIABLE,
+        if every('reliability', ReliabilityPolicy.BEST_EFFORT)
+        else ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL
-        if every('durability', DurabilityPolicy.TRANSIENT_LOCAL) else DurabilityPolicy.VOLATILE)
+        if every('durability', DurabilityPolicy.TRANSIENT_LOCAL)
+        else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _message_class(msgtype: str) -> type:
@@ -164,32 +208,38 @@ class RecorderNode(BcgNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NAME, PARAMS, **kwargs)
         try:
-            self._writer = RecordingWriter(self.param('output'),
-                                           flush_interval_s=self.param('flush_interval_s'),
-                                           overwrite=self.param('overwrite'))
-        except BagError as exc:   # a start-up problem, reported like a bad parameter
+            self._writer = RecordingWriter(
+                self.param('output'),
+                flush_interval_s=self.param('flush_interval_s'),
+                overwrite=self.param('overwrite'),
+            )
+        except BagError as exc:  # a start-up problem, reported like a bad parameter
             super().destroy_node()
             raise ValueError(f'{NAME}: {exc}') from exc
         self._subs: dict[str, Subscription] = {}
-        self._skipped: dict[str, str] = {}       # topic -> why it is not recorded (warned once)
+        self._skipped: dict[str, str] = {}  # topic -> why it is not recorded (warned once)
         self._error: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._discovery_timer = self.create_timer(self.param('discovery_period_s'),
-                                                  self.discover, clock=self._steady)
-        self._flush_timer = self.create_timer(self.param('flush_interval_s') / 2,
-                                              self._writer.maybe_flush, clock=self._steady)
+        self._discovery_timer = self.create_timer(
+            self.param('discovery_period_s'), self.discover, clock=self._steady
+        )
+        self._flush_timer = self.create_timer(
+            self.param('flush_interval_s') / 2, self._writer.maybe_flush, clock=self._steady
+        )
         self.set_health(OK, f'recording to {self._writer.path}')
         self.get_logger().info(f'recording to {self._writer.path}')
         self.discover()
 
     # rclpy infers BYTE_ARRAY from an empty-list default, which then refuses string lists:
     # declare `topics` as a typed string array and give it its empty default explicitly.
-    def declare_parameter(self, name: str, value: Any = None, descriptor: Any = None,
-                          ignore_override: bool = False) -> Parameter:
+    def declare_parameter(
+        self, name: str, value: Any = None, descriptor: Any = None, ignore_override: bool = False
+    ) -> Parameter:
         if name != 'topics':
             return super().declare_parameter(name, value, descriptor, ignore_override)
-        param = super().declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor,
-                                          ignore_override)
+        param = super().declare_parameter(
+            name, Parameter.Type.STRING_ARRAY, descriptor, ignore_override
+        )
         if param.value is None:
             self.set_parameters([Parameter(name, Parameter.Type.STRING_ARRAY, list(value))])
         return self.get_parameter(name)
@@ -238,7 +288,7 @@ class RecorderNode(BcgNode):
                 continue
             offered = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
             if not offered:
-                continue                      # no publisher yet: its QoS is not known
+                continue  # no publisher yet: its QoS is not known
             msgtype = types[0]
             reason = None
             if len(types) > 1:
@@ -258,10 +308,12 @@ class RecorderNode(BcgNode):
             self._writer.add_topic(topic, msgtype, [_offered_qos(q) for q in offered])
             qos = _subscription_qos(offered, self.param('qos_depth'))
             self._subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+                cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True
+            )
             self.get_logger().info(
                 f'recording {topic} ({msgtype}, {qos.reliability.name.lower()}, '
-                f'{qos.durability.name.lower()})')
+                f'{qos.durability.name.lower()})'
+            )
 
     def close(self) -> None:
         """Stop recording and complete the bag (summary, footer, metadata.yaml). Idempotent."""
@@ -272,8 +324,7 @@ class RecorderNode(BcgNode):
         self._subs.clear()
         self._writer.close()
         self.set_health(OK, f'closed {self._writer.path}')
-        self.get_logger().info(f'closed {self._writer.path}: '
-                               f'{self._writer.message_count} messages')
+        self.get_logger().info(f'closed {self._writer.path}: {self._writer.message_count} messages')
 
     def finish(self) -> None:
         """The project's end-of-run hook (``bcg node``, the harness): same as :meth:`close`."""
@@ -291,13 +342,15 @@ class RecorderNode(BcgNode):
             self._writer.flush_interval_s = changed['flush_interval_s']
             self._flush_timer.cancel()
             self.destroy_timer(self._flush_timer)
-            self._flush_timer = self.create_timer(changed['flush_interval_s'] / 2,
-                                                  self._writer.maybe_flush, clock=self._steady)
+            self._flush_timer = self.create_timer(
+                changed['flush_interval_s'] / 2, self._writer.maybe_flush, clock=self._steady
+            )
         if 'discovery_period_s' in changed:
             self._discovery_timer.cancel()
             self.destroy_timer(self._discovery_timer)
-            self._discovery_timer = self.create_timer(changed['discovery_period_s'],
-                                                      self.discover, clock=self._steady)
+            self._discovery_timer = self.create_timer(
+                changed['discovery_period_s'], self.discover, clock=self._steady
+            )
         if {'topics', 'regex', 'exclude'} & set(changed):
             for topic in [t for t in self._subs if not self.selected(t)]:
                 self.destroy_subscription(self._subs.pop(topic))
@@ -321,7 +374,7 @@ class RecorderNode(BcgNode):
             return
         try:
             self._writer.write(topic, data, self.get_clock().now().nanoseconds)
-        except OSError as exc:   # disk full, bag removed ...: report, keep the node alive
+        except OSError as exc:  # disk full, bag removed ...: report, keep the node alive
             self.counters['write_errors'] += 1
             if self._error is None:
                 self._error = f'cannot write to {self._writer.path}: {exc}'
@@ -356,11 +409,12 @@ def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
     context = Context()
     # our own handlers, not rclpy's: rclpy's SIGINT handler shuts the context down under the
     # executor; both signals must instead end the spin loop and close the bag
-    rclpy.init(args=list(args), context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=list(args), context=context, signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
-    handlers = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    handlers = {
+        sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     node: RecorderNode | None = None
     executor = SingleThreadedExecutor(context=context)
     try:
@@ -397,28 +451,52 @@ def main(argv: Sequence[str] | None = None) -> int:
 def record_main(argv: Sequence[str] | None = None) -> int:
     """``bcg record --out DIR [--topics T ...] [--regex R] ...``: record until Ctrl-C."""
     parser = argparse.ArgumentParser(
-        prog='bcg record', description='Record live topics into a crash-safe rosbag2 MCAP '
-        'bag until Ctrl-C / SIGTERM (a killed recording is recovered by bcg bag repair).')
+        prog='bcg record',
+        description='Record live topics into a crash-safe rosbag2 MCAP '
+        'bag until Ctrl-C / SIGTERM (a killed recording is recovered by bcg bag repair).',
+    )
     parser.add_argument('--out', required=True, help='bag directory to create')
-    parser.add_argument('--topics', nargs='+', default=[], metavar='TOPIC',
-                        help='record these topics (default: every topic)')
+    parser.add_argument(
+        '--topics',
+        nargs='+',
+        default=[],
+        metavar='TOPIC',
+        help='record these topics (default: every topic)',
+    )
     parser.add_argument('--regex', default='', help='also record topics matching this regex')
-    parser.add_argument('--exclude', default=DEFAULT_EXCLUDE,
-                        help=f'skip topics matching this regex (default {DEFAULT_EXCLUDE!r})')
+    parser.add_argument(
+        '--exclude',
+        default=DEFAULT_EXCLUDE,
+        help=f'skip topics matching this regex (default {DEFAULT_EXCLUDE!r})',
+    )
     parser.add_argument('--overwrite', action='store_true', help='replace an existing bag')
-    parser.add_argument('--flush-interval', type=float, default=0.5, metavar='S',
-                        help='longest time (s) a message waits in memory (default 0.5)')
-    parser.add_argument('--discovery-period', type=float, default=1.0, metavar='S',
-                        help='how often (s) to look for new topics (default 1.0)')
-    parser.add_argument('--use-sim-time', action='store_true',
-                        help='stamp messages with the /clock time')
+    parser.add_argument(
+        '--flush-interval',
+        type=float,
+        default=0.5,
+        metavar='S',
+        help='longest time (s) a message waits in memory (default 0.5)',
+    )
+    parser.add_argument(
+        '--discovery-period',
+        type=float,
+        default=1.0,
+        metavar='S',
+        help='how often (s) to look for new topics (default 1.0)',
+    )
+    parser.add_argument(
+        '--use-sim-time', action='store_true', help='stamp messages with the /clock time'
+    )
     args = parser.parse_args(argv)
-    overrides = [Parameter('output', value=args.out), Parameter('regex', value=args.regex),
-                 Parameter('exclude', value=args.exclude),
-                 Parameter('overwrite', value=args.overwrite),
-                 Parameter('flush_interval_s', value=args.flush_interval),
-                 Parameter('discovery_period_s', value=args.discovery_period),
-                 Parameter('use_sim_time', value=args.use_sim_time)]
+    overrides = [
+        Parameter('output', value=args.out),
+        Parameter('regex', value=args.regex),
+        Parameter('exclude', value=args.exclude),
+        Parameter('overwrite', value=args.overwrite),
+        Parameter('flush_interval_s', value=args.flush_interval),
+        Parameter('discovery_period_s', value=args.discovery_period),
+        Parameter('use_sim_time', value=args.use_sim_time),
+    ]
     if args.topics:
         overrides.append(Parameter('topics', value=list(args.topics)))
     return _run(['bcg'], overrides)

@@ -19,13 +19,16 @@ __all__ = ['run_node']
 def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int:
     """Create the node from ``make(context=...)`` with ``--ros-args`` from argv and spin it."""
     from bcg_nodes.cli import ensure_local_discovery
+
     ensure_local_discovery()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     args = list(sys.argv if argv is None else ['bcg-node', *argv])
     context = rclpy.Context()
-    rclpy.init(args=args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    rclpy.init(
+        args=args, context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
+    )
     stop = {'now': False}
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -52,7 +55,7 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
         finish = getattr(node, 'finish', None)
         if finish is not None:
             finish()
-            for _ in range(20):          # let the last messages go out
+            for _ in range(20):  # let the last messages go out
                 executor.spin_once(timeout_sec=0.01)
         executor.shutdown()
         node.destroy_node()

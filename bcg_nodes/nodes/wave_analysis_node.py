@@ -42,38 +42,54 @@ class WaveAnalysisNode(BcgNode):
     """Thin adapter: three chunk streams -> :class:`WaveAnalyzer` -> BeatFeatures."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('wave_analysis', [
-            Param('pressure_topic', '/bp/aortic', 'PressureChunk topic', read_only=True),
-            Param('limb_topic', '/bcg/limb', 'LimbBcgChunk topic', read_only=True),
-            Param('force_topic', '/bcg/force', 'ForceChunk topic', read_only=True),
-            Param('output_topic', '/bcg/beats', 'BeatFeatures topic', read_only=True),
-            Param('batch_s', 0.1, 'analyse once every stream has this much new data (s; 0: '
-                  'as soon as each has some); delays features by at most this', non_negative),
-        ], **kwargs)
+        super().__init__(
+            'wave_analysis',
+            [
+                Param('pressure_topic', '/bp/aortic', 'PressureChunk topic', read_only=True),
+                Param('limb_topic', '/bcg/limb', 'LimbBcgChunk topic', read_only=True),
+                Param('force_topic', '/bcg/force', 'ForceChunk topic', read_only=True),
+                Param('output_topic', '/bcg/beats', 'BeatFeatures topic', read_only=True),
+                Param(
+                    'batch_s',
+                    0.1,
+                    'analyse once every stream has this much new data (s; 0: '
+                    'as soon as each has some); delays features by at most this',
+                    non_negative,
+                ),
+            ],
+            **kwargs,
+        )
         from bcg_msgs.msg import BeatFeatures, ForceChunk, LimbBcgChunk, PressureChunk
+
         self._analyzer: WaveAnalyzer | None = None
-        self._inputs = {name: ChunkInput(self.counters, name)
-                        for name in ('pressure', 'limb', 'force')}
+        self._inputs = {
+            name: ChunkInput(self.counters, name) for name in ('pressure', 'limb', 'force')
+        }
         self._ended: set[str] = set()
-        self._stream_start_ns: int | None = None    # stamp of the stream's sample index 0
+        self._stream_start_ns: int | None = None  # stamp of the stream's sample index 0
         # chunks not yet analysed, per stream (contiguous: an event drains them first)
         self._pending: dict[str, list[tuple[int, dict[str, Any]]]] = {
-            name: [] for name in self._inputs}
+            name: [] for name in self._inputs
+        }
         self._pending_n = dict.fromkeys(self._inputs, 0)
-        self._batch_n = 1                            # samples (batch_s at the stream's rate)
-        self._hold_max = 2000                        # samples (2 s at the stream's rate)
+        self._batch_n = 1  # samples (batch_s at the stream's rate)
+        self._hold_max = 2000  # samples (2 s at the stream's rate)
         self._frame = ''
         qos = self.qos()
         self._pub = self.create_publisher(BeatFeatures, self.param('output_topic'), qos)
         # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
         for stream, cls, msgtype, topic in (
-                ('pressure', PressureChunk, bm.PRESSURE_CHUNK, 'pressure_topic'),
-                ('limb', LimbBcgChunk, bm.LIMB_BCG_CHUNK, 'limb_topic'),
-                ('force', ForceChunk, bm.FORCE_CHUNK, 'force_topic')):
+            ('pressure', PressureChunk, bm.PRESSURE_CHUNK, 'pressure_topic'),
+            ('limb', LimbBcgChunk, bm.LIMB_BCG_CHUNK, 'limb_topic'),
+            ('force', ForceChunk, bm.FORCE_CHUNK, 'force_topic'),
+        ):
             self.create_subscription(
-                cls, self.param(topic),
+                cls,
+                self.param(topic),
                 lambda data, s=stream, t=msgtype: self._on_chunk(s, bm.chunk_from_cdr(t, data)),
-                qos, raw=True)
+                qos,
+                raw=True,
+            )
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         if 'batch_s' in changed and self._analyzer is not None:
@@ -88,8 +104,8 @@ class WaveAnalysisNode(BcgNode):
         first, arrays, event = self._inputs[stream].accept(msg)
         if event == 'repeat':
             return
-        if event:                               # gap, rate, restart, end: what came before
-            self._publish(self._drain())        # it is analysed first
+        if event:  # gap, rate, restart, end: what came before
+            self._publish(self._drain())  # it is analysed first
         if event == 'end':
             self._ended.add(stream)
             if self._ended == set(self._inputs):
@@ -102,14 +118,14 @@ class WaveAnalysisNode(BcgNode):
         if stream == 'pressure':
             self._frame = msg.header.frame_id
         if stream == 'pressure' and (self._stream_start_ns is None or event == 'restart'):
-            self._stream_start_ns = self._inputs['pressure'].stamp_ns(0)   # time of index 0
+            self._stream_start_ns = self._inputs['pressure'].stamp_ns(0)  # time of index 0
         if self._analyzer is None or (event in ('rate', 'restart') and stream == 'pressure'):
             if self._analyzer is not None:
                 self._publish(self._analyzer.flush())
             self._analyzer = WaveAnalyzer(float(msg.sample_rate))
             self._set_batch(float(msg.sample_rate))
         if event == 'restart' and stream != 'pressure':
-            self._analyzer.restart_signal(stream)   # its old samples belong to the old stream
+            self._analyzer.restart_signal(stream)  # its old samples belong to the old stream
         self._pending[stream].append((first, arrays))
         self._pending_n[stream] += len(next(iter(arrays.values())))
         n = self._pending_n.values()
@@ -124,13 +140,18 @@ class WaveAnalysisNode(BcgNode):
             if not held:
                 continue
             first = held[0][0]
-            joined = {k: held[0][1][k] if len(held) == 1 else
-                      np.concatenate([arrays[k] for _, arrays in held]) for k in held[0][1]}
+            joined = {
+                k: held[0][1][k]
+                if len(held) == 1
+                else np.concatenate([arrays[k] for _, arrays in held])
+                for k in held[0][1]
+            }
             if stream == 'pressure':
                 beats += a.add_pressure(first, joined['p0_inlet'])
             elif stream == 'limb':
-                beats += a.add_limb(first, joined['scale_displacement'],
-                                    joined['wrist_acceleration'])
+                beats += a.add_limb(
+                    first, joined['scale_displacement'], joined['wrist_acceleration']
+                )
             else:
                 beats += a.add_force(first, joined['force'])
             held.clear()
@@ -138,7 +159,7 @@ class WaveAnalysisNode(BcgNode):
         return beats
 
     def _publish(self, beats: list[BeatRecord]) -> None:
-        if self._analyzer is not None:      # count the flagged spans, keep memory flat
+        if self._analyzer is not None:  # count the flagged spans, keep memory flat
             self.counters['flagged_spans'] += len(self._analyzer.spans)
             self._analyzer.spans.clear()
         origin = self._inputs['pressure'].stamp_ns(0)
@@ -147,11 +168,12 @@ class WaveAnalysisNode(BcgNode):
             self.counters['beats'] += 1
             self.counters['invalid_beats'] += not beat.valid
             stamp = max(0, origin + round(beat.onset_time * 1e9))
-            if origin != start:   # after a rate change the analyzer's clock restarted
+            if origin != start:  # after a rate change the analyzer's clock restarted
                 beat = dataclasses.replace(beat, onset_time=(stamp - start) / 1e9)
             # straight to CDR bytes (equal to serializing bm.to_message(...)), published raw
-            self._pub.publish(bm.record_to_cdr(bm.BEAT_FEATURES, beat, stamp_ns=stamp,
-                                               frame_id=self._frame))
+            self._pub.publish(
+                bm.record_to_cdr(bm.BEAT_FEATURES, beat, stamp_ns=stamp, frame_id=self._frame)
+            )
 
     def finish(self) -> None:
         """Publish the beats the analyzer can still finish (the node is stopping)."""
@@ -161,6 +183,7 @@ class WaveAnalysisNode(BcgNode):
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bcg_nodes.nodes.runner import run_node
+
     return run_node(WaveAnalysisNode, argv)
 
 

@@ -24,20 +24,36 @@ def generate_launch_description() -> LaunchDescription:
     record = LaunchConfiguration('record')
 
     def node(name: str, extra: dict | None = None, **kwargs) -> Node:
-        return Node(package='limb_bcg', executable=name, name=name, output='screen',
-                    parameters=[os.path.join(config, f'{name}.yaml'), extra or {}], **kwargs)
+        return Node(
+            package='limb_bcg',
+            executable=name,
+            name=name,
+            output='screen',
+            parameters=[os.path.join(config, f'{name}.yaml'), extra or {}],
+            **kwargs,
+        )
 
-    return LaunchDescription([
-        DeclareLaunchArgument('bag', description='BP bag to play (rosbag2 directory or .mcap)'),
-        DeclareLaunchArgument('rate', default_value='1.0', description='playback rate factor'),
-        DeclareLaunchArgument('record', default_value='', description='bag directory to '
-                              'record every topic into (empty: no recording)'),
-        SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE',
-                               os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')),
-        node('bp_playback', {'bag': bag, 'rate': rate}),
-        node('aorta'),
-        node('body'),
-        node('wave_analysis'),
-        node('recorder', {'output': record},
-             condition=IfCondition(PythonExpression(["'", record, "' != ''"]))),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument('bag', description='BP bag to play (rosbag2 directory or .mcap)'),
+            DeclareLaunchArgument('rate', default_value='1.0', description='playback rate factor'),
+            DeclareLaunchArgument(
+                'record',
+                default_value='',
+                description='bag directory to record every topic into (empty: no recording)',
+            ),
+            SetEnvironmentVariable(
+                'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'),
+            ),
+            node('bp_playback', {'bag': bag, 'rate': rate}),
+            node('aorta'),
+            node('body'),
+            node('wave_analysis'),
+            node(
+                'recorder',
+                {'output': record},
+                condition=IfCondition(PythonExpression(["'", record, "' != ''"])),
+            ),
+        ]
+    )
