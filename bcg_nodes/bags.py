@@ -29,21 +29,17 @@ import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
 from bcg_nodes.core.spans import FlaggedSpan
-
-PRESSURE = '/bp/aortic'
-FORCE = '/bcg/force'
-FORCE_ASCENDING = '/bcg/force/ascending'
-FORCE_DESCENDING = '/bcg/force/descending'
-LIMB = '/bcg/limb'
-BEATS = '/bcg/beats'
+from bcg_nodes.topics import (
+    BEATS,
+    FORCE,
+    FORCE_ASCENDING,
+    FORCE_DESCENDING,
+    LIMB,
+    PRESSURE,
+)
+from bcg_nodes.topics import namespaced as _ns
 
 __all__ = [
-    'BEATS',
-    'FORCE',
-    'FORCE_ASCENDING',
-    'FORCE_DESCENDING',
-    'LIMB',
-    'PRESSURE',
     'BagFeatures',
     'bag_features',
     'namespaces',
@@ -51,10 +47,6 @@ __all__ = [
     'write_pressure',
     'write_simulation',
 ]
-
-
-def _ns(namespace: str, topic: str) -> str:
-    return f'/{namespace.strip("/")}{topic}' if namespace.strip('/') else topic
 
 
 def namespaces(path: str | Path) -> list[str]:

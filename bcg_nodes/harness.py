@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE
+from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE, TOPIC_TYPES, message_class
 
 __all__ = ['Graph', 'NODES', 'PIPELINE', 'Result']
 
@@ -43,12 +44,6 @@ NODES = {
 }
 """Node name -> 'module:class'."""
 PIPELINE = ('bp_playback', 'aorta', 'body', 'wave_analysis')
-_TYPES = {
-    PRESSURE: 'PressureChunk',
-    FORCE: 'ForceChunk',
-    LIMB: 'LimbBcgChunk',
-    BEATS: 'BeatFeatures',
-}
 
 
 def node_class(name: str) -> type:
@@ -106,8 +101,6 @@ class Graph:
         executor: str = 'single',
         domain_id: int | None = None,
     ) -> None:
-        from bcg_nodes.cli import ensure_local_discovery
-
         ensure_local_discovery()
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -158,14 +151,15 @@ class Graph:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        classes = importlib.import_module('bcg_msgs.msg')
         self._collected = tuple(collect)
         for topic in collect:
-            cls = getattr(classes, _TYPES.get(topic, 'PressureChunk'))
+            cls = message_class(TOPIC_TYPES.get(topic, bm.PRESSURE_CHUNK))
             self._collector.create_subscription(
                 cls, topic, lambda m, t=topic: self._collect(t, m), qos
             )
-        self._feeder = self._collector.create_publisher(classes.PressureChunk, PRESSURE, qos)
+        self._feeder = self._collector.create_publisher(
+            message_class(bm.PRESSURE_CHUNK), PRESSURE, qos
+        )
         for node in (*self.nodes.values(), self._collector):
             self.executor.add_node(node)
 
@@ -315,12 +309,8 @@ class Graph:
             finish = getattr(node, 'finish', None)
             if finish is not None and type(node).__name__ == 'RecorderNode':
                 finish()
-        if hasattr(self, 'executor'):
-            self.executor.shutdown()
-        for node in (*getattr(self, 'nodes', {}).values(), getattr(self, '_collector', None)):
-            if node is not None:
-                node.destroy_node()
-        self.context.try_shutdown()
+        nodes = (*getattr(self, 'nodes', {}).values(), getattr(self, '_collector', None))
+        shutdown(self.context, nodes, getattr(self, 'executor', None))
 
     def __enter__(self) -> Graph:
         return self

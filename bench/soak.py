@@ -35,12 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
 
-from bcg_nodes.bags import BEATS, LIMB  # noqa: E402
 from bcg_nodes.core import bp
 from bcg_nodes.core.arteries import ArterialParams
 from bcg_nodes.core.propagation import PressurePropagator  # noqa: E402
 from bcg_nodes.core.units import mmhg_to_pa  # noqa: E402
 from bcg_nodes.harness import Graph  # noqa: E402
+from bcg_nodes.topics import BEATS, LIMB  # noqa: E402
 
 
 def rss_mb() -> float:

@@ -297,7 +297,7 @@ def _end(index: int, fs: float = FS):
 
 
 def _publish_all(graph, msgs, per_step: int = 1) -> None:
-    from bcg_nodes.bags import PRESSURE
+    from bcg_nodes.topics import PRESSURE
 
     graph.wait_for_connections()
     graph.spin_until(lambda: graph._collector.count_subscribers(PRESSURE) > 1, 10.0)
@@ -318,7 +318,7 @@ def test_duplicated_and_reordered_chunks_are_dropped_and_counted():
     msgs.insert(100, _chunk(waves, order[99], order[99] + n))  # a duplicate
     msgs[200], msgs[201] = msgs[201], msgs[200]  # a swapped pair
     msgs.append(_end(waves.n_samples))
-    from bcg_nodes.bags import LIMB
+    from bcg_nodes.topics import LIMB
 
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         _publish_all(g, msgs)
@@ -345,7 +345,7 @@ def test_sample_rate_change_mid_stream():
         for i in range(0, fast.n_samples, 100)
     ]
     msgs.append(_end(base + fast.n_samples, 1000.0))
-    from bcg_nodes.bags import BEATS, LIMB
+    from bcg_nodes.topics import BEATS, LIMB
 
     with Graph(nodes=('aorta', 'body', 'wave_analysis')) as g:
         _publish_all(g, msgs)
@@ -370,7 +370,7 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
     """Processing is driven by sample indices: a /clock jump changes clocks, not outputs."""
     from rosgraph_msgs.msg import Clock
 
-    from bcg_nodes.bags import LIMB
+    from bcg_nodes.topics import LIMB
 
     waves = _waves(12.0)
     msgs = [_chunk(waves, i, i + 50) for i in range(0, waves.n_samples, 50)]
@@ -401,7 +401,7 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
 def test_publisher_restart_starts_a_new_stream():
     """A player restarted from the start (indices back to 0, stamps later than anything seen)
     is a new stream: nodes restart their state (counted), nothing of it is dropped."""
-    from bcg_nodes.bags import BEATS, LIMB
+    from bcg_nodes.topics import BEATS, LIMB
 
     waves = _waves(12.0)
     first = [_chunk(waves, i, i + 50) for i in range(0, 4000, 50)]

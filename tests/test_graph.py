@@ -14,10 +14,11 @@ from msgsamples import assert_same_beat
 from rclpy.parameter import Parameter
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import BEATS, FORCE, LIMB, write_pressure
+from bcg_nodes.bags import write_pressure
 from bcg_nodes.core import bp
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
+from bcg_nodes.topics import BEATS, FORCE, LIMB
 
 FS = 500.0
 

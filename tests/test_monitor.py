@@ -24,7 +24,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import BEATS, LIMB, PRESSURE
 from bcg_nodes.monitoring import (
     GraphMonitor,
     TopicStats,
@@ -33,6 +32,7 @@ from bcg_nodes.monitoring import (
     percentile,
     to_json_line,
 )
+from bcg_nodes.topics import BEATS, LIMB, PRESSURE
 
 ROOT = Path(__file__).resolve().parents[1]
 MS = 1_000_000

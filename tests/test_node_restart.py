@@ -63,11 +63,11 @@ import pytest
 from msgsamples import assert_same_beat
 
 import bcg_msgs_py as bm
-from bcg_nodes.bags import BEATS, FORCE, LIMB, PRESSURE
 from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.harness import Graph
+from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
 
 FS = 500.0
 SECONDS = 72.0

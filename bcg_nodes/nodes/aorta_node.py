@@ -23,6 +23,7 @@ import numpy as np
 import bcg_msgs_py as bm
 from bcg_nodes.core.aorta import AortaParams
 from bcg_nodes.nodes.common import WARN, BcgNode, ChunkInput, Param, chunk_bytes, finite_positive
+from bcg_nodes.topics import FORCE, PRESSURE
 
 __all__ = ['AortaNode', 'main']
 
@@ -34,8 +35,8 @@ class AortaNode(BcgNode):
         super().__init__(
             'aorta',
             [
-                Param('input_topic', '/bp/aortic', 'PressureChunk topic to read', read_only=True),
-                Param('output_topic', '/bcg/force', 'ForceChunk topic to write', read_only=True),
+                Param('input_topic', PRESSURE, 'PressureChunk topic to read', read_only=True),
+                Param('output_topic', FORCE, 'ForceChunk topic to write', read_only=True),
                 Param(
                     'components',
                     True,

@@ -37,6 +37,7 @@ import bcg_msgs_py as bm
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.streaming import StreamingBodyFilter, StreamOutput
 from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param, chunk_bytes
+from bcg_nodes.topics import FORCE, LIMB
 
 __all__ = ['BodyNode', 'main']
 
@@ -60,8 +61,8 @@ class BodyNode(BcgNode):
         super().__init__(
             'body',
             [
-                Param('input_topic', '/bcg/force', 'ForceChunk topic to read', read_only=True),
-                Param('output_topic', '/bcg/limb', 'LimbBcgChunk topic to write', read_only=True),
+                Param('input_topic', FORCE, 'ForceChunk topic to read', read_only=True),
+                Param('output_topic', LIMB, 'LimbBcgChunk topic to write', read_only=True),
                 *(
                     Param(
                         name,

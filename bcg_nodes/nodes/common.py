@@ -28,6 +28,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from bcg_nodes.topics import DIAGNOSTICS
+
 __all__ = [
     'BcgNode',
     'ChunkInput',
@@ -136,7 +138,7 @@ class BcgNode(Node):
         self.add_post_set_parameters_callback(self._accepted)
         self.counters: Counter[str] = Counter()
         self.health: tuple[int, str] = (OK, 'ok')
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._diag_timer = self.create_timer(
             1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )

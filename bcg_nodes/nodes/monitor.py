@@ -50,7 +50,6 @@ a publisher appears.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, TextIO
@@ -65,27 +64,17 @@ from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
 
 import bcg_msgs_py as bm
-from bcg_nodes import bags
 from bcg_nodes.monitoring import GraphMonitor, format_table, to_json_line
 from bcg_nodes.nodes.common import OK, BcgNode, Param, finite_positive
+from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.topics import CLOCK, DIAGNOSTICS, TOPIC_TYPES, message_class
 
-__all__ = ['DIAGNOSTICS', 'MonitorNode', 'main', 'monitor_main']
+__all__ = ['MonitorNode', 'main', 'monitor_main']
 
-DIAGNOSTICS = '/diagnostics'
-DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+DIAGNOSTIC_ARRAY = TOPIC_TYPES[DIAGNOSTICS]
 DISCOVERY_PERIOD_S = 0.5
 """How often the graph is searched for new topics and publishers (s, steady time)."""
 
-# the bag-convention topic names and their types (bcg_nodes.bags)
-_CONVENTION = {
-    bags.PRESSURE: bm.PRESSURE_CHUNK,
-    bags.FORCE: bm.FORCE_CHUNK,
-    bags.FORCE_ASCENDING: bm.FORCE_CHUNK,
-    bags.FORCE_DESCENDING: bm.FORCE_CHUNK,
-    bags.LIMB: bm.LIMB_BCG_CHUNK,
-    bags.BEATS: bm.BEAT_FEATURES,
-    DIAGNOSTICS: DIAGNOSTIC_ARRAY,
-}
 _CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
 
 
@@ -97,8 +86,8 @@ def _topic_list(value: Any) -> str | None:
 
 def _convention_type(topic: str) -> str | None:
     """The type a topic has by the bag convention (``/ns/bp/aortic`` too), else None."""
-    for name, msgtype in _CONVENTION.items():
-        if topic == name or (name != DIAGNOSTICS and topic.endswith(name)):
+    for name, msgtype in TOPIC_TYPES.items():
+        if topic == name or (name not in (DIAGNOSTICS, CLOCK) and topic.endswith(name)):
             return msgtype
     return None
 
@@ -193,8 +182,7 @@ class MonitorNode(BcgNode):
         if current and current[1] == qos_name:
             return
         try:
-            pkg, kind, name = msgtype.split('/')
-            cls = getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+            cls = message_class(msgtype)
         except (ImportError, AttributeError, ValueError) as exc:
             self._skipped.add((topic, msgtype))
             self.get_logger().warning(f'not watching {topic}: no rclpy type {msgtype} ({exc})')
@@ -309,8 +297,6 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     monitor's own (``--json``) and ROS arguments after ``--ros-args``. Exit codes: 0 after
     Ctrl-C (or SIGTERM, or a closed stdout); 2 for wrong usage or a bad parameter value.
     """
-    from bcg_nodes.cli import ensure_local_discovery
-
     ensure_local_discovery()
     args = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
@@ -342,10 +328,7 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
         print(f'monitor: error: {str(exc).removeprefix("monitor: ")}', file=sys.stderr)
         return 2
     finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown(rclpy.utilities.get_default_context(), [node], executor)
     return 0
 
 

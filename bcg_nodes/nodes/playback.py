@@ -37,6 +37,7 @@ import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative
+from bcg_nodes.topics import CLOCK, PRESSURE, message_class
 
 __all__ = ['PlaybackNode', 'main']
 
@@ -140,7 +141,7 @@ class PlaybackNode(BcgNode):
                     'PressureChunk topic in the bag (default: the only one)',
                     read_only=True,
                 ),
-                Param('output_topic', '/bp/aortic', 'topic to publish on', read_only=True),
+                Param('output_topic', PRESSURE, 'topic to publish on', read_only=True),
                 Param(
                     'rate',
                     1.0,
@@ -217,7 +218,7 @@ class PlaybackNode(BcgNode):
             )
         self._topic = wanted[0].topic
         self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
-        self._clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self._clock_pub = self.create_publisher(Clock, CLOCK, 10)
         self._Clock = Clock
         self._pace: dict[str, int] = {}  # samples seen on each pace topic
         self._forgiven = 0  # samples the graph dropped (see _may_publish)
@@ -284,10 +285,7 @@ class PlaybackNode(BcgNode):
             if not topic or topic in self._pace_subs or topic not in types:
                 continue
             name = types[topic][0]
-            pkg, _, cls = name.split('/')
-            import importlib
-
-            msg_class = getattr(importlib.import_module(f'{pkg}.msg'), cls)
+            msg_class = message_class(name)
             self._pace.setdefault(topic, -1)
             self._pace_subs[topic] = self.create_subscription(
                 msg_class,

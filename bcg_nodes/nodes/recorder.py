@@ -32,8 +32,6 @@ SIGINT and SIGTERM both end it with a complete bag (exit code 0).
 from __future__ import annotations
 
 import argparse
-import importlib
-import os
 import re
 import signal
 import sys
@@ -63,6 +61,8 @@ from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
 from bcg_nodes.nodes.common import ERROR, OK, BcgNode, Param, finite_positive
 from bcg_nodes.recording import RecordingWriter
+from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.topics import message_class
 
 __all__ = ['RecorderNode', 'main', 'record_main']
 
@@ -181,11 +181,6 @@ def _subscription_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
     )
 
 
-def _message_class(msgtype: str) -> type:
-    pkg, kind, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
 class RecorderNode(BcgNode):
     """Record selected topics into a crash-safe bag; :meth:`close` completes the bag.
 
@@ -297,7 +292,7 @@ class RecorderNode(BcgNode):
                 reason = f'its type {msgtype} is not in the type store'
             else:
                 try:
-                    cls = _message_class(msgtype)
+                    cls = message_class(msgtype)
                 except (ImportError, AttributeError, ValueError):
                     reason = f'the Python interface of {msgtype} is not installed'
             if reason:
@@ -385,12 +380,6 @@ class RecorderNode(BcgNode):
 # -- running it -----------------------------------------------------------------------------
 
 
-def _local_discovery() -> None:
-    """Keep DDS discovery on this machine unless the user chose otherwise (DESIGN.md)."""
-    if 'ROS_STATIC_PEERS' not in os.environ:
-        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-
-
 def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
     """Take the messages DDS already delivered before stopping (at most the grace time)."""
     now = time.monotonic
@@ -405,7 +394,7 @@ def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
 
 def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
     """Init a context with ``args``, run a recorder until SIGINT/SIGTERM, close the bag."""
-    _local_discovery()
+    ensure_local_discovery()
     context = Context()
     # our own handlers, not rclpy's: rclpy's SIGINT handler shuts the context down under the
     # executor; both signals must instead end the spin loop and close the bag
@@ -431,10 +420,7 @@ def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
     finally:
         if node is not None:
             node.close()
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        context.try_shutdown()
+        shutdown(context, [node], executor)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
 

@@ -13,13 +13,13 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from bcg_nodes.runtime import ensure_local_discovery, shutdown
+
 __all__ = ['run_node']
 
 
 def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int:
     """Create the node from ``make(context=...)`` with ``--ros-args`` from argv and spin it."""
-    from bcg_nodes.cli import ensure_local_discovery
-
     ensure_local_discovery()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -40,7 +40,7 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
         node = make(context=context)
     except ValueError as exc:
         print(f'error: {exc}', file=sys.stderr)
-        context.try_shutdown()
+        shutdown(context)
         return 1
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -52,12 +52,5 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
     except ExternalShutdownException:
         pass
     finally:
-        finish = getattr(node, 'finish', None)
-        if finish is not None:
-            finish()
-            for _ in range(20):  # let the last messages go out
-                executor.spin_once(timeout_sec=0.01)
-        executor.shutdown()
-        node.destroy_node()
-        context.try_shutdown()
+        shutdown(context, [node], executor, finish=True)
     return 0

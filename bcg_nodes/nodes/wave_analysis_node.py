@@ -34,6 +34,7 @@ import numpy as np
 import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
 from bcg_nodes.nodes.common import BcgNode, ChunkInput, Param, non_negative
+from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
 
 __all__ = ['WaveAnalysisNode', 'main']
 
@@ -45,10 +46,10 @@ class WaveAnalysisNode(BcgNode):
         super().__init__(
             'wave_analysis',
             [
-                Param('pressure_topic', '/bp/aortic', 'PressureChunk topic', read_only=True),
-                Param('limb_topic', '/bcg/limb', 'LimbBcgChunk topic', read_only=True),
-                Param('force_topic', '/bcg/force', 'ForceChunk topic', read_only=True),
-                Param('output_topic', '/bcg/beats', 'BeatFeatures topic', read_only=True),
+                Param('pressure_topic', PRESSURE, 'PressureChunk topic', read_only=True),
+                Param('limb_topic', LIMB, 'LimbBcgChunk topic', read_only=True),
+                Param('force_topic', FORCE, 'ForceChunk topic', read_only=True),
+                Param('output_topic', BEATS, 'BeatFeatures topic', read_only=True),
                 Param(
                     'batch_s',
                     0.1,

@@ -1,0 +1,84 @@
+"""The graph's topic names, the message type each carries, and the rclpy class of a type.
+
+Every module that publishes, subscribes, records or reads a topic takes its name from here,
+so a renamed topic changes in one place. Names are absolute; a subject's pipeline lives
+under a namespace (``/subject_03/bcg/limb``), built by :func:`namespaced`.
+
+This module imports no ROS package at import time: :func:`message_class` imports the
+generated rclpy class of a type only when it is asked for one.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = [
+    'BEATS',
+    'CHUNK_TOPICS',
+    'CLOCK',
+    'DIAGNOSTICS',
+    'FORCE',
+    'FORCE_ASCENDING',
+    'FORCE_DESCENDING',
+    'GRAPH_TOPICS',
+    'LIMB',
+    'PRESSURE',
+    'TOPIC_TYPES',
+    'message_class',
+    'namespaced',
+]
+
+PRESSURE = '/bp/aortic'
+"""P0 (inlet), P1 (arch), P2 (outlet) aortic pressures, Pa (``bcg_msgs/msg/PressureChunk``)."""
+FORCE = '/bcg/force'
+"""Force BCG of paper eq. 1, N (``bcg_msgs/msg/ForceChunk``)."""
+FORCE_ASCENDING = '/bcg/force/ascending'
+"""The ascending-aorta term of eq. 1, N."""
+FORCE_DESCENDING = '/bcg/force/descending'
+"""The descending-aorta term of eq. 1, N."""
+LIMB = '/bcg/limb'
+"""Scale displacement (m) and wrist acceleration (m/s^2) (``bcg_msgs/msg/LimbBcgChunk``)."""
+BEATS = '/bcg/beats'
+"""Per-beat I/J/K and J/K/L waves (``bcg_msgs/msg/BeatFeatures``)."""
+DIAGNOSTICS = '/diagnostics'
+"""Every node's health (``diagnostic_msgs/msg/DiagnosticArray``)."""
+CLOCK = '/clock'
+"""Simulated time of a replay (``rosgraph_msgs/msg/Clock``)."""
+
+TOPIC_TYPES: dict[str, str] = {
+    PRESSURE: 'bcg_msgs/msg/PressureChunk',
+    FORCE: 'bcg_msgs/msg/ForceChunk',
+    FORCE_ASCENDING: 'bcg_msgs/msg/ForceChunk',
+    FORCE_DESCENDING: 'bcg_msgs/msg/ForceChunk',
+    LIMB: 'bcg_msgs/msg/LimbBcgChunk',
+    BEATS: 'bcg_msgs/msg/BeatFeatures',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+}
+"""Topic (without namespace) -> ROS message type name (``package/msg/Type``)."""
+
+CHUNK_TOPICS = (PRESSURE, FORCE, LIMB)
+"""The sample streams of the pipeline, upstream first."""
+GRAPH_TOPICS = (PRESSURE, FORCE, LIMB, BEATS)
+"""What the four pipeline nodes publish, upstream first."""
+
+
+def namespaced(namespace: str, topic: str) -> str:
+    """``topic`` under ``namespace`` (``'subject_03'``, ``'/subject_03/'`` or ``''`` for none)."""
+    ns = namespace.strip('/')
+    return f'/{ns}{topic}' if ns else topic
+
+
+def message_class(msgtype: str) -> type:
+    """The generated rclpy class of a ROS type name, e.g. ``'bcg_msgs/msg/BeatFeatures'``.
+
+    Raises:
+        ValueError: ``msgtype`` is not of the form ``package/kind/Name``.
+        ImportError: the package is not built into this environment.
+        AttributeError: the package has no such type.
+    """
+    parts = msgtype.split('/')
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f'not a ROS type name: {msgtype!r} (want package/msg/Name)')
+    pkg, kind, name = parts
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
