@@ -8,7 +8,7 @@ For tests and scripts; no launch system::
 
 Every node runs on one executor (``SingleThreadedExecutor``, or rclpy's
 ``EventsExecutor`` with ``executor='events'``; never rclpy's multi-threaded executor, which
-is unusable with these wheels, DESIGN.md). A collector node subscribes to the graph's topics
+is unusable with these wheels, docs/dds.md). A collector node subscribes to the graph's topics
 and keeps every message it receives (rclpy messages, in arrival order). :meth:`Graph.feed`
 publishes arrays as pressure chunks when there is no playback node.
 
@@ -166,6 +166,19 @@ class Graph:
     def _collect(self, topic: str, message: Any) -> None:
         self.messages[topic].append(message)
         self.received[topic] += 1
+
+    @property
+    def collector(self) -> Any:
+        """The harness's own rclpy node, on the graph's executor: it collects the topics and
+        owns :attr:`feeder`. Count a topic's publishers or subscribers with it, or add a
+        publisher or subscription of your own."""
+        return self._collector
+
+    @property
+    def feeder(self) -> Any:
+        """The harness's reliable PressureChunk publisher on ``/bp/aortic``, the one
+        :meth:`feed` uses; publish your own chunk messages with it."""
+        return self._feeder
 
     # -- driving --------------------------------------------------------------------------
 
