@@ -12,7 +12,7 @@ Two message flavours meet here:
 typestore, walking the field definitions parsed from the ``.msg`` files once per type. Numeric
 sequences take a fast path (one buffer copy, no per-element Python loop): filling an rclpy
 ``float64[]`` from ``array.array('d', a.tobytes())`` costs about a microsecond where
-assigning a numpy array costs 8-40 µs (DESIGN.md).
+assigning a numpy array costs 8-40 µs (docs/dds.md).
 """
 
 from __future__ import annotations

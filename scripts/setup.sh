@@ -53,7 +53,7 @@ msgs_hash="$(hash_of "$msgs_src"/CMakeLists.txt "$msgs_src"/package.xml "$msgs_s
 if ! fresh msgs "$msgs_hash"; then
   echo "setup: building bcg_msgs into the venv"
   # The message wheels' exported cmake files name the wheel builder's Python and numpy
-  # include dirs; point them at this interpreter's (see DESIGN.md, environment facts).
+  # include dirs; point them at this interpreter's (see docs/dds.md).
   read -r py_inc np_inc < <("$venv/bin/python" -c 'import sysconfig, numpy; print(sysconfig.get_paths()["include"], numpy.get_include())')
   { grep -rlZ '/opt/python/cp311-cp311' "$venv/share" --include='*.cmake' 2>/dev/null || true; } \
     | xargs -0 -r sed -i \

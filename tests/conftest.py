@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-# Every process the project starts keeps DDS discovery on this machine (DESIGN.md), and each
+# Every process the project starts keeps DDS discovery on this machine (docs/dds.md), and each
 # test run gets its own domain so parallel runs never see each other's topics. This must
 # happen before rclpy is initialised anywhere.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -6,8 +6,8 @@ m4 legs -- plus the scale platform m5, joined by parallel spring-damper pairs::
     m1-m2 (c12, k12)   m1-m3 (c13, k13)   m1-m4 (c14, k14)
     m3-m4 (c34, k34)   m4-m5 (c45, k45)   m5-ground (c5, k5)
 
-The scale is the only link to ground and the force BCG ``F`` acts on m1 (design choice
-documented in ``DESIGN.md``; the paper's figure is not in its text). Displacements are
+The scale is the only link to ground and the force BCG ``F`` acts on m1 (a choice, documented
+with the topology in ``docs/model.md``; the paper's figure is not in its text). Displacements are
 measured from static equilibrium, positive headward, in metres; forces in newtons.
 The equations of motion are
 
