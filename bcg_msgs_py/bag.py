@@ -27,6 +27,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
 from bcg_msgs_py.typestore import typestore
+from bcg_nodes.core.errors import InputError
 
 __all__ = [
     'BagError',
@@ -40,7 +41,7 @@ __all__ = [
 ]
 
 
-class BagError(Exception):
+class BagError(InputError):
     """A bag could not be opened, read or written; the message says why and what to do."""
 
 

@@ -63,6 +63,7 @@ from ruamel.yaml import YAML
 
 from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
+from bcg_nodes.core.errors import ParameterError
 
 __all__ = [
     'DEFAULT_CHUNK_BYTES',
@@ -262,7 +263,7 @@ class RecordingWriter:
         self.path = Path(path)
         self.flush_interval_s = flush_interval_s
         if not isinstance(chunk_bytes, int) or chunk_bytes <= 0:
-            raise ValueError(f'chunk_bytes must be an integer > 0, got {chunk_bytes!r}')
+            raise ParameterError(f'chunk_bytes must be an integer > 0, got {chunk_bytes!r}')
         self.chunk_bytes = chunk_bytes
         self._fsync = fsync
         self._store = store if store is not None else typestore()
@@ -298,7 +299,7 @@ class RecordingWriter:
     @flush_interval_s.setter
     def flush_interval_s(self, value: float) -> None:
         if not isinstance(value, (int, float)) or not value > 0 or value == float('inf'):
-            raise ValueError(f'flush_interval_s must be a finite number > 0 (s), got {value!r}')
+            raise ParameterError(f'flush_interval_s must be a finite number > 0 (s), got {value!r}')
         self._flush_interval_s = float(value)
 
     @property
@@ -580,7 +581,7 @@ def _scan(source: Path, writer: Writer | None, store: Typestore) -> _Scan:
     def on_message(msg: Message) -> None:
         topic = scan.topics.get(msg.channel_id)
         if topic is None:
-            raise ValueError(f'message on undeclared channel {msg.channel_id}')
+            raise BagError(f'message on undeclared channel {msg.channel_id}')
         topic.count += 1
         scan.start_ns = min(scan.start_ns, msg.log_time)
         scan.end_ns = max(scan.end_ns, msg.log_time)

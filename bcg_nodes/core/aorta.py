@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .checks import positive
+from .errors import InputError, ParameterError
 
 __all__ = [
     'AortaParams',
@@ -64,7 +65,7 @@ class AortaParams:
         valid = [f.name for f in dataclasses.fields(self)]
         unknown = sorted(set(changes) - set(valid))
         if unknown:
-            raise ValueError(
+            raise ParameterError(
                 f'unknown AortaParams parameter(s) {", ".join(map(repr, unknown))}; '
                 f'valid names are: {", ".join(valid)}'
             )
@@ -83,7 +84,7 @@ def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             where = f' at index {idx[0] if len(idx) == 1 else idx}' if idx else ''
-            raise ValueError(
+            raise InputError(
                 f'{name}{where} is {float(a[bad].flat[0])!r}: pressures must be finite (Pa); '
                 f'fill or drop gaps first'
             )
@@ -92,7 +93,7 @@ def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:
         np.broadcast_shapes(*(a.shape for a in arrays))
     except ValueError:
         shapes = ', '.join(f'{n} {a.shape}' for n, a in zip(named, arrays))
-        raise ValueError(f'pressure shapes do not broadcast: {shapes}') from None
+        raise InputError(f'pressure shapes do not broadcast: {shapes}') from None
     return arrays
 
 

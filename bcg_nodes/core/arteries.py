@@ -50,6 +50,7 @@ import numpy as np
 from scipy import special
 
 from bcg_nodes.core.checks import in_ranges
+from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = [
     'BASELINE_TREE',
@@ -686,15 +687,15 @@ class ArterialTree:
             if s.parent is None:
                 roots.append(s.name)
             elif s.parent not in self._by_name:
-                raise ValueError(f'segment {s.name!r}: parent {s.parent!r} is not in the tree')
+                raise InputError(f'segment {s.name!r}: parent {s.parent!r} is not in the tree')
             else:
                 self._children[s.parent].append(s.name)
         if len(roots) != 1:
-            raise ValueError(f'the tree needs exactly one root segment, got {roots}')
+            raise InputError(f'the tree needs exactly one root segment, got {roots}')
         self.root = roots[0]
         for s in self.segments:
             if s.bed is None and not self._children[s.name]:
-                raise ValueError(
+                raise InputError(
                     f'segment {s.name!r} has no children and no bed: a terminal '
                     'segment must end in a Windkessel'
                 )
@@ -704,7 +705,7 @@ class ArterialTree:
         try:
             return self._by_name[name]
         except KeyError:
-            raise ValueError(f'no segment {name!r} in the tree') from None
+            raise InputError(f'no segment {name!r} in the tree') from None
 
     def path_to(self, name: str) -> list[str]:
         """Segments from the root to `name` inclusive."""
@@ -838,7 +839,7 @@ class ArterialTree:
 def _freqs(f: np.ndarray) -> np.ndarray:
     f = np.atleast_1d(np.asarray(f, dtype=float))
     if f.ndim != 1 or np.any(f < 0) or not np.all(np.isfinite(f)):
-        raise ValueError('frequencies must be a 1-D array of finite values >= 0 (Hz)')
+        raise InputError('frequencies must be a 1-D array of finite values >= 0 (Hz)')
     return f
 
 
@@ -848,7 +849,7 @@ def _site(site: str | Site) -> Site:
     try:
         return SITES[site]
     except KeyError:
-        raise ValueError(f'unknown site {site!r}; known sites: {", ".join(SITES)}') from None
+        raise ParameterError(f'unknown site {site!r}; known sites: {", ".join(SITES)}') from None
 
 
 AORTIC_WIDENING = 0.38

@@ -22,6 +22,7 @@ import numpy as np
 from scipy import signal
 
 from bcg_nodes.core.checks import positive_fields
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.core.onsets import Onset, OnsetConfig, OnsetDetector, _median, savgol
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
@@ -61,7 +62,7 @@ class BeatConfig:
     def __post_init__(self) -> None:
         positive_fields(self)
         if self.min_period_s >= self.max_period_s or self.min_pulse_pa >= self.max_pulse_pa:
-            raise ValueError('BeatConfig: each minimum must be below its maximum')
+            raise ParameterError('BeatConfig: each minimum must be below its maximum')
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .checks import positive
+from .errors import ParameterError
 
 __all__ = [
     'BodyParams',
@@ -150,7 +151,7 @@ class BodyParams:
         """
         unknown = sorted(set(changes) - set(self.names()))
         if unknown:
-            raise ValueError(
+            raise ParameterError(
                 f'unknown BodyParams parameter(s) {", ".join(map(repr, unknown))}; '
                 f'valid names are: {", ".join(self.names())}'
             )
@@ -214,7 +215,7 @@ def _output_index(name: str) -> tuple[str, int]:
         or name[0] not in 'xva'
         or name[1] not in '12345'
     ):
-        raise ValueError(
+        raise ParameterError(
             f"unknown output {name!r}: use 'x1'..'x5' (displacement, m), 'v1'..'v5' "
             f"(velocity, m/s) or 'a1'..'a5' (acceleration, m/s^2)"
         )
@@ -224,7 +225,7 @@ def _output_index(name: str) -> tuple[str, int]:
 def _check_outputs(outputs: Sequence[str] | str) -> tuple[str, ...]:
     names = (outputs,) if isinstance(outputs, str) else tuple(outputs)
     if not names:
-        raise ValueError("outputs is empty: name at least one output, e.g. ('x5', 'x2', 'a2')")
+        raise ParameterError("outputs is empty: name at least one output, e.g. ('x5', 'x2', 'a2')")
     for name in names:
         _output_index(name)
     return names

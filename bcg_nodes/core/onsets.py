@@ -36,6 +36,7 @@ import numpy as np
 from scipy import signal
 
 from bcg_nodes.core.checks import positive_fields
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
@@ -96,11 +97,11 @@ class OnsetConfig:
     def __post_init__(self) -> None:
         positive_fields(self)
         if self.latency_s < self.upstroke_s + self.slope_window_s:
-            raise ValueError('OnsetConfig.latency_s must cover upstroke_s + slope_window_s')
+            raise ParameterError('OnsetConfig.latency_s must cover upstroke_s + slope_window_s')
         if self.latency_s <= self.flat_s:
-            raise ValueError('OnsetConfig.latency_s must exceed flat_s')
+            raise ParameterError('OnsetConfig.latency_s must exceed flat_s')
         if self.buffer_s < self.latency_s + self.foot_search_s + self.ssf_window_s + 1.0:
-            raise ValueError('OnsetConfig.buffer_s is too short for the search windows')
+            raise ParameterError('OnsetConfig.buffer_s is too short for the search windows')
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,7 @@ class OnsetDetector:
 
     def __init__(self, sample_rate: float, config: OnsetConfig = OnsetConfig()) -> None:
         if not (math.isfinite(sample_rate) and sample_rate >= 4 * config.lowpass_hz):
-            raise ValueError(
+            raise ParameterError(
                 f'sample_rate must be finite and >= {4 * config.lowpass_hz:g} Hz '
                 f'(4 x the low-pass cut-off), got {sample_rate!r}'
             )
@@ -435,7 +436,7 @@ def savgol(
 
     x = np.asarray(x, dtype=np.float64)
     if window > x.size:
-        raise ValueError(
+        raise InputError(
             "If mode is 'interp', window_length must be less than or equal to the size of x."
         )
     coeffs, head, tail = _savgol_operator(int(window), int(polyorder), int(deriv), float(delta))

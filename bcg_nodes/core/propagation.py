@@ -33,6 +33,7 @@ from scipy import signal
 
 from bcg_nodes.core.arteries import OUTFLOW_PRESSURE, ArterialParams, ArterialTree
 from bcg_nodes.core.checks import in_ranges
+from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = [
     'DESIGN_SECONDS',
@@ -69,7 +70,7 @@ def frequency_grid(
     keeps the band edge from ringing.
     """
     if not (math.isfinite(fs) and fs > 0):
-        raise ValueError(f'sample rate must be a finite number > 0 Hz, got {fs!r}')
+        raise ParameterError(f'sample rate must be a finite number > 0 Hz, got {fs!r}')
     n = sfft.next_fast_len(int(math.ceil(seconds * fs)), real=True)
     f = np.fft.rfftfreq(n, 1.0 / fs)
     top = min(fs / 2.0, BAND_CAP_HZ)
@@ -150,7 +151,7 @@ class PressurePropagator:
         self.fs = float(fs)
         self.sites = tuple(sites)
         if not self.sites:
-            raise ValueError('give at least one site')
+            raise ParameterError('give at least one site')
         self.p_out = float(p_out)
         self.tree = tree
         f, n, taper = frequency_grid(self.fs)
@@ -208,12 +209,12 @@ class PressurePropagator:
         """
         x = np.asarray(p0, dtype=float)
         if x.ndim != 1:
-            raise ValueError(f'p0 must be 1-D, got shape {x.shape}')
+            raise InputError(f'p0 must be 1-D, got shape {x.shape}')
         if x.size == 0:
             return np.empty((len(self.sites), 0))
         bad = ~np.isfinite(x)
         if bad.any():
-            raise ValueError(
+            raise InputError(
                 f'p0 sample {int(np.argmax(bad))} of the chunk is '
                 f'{float(x[bad][0])}: pressures must be finite (Pa); fill or '
                 'split the stream at gaps first'
@@ -310,7 +311,7 @@ def root_pressure(
     z *= float(z_in[0].real) / z.sum()  # exact mean: P0 - p_out = R_total Q at DC
     q = np.asarray(q0, dtype=float)
     if not np.all(np.isfinite(q)):
-        raise ValueError('the flow must be finite (m^3/s)')
+        raise InputError('the flow must be finite (m^3/s)')
     return p_out + signal.oaconvolve(q, z)[: q.size]
 
 
@@ -363,12 +364,12 @@ def central_from_peripheral(
     tree = _tree(arteries)
     x = np.asarray(p, dtype=float)
     if x.ndim != 1 or x.size < 4:
-        raise ValueError(f'p must be 1-D with >= 4 samples, got shape {x.shape}')
+        raise InputError(f'p must be 1-D with >= 4 samples, got shape {x.shape}')
     if not np.all(np.isfinite(x)):
-        raise ValueError('p must be finite (Pa): fill the gaps first')
+        raise InputError('p must be finite (Pa): fill the gaps first')
     lo, hi = band_hz
     if not 0 < lo < hi:
-        raise ValueError(f'band_hz must satisfy 0 < low < high, got {band_hz}')
+        raise ParameterError(f'band_hz must satisfy 0 < low < high, got {band_hz}')
     x = x - p_out
     padded = np.concatenate([x[::-1], x, x[::-1]])
     n = sfft.next_fast_len(padded.size, real=True)
@@ -478,7 +479,7 @@ def ejection_flow(
     )
     tp, m, tr = flow.peak_flow_time, flow.decline_exponent, flow.reverse_duration
     if np.any(te <= tp + 0.02) or np.any(te + tr >= periods):
-        raise ValueError(
+        raise ParameterError(
             'a beat cannot hold the ejection: need peak_flow_time + 0.02 s < '
             'ejection duration and ejection + reverse flow < the beat period'
         )

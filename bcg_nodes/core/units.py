@@ -20,6 +20,8 @@ from typing import TypeVar
 
 import numpy as np
 
+from bcg_nodes.core.errors import InputError
+
 __all__ = [
     'PA_PER_KPA',
     'PA_PER_MMHG',
@@ -57,7 +59,7 @@ _ALIASES: Mapping[str, str] = MappingProxyType(
 T = TypeVar('T', float, np.ndarray)
 
 
-class UnknownUnitError(ValueError):
+class UnknownUnitError(InputError):
     """A pressure unit that is not one of `PRESSURE_UNITS` (the message lists those)."""
 
 

@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.topics import DIAGNOSTICS
 
 __all__ = [
@@ -133,7 +134,7 @@ class BcgNode(Node):
             )
             reason = self._reason(p, self.get_parameter(p.name).value)
             if reason:
-                raise ValueError(f'{name}: parameter {p.name} {reason}')
+                raise ParameterError(f'{name}: parameter {p.name} {reason}')
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accepted)
         self.counters: Counter[str] = Counter()

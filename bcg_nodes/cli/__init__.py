@@ -1,0 +1,117 @@
+"""The ``bcg`` command: the project's jobs, and what ``ros2 bag`` / ``ros2 topic`` would do here.
+
+Subcommands::
+
+    bcg demo [--out DIR]                      main job: the sample bag through the model
+    bcg replay BAG [--record OUT_DIR] [--rate R]
+                                              the whole graph in one process on a BP bag
+    bcg node NAME [--ros-args ...]            run one node as its own process
+    bcg monitor [--json] [--ros-args ...]     live view of the graph's topics
+    bcg model [--param NAME=VALUE ...] [--json]
+                                              modal frequencies, damping, DC gains
+    bcg simulate [--bp BAG | generator options] [--out BAG] [--png FILE]
+                                              BP -> force -> limb BCG, bag + Fig. 3 PNG
+    bcg features BAG [--namespace NS | --all-namespaces] [--json] [--png FILE]
+                                              per-beat I/J/K and J/K/L waves, summary
+    bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
+    bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
+    bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
+    bcg bench [--json] [--quick]              benchmarks against floors measured in the run
+    bcg sample-bags [--out DIR]               rebuild the shipped sample bags
+    bcg record --out DIR [--topics ...]       record topics into a crash-safe MCAP bag
+    bcg bag repair BAG [--out OUT]            recover a bag left by a killed recorder
+    bcg info BAG [--json]                     topics, types, counts and time span of a bag
+    bcg echo BAG [--topic T ...] [--json]     print the messages of a bag (arrays summarised)
+
+One module per group of subcommands: :mod:`~bcg_nodes.cli.demo` (demo, sample-bags),
+:mod:`~bcg_nodes.cli.graph` (replay, node, monitor, record), :mod:`~bcg_nodes.cli.model`,
+:mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`,
+:mod:`~bcg_nodes.cli.records` (import csv, import wfdb), :mod:`~bcg_nodes.cli.paper`,
+:mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair); what
+they share is in :mod:`~bcg_nodes.cli.common`.
+
+Units: SI in bags and JSON (Pa, N, m, m/s^2, s); tables label their units (ms, µm, mm/s²,
+mmHg). Exit codes: 0 success; 1 the input could not be used (one line on stderr says why:
+one of the project's errors, :mod:`bcg_nodes.core.errors`, or a file that cannot be read);
+2 wrong command-line usage; 3 a bug (any other exception: its traceback, then one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+
+from bcg_nodes.cli import bags, bench, demo, features, graph, model, paper, records, simulate
+from bcg_nodes.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
+from bcg_nodes.core.errors import LimbBcgError
+from bcg_nodes.runtime import ensure_local_discovery
+
+__all__ = ['main', 'parser', 'run']
+
+_PASSTHROUGH: dict[tuple[str, ...], Callable[[list[str]], int]] = {
+    ('record',): graph.record,
+    ('bag', 'repair'): bags.repair,
+    ('monitor',): graph.monitor,
+    ('bench',): bench.bench,
+}
+"""Subcommands that parse their own options (and ``--ros-args``): words -> run(rest)."""
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``bcg`` argument parser: every subcommand, ``args.run(args)`` runs the chosen one."""
+    p = argparse.ArgumentParser(
+        prog='bcg',
+        description='limb-bcg: aortic blood pressure -> limb ballistocardiogram '
+        '(ROS 2 Jazzy). Units are SI throughout (Pa, N, m, m/s^2, s).',
+    )
+    sub = p.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    for module in (demo, graph, paper, bags, bench, model, simulate, features, records):
+        module.register(sub)
+    return p
+
+
+def run(argv: Sequence[str]) -> int:
+    """Run a (non-passthrough) subcommand as if from the command line; errors propagate."""
+    args = parser().parse_args(list(argv))
+    return args.run(args)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``bcg`` command line; returns the exit code (see the module docstring)."""
+    ensure_local_discovery()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    words = next((w for w in _PASSTHROUGH if tuple(argv[: len(w)]) == w), None)
+    if words is not None:
+        return _guarded(' '.join(words), lambda: _PASSTHROUGH[words](argv[len(words) :]))
+    args = parser().parse_args(argv)
+    return _guarded(args.command, lambda: args.run(args))
+
+
+def _guarded(name: str, job: Callable[[], int]) -> int:
+    """``job()``'s exit code; a project error or an unreadable file is one line on stderr
+    and exit 1, any other exception a bug: its traceback, one line and exit 3."""
+    try:
+        return job()
+    except BrokenPipeError:  # `bcg echo ... | head`
+        sys.stderr.close()
+        return EXIT_OK
+    except (LimbBcgError, OSError) as exc:
+        print(f'bcg {name}: error: {_one_line(exc)}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:
+        traceback.print_exc()
+        print(
+            f'bcg {name}: internal error (a bug, not a problem with the input): '
+            f'{type(exc).__name__}: {_one_line(exc)}',
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+def _one_line(exc: BaseException) -> str:
+    """What went wrong, on one line; an OSError names its file."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f'{exc.filename}: {exc.strerror or exc}'
+    return str(exc).replace('\n', ' ')

@@ -1,0 +1,204 @@
+"""The ROS graph: ``bcg replay`` (the whole graph in one process), ``bcg node NAME`` (one
+node as this process), ``bcg monitor`` (a live view) and ``bcg record`` (topics -> bag)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import bcg_msgs_py as bm
+from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+from bcg_nodes.cli.features import print_summary
+from bcg_nodes.harness import NODES
+from bcg_nodes.runtime import to_json
+from bcg_nodes.topics import BEATS, CHUNK_TOPICS, PRESSURE
+
+__all__ = ['monitor', 'record', 'register']
+
+
+def register(sub: Subparsers) -> None:
+    """Add ``replay``, ``monitor``, ``record`` and ``node``."""
+    p = command(
+        sub,
+        'replay',
+        _replay,
+        'run the whole graph in one process on a BP bag, record '
+        'every topic, print the beat-feature summary',
+    )
+    p.add_argument('bag', type=Path, help='BP bag (rosbag2 directory or .mcap)')
+    p.add_argument('--record', help='directory to record every topic into (OUT/bag)')
+    p.add_argument(
+        '--rate',
+        type=float,
+        default=0.0,
+        help='playback rate: 1.0 real time, 0 = as fast as the graph consumes (default)',
+    )
+    p.add_argument(
+        '--chunk', type=int, default=0, help='re-chunk to this many samples (default: as recorded)'
+    )
+    p.add_argument('--topic', help='pressure topic in the bag (default: the only one)')
+    p.add_argument('--json', action='store_true', help='the summary as JSON')
+    p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
+    p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
+
+    p = command(
+        sub,
+        'monitor',
+        monitor,
+        'live view of the graph: rates, latency, gaps and '
+        'drops, the last beat, node health (Ctrl-C stops)',
+        passthrough=True,
+    )
+    p.add_argument(
+        'args', nargs=argparse.REMAINDER, help='[--json] [--ros-args -p window_s:=5.0 ...]'
+    )
+
+    p = command(
+        sub,
+        'record',
+        record,
+        'record topics into an MCAP bag (crash-safe; Ctrl-C closes '
+        'it): bcg record --out DIR [--topics T ...] [--regex R]',
+        passthrough=True,
+    )
+    p.add_argument('args', nargs=argparse.REMAINDER, help='recorder options (--help for them)')
+
+    p = command(sub, 'node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
+    p.add_argument('name', choices=list(NODES), help='node')
+    p.add_argument(
+        'ros_args',
+        nargs=argparse.REMAINDER,
+        help='--ros-args -p name:=value -r from:=to ... (ROS 2 syntax)',
+    )
+
+
+def monitor(argv: list[str]) -> int:
+    """``bcg monitor [--json] [--ros-args ...]`` (its own options)."""
+    from bcg_nodes.nodes.monitor import monitor_main
+
+    return monitor_main(argv)
+
+
+def record(argv: list[str]) -> int:
+    """``bcg record --out DIR [--topics ...]`` (its own options)."""
+    from bcg_nodes.nodes.recorder import record_main
+
+    return record_main(argv)
+
+
+def _node(args: argparse.Namespace) -> int:
+    from bcg_nodes.harness import node_class
+    from bcg_nodes.nodes.runner import run_node
+
+    return run_node(node_class(args.name), args.ros_args)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.harness import PIPELINE, Graph
+
+    info = bm.bag_info(args.bag)
+    pressure = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK]
+    total = sum(t.count for t in pressure) or 1
+    params: dict[str, dict[str, Any]] = {
+        'bp_playback': {
+            'bag': str(args.bag),
+            'rate': args.rate,
+            'chunk_size': args.chunk,
+            **({'topic': args.topic} if args.topic else {}),
+        }
+    }
+    nodes = list(PIPELINE)
+    recording = None
+    if args.record:
+        recording = Path(args.record) / 'bag'
+        nodes.append('recorder')
+        params['recorder'] = {'output': str(recording), 'overwrite': True}
+    t0 = time.monotonic()
+    with Graph(nodes, params) as graph:
+        playback = graph.nodes['bp_playback']
+        last = [0.0]
+
+        def progress() -> bool:
+            now = time.monotonic()
+            if now - last[0] >= 1.0:
+                last[0] = now
+                done = playback.counters['chunks']
+                print(
+                    f'\rreplay: {done} chunks played ({done / total:.0%} of the bag), '
+                    f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s',
+                    end='',
+                    file=sys.stderr,
+                    flush=True,
+                )
+            return False
+
+        result = graph.run(until=lambda: progress() or graph.ended(), timeout=args.timeout)
+        if recording is not None:
+            graph.nodes['recorder'].finish()
+    print(file=sys.stderr)
+    if args.png or recording is not None:
+        png = _replay_figure(result, Path(args.png) if args.png else recording.parent / 'beat.png')
+        if png:
+            print(f'wrote {png}')
+    beats = result.messages.get(BEATS, [])
+    summary = summarise_beats(beats)
+    print(
+        f'replayed {args.bag}: {playback.counters["samples"]} samples in '
+        f'{playback.counters["chunks"]} chunks, {result.wall_s:.1f} s wall'
+    )
+    if recording is not None:
+        rec = bm.bag_info(recording)
+        print(f'recorded {recording}: {rec.message_count} messages on {len(rec.topics)} topics')
+    if args.json:
+        print(to_json({'summary': summary}))
+    else:
+        feats = argparse.Namespace(
+            simulated=False,
+            sample_rate=float(result.messages[PRESSURE][0].sample_rate),
+            spans=[],
+        )
+        print_summary(Path(args.bag), feats, summary, 'limb BCG from the ROS graph')
+    return EXIT_OK
+
+
+def _replay_figure(result: Any, path: Path) -> Path | None:
+    """Fig. 3-like PNG of the first valid beat, from the streams the graph published."""
+    from bcg_nodes.core.pipeline import Simulation
+    from bcg_nodes.plots import plot_beat
+
+    streams = [result.chunks(t) for t in CHUNK_TOPICS]
+    if any(len(s.segments) != 1 for s in streams):
+        return None  # gaps: no single time base to draw on
+    p, f, limb = (s.segments[0] for s in streams)
+    n = min(p.n_samples, f.n_samples, limb.n_samples)
+    beat = next((b for b in result.messages.get(BEATS, []) if b.valid), None)
+    if beat is None or not (
+        p.first_sample_index == f.first_sample_index == limb.first_sample_index
+    ):
+        return None
+    nan = np.full(n, np.nan)
+    sim = Simulation(
+        p.sample_rate,
+        *(p.signals[k][:n] for k in ('p0_inlet', 'p1_arch', 'p2_outlet')),
+        f.signals['force'][:n],
+        nan,
+        nan,
+        limb.signals['scale_displacement'][:n],
+        limb.signals['wrist_displacement'][:n],
+        limb.signals['wrist_acceleration'][:n],
+    )
+    onset = beat.onset_time * p.sample_rate - p.first_sample_index
+    return plot_beat(
+        sim,
+        onset,
+        onset + beat.duration * p.sample_rate,
+        path,
+        record=beat,
+        title=f'beat {beat.beat_index}, from the ROS graph',
+    )

@@ -1,0 +1,61 @@
+"""``bcg paper``: the paper's analyses, as report.md, results.json and figures."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+
+__all__ = ['register']
+
+
+def register(sub: Subparsers) -> None:
+    """Add ``paper``."""
+    p = command(
+        sub, 'paper', _paper, "reproduce the paper's analyses: report.md, results.json, PNGs"
+    )
+    p.add_argument('--out', default='out/paper', help='directory (default: %(default)s)')
+    p.add_argument('--subjects', type=int, default=20, help='cohort size (default: 20)')
+    p.add_argument('--duration', type=float, default=30.0, help='s of BP per subject')
+    p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz')
+    p.add_argument('--seed', type=int, default=2019, help='cohort seed')
+    p.add_argument(
+        '--target-map-mmhg',
+        type=float,
+        default=None,
+        help='BP standardisation: group-average mean pressure, mmHg (default: '
+        "young healthy adults like the paper's Data 2, paper.TARGET_MEAN_MMHG)",
+    )
+    p.add_argument(
+        '--target-dbp-mmhg',
+        type=float,
+        default=None,
+        help='BP standardisation: group-average diastolic pressure, mmHg '
+        '(default: paper.TARGET_DIASTOLIC_MMHG)',
+    )
+
+
+def _paper(args: argparse.Namespace) -> int:
+    from bcg_nodes import paper
+
+    targets = {
+        k: v
+        for k, v in (
+            ('target_mean_mmhg', args.target_map_mmhg),
+            ('target_diastolic_mmhg', args.target_dbp_mmhg),
+        )
+        if v is not None
+    }
+    paper.run(
+        args.out,
+        n_subjects=args.subjects,
+        duration=args.duration,
+        fs=args.fs,
+        seed=args.seed,
+        **targets,
+    )
+    print(
+        f'wrote {Path(args.out) / "report.md"}, {Path(args.out) / "results.json"} and the figures'
+    )
+    return EXIT_OK

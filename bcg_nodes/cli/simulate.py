@@ -1,0 +1,126 @@
+"""``bcg simulate``: BP (a bag, or generated) -> force BCG -> limb BCG, a bag and a figure."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import bcg_msgs_py as bm
+from bcg_nodes.cli.common import (
+    EXIT_OK,
+    Subparsers,
+    command,
+    model_params,
+    out_options,
+    param_option,
+)
+
+__all__ = ['register']
+
+
+def register(sub: Subparsers) -> None:
+    """Add ``simulate``."""
+    p = command(
+        sub,
+        'simulate',
+        _simulate,
+        'BP -> force BCG -> limb BCG: write a bag with every '
+        'stream and the beat features, and a Fig. 3-like PNG',
+    )
+    p.add_argument('--bp', type=Path, help='BP bag to use (default: generate BP)')
+    p.add_argument('--topic', help='pressure topic in --bp (default: the only one)')
+    p.add_argument('--hr', type=float, default=72.0, help='heart rate, bpm (generated BP)')
+    p.add_argument('--sbp-mmhg', type=float, default=120.0, help='aortic systolic, mmHg')
+    p.add_argument('--dbp-mmhg', type=float, default=70.0, help='aortic diastolic, mmHg')
+    p.add_argument(
+        '--pwv',
+        type=float,
+        default=7.0,
+        help='aortic PWV (root to iliac '
+        'bifurcation) of the arterial tree, m/s (default: %(default)s)',
+    )
+    p.add_argument(
+        '--sv-ml', type=float, default=70.0, help='stroke volume, ml (default: %(default)s)'
+    )
+    p.add_argument('--duration', type=float, default=30.0, help='seconds of generated BP')
+    p.add_argument('--fs', type=float, default=1000.0, help='sample rate, Hz (generated BP)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (variability)')
+    p.add_argument(
+        '--no-variability', dest='variability', action='store_false', help='identical beats'
+    )
+    param_option(p)
+    out_options(p, 'out/simulated')
+    p.add_argument(
+        '--png',
+        default='out/simulated.png',
+        help='figure of one beat (default: %(default)s; empty to skip)',
+    )
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from bcg_nodes.bags import bag_features, write_features, write_simulation
+    from bcg_nodes.core.arteries import ArterialParams
+    from bcg_nodes.core.pipeline import run_model
+    from bcg_nodes.core.propagation import EjectionFlow
+    from bcg_nodes.core.schedule import Variability
+    from bcg_nodes.core.subject import Subject, fit_subject, simulate
+    from bcg_nodes.core.units import mmhg_to_pa
+    from bcg_nodes.plots import plot_beat
+
+    params = model_params(args.param)
+    if args.bp:
+        src = bm.read_stream(args.bp, bm.PRESSURE_CHUNK, args.topic)
+        seg = max(src.segments, key=lambda s: s.n_samples)
+        fs = seg.sample_rate
+        p = seg.signals
+        sim = run_model(p['p0_inlet'], p['p1_arch'], p['p2_outlet'], fs, params)
+        source = f'{Path(args.bp).name} ({src.topic}, {seg.n_samples} samples at {fs:g} Hz)'
+    else:
+        fs = args.fs
+        subject = fit_subject(
+            Subject(
+                heart_rate_bpm=args.hr,
+                sbp=mmhg_to_pa(args.sbp_mmhg),
+                dbp=mmhg_to_pa(args.dbp_mmhg),
+                flow=EjectionFlow(stroke_volume=args.sv_ml * 1e-6),
+                arteries=ArterialParams(aortic_pwv=args.pwv),
+            )
+        )
+        waves = simulate(
+            subject,
+            fs,
+            args.duration,
+            first_onset=0.3,
+            variability=Variability.typical() if args.variability else None,
+            rng=args.seed,
+        )
+        sim = run_model(waves.p0, waves.p1, waves.p2, fs, params)
+        ppa = subject.ppa
+        source = (
+            f'generated: {args.hr:g} bpm, {args.sbp_mmhg:g}/{args.dbp_mmhg:g} mmHg at '
+            f'the aortic root, stroke volume {args.sv_ml:g} ml, aortic PWV {args.pwv:g} '
+            f'm/s, PPA root -> bifurcation {ppa:.2f}, {args.duration:g} s at {fs:g} Hz '
+            '(P0 from the ejection through the arterial tree, P1 / P2 propagated)'
+        )
+    out = Path(args.out)
+    with bm.BagWriter(out, overwrite=args.overwrite) as writer:
+        n = write_simulation(writer, sim, chunk_size=args.chunk)
+    feats = bag_features(out)
+    with bm.BagWriter(out, overwrite=True) as writer:  # rewrite with the features added
+        n = write_simulation(writer, sim, chunk_size=args.chunk)
+        n += write_features(writer, feats.records)
+    print(f'source: {source}')
+    print(f'wrote {out}: {n} messages, {len(feats.records)} beats')
+    beat = next((r for r in feats.records if r.valid), None)
+    if args.png and beat is not None:
+        k = beat.onset_sample_index
+        png = plot_beat(
+            sim,
+            k + (beat.onset_time * fs - k),
+            beat.onset_time * fs + beat.duration * fs,
+            args.png,
+            record=beat,
+            title=f'beat {beat.beat_index} of {Path(args.out).name}: {source}',
+        )
+        print(f'wrote {png}')
+    return EXIT_OK
