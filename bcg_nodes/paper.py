@@ -24,13 +24,18 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bcg_nodes.core import bp  # noqa: E402
 from bcg_nodes.core.analysis import BeatRecord, analyse  # noqa: E402
+from bcg_nodes.core.aortic_waves import AorticWaves  # noqa: E402
+from bcg_nodes.core.averaging import Standardisation, fit_standardisation, representative_waves  # noqa: E402
 from bcg_nodes.core.body import BodyParams  # noqa: E402
+from bcg_nodes.core.cohort import generate_cohort  # noqa: E402
 from bcg_nodes.core.onsets import detect_onsets  # noqa: E402
+from bcg_nodes.core.perturbation import perturb, ppa_reach  # noqa: E402
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model  # noqa: E402
+from bcg_nodes.core.schedule import Variability  # noqa: E402
 from bcg_nodes.core.stats import mean_se, summarise_beats, summarise_subjects  # noqa: E402
 from bcg_nodes.core.streaming import simulate as body_response  # noqa: E402
+from bcg_nodes.core.subject import FittedSubject, simulate  # noqa: E402
 from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg  # noqa: E402
 from bcg_nodes.plots import plot_limb_bcg, plot_pressures_and_force, plot_table2  # noqa: E402
 
@@ -147,18 +152,18 @@ class Study:
     """
 
     fs: float
-    subjects: tuple[bp.Subject, ...]
-    waves: list[bp.AorticWaves]
-    representative: bp.AorticWaves
+    subjects: tuple[FittedSubject, ...]
+    waves: list[AorticWaves]
+    representative: AorticWaves
     params: ModelParams = field(default_factory=ModelParams)
     seed: int = 2019
     duration: float = 30.0
-    standardisation: bp.Standardisation | None = None
+    standardisation: Standardisation | None = None
     standardisation_info: dict[str, Any] = field(default_factory=dict)
-    raw_representative: bp.AorticWaves | None = None
+    raw_representative: AorticWaves | None = None
 
 
-def group_levels(rep: bp.AorticWaves) -> dict[str, dict[str, float]]:
+def group_levels(rep: AorticWaves) -> dict[str, dict[str, float]]:
     """Mean (time average), diastolic (minimum) and systolic (maximum) level of each site of
     a representative beat, mmHg."""
     return {
@@ -186,8 +191,8 @@ def make_study(
     Standardisation (paper, Methods): the paper scaled its Data 1 (cardiac-surgery) BP so
     that the group-average mean and diastolic levels equal those of its Data 2 (young healthy
     subjects whose BCG it recorded), without printing the numbers. Here
-    :func:`bcg_nodes.core.bp.fit_standardisation` is fitted on the group representative beat
-    (:func:`~bcg_nodes.core.bp.representative_waves`, site P0: mean = time average,
+    :func:`bcg_nodes.core.averaging.fit_standardisation` is fitted on the group representative beat
+    (:func:`~bcg_nodes.core.averaging.representative_waves`, site P0: mean = time average,
     diastolic = minimum), the affine map ``P -> gain P + offset`` is applied to every
     subject's P0, P1 and P2, and the representative is recomputed (it then has the target
     levels exactly: the averaging is linear). Timing (onsets, delays) is unchanged; the
@@ -210,14 +215,12 @@ def make_study(
     102:1193, 1992; review: Avolio et al., Hypertension 54:375, 2009). Matching systolic
     pressure instead would carry the brachial amplification into the aorta.
     """
-    subjects = bp.generate_cohort(n, rng=seed)
+    subjects = generate_cohort(n, rng=seed)
     waves = [
-        bp.simulate(
-            s, fs, duration, first_onset=0.3, variability=bp.Variability.typical(), rng=seed + i
-        )
+        simulate(s, fs, duration, first_onset=0.3, variability=Variability.typical(), rng=seed + i)
         for i, s in enumerate(subjects, 1)
     ]
-    raw = bp.representative_waves(waves, n_samples=None)
+    raw = representative_waves(waves, n_samples=None)
     if target_mean_mmhg is None or target_diastolic_mmhg is None:
         info = {'applied': False, 'site': 'p0', 'before': group_levels(raw)}
         return Study(
@@ -230,14 +233,14 @@ def make_study(
             standardisation_info=info,
             raw_representative=raw,
         )
-    std = bp.fit_standardisation(
+    std = fit_standardisation(
         raw,
         target_mean=mmhg_to_pa(float(target_mean_mmhg)),
         target_diastolic=mmhg_to_pa(float(target_diastolic_mmhg)),
         site='p0',
     )
     waves = [std.apply(w) for w in waves]
-    rep = bp.representative_waves(waves, n_samples=None)
+    rep = representative_waves(waves, n_samples=None)
     info = {
         'applied': True,
         'site': 'p0',
@@ -278,7 +281,7 @@ class SteadyBeat:
 
 
 def steady_beat(
-    rep: bp.AorticWaves, params: ModelParams = ModelParams(), repeats: int = 8
+    rep: AorticWaves, params: ModelParams = ModelParams(), repeats: int = 8
 ) -> SteadyBeat:
     """The steady-state beat of a periodic representative wave through the model.
 
@@ -773,10 +776,10 @@ def pwv_ppa(
 ) -> dict[str, Any]:
     """7. PWV and PPA perturbations (Fig. 5): feature trends and slope signs vs the paper.
 
-    Both are changes of the representative beat's arterial tree (`bp.perturb`): PWV x (1 +
+    Both are changes of the representative beat's arterial tree (`perturbation.perturb`): PWV x (1 +
     c) scales every aortic wave speed; PPA x (1 + c) scales the lower body's impedance until
     PP(P2) / PP(P0) is (1 + c) times the nominal. The PWV steps are the paper's (+-20 %).
-    A stiff aorta cannot amplify P2 by +-20 % (`bp.ppa_reach`), so the PPA steps are the
+    A stiff aorta cannot amplify P2 by +-20 % (`perturbation.ppa_reach`), so the PPA steps are the
     paper's scaled into 90 % of the reach and the slopes are per unit of the PPA change
     actually made; the reach is reported.
     """
@@ -784,7 +787,7 @@ def pwv_ppa(
         set(PAPER['pwv']) | set(PAPER['ppa']) | set(FEATURES) - {'force I-J ms', 'force J-K ms'}
     )
     out_rows: dict[str, Any] = {}
-    reach = bp.ppa_reach(study.representative)
+    reach = ppa_reach(study.representative)
     top = max(abs(c) for c in steps) or 1.0
     scale = min(1.0, 0.9 * min(-reach[0], reach[1]) / top) if reach[0] < 0 < reach[1] else 0.0
     fig, axes = plt.subplots(2, 2, figsize=(12, 8))
@@ -801,7 +804,7 @@ def pwv_ppa(
             }
             continue
         for c in used:
-            waves = bp.perturb(study.representative, **{f'{which}_change': c})
+            waves = perturb(study.representative, **{f'{which}_change': c})
             beat = steady_beat(waves, params)
             for n in names:
                 values[n].append(beat.feature(n))
@@ -1136,7 +1139,7 @@ def run(
     results: dict[str, Any] = {
         'bp_source': {
             'kind': 'generated',
-            'cohort': 'bcg_nodes.core.bp.OLDER_CARDIAC_SURGERY',
+            'cohort': 'bcg_nodes.core.cohort.OLDER_CARDIAC_SURGERY',
             'model': (
                 'ejection flow into a linear 1-D arterial tree (Pulse Wave Database '
                 'baseline geometry, Womersley friction, viscoelastic walls, Windkessel '
@@ -1243,8 +1246,9 @@ def report(r: dict[str, Any]) -> str:
         f"- BP: **generated**, not the paper's 20 cardiac-surgery patients (not public): "
         f'{src["subjects"]} subjects from `{src["cohort"]}` (seed {src["seed"]}), '
         f'{src["duration_s"]:g} s each at {src["sample_rate_hz"]:g} Hz, beat-to-beat '
-        'variability and breathing; ' + src.get('model', '') + ' (`bcg_nodes.core.bp.simulate`, '
-        "each subject's own tree)"
+        'variability and breathing; '
+        + src.get('model', '')
+        + " (`bcg_nodes.core.subject.simulate`, each subject's own tree)"
         + (
             f', representative P0→P1 / P0→P2 delays {src["representative_delays_ms"][0]:.1f} / '
             f'{src["representative_delays_ms"][1]:.1f} ms'
@@ -1574,7 +1578,7 @@ def _standardisation_lines(st: dict[str, Any]) -> list[str]:
     lines = [
         f'- BP standardisation (the paper scaled its Data 1 BP so that the group-average '
         f"mean and diastolic levels match its Data 2's, printing no numbers): "
-        f'`bp.fit_standardisation` on the group representative beat, site '
+        f'`averaging.fit_standardisation` on the group representative beat, site '
         f'{st["site"].upper()}, to mean {st["target_mean_mmhg"]:g} mmHg and diastolic '
         f'{st["target_diastolic_mmhg"]:g} mmHg ({st["targets_source"]}; mean and '
         'diastolic pressure change little from the aorta to the brachial artery, which '

@@ -6,7 +6,7 @@
   beat-to-beat variability and breathing; P0 from the tree's input impedance, P1 and P2
   propagated along the aorta.
 * ``bags/cohort`` — 20 subjects (``/subject_01`` ... ``/subject_20``), 25 s each at
-  250 Hz, drawn from :data:`bcg_nodes.core.bp.OLDER_CARDIAC_SURGERY` with seed 2019.
+  250 Hz, drawn from :data:`bcg_nodes.core.cohort.OLDER_CARDIAC_SURGERY` with seed 2019.
 
 Pressure only (Pa, 50-sample chunks): the model and the analysis run on them. Everything
 is seeded, so the command rebuilds the same bags.
@@ -19,7 +19,11 @@ from pathlib import Path
 
 import bcg_msgs_py as bm
 from bcg_nodes.bags import write_pressure
-from bcg_nodes.core import bp
+from bcg_nodes.core.arteries import ArterialParams
+from bcg_nodes.core.cohort import generate_cohort
+from bcg_nodes.core.propagation import EjectionFlow
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.core.units import mmhg_to_pa
 
 __all__ = [
@@ -29,12 +33,12 @@ __all__ = [
     'write_representative_bag',
 ]
 
-REPRESENTATIVE_SUBJECT = bp.Subject(
+REPRESENTATIVE_SUBJECT = Subject(
     heart_rate_bpm=72.0,
     sbp=mmhg_to_pa(118.0),
     dbp=mmhg_to_pa(64.0),
-    flow=bp.EjectionFlow(stroke_volume=65e-6),
-    arteries=bp.ArterialParams(aortic_pwv=9.5),
+    flow=EjectionFlow(stroke_volume=65e-6),
+    arteries=ArterialParams(aortic_pwv=9.5),
 )
 SEED = 2019
 
@@ -43,12 +47,12 @@ def write_representative_bag(
     path: Path, *, duration: float = 150.0, fs: float = 500.0, overwrite: bool = True
 ) -> Path:
     """Write the one-subject BP bag."""
-    waves = bp.simulate(
+    waves = simulate(
         REPRESENTATIVE_SUBJECT,
         fs,
         duration,
         first_onset=0.3,
-        variability=bp.Variability.typical(),
+        variability=Variability.typical(),
         rng=SEED,
     )
     with bm.BagWriter(path, overwrite=overwrite) as writer:
@@ -60,15 +64,15 @@ def write_cohort_bag(
     path: Path, *, n: int = 20, duration: float = 25.0, fs: float = 250.0, overwrite: bool = True
 ) -> Path:
     """Write the cohort BP bag, one namespace per subject."""
-    subjects = bp.generate_cohort(n, rng=SEED)
+    subjects = generate_cohort(n, rng=SEED)
     with bm.BagWriter(path, overwrite=overwrite) as writer:
         for i, subject in enumerate(subjects, start=1):
-            waves = bp.simulate(
+            waves = simulate(
                 subject,
                 fs,
                 duration,
                 first_onset=0.3,
-                variability=bp.Variability.typical(),
+                variability=Variability.typical(),
                 rng=SEED + i,
             )
             write_pressure(writer, waves.p0, waves.p1, waves.p2, fs, namespace=f'subject_{i:02d}')

@@ -8,7 +8,21 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from bcg_nodes.core import bp
+from bcg_nodes.core.arteries import ArterialParams, ArterialTree
+from bcg_nodes.core.averaging import fit_standardisation, mean_arteries, representative_waves
+from bcg_nodes.core.beat_shape import (
+    BeatShape,
+    GeneratedP0,
+    ejection_duration_weissler,
+    evaluate_p0,
+    generate_p0,
+)
+from bcg_nodes.core.cohort import OLDER_CARDIAC_SURGERY, YOUNG_HEALTHY, generate_cohort
+from bcg_nodes.core.delay import estimate_delay, fractional_delay
+from bcg_nodes.core.perturbation import perturb
+from bcg_nodes.core.propagation import PressurePropagator
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, fit_subject, simulate
 from bcg_nodes.core.units import (
     UnknownUnitError,
     from_pa,
@@ -19,7 +33,7 @@ from bcg_nodes.core.units import (
 )
 
 
-def beat_windows(g: bp.GeneratedP0) -> list[tuple[int, int]]:
+def beat_windows(g: GeneratedP0) -> list[tuple[int, int]]:
     """(first, last) sample of each whole beat, from the exact onsets."""
     idx = g.onset_indices
     return list(zip(idx[:-1], idx[1:]))
@@ -27,7 +41,7 @@ def beat_windows(g: bp.GeneratedP0) -> list[tuple[int, int]]:
 
 def upstroke_times(p: np.ndarray, fs: float) -> np.ndarray:
     """Time (s) each beat's upstroke crosses half its own pulse (foot + PP/2), linearly
-    interpolated between samples: a measurement independent of bp.estimate_delay."""
+    interpolated between samples: a measurement independent of estimate_delay."""
     peaks, _ = signal.find_peaks(p, prominence=0.5 * np.ptp(p), distance=int(0.3 * fs))
     out = []
     for k in peaks:
@@ -75,7 +89,7 @@ TARGETS = [
 @pytest.mark.parametrize('fs', [125.0, 1000.0])
 def test_p0_hits_sbp_dbp_hr_targets(fs: float) -> None:
     for hr, sbp, dbp in TARGETS:
-        g = bp.generate_p0(
+        g = generate_p0(
             fs, 12.0, heart_rate_bpm=hr, sbp=mmhg_to_pa(sbp), dbp=mmhg_to_pa(dbp), first_onset=0.3
         )
         p = pa_to_mmhg(g.p0)
@@ -92,7 +106,7 @@ def test_p0_hits_sbp_dbp_hr_targets(fs: float) -> None:
 
 def test_p0_targets_not_met_by_a_wrong_generator() -> None:
     """The accuracy check above can fail: 2 mmHg off is detected."""
-    g = bp.generate_p0(1000.0, 5.0, heart_rate_bpm=70, sbp=mmhg_to_pa(122), dbp=mmhg_to_pa(80))
+    g = generate_p0(1000.0, 5.0, heart_rate_bpm=70, sbp=mmhg_to_pa(122), dbp=mmhg_to_pa(80))
     maxima = np.array([pa_to_mmhg(g.p0[a:b]).max() for a, b in beat_windows(g)])
     assert np.abs(maxima - 120).max() > 1.0
 
@@ -100,13 +114,13 @@ def test_p0_targets_not_met_by_a_wrong_generator() -> None:
 @pytest.mark.parametrize('foot_to_peak', [0.06, 0.1, 0.15])
 def test_foot_to_peak_time(foot_to_peak: float) -> None:
     fs = 1000.0
-    g = bp.generate_p0(
+    g = generate_p0(
         fs,
         8.0,
         heart_rate_bpm=72,
         sbp=mmhg_to_pa(130),
         dbp=mmhg_to_pa(75),
-        shape=bp.BeatShape(foot_to_peak=foot_to_peak),
+        shape=BeatShape(foot_to_peak=foot_to_peak),
         first_onset=0.2,
     )
     measured = np.array(
@@ -121,28 +135,28 @@ def test_foot_to_peak_time(foot_to_peak: float) -> None:
 
 def test_beat_shape_rejects_out_of_range_parameters() -> None:
     with pytest.raises(ValueError, match=r'foot_to_peak = 0.05 s is outside .*\[0.06, 0.15\]'):
-        bp.BeatShape(foot_to_peak=0.05)
+        BeatShape(foot_to_peak=0.05)
     with pytest.raises(ValueError, match='notch_level \\+ notch_depth'):
-        bp.BeatShape(notch_level=0.8, notch_depth=0.2)
+        BeatShape(notch_level=0.8, notch_depth=0.2)
     with pytest.raises(ValueError, match=r'fs = 50 Hz is outside .*\[100, 10000\]'):
-        bp.generate_p0(50.0, 2.0, heart_rate_bpm=60, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(80))
+        generate_p0(50.0, 2.0, heart_rate_bpm=60, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(80))
     with pytest.raises(ValueError, match='cannot hold the shape.*lower the heart rate'):
-        bp.generate_p0(
+        generate_p0(
             500.0,
             3.0,
             heart_rate_bpm=190,
             sbp=mmhg_to_pa(120),
             dbp=mmhg_to_pa(80),
-            shape=bp.BeatShape(ejection_duration=0.3),
+            shape=BeatShape(ejection_duration=0.3),
         )
     with pytest.raises(ValueError, match='must exceed dbp'):
-        bp.generate_p0(500.0, 3.0, heart_rate_bpm=60, sbp=mmhg_to_pa(85), dbp=mmhg_to_pa(80))
+        generate_p0(500.0, 3.0, heart_rate_bpm=60, sbp=mmhg_to_pa(85), dbp=mmhg_to_pa(80))
 
 
 def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
     fs, hr, sbp, dbp = 1000.0, 75.0, 125.0, 80.0
-    shape = bp.BeatShape()
-    g = bp.generate_p0(
+    shape = BeatShape()
+    g = generate_p0(
         fs,
         8.0,
         heart_rate_bpm=hr,
@@ -160,13 +174,13 @@ def test_dicrotic_notch_is_visible_at_end_of_ejection() -> None:
         rebound = beat[notch:].max()
         assert rebound - beat[notch] > 0.9 * shape.notch_depth * (sbp - dbp)  # >= 3 mmHg
         t_notch = (a + notch) / fs - g.onset_times[k]
-        assert t_notch == pytest.approx(bp.ejection_duration_weissler(hr), abs=2e-3)
+        assert t_notch == pytest.approx(ejection_duration_weissler(hr), abs=2e-3)
 
 
 def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
     fs = 1000.0
-    var = bp.Variability.typical()
-    g = bp.generate_p0(
+    var = Variability.typical()
+    g = generate_p0(
         fs,
         30.0,
         heart_rate_bpm=70,
@@ -180,13 +194,13 @@ def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
     assert on[0] == 0.4567
     np.testing.assert_array_equal(g.onset_indices, np.round(on * fs).astype(int))
     # foot: the pressure equals the beat's DBP, and is lower than just before and after
-    np.testing.assert_allclose(bp.evaluate_p0(on, sched, shape), g.beat_dbp, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(evaluate_p0(on, sched, shape), g.beat_dbp, rtol=0, atol=1e-9)
     for eps in (1e-4, 1e-3):
-        assert np.all(bp.evaluate_p0(on - eps, sched, shape) > g.beat_dbp)
-        assert np.all(bp.evaluate_p0(on + eps, sched, shape) > g.beat_dbp)
+        assert np.all(evaluate_p0(on - eps, sched, shape) > g.beat_dbp)
+        assert np.all(evaluate_p0(on + eps, sched, shape) > g.beat_dbp)
     # continuity at the joins: left and right limits agree (the beats' DBP differ)
     assert np.std(g.beat_dbp) > mmhg_to_pa(0.5)
-    left = bp.evaluate_p0(on[1:] - 1e-9, sched, shape)
+    left = evaluate_p0(on[1:] - 1e-9, sched, shape)
     np.testing.assert_allclose(left, g.beat_dbp[1:], rtol=0, atol=1e-3)
     # sampled: each beat's lowest sample is within one sample of the true foot
     p = g.p0
@@ -199,10 +213,10 @@ def test_onsets_are_exact_feet_and_beats_join_continuously() -> None:
 
 def test_variability_is_seedable_and_has_the_requested_spread() -> None:
     kw = dict(heart_rate_bpm=70, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(75))
-    var = bp.Variability(hr_sd_bpm=3.0, sbp_sd=mmhg_to_pa(4.0), dbp_sd=mmhg_to_pa(2.0))
-    a = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
-    b = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
-    c = bp.generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(4), **kw)
+    var = Variability(hr_sd_bpm=3.0, sbp_sd=mmhg_to_pa(4.0), dbp_sd=mmhg_to_pa(2.0))
+    a = generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
+    b = generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(3), **kw)
+    c = generate_p0(250.0, 200.0, variability=var, rng=np.random.default_rng(4), **kw)
     np.testing.assert_array_equal(a.p0, b.p0)
     assert np.abs(a.p0 - c.p0).max() > mmhg_to_pa(1.0)
     assert np.std(a.beat_heart_rate_bpm) == pytest.approx(3.0, rel=0.2)
@@ -211,8 +225,8 @@ def test_variability_is_seedable_and_has_the_requested_spread() -> None:
 
 
 def test_respiratory_modulation_follows_the_breathing_sinusoid() -> None:
-    var = bp.Variability(resp_rate=0.2, resp_sbp=mmhg_to_pa(5.0), resp_hr_bpm=4.0)
-    g = bp.generate_p0(
+    var = Variability(resp_rate=0.2, resp_sbp=mmhg_to_pa(5.0), resp_hr_bpm=4.0)
+    g = generate_p0(
         250.0, 60.0, heart_rate_bpm=70, sbp=mmhg_to_pa(120), dbp=mmhg_to_pa(75), variability=var
     )
     resp = np.sin(2 * np.pi * 0.2 * g.onset_times)
@@ -228,27 +242,27 @@ def test_fractional_delay_is_band_limited_not_rounded() -> None:
     t = np.arange(n) / fs
     x = np.sin(2 * np.pi * f * t)
     for delay in (0.0123, 0.0571):
-        y = bp.fractional_delay(x, delay * fs)
+        y = fractional_delay(x, delay * fs)
         np.testing.assert_allclose(
             y[20:-20], np.sin(2 * np.pi * f * (t - delay))[20:-20], atol=1e-6
         )
-    y = bp.fractional_delay(x, 3.0)
+    y = fractional_delay(x, 3.0)
     np.testing.assert_allclose(y[3:], x[:-3], atol=1e-12)
     np.testing.assert_allclose(y[:3], x[0], atol=1e-12)
     periodic = np.sin(2 * np.pi * 4 * np.arange(200) / 200)  # 4 whole cycles
-    y = bp.fractional_delay(periodic, 2.5, periodic=True)
+    y = fractional_delay(periodic, 2.5, periodic=True)
     np.testing.assert_allclose(y, np.sin(2 * np.pi * 4 * (np.arange(200) - 2.5) / 200), atol=1e-6)
 
 
 def test_estimate_delay_against_an_analytic_shift() -> None:
     fs = 125.0
-    g = bp.generate_p0(
+    g = generate_p0(
         1000.0, 8.0, heart_rate_bpm=64, sbp=mmhg_to_pa(130), dbp=mmhg_to_pa(70), start_time=0.5
     )
     t = 0.5 + np.arange(int(7 * fs)) / fs
-    ref = bp.evaluate_p0(t, g.schedule)
+    ref = evaluate_p0(t, g.schedule)
     for true in (0.0171, 0.0657):
-        est = bp.estimate_delay(ref, 1.3 * bp.evaluate_p0(t - true, g.schedule) + 500.0, fs)
+        est = estimate_delay(ref, 1.3 * evaluate_p0(t - true, g.schedule) + 500.0, fs)
         assert est == pytest.approx(true, abs=1e-4)
 
 
@@ -257,20 +271,20 @@ def test_estimate_delay_against_an_analytic_shift() -> None:
 
 def test_simulated_subject_hits_its_targets_with_exact_feet() -> None:
     fs = 500.0
-    subject = bp.Subject(
+    subject = Subject(
         heart_rate_bpm=66.0,
         sbp=mmhg_to_pa(128.0),
         dbp=mmhg_to_pa(72.0),
-        arteries=bp.ArterialParams(aortic_pwv=9.0),
+        arteries=ArterialParams(aortic_pwv=9.0),
     )
-    w = bp.simulate(subject, fs, 20.0, first_onset=0.3)
+    w = simulate(subject, fs, 20.0, first_onset=0.3)
     assert np.diff(w.onset_times) == pytest.approx(60.0 / 66.0)
     beats = [w.p0[a:b] for a, b in zip(w.onset_indices[:-1], w.onset_indices[1:])]
     assert pa_to_mmhg(np.mean([b.max() for b in beats])) == pytest.approx(128.0, abs=0.5)
     assert pa_to_mmhg(np.mean([b.min() for b in beats])) == pytest.approx(72.0, abs=0.5)
     for k in w.onset_indices[1:-1]:  # the foot is the end-diastolic minimum
         assert abs(int(np.argmin(w.p0[k - 10 : k + 10])) - 10) <= 1
-    tree = bp.ArterialTree(w.arteries)
+    tree = ArterialTree(w.arteries)
     assert w.delays == pytest.approx(
         (tree.site_transit('arch'), tree.site_transit('iliac_bifurcation'))
     )
@@ -278,45 +292,43 @@ def test_simulated_subject_hits_its_targets_with_exact_feet() -> None:
 
 
 def test_simulate_is_seeded_and_the_tree_does_not_change_the_beats() -> None:
-    kw = dict(first_onset=0.3, variability=bp.Variability.typical())
-    s = bp.Subject(arteries=bp.ArterialParams(aortic_pwv=8.0))
-    a = bp.simulate(s, 250.0, 15.0, rng=4, **kw)
-    b = bp.simulate(s, 250.0, 15.0, rng=4, **kw)
-    c = bp.simulate(s, 250.0, 15.0, rng=5, **kw)
+    kw = dict(first_onset=0.3, variability=Variability.typical())
+    s = Subject(arteries=ArterialParams(aortic_pwv=8.0))
+    a = simulate(s, 250.0, 15.0, rng=4, **kw)
+    b = simulate(s, 250.0, 15.0, rng=4, **kw)
+    c = simulate(s, 250.0, 15.0, rng=5, **kw)
     np.testing.assert_array_equal(a.p2, b.p2)
     assert not np.array_equal(a.p0, c.p0)
-    stiff = bp.simulate(
-        bp.Subject(arteries=bp.ArterialParams(aortic_pwv=12.0)), 250.0, 15.0, rng=4, **kw
-    )
+    stiff = simulate(Subject(arteries=ArterialParams(aortic_pwv=12.0)), 250.0, 15.0, rng=4, **kw)
     np.testing.assert_array_equal(stiff.onset_times, a.onset_times)
 
 
 def test_pwv_perturbation_maps_to_the_aortic_wave_speeds() -> None:
     fs = 500.0
-    w = bp.simulate(bp.Subject(arteries=bp.ArterialParams(aortic_pwv=7.0)), fs, 10.0)
+    w = simulate(Subject(arteries=ArterialParams(aortic_pwv=7.0)), fs, 10.0)
     for c in (-0.2, 0.1, 0.2):
-        got = bp.perturb(w, pwv_change=c)
+        got = perturb(w, pwv_change=c)
         np.testing.assert_array_equal(got.p0, w.p0)
-        assert bp.ArterialTree(got.arteries).aortic_pwv == pytest.approx(7.0 * (1 + c))
+        assert ArterialTree(got.arteries).aortic_pwv == pytest.approx(7.0 * (1 + c))
         assert got.delays == pytest.approx((w.delays[0] / (1 + c), w.delays[1] / (1 + c)))
-    same = bp.perturb(w)  # no change: the same propagation, after its warm-up
-    warm = bp.PressurePropagator(fs, w.arteries).n_taps  # (simulate had 12 s of lead-in,
+    same = perturb(w)  # no change: the same propagation, after its warm-up
+    warm = PressurePropagator(fs, w.arteries).n_taps  # (simulate had 12 s of lead-in,
     #                                                        perturb starts at rest)
     np.testing.assert_allclose(same.p2[warm:], w.p2[warm:], atol=1e-6)
     with pytest.raises(ValueError, match='must be in'):
-        bp.perturb(w, pwv_change=-0.7)
+        perturb(w, pwv_change=-0.7)
 
 
 # --- cohort, averaging, standardisation --------------------------------------------------------
 
 
 def test_cohort_is_seedable_and_spread_as_documented() -> None:
-    a = bp.generate_cohort(4, rng=11)
+    a = generate_cohort(4, rng=11)
     assert len(a) == 4
-    assert [x.subject for x in a] == [x.subject for x in bp.generate_cohort(4, rng=11)]
-    assert [x.subject for x in a] != [x.subject for x in bp.generate_cohort(4, rng=12)]
-    spec = bp.OLDER_CARDIAC_SURGERY
-    big = bp.generate_cohort(50, spec, rng=5)
+    assert [x.subject for x in a] == [x.subject for x in generate_cohort(4, rng=11)]
+    assert [x.subject for x in a] != [x.subject for x in generate_cohort(4, rng=12)]
+    spec = OLDER_CARDIAC_SURGERY
+    big = generate_cohort(50, spec, rng=5)
     values = {
         'heart_rate_bpm': [s.subject.heart_rate_bpm for s in big],
         'sbp': [s.subject.sbp for s in big],
@@ -343,7 +355,7 @@ def test_cohort_is_seedable_and_spread_as_documented() -> None:
         assert pa_to_mmhg(abs(s.steady_p0.max() - s.subject.sbp)) < 0.5
         assert pa_to_mmhg(abs(s.steady_p0.min() - s.subject.dbp)) < 0.5
     ppa = np.array([s.ppa for s in big])
-    young = bp.generate_cohort(20, bp.YOUNG_HEALTHY, rng=5)
+    young = generate_cohort(20, YOUNG_HEALTHY, rng=5)
     assert np.mean([s.ppa for s in young]) > ppa.mean() + 0.05  # more amplification
     assert (
         np.mean([s.subject.arteries.aortic_pwv for s in young])
@@ -353,11 +365,9 @@ def test_cohort_is_seedable_and_spread_as_documented() -> None:
 
 def test_representative_wave_of_identical_beats_is_the_steady_beat() -> None:
     fs = 500.0
-    fitted = bp.fit_subject(
-        bp.Subject(heart_rate_bpm=75.0, arteries=bp.ArterialParams(aortic_pwv=8.0))
-    )
-    w = bp.simulate(fitted, fs, 10.0, first_onset=0.3)
-    rep = bp.representative_waves(w, n_samples=512)
+    fitted = fit_subject(Subject(heart_rate_bpm=75.0, arteries=ArterialParams(aortic_pwv=8.0)))
+    w = simulate(fitted, fs, 10.0, first_onset=0.3)
+    rep = representative_waves(w, n_samples=512)
     assert rep.periodic and rep.n_samples == 512
     assert rep.duration == pytest.approx(0.8)
     np.testing.assert_allclose(rep.p0, fitted.steady_p0, atol=mmhg_to_pa(1.0))
@@ -366,34 +376,34 @@ def test_representative_wave_of_identical_beats_is_the_steady_beat() -> None:
     assert rep.arteries == fitted.subject.arteries
     period_fraction = rep.delays[1] / rep.duration
     assert period_fraction == pytest.approx(w.delays[1] / 0.8)
-    faster = bp.perturb(rep, pwv_change=0.25)
+    faster = perturb(rep, pwv_change=0.25)
     assert faster.delays[1] == pytest.approx(rep.delays[1] / 1.25)
 
 
 def test_group_average_and_standardisation_hit_the_targets() -> None:
     fs = 250.0
-    cohort = bp.generate_cohort(6, rng=2)
+    cohort = generate_cohort(6, rng=2)
     rng = np.random.default_rng(9)
-    recs = [bp.simulate(s, fs, 15.0, variability=bp.Variability.typical(), rng=rng) for s in cohort]
-    group = bp.representative_waves(recs)
+    recs = [simulate(s, fs, 15.0, variability=Variability.typical(), rng=rng) for s in cohort]
+    group = representative_waves(recs)
     periods = [np.diff(r.onset_times).mean() for r in recs]
     assert group.duration == pytest.approx(np.mean(periods), rel=1e-3)
     mean_sbp = np.mean([s.subject.sbp for s in cohort])
     assert pa_to_mmhg(group.p0.max()) == pytest.approx(pa_to_mmhg(mean_sbp), abs=6.0)
-    assert group.arteries == bp.mean_arteries([r.arteries for r in recs])
+    assert group.arteries == mean_arteries([r.arteries for r in recs])
     target_mean, target_dia = mmhg_to_pa(88.0), mmhg_to_pa(70.0)
-    std = bp.fit_standardisation(group, target_mean=target_mean, target_diastolic=target_dia)
+    std = fit_standardisation(group, target_mean=target_mean, target_diastolic=target_dia)
     scaled = [std.apply(r) for r in recs]
-    again = bp.representative_waves(scaled)
+    again = representative_waves(scaled)
     assert pa_to_mmhg(again.p0.mean()) == pytest.approx(88.0, abs=1e-6)
     assert pa_to_mmhg(again.p0.min()) == pytest.approx(70.0, abs=1e-6)
     ratio = lambda w: np.ptp(w.p2) / np.ptp(w.p0)  # noqa: E731
     assert ratio(again) == pytest.approx(ratio(group), rel=1e-9)
     with pytest.raises(ValueError, match='group-average representative beat'):
-        bp.fit_standardisation(recs[0], target_mean=target_mean, target_diastolic=target_dia)
+        fit_standardisation(recs[0], target_mean=target_mean, target_diastolic=target_dia)
 
 
 def test_representative_waves_needs_onsets() -> None:
-    w = bp.simulate(bp.Subject(), 250.0, 5.0).replace(onset_times=None)
+    w = simulate(Subject(), 250.0, 5.0).replace(onset_times=None)
     with pytest.raises(ValueError, match='no onset_times: detect the beat onsets first'):
-        bp.representative_waves(w)
+        representative_waves(w)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import wfdb
 
-from bcg_nodes.core import bp
+from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.bp_import import (
     DEFAULT_ARTERIES,
@@ -23,6 +23,8 @@ from bcg_nodes.core.bp_import import (
     read_wfdb,
 )
 from bcg_nodes.core.propagation import PressurePropagator
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
 from bcg_nodes.samples import shared_record
 
@@ -31,10 +33,8 @@ FS = 250.0
 
 
 @pytest.fixture(scope='module')
-def waves() -> bp.AorticWaves:
-    return bp.simulate(
-        bp.Subject(heart_rate_bpm=68.0), FS, 8.0, variability=bp.Variability.typical(), rng=1
-    )
+def waves() -> AorticWaves:
+    return simulate(Subject(heart_rate_bpm=68.0), FS, 8.0, variability=Variability.typical(), rng=1)
 
 
 def write_csv(path: Path, header: list[str], columns: list[np.ndarray], fmt: str = '%.6f') -> Path:
@@ -57,7 +57,7 @@ def outlet_lag(rec, fs: float) -> int:
 # --- CSV round trips ---------------------------------------------------------------------------
 
 
-def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) -> None:
+def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: AorticWaves) -> None:
     t = waves.time + 12.5
     path = write_csv(
         tmp_path / 'bp.csv', ['time [s]', 'P0 [mmHg]'], [t, pa_to_mmhg(waves.p0)], fmt='%.9f'
@@ -84,9 +84,7 @@ def test_csv_round_trip_one_site_in_mmhg(tmp_path: Path, waves: bp.AorticWaves) 
     assert 'aortic PWV 7.0 m/s' in rec.method and rec.method in rec.source
 
 
-def test_one_site_import_is_the_tree_not_a_delayed_copy(
-    tmp_path: Path, waves: bp.AorticWaves
-) -> None:
+def test_one_site_import_is_the_tree_not_a_delayed_copy(tmp_path: Path, waves: AorticWaves) -> None:
     """With the simulated subject's own tree, import gives back the simulated P1 and P2."""
     path = write_csv(
         tmp_path / 'bp.csv',
@@ -118,7 +116,7 @@ def test_one_site_import_is_the_tree_not_a_delayed_copy(
 
 
 def test_csv_round_trip_three_sites_with_declared_rate_and_unit(
-    tmp_path: Path, waves: bp.AorticWaves
+    tmp_path: Path, waves: AorticWaves
 ) -> None:
     kpa = [getattr(waves, s) / 1000.0 for s in ('p0', 'p1', 'p2')]
     path = write_csv(tmp_path / 'three.csv', ['root', 'arch', 'outlet'], kpa, fmt='%.8f')
@@ -131,7 +129,7 @@ def test_csv_round_trip_three_sites_with_declared_rate_and_unit(
     assert rec.waves().delays is None
 
 
-def test_csv_units_per_column_in_the_header(tmp_path: Path, waves: bp.AorticWaves) -> None:
+def test_csv_units_per_column_in_the_header(tmp_path: Path, waves: AorticWaves) -> None:
     path = write_csv(
         tmp_path / 'mixed.csv',
         ['t (ms)', 'p0 [Pa]', 'p1 [kPa]', 'p2 [mm Hg]'],
@@ -471,7 +469,7 @@ def test_wfdb_radial_record_estimates_every_aortic_pressure(real, radial) -> Non
 
 
 @pytest.mark.parametrize('site', PERIPHERAL_SITES)
-def test_central_estimate_recovers_the_root_pressure(site: str, waves: bp.AorticWaves) -> None:
+def test_central_estimate_recovers_the_root_pressure(site: str, waves: AorticWaves) -> None:
     """A peripheral pressure made by the tree from a known P0 gives that P0 back."""
     peripheral = PressurePropagator(FS, waves.arteries, sites=(site,)).process(waves.p0)[0]
     rec = from_arrays([peripheral], FS, 'Pa', site=site, arteries=waves.arteries)
@@ -484,7 +482,7 @@ def test_central_estimate_recovers_the_root_pressure(site: str, waves: bp.Aortic
     assert ArterialTree(waves.arteries).site_transit(site) > 0
 
 
-def test_measurement_site_errors(waves: bp.AorticWaves) -> None:
+def test_measurement_site_errors(waves: AorticWaves) -> None:
     three = [waves.p0, waves.p1, waves.p2]
     with pytest.raises(
         BPImportError,

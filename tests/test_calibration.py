@@ -8,8 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from bcg_nodes.core import bp
 from bcg_nodes.core.aorta import force_bcg
+from bcg_nodes.core.aortic_waves import AorticWaves
+from bcg_nodes.core.averaging import representative_waves
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.calibration import (
     MISSING_FACTOR,
@@ -22,7 +23,9 @@ from bcg_nodes.core.calibration import (
     penalty,
     plot_convergence,
 )
+from bcg_nodes.core.cohort import generate_cohort
 from bcg_nodes.core.pipeline import run_model
+from bcg_nodes.core.subject import simulate
 from bcg_nodes.core.waves import SCALE, WRIST, detect_waves
 
 NOMINAL = BodyParams()
@@ -31,10 +34,10 @@ PAIRS = ('scale_ij', 'scale_jk', 'wrist_jk', 'wrist_kl')
 
 
 @pytest.fixture(scope='module')
-def rep() -> bp.AorticWaves:
+def rep() -> AorticWaves:
     """The representative beat of the task's cohort (20 subjects, 20 s at 500 Hz)."""
-    subjects = bp.generate_cohort(20, rng=2019)
-    return bp.representative_waves([bp.simulate(s, 500.0, 20.0, first_onset=0.3) for s in subjects])
+    subjects = generate_cohort(20, rng=2019)
+    return representative_waves([simulate(s, 500.0, 20.0, first_onset=0.3) for s in subjects])
 
 
 @pytest.fixture(scope='module')

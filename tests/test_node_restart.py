@@ -63,9 +63,10 @@ import pytest
 from msgsamples import assert_same_beat
 
 import bcg_msgs_py as bm
-from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer
 from bcg_nodes.core.pipeline import run_model
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.harness import Graph
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
 
@@ -91,8 +92,8 @@ OUTPUTS = {'aorta': (FORCE,), 'body': (LIMB,), 'wave_analysis': (BEATS,)}
 
 @pytest.fixture(scope='module')
 def waves():
-    return bp.simulate(
-        bp.Subject(), FS, SECONDS, first_onset=0.3, variability=bp.Variability.typical(), rng=3
+    return simulate(
+        Subject(), FS, SECONDS, first_onset=0.3, variability=Variability.typical(), rng=3
     )
 
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bcg_nodes.core import bp
+from bcg_nodes.core.beat_shape import BeatShape, generate_p0
 from bcg_nodes.core.beats import BeatConfig, BeatSegmenter, segment_beats
 from bcg_nodes.core.onsets import OnsetConfig, OnsetDetector, detect_onsets
+from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 from bcg_nodes.samples import shared_record
 
@@ -42,15 +43,15 @@ def synthetic(
 ):
     rng = np.random.default_rng(seed)
     # fast hearts eject briefly: shorten the upstroke and ejection as physiology does
-    shape = bp.BeatShape() if hr <= 150 else bp.BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
-    gen = bp.generate_p0(
+    shape = BeatShape() if hr <= 150 else BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
+    gen = generate_p0(
         fs,
         duration,
         heart_rate_bpm=hr,
         sbp=125 * MMHG,
         dbp=75 * MMHG,
         shape=shape,
-        variability=bp.Variability.typical(),
+        variability=Variability.typical(),
         rng=rng,
         first_onset=0.37,
     )

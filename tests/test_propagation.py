@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from bcg_nodes.core import bp, pulse_metrics
+from bcg_nodes.core import pulse_metrics
+from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import (
     BASELINE_TREE,
     SITES,
@@ -24,6 +25,8 @@ from bcg_nodes.core.arteries import (
     Segment,
     Windkessel,
 )
+from bcg_nodes.core.beat_shape import generate_p0
+from bcg_nodes.core.perturbation import _pulse, perturb, ppa_reach
 from bcg_nodes.core.propagation import (
     EjectionFlow,
     PressurePropagator,
@@ -32,6 +35,8 @@ from bcg_nodes.core.propagation import (
     propagate,
     propagate_periodic,
 )
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, _steady_beat, fit_subject, simulate
 from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
 
 ML_PER_MMHG = 1e-6 / 133.322  # m^3/Pa per ml/mmHg
@@ -46,17 +51,17 @@ def foot_delay(p0: np.ndarray, px: np.ndarray, fs: float) -> float:
 
 
 @pytest.fixture(scope='module')
-def old_and_young() -> dict[str, bp.AorticWaves]:
+def old_and_young() -> dict[str, AorticWaves]:
     out = {}
     for name, pwv, sv in (('young', 6.0, 75e-6), ('older', 10.0, 65e-6)):
-        subject = bp.Subject(
+        subject = Subject(
             heart_rate_bpm=70.0,
             sbp=mmhg_to_pa(115.0),
             dbp=mmhg_to_pa(70.0),
             flow=EjectionFlow(stroke_volume=sv),
             arteries=ArterialParams(aortic_pwv=pwv),
         )
-        out[name] = bp.simulate(subject, 1000.0, 12.0, first_onset=0.3)
+        out[name] = simulate(subject, 1000.0, 12.0, first_onset=0.3)
     return out
 
 
@@ -191,11 +196,11 @@ def test_root_pressure_has_the_shape_of_an_aortic_wave(old_and_young) -> None:
         notch = slice(int((te - 0.01) * w.fs), int((te + 0.06) * w.fs))
         d = np.diff(p[notch])
         assert np.any(d[:-1] < 0) and np.any(d[1:] > 0), name  # a local minimum: incisura
-    fitted = bp.fit_subject(bp.Subject(arteries=ArterialParams(aortic_pwv=8.0))).subject
+    fitted = fit_subject(Subject(arteries=ArterialParams(aortic_pwv=8.0))).subject
     augmentation = []
     for pwv in (6.0, 9.0, 12.0):
         s = dataclasses.replace(fitted, arteries=fitted.arteries.replace(aortic_pwv=pwv))
-        p0, _, fs = bp._steady_beat(s, n=1024)
+        p0, _, fs = _steady_beat(s, n=1024)
         at_peak_flow = p0[int(round(fitted.flow.peak_flow_time * fs))]
         augmentation.append(pa_to_mmhg(p0.max() - at_peak_flow))
     assert 0 < augmentation[0] < augmentation[1] < augmentation[2], augmentation
@@ -216,13 +221,13 @@ def test_p0_feet_are_the_ejection_onsets(old_and_young) -> None:
 
 def test_propagator_is_chunk_invariant_with_flat_memory() -> None:
     fs = 250.0
-    g = bp.generate_p0(
+    g = generate_p0(
         fs,
         40.0,
         heart_rate_bpm=75,
         sbp=mmhg_to_pa(125),
         dbp=mmhg_to_pa(75),
-        variability=bp.Variability.typical(),
+        variability=Variability.typical(),
         rng=3,
     )
     whole = propagate(g.p0, fs, ArterialParams(aortic_pwv=8.0))
@@ -254,8 +259,8 @@ def test_propagator_rejects_bad_input_clearly() -> None:
 
 def test_periodic_and_streaming_propagation_agree_in_steady_state() -> None:
     fs = 400.0
-    fitted = bp.fit_subject(bp.Subject(arteries=ArterialParams(aortic_pwv=8.0)))
-    w = bp.simulate(fitted, fs, 10.0, first_onset=0.0)
+    fitted = fit_subject(Subject(arteries=ArterialParams(aortic_pwv=8.0)))
+    w = simulate(fitted, fs, 10.0, first_onset=0.0)
     k = w.onset_indices[5]
     n = int(round(fs * 60.0 / fitted.subject.heart_rate_bpm))
     per = propagate_periodic(w.p0[k : k + n], fs, w.arteries)
@@ -266,8 +271,8 @@ def test_periodic_and_streaming_propagation_agree_in_steady_state() -> None:
 
 
 def test_fit_subject_hits_the_targets_or_says_why() -> None:
-    fitted = bp.fit_subject(
-        bp.Subject(
+    fitted = fit_subject(
+        Subject(
             heart_rate_bpm=65.0,
             sbp=mmhg_to_pa(135.0),
             dbp=mmhg_to_pa(75.0),
@@ -277,20 +282,20 @@ def test_fit_subject_hits_the_targets_or_says_why() -> None:
     assert pa_to_mmhg(fitted.steady_p0.max()) == pytest.approx(135.0, abs=0.5)
     assert pa_to_mmhg(fitted.steady_p0.min()) == pytest.approx(75.0, abs=0.5)
     assert 70e-6 <= fitted.subject.flow.stroke_volume <= 120e-6  # as near 70 ml as it can
-    easy = bp.fit_subject(
-        bp.Subject(
+    easy = fit_subject(
+        Subject(
             sbp=mmhg_to_pa(110.0), dbp=mmhg_to_pa(75.0), arteries=ArterialParams(aortic_pwv=9.0)
         )
     )
     assert easy.subject.flow.stroke_volume == 70e-6  # the beds could do it alone
     with pytest.raises(ValueError, match='cannot reach'):
-        bp.fit_subject(
-            bp.Subject(
+        fit_subject(
+            Subject(
                 sbp=mmhg_to_pa(250.0), dbp=mmhg_to_pa(60.0), flow=EjectionFlow(stroke_volume=20e-6)
             )
         )
     with pytest.raises(ValueError, match='outflow pressure'):
-        bp.Subject(sbp=mmhg_to_pa(60.0), dbp=mmhg_to_pa(20.0))
+        Subject(sbp=mmhg_to_pa(60.0), dbp=mmhg_to_pa(20.0))
 
 
 def test_ejection_flow_holds_the_stroke_volume() -> None:
@@ -310,7 +315,7 @@ def test_ejection_flow_holds_the_stroke_volume() -> None:
 
 def test_pwv_perturbation_shortens_the_foot_delays_by_its_factor(old_and_young) -> None:
     w = old_and_young['young']
-    fast = bp.perturb(w, pwv_change=0.2)
+    fast = perturb(w, pwv_change=0.2)
     np.testing.assert_array_equal(fast.p0, w.p0)
     assert fast.delays == pytest.approx((w.delays[0] / 1.2, w.delays[1] / 1.2), rel=1e-9)
     assert ArterialTree(fast.arteries).aortic_pwv == pytest.approx(1.2 * 6.0)
@@ -320,20 +325,20 @@ def test_pwv_perturbation_shortens_the_foot_delays_by_its_factor(old_and_young) 
 
 def test_ppa_perturbation_changes_p2s_pulse_by_its_factor(old_and_young) -> None:
     w = old_and_young['older']
-    lo, hi = bp.ppa_reach(w)
+    lo, hi = ppa_reach(w)
     assert lo < 0 < hi
     c = 0.8 * hi
-    up = bp.perturb(w, ppa_change=c)
+    up = perturb(w, ppa_change=c)
     np.testing.assert_array_equal(up.p0, w.p0)
-    ratio = lambda x: bp._pulse(x.p2, x) / bp._pulse(x.p0, x)  # noqa: E731
-    base = bp.perturb(w)
+    ratio = lambda x: _pulse(x.p2, x) / _pulse(x.p0, x)  # noqa: E731
+    base = perturb(w)
     assert ratio(up) / ratio(base) == pytest.approx(1 + c, abs=1e-3)
-    assert bp._pulse(up.p1, up) == pytest.approx(bp._pulse(base.p1, base), rel=0.03)
+    assert _pulse(up.p1, up) == pytest.approx(_pulse(base.p1, base), rel=0.03)
     assert up.delays == pytest.approx(base.delays)
     with pytest.raises(ValueError, match='out of reach'):
-        bp.perturb(w, ppa_change=0.5)
+        perturb(w, ppa_change=0.5)
     with pytest.raises(ValueError, match='no arterial tree'):
-        bp.perturb(w.replace(arteries=None), pwv_change=0.1)
+        perturb(w.replace(arteries=None), pwv_change=0.1)
 
 
 # --- central pressure from a peripheral one ---------------------------------------------------

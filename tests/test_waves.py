@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import WaveAnalyzer, analyse
+from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.streaming import simulate
+from bcg_nodes.core.subject import Subject
+from bcg_nodes.core.subject import simulate as simulate_subject
 from bcg_nodes.core.waves import (
     FORCE,
     PEAK,
@@ -238,8 +240,8 @@ def test_the_scale_and_wrist_rules_are_unchanged():
 
 
 def model_run(duration=40.0, fs=FS, seed=1):
-    waves = bp.simulate(
-        bp.Subject(), fs, duration, first_onset=0.5, variability=bp.Variability.typical(), rng=seed
+    waves = simulate_subject(
+        Subject(), fs, duration, first_onset=0.5, variability=Variability.typical(), rng=seed
     )
     force = 3.3e-4 * (waves.p1 - waves.p2) - 5.6e-4 * (waves.p0 - waves.p1)
     out = simulate(force, fs)

@@ -71,9 +71,9 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
-from bcg_nodes.core.bp import AorticWaves
 from bcg_nodes.core.propagation import PressurePropagator, central_from_peripheral
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import (

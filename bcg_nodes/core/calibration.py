@@ -14,7 +14,7 @@ space, within bounds; :func:`objective` is ``J`` for one parameter set.
 
 Typical beat: the periodic steady state
 ---------------------------------------
-The representative beat is one period ``T`` of P0, P1, P2 (``bp.representative_waves``:
+The representative beat is one period ``T`` of P0, P1, P2 (``averaging.representative_waves``:
 P0's foot at sample 0). Its force BCG ``F`` (eq. 1) is periodic, and the model's response
 to the beat repeated for ever is computed exactly, in the frequency domain: with ``F_k``
 the discrete Fourier coefficients of the ``N`` samples of one period,
@@ -68,7 +68,7 @@ Detector note: the default :data:`~bcg_nodes.core.waves.SCALE` K window is 0.02-
 after J (the deepest valley in it wins). The typical scale beat near Table 1 has two valleys
 of about equal depth after J, ~90 ms and ~200 ms after it; the 0.15 s window holds only the
 first (the paper's scale J-K interval is 92 ms). On the test suite's representative beat
-(``bp.generate_cohort(20, rng=2019)``, 500 Hz) no default-window wave amplitude steps when
+(``cohort.generate_cohort(20, rng=2019)``, 500 Hz) no default-window wave amplitude steps when
 c14, c5 or k5 alone moves over 0.25-4 x Table 1. With a longer window, e.g.
 ``{'scale': SCALE.with_windows(K=(0.02, 0.20))}``, both valleys compete: which one is K
 switches with the parameters (on that beat at about 0.97, 0.99 and 1.02 x c14, and at
@@ -92,8 +92,9 @@ import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
 from bcg_nodes.core.aorta import AortaParams, force_bcg
+from bcg_nodes.core.aortic_waves import AorticWaves
+from bcg_nodes.core.averaging import representative_waves
 from bcg_nodes.core.body import BodyParams, frequency_response
-from bcg_nodes.core.bp import AorticWaves, representative_waves
 from bcg_nodes.core.waves import SCALE, WRIST, SignalResult, SignalSpec, detect_waves
 
 __all__ = [
@@ -427,9 +428,9 @@ def model_amplitudes(
     ----------
     params : BodyParams
     waves_or_force : AorticWaves, sequence of AorticWaves, or array_like
-        A periodic representative beat (``bp.representative_waves``; P0's foot at its
+        A periodic representative beat (``averaging.representative_waves``; P0's foot at its
         first onset time), multi-beat waves or a group of recordings (reduced with
-        ``bp.representative_waves``), or one period of the force BCG (N) starting at the
+        ``averaging.representative_waves``), or one period of the force BCG (N) starting at the
         beat onset.
     fs : float, optional
         Hz. Required for a force array (its sample rate). For waves: the rate at which the

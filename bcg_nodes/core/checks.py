@@ -1,4 +1,10 @@
-"""Parameter checks shared by the model core: one wording for one rule."""
+"""Argument checks and coercions shared by the model core: one wording for one rule.
+
+Numbers: :func:`positive` (finite, > 0), :func:`in_range` (finite, within bounds) and their
+dataclass forms :func:`positive_fields`, :func:`in_ranges`. Arrays: :func:`frozen_array`
+(a read-only float copy of a given dimension). Random sources: :data:`RngLike` and
+:func:`generator`.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,22 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['in_ranges', 'positive', 'positive_fields']
+__all__ = [
+    'RngLike',
+    'frozen_array',
+    'generator',
+    'in_range',
+    'in_ranges',
+    'positive',
+    'positive_fields',
+]
+
+RngLike = np.random.Generator | int | None
+"""A random source: a Generator, a seed, or None (fresh, not reproducible)."""
+
+
+def _is_real(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
 
 
 def positive(owner: str, name: str, value: Any, unit: str, hint: str = '') -> float:
@@ -19,8 +40,7 @@ def positive(owner: str, name: str, value: Any, unit: str, hint: str = '') -> fl
         ``"Owner.name = value is not allowed: it must be finite and > 0 (unit)"``, with
         ``hint`` appended (e.g. what a typical value is).
     """
-    real = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-    if not real or not math.isfinite(float(value)) or float(value) <= 0.0:
+    if not _is_real(value) or not math.isfinite(float(value)) or float(value) <= 0.0:
         raise ValueError(
             f'{owner}.{name} = {value!r} is not allowed: it must be finite and > 0 ({unit}){hint}'
         )
@@ -34,25 +54,52 @@ def positive_fields(obj: Any, units: dict[str, str] | None = None) -> None:
         positive(owner, name, value, (units or {}).get(name, 'SI units'))
 
 
-def in_ranges(
-    obj: Any, ranges: dict[str, tuple[float, float]], units: dict[str, str] | None = None
-) -> None:
-    """Check fields of a dataclass are finite reals within ``[low, high]`` (``__post_init__``).
+def in_range(name: str, value: Any, low: float, high: float, unit: str = '') -> float:
+    """Return ``value`` as a float when it is a finite real number within ``[low, high]``.
 
     Raises
     ------
     ValueError
-        ``"Owner.name = value is outside [low, high] unit"`` for the first field that is not.
+        ``"name = value unit is outside [low, high] unit"``.
+    """
+    if not _is_real(value) or not math.isfinite(float(value)) or not low <= float(value) <= high:
+        shown = f'{float(value):g}' if _is_real(value) else repr(value)
+        u = f' {unit}' if unit else ''
+        raise ValueError(f'{name} = {shown}{u} is outside [{low:g}, {high:g}]{u}')
+    return float(value)
+
+
+def in_ranges(
+    obj: Any, ranges: dict[str, tuple[float, float]], units: dict[str, str] | None = None
+) -> None:
+    """Check fields of a dataclass with :func:`in_range` (for ``__post_init__``).
+
+    Raises
+    ------
+    ValueError
+        ``"Owner.name = value unit is outside [low, high] unit"`` for the first field that is
+        not.
     """
     owner = type(obj).__name__
     for name, (low, high) in ranges.items():
-        value = getattr(obj, name)
-        real = not isinstance(value, bool) and isinstance(
-            value, (int, float, np.integer, np.floating)
-        )
-        if not real or not math.isfinite(float(value)) or not low <= float(value) <= high:
-            unit = (units or {}).get(name, '')
-            raise ValueError(
-                f'{owner}.{name} = {value!r} is outside [{low:g}, {high:g}]'
-                f'{" " + unit if unit else ""}'
-            )
+        in_range(f'{owner}.{name}', getattr(obj, name), low, high, (units or {}).get(name, ''))
+
+
+def frozen_array(x: object, name: str, ndim: int = 1) -> np.ndarray:
+    """A read-only float copy of ``x``, which must have ``ndim`` dimensions.
+
+    Raises
+    ------
+    ValueError
+        ``"name must be a 1-D array, got shape (..)"``.
+    """
+    a = np.array(x, dtype=float)
+    if a.ndim != ndim:
+        raise ValueError(f'{name} must be a {ndim}-D array, got shape {a.shape}')
+    a.setflags(write=False)
+    return a
+
+
+def generator(rng: RngLike) -> np.random.Generator:
+    """A Generator from a Generator (itself), a seed, or None (fresh, not reproducible)."""
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)

@@ -234,7 +234,7 @@ def sensitivity(
 @functools.lru_cache(maxsize=1)
 def _typical_force_beat(fs: float = 1000.0) -> NDArray[np.float64]:
     from .aorta import force_bcg
-    from .bp import Subject, simulate
+    from .subject import Subject, simulate
 
     waves = simulate(Subject(), fs, 6.0)
     force = force_bcg(waves.p0, waves.p1, waves.p2)
@@ -272,7 +272,7 @@ def typical_force_spectrum(f_hz: ArrayLike) -> NDArray[np.float64]:
 
     Notes
     -----
-    The beat is the third of :func:`bcg_nodes.core.bp.simulate` for the default
+    The beat is the third of :func:`bcg_nodes.core.subject.simulate` for the default
     ``Subject()`` (70 bpm, 120/70 mmHg at the root, 70 ml ejected into the baseline arterial
     tree, aortic PWV 5.8 m/s) at 1 kHz, turned into a force
     by :func:`bcg_nodes.core.aorta.force_bcg` with the default areas, foot to foot, minus

@@ -50,7 +50,7 @@ ripple on the falling edge to pick; so force K takes ``pick='first'``, and its w
 then reach 0.25 s after J (the paper's J-K is 96 ms) without a later, deeper valley winning.
 
 The threshold, 5 % of the beat's peak-to-peak force, sits in the gap between ripple and wave
-measured on the default model cohort (``bp.generate_cohort(20, rng=0)``, 25 s each at
+measured on the default model cohort (``cohort.generate_cohort(20, rng=0)``, 25 s each at
 500 Hz, 573 beats): the local minima skipped before K have prominences of at most 1.8 %
 (small ripples of the delayed pressure differences), the valleys chosen as K at least 18.9 %
 (median 54 %); any threshold from 2 % to 10 % picks the same K there. A shallower dip, e.g.
