@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from bcg_nodes.core.errors import InputError, ParameterError
+
 __all__ = [
     'RngLike',
     'frozen_array',
@@ -36,12 +38,12 @@ def positive(owner: str, name: str, value: Any, unit: str, hint: str = '') -> fl
 
     Raises
     ------
-    ValueError
+    ParameterError
         ``"Owner.name = value is not allowed: it must be finite and > 0 (unit)"``, with
         ``hint`` appended (e.g. what a typical value is).
     """
     if not _is_real(value) or not math.isfinite(float(value)) or float(value) <= 0.0:
-        raise ValueError(
+        raise ParameterError(
             f'{owner}.{name} = {value!r} is not allowed: it must be finite and > 0 ({unit}){hint}'
         )
     return float(value)
@@ -59,13 +61,13 @@ def in_range(name: str, value: Any, low: float, high: float, unit: str = '') -> 
 
     Raises
     ------
-    ValueError
+    ParameterError
         ``"name = value unit is outside [low, high] unit"``.
     """
     if not _is_real(value) or not math.isfinite(float(value)) or not low <= float(value) <= high:
         shown = f'{float(value):g}' if _is_real(value) else repr(value)
         u = f' {unit}' if unit else ''
-        raise ValueError(f'{name} = {shown}{u} is outside [{low:g}, {high:g}]{u}')
+        raise ParameterError(f'{name} = {shown}{u} is outside [{low:g}, {high:g}]{u}')
     return float(value)
 
 
@@ -76,7 +78,7 @@ def in_ranges(
 
     Raises
     ------
-    ValueError
+    ParameterError
         ``"Owner.name = value unit is outside [low, high] unit"`` for the first field that is
         not.
     """
@@ -90,12 +92,12 @@ def frozen_array(x: object, name: str, ndim: int = 1) -> np.ndarray:
 
     Raises
     ------
-    ValueError
+    InputError
         ``"name must be a 1-D array, got shape (..)"``.
     """
     a = np.array(x, dtype=float)
     if a.ndim != ndim:
-        raise ValueError(f'{name} must be a {ndim}-D array, got shape {a.shape}')
+        raise InputError(f'{name} must be a {ndim}-D array, got shape {a.shape}')
     a.setflags(write=False)
     return a
 
