@@ -74,6 +74,7 @@ from scipy import ndimage
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
+from bcg_nodes.core.errors import InputError
 from bcg_nodes.core.propagation import PressurePropagator, central_from_peripheral
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import (
@@ -120,7 +121,7 @@ _TIME_NAMES = ('time', 't')
 _MISSING = {'', 'nan', 'na', 'n/a', 'null', 'none', '-'}
 
 
-class BPImportError(ValueError):
+class BPImportError(InputError):
     """Input that cannot be imported; the message says where and what to do."""
 
 

@@ -95,6 +95,7 @@ from bcg_nodes.core.aorta import AortaParams, force_bcg
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.averaging import representative_waves
 from bcg_nodes.core.body import BodyParams, frequency_response
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.waves import SCALE, WRIST, SignalResult, SignalSpec, detect_waves
 
 __all__ = [
@@ -196,14 +197,14 @@ class Targets:
                 value, (int, float, np.integer, np.floating)
             )
             if not real or not math.isfinite(float(value)) or float(value) <= 0.0:
-                raise ValueError(
+                raise ParameterError(
                     f'Targets.{name} = {value!r} is not allowed: a target amplitude must be '
                     f'finite and > 0 ({unit}), since eq. 4 divides by it; use None to leave '
                     f'the term out'
                 )
             object.__setattr__(self, name, float(value))
         if not self.terms():
-            raise ValueError('Targets: every term is None; set at least one target amplitude')
+            raise ParameterError('Targets: every term is None; set at least one target amplitude')
 
     def terms(self) -> dict[str, float]:
         """The set targets, ``{term: A_E}`` (um or mm/s^2), in :data:`TERMS` order."""
@@ -225,7 +226,7 @@ class Targets:
         keep = ('scale_ij', 'scale_jk', 'wrist_jk', 'wrist_kl') if terms is None else terms
         unknown = sorted(set(keep) - set(TERMS))
         if unknown:
-            raise ValueError(f'unknown term(s) {unknown}; valid terms: {", ".join(TERMS)}')
+            raise ParameterError(f'unknown term(s) {unknown}; valid terms: {", ".join(TERMS)}')
         values: dict[str, float | None] = {name: None for name in TERMS}
         values.update({name: float(amplitudes[name]) for name in keep})
         return cls(**values)
@@ -305,7 +306,7 @@ class _Beat:
             else (specs.get('scale', SCALE), specs.get('wrist', WRIST))
         )
         if fs is not None and not (math.isfinite(fs) and fs > 0):
-            raise ValueError(f'fs = {fs!r} Hz is not allowed: it must be finite and > 0')
+            raise ParameterError(f'fs = {fs!r} Hz is not allowed: it must be finite and > 0')
         if isinstance(waves_or_force, AorticWaves) or (
             isinstance(waves_or_force, Sequence)
             and waves_or_force
@@ -324,17 +325,17 @@ class _Beat:
         else:
             force = np.asarray(waves_or_force, dtype=np.float64)
             if fs is None:
-                raise ValueError('fs (Hz) is required when the input is a force array')
+                raise ParameterError('fs (Hz) is required when the input is a force array')
             if force.ndim != 1 or force.size < 16:
-                raise ValueError(
+                raise InputError(
                     f'the force must be one period of the force BCG (N) as a '
                     f'1-D array of >= 16 samples, got shape {force.shape}'
                 )
             if not np.isfinite(force).all():
-                raise ValueError('the force holds non-finite samples')
+                raise InputError('the force holds non-finite samples')
             period, onset, n_out = force.size / fs, 0.0, force.size
         if n_out < 16:
-            raise ValueError(f'{n_out} samples per beat is too few; raise fs')
+            raise ParameterError(f'{n_out} samples per beat is too few; raise fs')
         return cls(force, period, onset, n_out, spec)
 
     # -- responses ------------------------------------------------------------------------
@@ -576,17 +577,19 @@ def _resolve_bounds(
     given = dict(bounds or {})
     unknown = sorted(set(given) - set(free))
     if unknown:
-        raise ValueError(f'bounds given for {unknown}, which are not free parameters {list(free)}')
+        raise ParameterError(
+            f'bounds given for {unknown}, which are not free parameters {list(free)}'
+        )
     for name in free:
         nominal = getattr(params, name)
         low, high = given.get(name, (nominal / DEFAULT_RANGE, nominal * DEFAULT_RANGE))
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
-            raise ValueError(
+            raise ParameterError(
                 f'bounds for {name} = ({low!r}, {high!r}) are not allowed: '
                 f'they must be finite with 0 < low < high (SI units)'
             )
         if not low <= nominal <= high:
-            raise ValueError(
+            raise ParameterError(
                 f'the start {name} = {nominal:g} lies outside its bounds ({low:g}, {high:g})'
             )
         out[name] = (float(low), float(high))
@@ -675,16 +678,16 @@ def calibrate(
     """
     free = tuple(free)
     if not free:
-        raise ValueError('free is empty: name at least one BodyParams parameter')
+        raise ParameterError('free is empty: name at least one BodyParams parameter')
     unknown = sorted(set(free) - set(BodyParams.names()))
     if unknown:
-        raise ValueError(
+        raise ParameterError(
             f'unknown free parameter(s) {unknown}; valid names: {", ".join(BodyParams.names())}'
         )
     if len(set(free)) != len(free):
-        raise ValueError(f'free names a parameter twice: {list(free)}')
+        raise ParameterError(f'free names a parameter twice: {list(free)}')
     if method not in METHODS:
-        raise ValueError(f'method {method!r} is not supported; use one of {METHODS}')
+        raise ParameterError(f'method {method!r} is not supported; use one of {METHODS}')
     if not isinstance(targets, Targets):
         raise TypeError(f'targets must be a Targets, got {type(targets).__name__}')
     box = _resolve_bounds(params, free, bounds)

@@ -69,6 +69,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bcg_nodes.core.errors import ParameterError
+
 __all__ = [
     'FORCE',
     'PEAK',
@@ -123,7 +125,7 @@ class WaveSpec:
 
     def __post_init__(self) -> None:
         if self.polarity not in (PEAK, VALLEY):
-            raise ValueError(
+            raise ParameterError(
                 f'wave {self.label}: polarity must be PEAK (1) or VALLEY (-1), '
                 f'got {self.polarity!r}'
             )
@@ -132,14 +134,16 @@ class WaveSpec:
             and math.isfinite(self.end_s)
             and 0 <= self.start_s < self.end_s
         ):
-            raise ValueError(
+            raise ParameterError(
                 f'wave {self.label}: window must satisfy 0 <= start_s < end_s, '
                 f'got {self.start_s!r}..{self.end_s!r} s'
             )
         if self.pick not in PICKS:
-            raise ValueError(f'wave {self.label}: pick must be one of {PICKS}, got {self.pick!r}')
+            raise ParameterError(
+                f'wave {self.label}: pick must be one of {PICKS}, got {self.pick!r}'
+            )
         if not (math.isfinite(self.min_prominence) and 0 <= self.min_prominence < 1):
-            raise ValueError(
+            raise ParameterError(
                 f"wave {self.label}: min_prominence is a fraction of the beat's "
                 f'peak-to-peak range, 0 <= min_prominence < 1, '
                 f'got {self.min_prominence!r}'
@@ -174,7 +178,7 @@ class SignalSpec:
         labels = [w.label for w in self.waves]
         unknown = sorted(set(changes) - set(labels))
         if unknown:
-            raise ValueError(f'{self.signal} has waves {", ".join(labels)}, not {unknown}')
+            raise ParameterError(f'{self.signal} has waves {", ".join(labels)}, not {unknown}')
         return SignalSpec(
             self.signal,
             self.unit,
