@@ -206,13 +206,13 @@ class PlaybackNode(BcgNode):
             if t.msgtype == bm.PRESSURE_CHUNK and (self._topic is None or t.topic == self._topic)
         ]
         if not wanted:
-            raise ValueError(
+            raise bm.BagError(
                 f'{self._path} has no PressureChunk topic'
                 f'{" " + self._topic if self._topic else ""}; it holds: '
                 f'{", ".join(t.topic for t in info.topics) or "nothing"}'
             )
         if self._topic is None and len(wanted) > 1:
-            raise ValueError(
+            raise bm.BagError(
                 f'{self._path} holds several PressureChunk topics '
                 f'({", ".join(t.topic for t in wanted)}); set the topic parameter'
             )
