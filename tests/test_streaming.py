@@ -1,4 +1,5 @@
-"""Tests of the discretisation and streaming filter (bcg_nodes.core.streaming)."""
+"""Tests of the discretisation (bcg_nodes.core.discretisation) and the streaming filter
+(bcg_nodes.core.streaming)."""
 
 from __future__ import annotations
 
@@ -9,14 +10,8 @@ import pytest
 import scipy.linalg
 
 from bcg_nodes.core.body import BodyParams, dc_gain, frequency_response, state_space
-from bcg_nodes.core.streaming import (
-    EQUALISER_TAPS,
-    LATENCY,
-    StreamingBodyFilter,
-    StreamOutput,
-    discretise,
-    simulate,
-)
+from bcg_nodes.core.discretisation import EQUALISER_TAPS, LATENCY, discretise
+from bcg_nodes.core.streaming import StreamingBodyFilter, StreamOutput, simulate
 
 P = BodyParams()
 NAMES = ('x5', 'x2', 'a2')

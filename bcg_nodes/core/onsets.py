@@ -37,6 +37,7 @@ from scipy import signal
 
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.errors import InputError, ParameterError
+from bcg_nodes.core.kernels import sosfilt
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
@@ -245,7 +246,7 @@ class OnsetDetector:
                 seg[covered & (seg == 0)] = 3
         if clean and self._zi is not None:  # the usual chunk: nothing to hold or flag
             self._last_good = float(x[-1])
-            low, self._zi = _sosfilt(self._sos, x, self._zi)
+            low, self._zi = sosfilt(self._sos, x, self._zi)
             du = np.empty(x.size)
             du[0] = low[0] - self._last_low
             np.subtract(low[1:], low[:-1], out=du[1:])
@@ -269,7 +270,7 @@ class OnsetDetector:
         if self._zi is None:
             du = np.zeros(x.size)
         else:
-            low, self._zi = _sosfilt(self._sos, held, self._zi)
+            low, self._zi = sosfilt(self._sos, held, self._zi)
             du = np.clip(np.diff(np.concatenate(([self._last_low], low))), 0.0, None)
             self._last_low = float(low[-1])
         self._add_ssf(du)
@@ -489,24 +490,6 @@ def _window_range(x: np.ndarray, n: int) -> np.ndarray:
     )
     with np.errstate(invalid='ignore'):
         return windows.max(axis=1) - windows.min(axis=1)
-
-
-try:  # scipy's compiled second-order-section loop
-    from scipy.signal._sosfilt import _sosfilt as _sosfilt_kernel
-except ImportError:  # pragma: no cover - another scipy layout
-    _sosfilt_kernel = None
-
-
-def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``scipy.signal.sosfilt(sos, x, zi=zi)`` for float64 1-D ``x`` and ``zi`` of shape
-    (sections, 2), calling its compiled kernel the same way (bit-identical) without the
-    argument handling that costs tens of microseconds per short chunk."""
-    if _sosfilt_kernel is None:
-        return signal.sosfilt(sos, x, zi=zi)
-    y = np.array(x, np.float64, order='C').reshape(1, -1)
-    z = np.array(zi, np.float64, order='C').reshape(1, -1, 2)
-    _sosfilt_kernel(sos, y, z)
-    return y[0], z[0]
 
 
 def _hold_last(x: np.ndarray, last: float | None) -> np.ndarray:

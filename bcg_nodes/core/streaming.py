@@ -1,66 +1,27 @@
-r"""Discretisation of the body model (paper eq. 2) and a chunk-invariant streaming filter.
+r"""A chunk-invariant streaming filter of the body model, carrying the physical state.
 
-Method
-------
-The force samples ``u[n]`` (N, at ``fs``) are turned into a continuous force and the
-continuous 5-DOF model of :mod:`bcg_nodes.core.body` is integrated *exactly* over every
-sampling interval, in modal coordinates:
-
-1. **Pre-equaliser** ``c = e * u``: a 7-tap symmetric FIR, :data:`EQUALISER_TAPS`, the
-   least-squares fit (relative error, ``E(0) = 1`` exactly) of
-   :math:`1/\mathrm{sinc}^4(\theta/2)` on :math:`\theta \in [0, 0.6\pi]` (0..0.3 fs).
-   It depends on neither ``fs`` nor the parameters.
-2. **Cubic B-spline hold**: the continuous force is
-   :math:`u(t) = \sum_k c[k]\,\beta_3(t f_s - k)` (twice continuously differentiable,
-   spectrum :math:`\mathrm{sinc}^4(\omega T/2)`, which the pre-equaliser undoes in band).
-3. **Exact modal integration**: with :math:`A = V\Lambda V^{-1}` each mode obeys
-   :math:`q[n] = \lambda q[n-1] + \sum_{m=-1}^{2} D_m c[n-m]`, :math:`\lambda = e^{pT}`,
-   :math:`D_m = T\,b\,I_{m-1}(pT)`, where :math:`I_j` integrates spline piece ``j``
-   against :math:`e^{p(t_n - t)}` (closed form in :math:`\varphi_1..\varphi_4`, one batched
-   ``expm``). Equaliser and hold fold into one 10-tap drive kernel per mode. The
-   output is :math:`y(t_n) = C z(t_n) + D u(t_n)`. The DC gain is exact.
+:class:`StreamingBodyFilter` runs the body model discretised by
+:func:`bcg_nodes.core.discretisation.discretise` (cubic-spline hold, exact modal
+integration; method and accuracy there) on a stream of force samples (N on m1), any chunk
+sizes, and emits x5, x2, a2 (and, on request, every mass displacement); :func:`simulate` is
+the one-shot response to a whole record.
 
 The recursion and the output map are linear, so they run as matrix products (``_Modal``):
 a chunk of up to 64 outputs is one matrix applied to the modal state and the inputs; longer
 runs go in blocks of 16 outputs (one product over all blocks), with the state carried across
 blocks by a matrix of powers of ``lambda^16`` (up to 32 blocks) or in groups of 16 blocks,
-sequentially from group to group. The physical state ``z(t_n) = [x1..x5, v1..v5]`` (m, m/s)
-of the continuous model at the last emitted sample is :attr:`StreamingBodyFilter.state`.
+sequentially from group to group (:func:`bcg_nodes.core.kernels.lfilter`). The physical
+state ``z(t_n) = [x1..x5, v1..v5]`` (m, m/s) of the continuous model at the last emitted
+sample is :attr:`StreamingBodyFilter.state`.
 
 Latency
 -------
 Output ``n`` needs input up to ``n + 4`` (3 samples for the symmetric equaliser, 1 for
 the spline): :meth:`StreamingBodyFilter.process` emits output ``n`` once input ``n + 4``
-has arrived (:data:`LATENCY` = 4 samples: 40 ms at 100 Hz, 4 ms at 1 kHz, 0.4 ms at
-10 kHz). The values are not delayed: output ``n`` is the model at the time of input
-``n``. :meth:`StreamingBodyFilter.flush` emits the last 4, taking the force to hold its
-last value.
-
-Accuracy (measured, default parameters, worst over outputs x5, x2, a2)
-----------------------------------------------------------------------
-Discrete vs continuous frequency response, worst over fs = 100, 1000 and 10000 Hz:
-
-===========  ===============  ===========
-band         magnitude error  phase error
-===========  ===============  ===========
-0..0.25 fs   0.22 %           0.07 deg
-0..0.30 fs   1.9 %            0.24 deg
-0..0.35 fs   9.0 %            0.97 deg
-0..0.40 fs   26 %             4.0 deg
-===========  ===============  ===========
-
-The phase maxima occur at fs = 100 Hz (the 113 Hz mode is above Nyquist); at 1 and
-10 kHz the phase error is <= 0.03 deg up to 0.3 fs.
-
-Why this method: alternatives, measured the same way up to 0.25 fs (worst output):
-zero-order hold 11 % / 45 deg (1082 % on a2 at 100 Hz); bilinear 63 % / 29 deg; impulse
-invariance fails on a2 (H_w decays only as 1/f, relative degree 1); first-order
-(triangle) hold 21.5 % / 0.6 deg, the sinc^2 droop. Triangle hold + a 5- or 7-tap
-equaliser still errs 2.8-3.1 % on a2 at 1 and 10 kHz: the hold's spectral images alias
-through the slowly decaying a2 response (image/baseband weight (1/3)^2 at 0.25 fs,
-which no periodic equaliser can change). The cubic spline's images weigh (1/3)^4, so a2
-aliasing drops to 0.2 %, for one extra sample of latency. A quadratic spline (same
-latency) leaves 0.6-1.3 % on a2; 5 equaliser taps 0.77 %, 9 taps no better on a2.
+has arrived (:data:`~bcg_nodes.core.discretisation.LATENCY` = 4 samples: 40 ms at 100 Hz,
+4 ms at 1 kHz, 0.4 ms at 10 kHz). The values are not delayed: output ``n`` is the model at
+the time of input ``n``. :meth:`StreamingBodyFilter.flush` emits the last 4, taking the
+force to hold its last value.
 
 Policies
 --------
@@ -94,224 +55,16 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal._sigtools import _linear_filter  # lfilter's kernel, without its checks
 
-from .body import DISPLACEMENTS, OUTPUTS, BodyParams, state_space
+from bcg_nodes.core.body import DISPLACEMENTS, OUTPUTS, BodyParams
+from bcg_nodes.core.discretisation import LATENCY, WINDOW, Discretisation, check_fs, discretise
+from bcg_nodes.core.kernels import lfilter
 
-__all__ = [
-    'EQUALISER_TAPS',
-    'LATENCY',
-    'Discretisation',
-    'discretise',
-    'StreamOutput',
-    'StreamingBodyFilter',
-    'simulate',
-]
+__all__ = ['StreamOutput', 'StreamingBodyFilter', 'simulate']
 
-_N_EQ = 7  # equaliser taps (symmetric)
-_EQ_BAND = 0.3  # fit band, fraction of fs
-_HALF_EQ = (_N_EQ - 1) // 2
-#: Samples of look-ahead: output n is emitted once input n + LATENCY has arrived.
-LATENCY: int = _HALF_EQ + 1
-_WINDOW = 2 * LATENCY + 2  # inputs u[n-5 .. n+4] feed output n
-_HISTORY = _WINDOW - LATENCY - 1  # inputs at or before the anchor kept (5)
+_HISTORY = WINDOW - LATENCY - 1  # inputs at or before the anchor kept (5)
 _RESAMPLE_SPAN_S = 0.05  # input kept for rebuilding history at a new sample rate
-
-# Cubic B-spline beta_3 on its four unit pieces [j, j+1], j = -2..1, as polynomials in
-# tau = t - j (ascending powers).
-_SPLINE_PIECES = (
-    np.array(
-        [
-            [0.0, 0.0, 0.0, 1.0],
-            [1.0, 3.0, 3.0, -3.0],
-            [4.0, 0.0, -6.0, 3.0],
-            [1.0, -3.0, 3.0, -1.0],
-        ]
-    )
-    / 6.0
-)
-
-
-def _design_equaliser(n_taps: int = _N_EQ, band: float = _EQ_BAND) -> NDArray[np.float64]:
-    """Symmetric FIR with E(0) = 1 minimising sum (E sinc^4 - 1)^2 on [0, 2 pi band]."""
-    half = (n_taps - 1) // 2
-    theta = np.linspace(0.0, 2.0 * np.pi * band, 4001)
-    s4 = np.sinc(theta / (2.0 * np.pi)) ** 4  # np.sinc(x) = sin(pi x)/(pi x)
-    k = np.arange(1, half + 1)
-    basis = (2.0 * np.cos(np.outer(theta, k)) - 2.0) * s4[:, None]
-    a = np.linalg.lstsq(basis, 1.0 - s4, rcond=None)[0]
-    return np.concatenate([a[::-1], [1.0 - 2.0 * a.sum()], a])
-
-
-#: The 7 pre-equaliser taps e[-3..3] (symmetric, sum exactly 1).
-EQUALISER_TAPS: NDArray[np.float64] = _design_equaliser()
-EQUALISER_TAPS.setflags(write=False)
-
-
-def _phi(a: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """phi_0..phi_4 of each a: phi_k(a) = sum_j a^j/(j+k)!, shape (len(a), 5)."""
-    m = np.zeros((a.size, 5, 5), dtype=complex)
-    m[:, 0, 0] = a
-    m[:, 0, 1] = m[:, 1, 2] = m[:, 2, 3] = m[:, 3, 4] = 1.0
-    return scipy.linalg.expm(m)[:, 0, :]
-
-
-def _spline_taps(a: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """I_j(a) = int_0^1 e^{a(1-tau)} beta_3 piece j (tau) dtau, j = -2..1; shape (n, 4)."""
-    phi = _phi(a)  # int_0^1 e^{a(1-tau)} tau^k dtau = k! phi_{k+1}(a)
-    moments = phi[:, 1:] * np.array([1.0, 1.0, 2.0, 6.0])
-    return moments @ _SPLINE_PIECES.T
-
-
-def _check_fs(fs: float) -> float:
-    try:
-        value = float(fs)
-    except (TypeError, ValueError):
-        raise ValueError(f'fs = {fs!r} is not a sample rate: give a number in Hz') from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(
-            f'fs = {fs!r} Hz is not allowed: the sample rate must be finite and > 0 '
-            f'(accuracy is verified for 100 Hz .. 10 kHz)'
-        )
-    return value
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Discretisation:
-    """The body model discretised at one sample rate (see the module docstring).
-
-    Build with :func:`discretise`. All arrays are read-only.
-
-    Attributes
-    ----------
-    fs : float
-        Sample rate in Hz.
-    params : BodyParams
-        Model parameters.
-    outputs : tuple of str
-        Output names (see :func:`bcg_nodes.core.body.state_space`).
-    poles : ndarray, shape (10,)
-        Continuous eigenvalues :math:`p_i` of ``A`` (1/s).
-    eigenvalues : ndarray, shape (10,)
-        Discrete modal poles :math:`e^{p_i T}`.
-    drive : ndarray, shape (10, 10)
-        ``drive[w, i]``: weight of input ``u[n - 5 + w]`` in the interval integral of mode
-        ``i`` ending at sample ``n``.
-    output_matrix : ndarray, shape (p, 10)
-        Modal output matrix :math:`C V`.
-    feedthrough : ndarray, shape (p,)
-        ``D`` (nonzero only for ``a1``).
-    feed_kernel : ndarray, shape (10,)
-        Weights of ``u[n-5 .. n+4]`` giving the interpolated force at :math:`t_n`.
-    modal_basis, modal_inverse : ndarray, shapes (10, 10)
-        :math:`V` and :math:`V^{-1}` (state :math:`z = Vq`).
-    """
-
-    fs: float
-    params: BodyParams
-    outputs: tuple[str, ...]
-    poles: NDArray[np.complex128]
-    eigenvalues: NDArray[np.complex128]
-    drive: NDArray[np.complex128]
-    output_matrix: NDArray[np.complex128]
-    feedthrough: NDArray[np.float64]
-    feed_kernel: NDArray[np.float64]
-    modal_basis: NDArray[np.complex128]
-    modal_inverse: NDArray[np.complex128]
-
-    @property
-    def latency(self) -> int:
-        """Look-ahead in samples (:data:`LATENCY`)."""
-        return LATENCY
-
-    def frequency_response(self, f_hz: ArrayLike) -> NDArray[np.complex128]:
-        """Frequency response of the discrete filter at ``f_hz`` (Hz), per output.
-
-        Returns
-        -------
-        ndarray of complex, shape ``(len(outputs),) + shape(f_hz)``
-            :math:`H_d(e^{j 2\\pi f/f_s})`, same units as
-            :func:`bcg_nodes.core.body.frequency_response`, output index aligned with
-            input index (the emission latency is not a delay of the values).
-        """
-        f = np.asarray(f_hz, dtype=float)
-        theta = 2.0 * np.pi * f.ravel() / self.fs
-        shifts = LATENCY + 1 - np.arange(_WINDOW)  # window w holds u[n - shift]
-        zpow = np.exp(-1j * np.outer(theta, shifts))  # (n_f, 10)
-        drive = zpow @ self.drive  # (n_f, n_modes)
-        modal = drive / (1.0 - self.eigenvalues[None, :] * np.exp(-1j * theta)[:, None])
-        h = modal @ self.output_matrix.T + np.outer(zpow @ self.feed_kernel, self.feedthrough)
-        return h.T.reshape((len(self.outputs),) + f.shape)
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
-
-
-def discretise(
-    params: BodyParams | None, fs: float, outputs: Sequence[str] = OUTPUTS
-) -> Discretisation:
-    """Discretise the continuous body model at ``fs`` (cubic-spline hold + equaliser).
-
-    Parameters
-    ----------
-    params : BodyParams or None
-        Model parameters; ``None`` means the paper's Table 1 values.
-    fs : float
-        Sample rate in Hz (> 0; accuracy verified for 100 Hz .. 10 kHz).
-    outputs : sequence of str, optional
-        Output names; default ``("x5", "x2", "a2")``.
-
-    Returns
-    -------
-    Discretisation
-
-    Raises
-    ------
-    ValueError
-        If ``fs`` is invalid, or the parameters give a (nearly) defective system matrix
-        whose modal form would be inaccurate.
-    """
-    params = BodyParams() if params is None else params
-    if not isinstance(params, BodyParams):
-        raise TypeError(f'params must be a BodyParams, got {type(params).__name__}')
-    fs = _check_fs(fs)
-    ss = state_space(params, outputs)
-    lam, v = np.linalg.eig(ss.A)
-    cond = np.linalg.cond(v)
-    if not np.isfinite(cond) or cond > 1e10:
-        raise ValueError(
-            f'the parameters give a (nearly) repeated eigenvalue (eigenvector condition '
-            f'number {cond:.3g}); the modal discretisation would be inaccurate -- change a '
-            f'damping or stiffness value by a small relative amount (e.g. 1e-6)'
-        )
-    v_inv = np.linalg.inv(v)
-    b = v_inv @ ss.B[:, 0]
-    period = 1.0 / fs
-    a = lam * period
-    spline = _spline_taps(a)  # (10, 4): I_{m-1}, m = -1..2 (weights of c[n-m])
-    # drive over the input: r[n] = sum_s g_s u[n - s], s = -4..5, g = (T b I) * e.
-    g = np.stack([np.convolve(period * b[i] * spline[i], EQUALISER_TAPS) for i in range(lam.size)])
-    drive = g[:, ::-1].T  # window index w holds u[n - 5 + w], i.e. s = 5 - w
-    feed = np.convolve(np.array([1.0, 4.0, 1.0, 0.0]) / 6.0, EQUALISER_TAPS)[::-1]
-    return Discretisation(
-        fs=fs,
-        params=params,
-        outputs=ss.outputs,
-        poles=_readonly(lam),
-        eigenvalues=_readonly(np.exp(a)),
-        drive=_readonly(drive),
-        output_matrix=_readonly(ss.C @ v),
-        feedthrough=_readonly(ss.D[:, 0].copy()),
-        feed_kernel=_readonly(feed),
-        modal_basis=_readonly(v),
-        modal_inverse=_readonly(v_inv),
-    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,18 +153,18 @@ class _Modal:
         feed = disc.feedthrough if np.any(disc.feedthrough) else None
 
         big = _DIRECT
-        width = big + _WINDOW - 1  # inputs seen by `big` outputs
+        width = big + WINDOW - 1  # inputs seen by `big` outputs
         # g[j, t]: drive of input t into q after output j, from q = 0 (complex, per mode)
         g = np.zeros((big, width, nm), dtype=complex)
         for j in range(big):
             if j:
                 g[j] = self.lam * g[j - 1]
-            g[j, j : j + _WINDOW] += drive
+            g[j, j : j + WINDOW] += drive
         powers = np.exp(np.arange(1, big + 1)[:, None] * a)  # lambda^(j+1), (big, nm)
         h = np.einsum('ci,jti->jct', out, g).real  # output j from the inputs
         if feed is not None:
             for j in range(big):
-                h[j, :, j : j + _WINDOW] += np.outer(feed, disc.feed_kernel)
+                h[j, :, j : j + WINDOW] += np.outer(feed, disc.feed_kernel)
         s = out[None] * powers[:, None, :]  # (big, p, nm): from the anchor q
         k = 2 * nm + width
         # direct[j] @ [q (interleaved), inputs]: the p outputs at j
@@ -433,7 +186,7 @@ class _Modal:
         # state: the end drive of the block (2 nm) from w, then the outputs (p x B) from
         # [w, starting state]
         b = _BLOCK
-        span = b + _WINDOW - 1
+        span = b + WINDOW - 1
         self.block_drive = np.ascontiguousarray(
             self.advance[b - 1, :, 2 * nm : 2 * nm + span].T
         )  # (B + 9, 2 nm)
@@ -490,11 +243,11 @@ class _Modal:
         """The state ``m`` (>= 1) outputs after the anchor state ``q``; ``buf`` = inputs
         from the anchor on (at least m + 9)."""
         while m > _DIRECT:
-            q = (self.advance[_DIRECT - 1] @ self._vector(q, buf[: _DIRECT + _WINDOW - 1])).view(
+            q = (self.advance[_DIRECT - 1] @ self._vector(q, buf[: _DIRECT + WINDOW - 1])).view(
                 complex
             )
             buf, m = buf[_DIRECT:], m - _DIRECT
-        return (self.advance[m - 1] @ self._vector(q, buf[: m + _WINDOW - 1])).view(complex)
+        return (self.advance[m - 1] @ self._vector(q, buf[: m + WINDOW - 1])).view(complex)
 
     def run(
         self,
@@ -507,13 +260,13 @@ class _Modal:
         (``n + 9`` samples: output ``j`` uses ``buf[j:j + 10]``), as (p, n - since); the new
         anchor state and how many outputs after the old anchor it lies. ``out`` (p, n), when
         given with ``since`` 0 and ``n`` a multiple of 16, receives the outputs."""
-        n = buf.size - _WINDOW + 1
+        n = buf.size - WINDOW + 1
         if n <= _DIRECT:
             v = self._vector(q, buf)
             y = self.direct2[since * self.n_out : n * self.n_out] @ v  # (n - since) x p
             return y.reshape(n - since, self.n_out).T, (self.advance[n - 1] @ v).view(complex), n
         b, nm, p = _BLOCK, self.nm, self.n_out
-        span = b + _WINDOW - 1
+        span = b + WINDOW - 1
         nb = -(-n // b)  # blocks, the last maybe partial
         full = n // b
         # per block: [its B + 9 inputs, its starting state (filled in below)]; the blocks
@@ -524,7 +277,7 @@ class _Modal:
             buf, (whole_rows, span), (b * buf.strides[0], buf.strides[0]), writeable=False
         )
         if whole_rows < nb:
-            rest = np.zeros((nb - whole_rows) * b + _WINDOW - 1)
+            rest = np.zeros((nb - whole_rows) * b + WINDOW - 1)
             tail_in = buf[whole_rows * b :]
             rest[: tail_in.size] = tail_in
             rows[whole_rows:, :span] = np.lib.stride_tricks.as_strided(
@@ -559,11 +312,10 @@ class _Modal:
             group_start = np.empty((nm, ng), dtype=complex)
             group_end = np.empty((nm, ng), dtype=complex)
             for i in range(nm):
-                group_end[i], _ = _linear_filter(
+                group_end[i], _ = lfilter(
                     self._lf_b,
                     self._lf_a[i],
                     local[i, :, g_ - 1],
-                    -1,
                     np.array([self.group_step[i] * q[i]]),
                 )
             group_start[:, 0] = q
@@ -592,7 +344,7 @@ def _modal(params: BodyParams | None, fs: float, outputs: Sequence[str]) -> _Mod
     params = BodyParams() if params is None else params
     if not isinstance(params, BodyParams):
         raise TypeError(f'params must be a BodyParams, got {type(params).__name__}')
-    return _modal_cached(params, _check_fs(fs), tuple(outputs))
+    return _modal_cached(params, check_fs(fs), tuple(outputs))
 
 
 @dataclasses.dataclass
@@ -623,9 +375,10 @@ class StreamingBodyFilter:
 
     Notes
     -----
-    Method, accuracy, latency (4 samples) and the policies for parameter and sample-rate
-    changes are in the module docstring. Splitting a signal into chunks of any sizes
-    (including 0 and 1) gives the same output as one call, to rounding (~1e-15 relative).
+    Method and accuracy are in :mod:`bcg_nodes.core.discretisation`; latency (4 samples)
+    and the policies for parameter and sample-rate changes in the module docstring.
+    Splitting a signal into chunks of any sizes (including 0 and 1) gives the same output
+    as one call, to rounding (~1e-15 relative).
 
     Examples
     --------
@@ -755,7 +508,7 @@ class StreamingBodyFilter:
         physical state there is carried and the input history is resampled linearly.
         A running crossfade continues in time.
         """
-        fs = _check_fs(fs)
+        fs = check_fs(fs)
         tail = self.flush()
         old_fs = self.fs
         for track in self._tracks:
@@ -811,7 +564,7 @@ class StreamingBodyFilter:
         if u.size > 2 * _RUN_BLOCK:
             self._remember(u[-self._keep :].copy())
             return self._emit_long(u, dest)
-        n = self._tail.size + u.size - _WINDOW + 1  # outputs after the anchor
+        n = self._tail.size + u.size - WINDOW + 1  # outputs after the anchor
         if dest is None and self._since < n <= _DIRECT and len(self._tracks) == 1:
             return self._emit_short(u, n)
         buf = np.concatenate([self._tail, u])
@@ -893,23 +646,23 @@ class StreamingBodyFilter:
         """The outputs not yet emitted for ``buf`` (the inputs from 5 before the anchor on),
         written into ``dest`` (p, n) when given; keeps what the next call needs."""
         since = self._since
-        n_new = buf.size - _WINDOW + 1 - since
+        n_new = buf.size - WINDOW + 1 - since
         out = dest
         if out is None and n_new + since > _RUN_BLOCK:
             out = np.empty((len(self._outputs), n_new))
         done = 0
-        while buf.size - _WINDOW + 1 > since:
-            piece = buf[: _RUN_BLOCK + _WINDOW - 1]
+        while buf.size - WINDOW + 1 > since:
+            piece = buf[: _RUN_BLOCK + WINDOW - 1]
             target = None
             if out is not None and len(self._tracks) == 1:
-                target = out[:, done : done + piece.size - _WINDOW + 1]
+                target = out[:, done : done + piece.size - WINDOW + 1]
             y, shift = self._run(piece, since, target)
             if out is None:  # one run: its array as it is
                 out = y
             elif target is None or not np.may_share_memory(y, target):
                 out[:, done : done + y.shape[1]] = y
             done += y.shape[1]
-            since = piece.size - _WINDOW + 1 - shift
+            since = piece.size - WINDOW + 1 - shift
             buf = buf[shift:]
         self._tail = buf.copy()
         self._since = since
@@ -920,10 +673,10 @@ class StreamingBodyFilter:
         run from a joined copy, then views of ``u`` (the anchor has moved into it)."""
         tail = self._tail
         p = len(self._outputs)
-        n_new = tail.size + u.size - _WINDOW + 1 - self._since
+        n_new = tail.size + u.size - WINDOW + 1 - self._since
         out = np.empty((p, n_new)) if dest is None else dest
-        head = np.concatenate([tail, u[: _RUN_BLOCK + _WINDOW - 1 - tail.size]])
-        first = self._emit(head, out[:, : head.size - _WINDOW + 1 - self._since])
+        head = np.concatenate([tail, u[: _RUN_BLOCK + WINDOW - 1 - tail.size]])
+        first = self._emit(head, out[:, : head.size - WINDOW + 1 - self._since])
         done = len(first)
         # the anchor is now `consumed` samples into [tail, u]; self._tail holds the rest of
         # head, which is u[consumed - tail.size:head.size - tail.size]
