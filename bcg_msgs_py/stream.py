@@ -2,14 +2,20 @@
 
 A *stream* is the sequence of chunk messages of one type on one topic. Each chunk says where
 its first sample sits (``first_sample_index``) and at what rate it was sampled, so a reader
-can put samples back in place whatever the arrival order, and see what is missing:
+can put samples back in place whatever the arrival order, and see what is missing.
+:func:`join_chunks` sorts the chunks by index and follows them with the continuity rules of
+:mod:`bcg_nodes.core.continuity`:
 
 * a jump forward in the index is a **gap**: the stream is split into contiguous
   :class:`Segment` s there (never filled, never interpolated);
-* a chunk whose samples were all seen already is a **duplicate** and is dropped (counted);
+* a chunk whose samples were all seen already is a **duplicate** (a repeat) and is dropped
+  (counted);
 * a chunk that starts inside samples already seen but runs past them is **overlapping**: the
   new samples are kept, the repeated ones dropped (counted);
-* a **change of sample rate** starts a new segment.
+* a **change of sample rate** starts a new segment;
+* a **restart** of the source cannot be seen once the chunks are in index order (the new
+  run's indices meet the old run's and count as duplicates): split such a stream by time
+  first.
 
 The index counts samples since the stream began, across rate changes too.
 """
@@ -25,6 +31,8 @@ import numpy as np
 
 from bcg_msgs_py.bag import BagError, BagWriter, bag_info, read_messages
 from bcg_msgs_py.convert import chunk_arrays, chunk_signal_names, make_chunk, stamp_to_ns
+from bcg_nodes.core.continuity import Event, StreamTracker
+from bcg_nodes.core.errors import ParameterError
 
 __all__ = ['Segment', 'StreamReport', 'join_chunks', 'read_stream', 'write_stream']
 
@@ -112,7 +120,7 @@ def write_stream(
     written. ``signals`` holds one 1-D array per sample field of ``msgtype``.
     """
     if chunk_size < 1:
-        raise ValueError(f'chunk_size must be >= 1 sample, got {chunk_size}')
+        raise ParameterError(f'chunk_size must be >= 1 sample, got {chunk_size}')
     names = chunk_signal_names(msgtype)
     arrays = {n: np.asarray(signals[n], dtype=np.float64) for n in names if n in signals}
     n = len(next(iter(arrays.values()))) if arrays else 0
@@ -170,39 +178,38 @@ def join_chunks(chunks: Iterable[Any], *, topic: str = '', msgtype: str = '') ->
     See the module docstring for how gaps, duplicates, overlaps and rate changes are treated.
     """
     segments: list[Segment] = []
-    report = dict(gaps=[], rate_changes=[], duplicate_chunks=0, overlapping_samples=0)
+    gaps: list[tuple[int, int]] = []
+    rate_changes: list[tuple[int, float, float]] = []
+    overlapping = 0
+    stream = StreamTracker(detect_restarts=False)
     seg: _OpenSegment | None = None
     for msg in sorted(chunks, key=lambda m: int(m.first_sample_index)):
-        first, rate = int(msg.first_sample_index), float(msg.sample_rate)
-        arrays = {k: v.copy() for k, v in chunk_arrays(msg).items()}
-        n = len(next(iter(arrays.values())))
-        if n == 0:
+        rate, stamp = float(msg.sample_rate), stamp_to_ns(msg.header.stamp)
+        arrays = chunk_arrays(msg)
+        verdict = stream.accept(
+            int(msg.first_sample_index), len(next(iter(arrays.values()))), rate, stamp
+        )
+        event = verdict.event
+        if event in (Event.END, Event.REPEAT):
             continue
-        if seg is not None and rate == seg.rate:
-            end = seg.end
-            if first + n <= end:
-                report['duplicate_chunks'] += 1
-                continue
-            if first < end:
-                report['overlapping_samples'] += end - first
-                arrays = {k: v[end - first :] for k, v in arrays.items()}
-                first = end
-            if first == end:
-                seg.append(arrays)
-                continue
-            report['gaps'].append((end, first - end))
-        elif seg is not None:
-            report['rate_changes'].append((first, seg.rate, rate))
+        if event is Event.OVERLAP:
+            overlapping += verdict.skip
+        if seg is not None and event in (Event.CONTINUE, Event.OVERLAP):
+            seg.append(verdict.part(arrays))
+            continue
+        if event is Event.GAP:
+            gaps.append((verdict.first - verdict.missing, verdict.missing))
+        elif event is Event.RATE_CHANGE and seg is not None:
+            rate_changes.append((verdict.first, seg.rate, rate))
         if seg is not None:
             segments.append(seg.close())
-        stamp = stamp_to_ns(msg.header.stamp) + round(
-            (first - int(msg.first_sample_index)) / rate * 1e9
-        )
-        seg = _OpenSegment(rate, first, stamp, msg.header.frame_id)
-        seg.append(arrays)
+        seg = _OpenSegment(rate, verdict.first, stamp, msg.header.frame_id)
+        seg.append(verdict.part(arrays))
     if seg is not None:
         segments.append(seg.close())
-    return StreamReport(topic, msgtype, segments, **report)
+    return StreamReport(
+        topic, msgtype, segments, gaps, stream.count('repeats'), overlapping, rate_changes
+    )
 
 
 class _OpenSegment:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.core.analysis import BeatRecord, WaveAnalyzer
+from bcg_nodes.core.analysis import BeatRecord, StampedBeat, StreamAnalysis
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.topics import (
@@ -200,22 +200,18 @@ def bag_features(
             'part separately'
         )
     fs = rates.pop()
-    analyzer = WaveAnalyzer(fs)
-    records: list[BeatRecord] = []
+    analysis = StreamAnalysis(keep_spans=True)  # what the wave_analysis node runs
+    beats: list[StampedBeat] = []
     sims: list[Simulation] = []
     if recorded:
-        for name, msgtype in ((LIMB, bm.LIMB_BCG_CHUNK), (FORCE, bm.FORCE_CHUNK)):
+        for name, stream, msgtype in (
+            (LIMB, 'limb', bm.LIMB_BCG_CHUNK),
+            (FORCE, 'force', bm.FORCE_CHUNK),
+        ):
             for seg in bm.read_stream(path, msgtype, _ns(namespace, name)).segments:
-                if msgtype == bm.LIMB_BCG_CHUNK:
-                    records += analyzer.add_limb(
-                        seg.first_sample_index,
-                        seg.signals['scale_displacement'],
-                        seg.signals['wrist_acceleration'],
-                    )
-                else:
-                    records += analyzer.add_force(seg.first_sample_index, seg.signals['force'])
+                beats += analysis.add(stream, seg.first_sample_index, fs, seg.start_ns, seg.signals)
         for seg in pressure.segments:
-            records += analyzer.add_pressure(seg.first_sample_index, seg.signals['p0_inlet'])
+            beats += analysis.add('pressure', seg.first_sample_index, fs, seg.start_ns, seg.signals)
     else:
         for seg in pressure.segments:
             sim = run_model(
@@ -226,13 +222,17 @@ def bag_features(
                 params,
             )
             sims.append(sim)
-            i = seg.first_sample_index
-            records += analyzer.add_limb(i, sim.scale_displacement, sim.wrist_acceleration)
-            records += analyzer.add_force(i, sim.force)
-            records += analyzer.add_pressure(i, sim.p0)
-    records += analyzer.flush()
+            i, at = seg.first_sample_index, seg.start_ns
+            limb = {
+                'scale_displacement': sim.scale_displacement,
+                'wrist_acceleration': sim.wrist_acceleration,
+            }
+            beats += analysis.add('limb', i, fs, at, limb)
+            beats += analysis.add('force', i, fs, at, {'force': sim.force})
+            beats += analysis.add('pressure', i, fs, at, {'p0_inlet': sim.p0})
+    records = [b.record for b in beats + analysis.finish()]
     start = pressure.segments[0]
     start_ns = start.start_ns - round(start.first_sample_index / fs * 1e9)
     return BagFeatures(
-        namespace, fs, records, list(analyzer.spans), not recorded, pressure, sims, start_ns
+        namespace, fs, records, analysis.spans, not recorded, pressure, sims, start_ns
     )

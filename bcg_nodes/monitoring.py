@@ -6,7 +6,7 @@ message it receives and hands the fields to a :class:`GraphMonitor`, which keeps
 * per topic a :class:`TopicStats`: message and sample rate over a sliding window, latency
   (header stamp to receive time) percentiles over the same window, and the continuity of the
   ``first_sample_index`` of chunk streams (gaps, missing samples, duplicates, reordered
-  chunks, restarts) since monitoring began;
+  chunks, restarts, rate changes: :mod:`bcg_nodes.core.continuity`) since monitoring began;
 * the features of the last beat of each ``BeatFeatures`` topic (:func:`beat_summary`);
 * the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`).
 
@@ -26,6 +26,8 @@ import math
 from collections import OrderedDict, deque
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
+
+from bcg_nodes.core.continuity import StreamTracker
 
 __all__ = [
     'GraphMonitor',
@@ -92,12 +94,13 @@ class TopicStats:
     last value). The sample and byte rates count the samples / bytes of the newest ``n - 1``
     messages over the same time. One message in the window gives no estimate (NaN), none 0.
 
-    Continuity (chunk streams): the next expected index is the end of the furthest chunk
-    seen. A chunk beyond it is a *gap* (``missing_samples`` += the jump); a chunk before it
-    that falls in a remembered gap is *reordered* (its samples are no longer missing);
-    samples received a second time make the chunk a *duplicate*; a chunk starting at index 0
-    with a header stamp other than the stream's first chunk's is a *restart* (the source
-    began again: tracking starts over; the counters keep their totals).
+    Continuity (chunk streams): the rules of :mod:`bcg_nodes.core.continuity`, with the
+    last ``max_holes`` gaps remembered. A chunk beyond the next expected index is a *gap*
+    (``missing_samples`` += the jump); a late chunk filling a remembered gap is *reordered*
+    (its samples are no longer missing); a chunk carrying samples received before, whole or
+    in part, is a *duplicate* (a repeat or an overlap); a chunk at index 0 stamped later than
+    anything seen is a *restart* (the source began again: tracking starts over; the counters
+    keep their totals).
     """
 
     def __init__(
@@ -119,23 +122,42 @@ class TopicStats:
         self.qos = ''
         self.messages = 0
         """Messages received since monitoring began."""
-        self.gaps = 0
-        """Forward jumps of ``first_sample_index``."""
-        self.missing_samples = 0
-        """Samples skipped by the gaps and not delivered later."""
-        self.duplicates = 0
-        """Chunks carrying samples already received."""
-        self.reordered = 0
-        """Chunks that arrived after a later chunk, filling a gap."""
-        self.restarts = 0
-        """Times the stream began again at index 0."""
         self.sample_rate: float = math.nan
         """The ``sample_rate`` of the last chunk (Hz)."""
+        self.stream = StreamTracker(max_holes=max_holes)
+        """The chunk stream's continuity (its ``counts`` are the continuity counters)."""
         self._window: deque[_Entry] = deque(maxlen=max_messages)
         self._last_ns: int | None = None
-        self._next: int | None = None
-        self._zero_stamp: int | None = None
-        self._holes: deque[list[int]] = deque(maxlen=max_holes)
+
+    @property
+    def gaps(self) -> int:
+        """Forward jumps of ``first_sample_index``."""
+        return self.stream.count('gaps')
+
+    @property
+    def missing_samples(self) -> int:
+        """Samples skipped by the gaps and not delivered later."""
+        return self.stream.count('missing_samples')
+
+    @property
+    def duplicates(self) -> int:
+        """Chunks carrying samples already received (repeats and overlaps)."""
+        return self.stream.count('repeats') + self.stream.count('overlaps')
+
+    @property
+    def reordered(self) -> int:
+        """Chunks that arrived after a later chunk, filling a gap."""
+        return self.stream.count('late_chunks')
+
+    @property
+    def restarts(self) -> int:
+        """Times the source began again at index 0."""
+        return self.stream.count('restarts')
+
+    @property
+    def rate_changes(self) -> int:
+        """Changes of ``sample_rate``."""
+        return self.stream.count('rate_changes')
 
     @property
     def window_s(self) -> float:
@@ -182,56 +204,17 @@ class TopicStats:
         if self.chunks and first_sample_index is not None:
             if sample_rate is not None:
                 self.sample_rate = float(sample_rate)
-            self._continuity(int(first_sample_index), int(samples), stamp_ns)
+            self.stream.accept(
+                int(first_sample_index),
+                int(samples),
+                None if sample_rate is None else float(sample_rate),
+                stamp_ns,
+            )
 
     def _prune(self, now_ns: int) -> None:
         start = now_ns - self._window_ns
         while self._window and self._window[0].receive_ns <= start:
             self._window.popleft()
-
-    def _continuity(self, first: int, n: int, stamp_ns: int | None) -> None:
-        end = first + n
-        if first == 0 and stamp_ns is not None and self._zero_stamp != stamp_ns:
-            if self._next is not None:
-                self.restarts += 1
-            self._zero_stamp = stamp_ns
-            self._next = end
-            self._holes.clear()
-            return
-        if self._next is None or first == self._next:
-            self._next = end
-            return
-        if first > self._next:
-            self.gaps += 1
-            self.missing_samples += first - self._next
-            self._holes.append([self._next, first])
-            self._next = end
-            return
-        seen_end = min(end, self._next)  # [first, seen_end) lies before the expected index
-        filled = self._fill(first, seen_end)
-        if filled:
-            self.reordered += 1
-            self.missing_samples -= filled
-        if filled < seen_end - first:
-            self.duplicates += 1
-        self._next = max(self._next, end)
-
-    def _fill(self, start: int, end: int) -> int:
-        """Remove [start, end) from the remembered holes; return how many samples it filled."""
-        filled = 0
-        kept: list[list[int]] = []
-        for lo, hi in self._holes:
-            a, b = max(lo, start), min(hi, end)
-            if a >= b:
-                kept.append([lo, hi])
-                continue
-            filled += b - a
-            if lo < a:
-                kept.append([lo, a])
-            if b < hi:
-                kept.append([b, hi])
-        self._holes = deque(kept[-self._holes.maxlen :], maxlen=self._holes.maxlen)
-        return filled
 
     def snapshot(self, now_ns: int) -> dict[str, Any]:
         """The topic's statistics at ``now_ns`` (ns, node clock) as plain data.
@@ -239,7 +222,8 @@ class TopicStats:
         Keys: ``type``, ``qos``, ``messages``, ``rate_hz``, ``samples_per_s``,
         ``bytes_per_s``, ``sample_rate_hz``, ``latency_ms_p50``, ``latency_ms_p99``,
         ``latency_ms_max``, ``age_s`` (since the last message; None before the first),
-        ``gaps``, ``missing_samples``, ``duplicates``, ``reordered``, ``restarts``. Values
+        ``gaps``, ``missing_samples``, ``duplicates``, ``reordered``, ``restarts``,
+        ``rate_changes``. Values
         that do not apply (sample counts of a non-chunk topic) are None; values without
         data are NaN.
         """
@@ -279,6 +263,7 @@ class TopicStats:
             'duplicates': self.duplicates if chunk else None,
             'reordered': self.reordered if chunk else None,
             'restarts': self.restarts if chunk else None,
+            'rate_changes': self.rate_changes if chunk else None,
         }
 
 

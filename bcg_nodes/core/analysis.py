@@ -21,17 +21,27 @@ it. (A stream's very start is the same, but the beat detector learns for its fir
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from bcg_nodes.core.beats import Beat, BeatConfig, BeatSegmenter
+from bcg_nodes.core.continuity import Event, StreamTracker, TimeBase
 from bcg_nodes.core.onsets import OnsetConfig
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.waves import SIGNALS, SignalResult, SignalSpec, detect_waves
 
-__all__ = ['BeatRecord', 'WaveAnalyzer', 'analyse']
+__all__ = [
+    'HOLD_S',
+    'STREAMS',
+    'BeatRecord',
+    'StampedBeat',
+    'StreamAnalysis',
+    'WaveAnalyzer',
+    'analyse',
+]
 
 #: BCG streams the analyzer reads, by result field: (stream name, signal name in that stream)
 _SOURCES = {'scale': 'scale_displacement', 'wrist': 'wrist_acceleration', 'force': 'force'}
@@ -69,38 +79,48 @@ _TRIM_AT = 512
 
 
 class _IndexedBuffer:
-    """Samples of one signal by stream index, with the gaps seen (never filled)."""
+    """Samples of one signal by stream index, with the gaps seen (never filled).
+
+    The stream's continuity (gaps, repeated samples) is its :class:`StreamTracker`'s (on
+    indices only); the samples held may start later than the stream (:meth:`trim`) and end
+    earlier than its position (trimmed past it), so that trimming never hides a gap.
+    """
 
     def __init__(self, keep_gaps_n: int = 0, restarted: bool = False) -> None:
+        self.stream = StreamTracker()
         self.base = 0  # index of data[0]
         self.data = np.empty(0)
-        self.started = False
         self.gaps: list[tuple[int, int]] = []  # [start, end) of missing samples
         self.keep_gaps_n = keep_gaps_n  # gaps are kept this long after their end
         self.restarted = restarted  # a publisher restart began this buffer
         self.first = 0  # stream index of the first sample
 
     @property
-    def end(self) -> int:
-        return self.base + self.data.size
+    def started(self) -> bool:
+        return self.stream.position is not None
 
     def add(self, first: int, x: np.ndarray) -> None:
-        if not self.started:
-            self.base, self.started, self.first = first, True, first
-        if first < self.end:  # repeated samples: keep the first copy
-            x = x[self.end - first :]
-            first = self.end
-        if first > self.end:
-            self.gaps.append((self.end, first))
-            self.data = np.concatenate((self.data, np.full(first - self.end, np.nan)))
-        self.data = np.concatenate((self.data, x))
+        verdict = self.stream.accept(first, x.size)
+        if verdict.event is Event.START:
+            self.base = self.first = first
+        elif verdict.event is Event.GAP:
+            self.gaps.append((verdict.first - verdict.missing, verdict.first))
+        if not verdict.take:
+            return
+        new = x[verdict.new]
+        held_end = self.base + self.data.size
+        start = max(verdict.first, self.base)  # before base: trimmed, no longer needed
+        fill = np.full(start - held_end, np.nan)  # the missing samples of a gap
+        self.data = np.concatenate((self.data, fill, new[start - verdict.first :]))
 
     def covers(self, hi: int) -> bool:
-        return self.started and self.end >= hi
+        return self.started and self.stream.position >= hi
 
     def window(self, lo: int, hi: int) -> np.ndarray:
-        if lo < self.base or hi > self.end:
-            raise AssertionError(f'samples {lo}-{hi} requested, {self.base}-{self.end} held')
+        if lo < self.base or hi > self.base + self.data.size:
+            raise AssertionError(
+                f'samples {lo}-{hi} requested, {self.base}-{self.base + self.data.size} held'
+            )
         return self.data[lo - self.base : hi - self.base]
 
     def gap_in(self, lo: int, hi: int) -> tuple[int, int] | None:
@@ -165,7 +185,7 @@ class WaveAnalyzer:
         """Forget all streams."""
         self._segmenter.reset()
         self._p_origin: int | None = None  # stream index of the segmenter's sample 0
-        self._p_end = 0
+        self._pressure = StreamTracker()  # its continuity, on indices
         self._buffers = {name: _IndexedBuffer(self._settle_n) for name in _SOURCES.values()}
         self._queue: list[Beat] = []
         self._beats_seen = 0  # beats numbered so far (over gaps too)
@@ -182,21 +202,20 @@ class WaveAnalyzer:
     def add_pressure(self, first_sample_index: int, p0: np.ndarray) -> list[BeatRecord]:
         """Aortic-root pressure samples (Pa) starting at ``first_sample_index``."""
         p0 = np.asarray(p0, dtype=np.float64)
-        if self._p_origin is None:
-            self._p_origin = self._p_end = first_sample_index
-        if first_sample_index < self._p_end:  # repeated samples
-            p0 = p0[self._p_end - first_sample_index :]
-            first_sample_index = self._p_end
-        if first_sample_index > self._p_end:  # a gap: finish what can be, restart
+        verdict = self._pressure.accept(first_sample_index, p0.size)
+        if verdict.event is Event.START:
+            self._p_origin = first_sample_index
+        elif verdict.event is Event.GAP:  # finish what can be, restart
             self._take(*self._segmenter.flush())
             self.spans.append(
-                FlaggedSpan(self._p_end, first_sample_index, 'gap in the pressure stream')
+                FlaggedSpan(
+                    verdict.first - verdict.missing, verdict.first, 'gap in the pressure stream'
+                )
             )
             self._segmenter.reset()  # its numbers start at 0 again: continue
             self._number_offset = self._beats_seen  # ours after the ones before the gap
-            self._p_origin = first_sample_index
-        self._p_end = first_sample_index + p0.size
-        self._take(*self._segmenter.process(p0))
+            self._p_origin = verdict.first
+        self._take(*self._segmenter.process(p0[verdict.new]))  # repeated samples dropped
         return self._emit()
 
     def restart_signal(self, stream: str) -> None:
@@ -331,6 +350,206 @@ def _shift(beat: Beat, origin: int, sample_rate: float) -> Beat:
     return replace(beat, onset=onset, end_index=beat.end_index + origin)
 
 
+HOLD_S = 2.0
+""":class:`StreamAnalysis`: a stream holding this much unanalysed data (s) is analysed even
+while another stream brings nothing, so a silent stream cannot stall the others."""
+
+STREAMS = {
+    'pressure': ('p0_inlet',),
+    'limb': ('scale_displacement', 'wrist_acceleration'),
+    'force': ('force',),
+}
+"""The streams of :class:`StreamAnalysis` and the signals it reads from each (the chunk
+message field names: ``p0_inlet`` Pa, ``scale_displacement`` m, ``wrist_acceleration``
+m/s^2, ``force`` N)."""
+
+
+@dataclass(frozen=True)
+class StampedBeat:
+    """A beat and its stamp: the time of its onset on the pressure stream's clock (ns)."""
+
+    stamp_ns: int
+    record: BeatRecord
+
+
+class StreamAnalysis:
+    """The wave analysis of the three chunk streams (pressure, limb BCG, force BCG) as they
+    arrive: what the ``wave_analysis`` node runs per chunk and :func:`analyse` on whole
+    arrays, so the two give the same beats by construction.
+
+    Parameters
+    ----------
+    batch_s : float
+        Chunks are held per stream and analysed together once every stream has brought this
+        much new data (s), or one stream :data:`HOLD_S`; 0: as soon as each has some.
+    counts : Counter, optional
+        Where to count (default a new one, :attr:`counts`): each stream's continuity under
+        ``'<stream>_'`` (:mod:`bcg_nodes.core.continuity`), and ``beats``,
+        ``invalid_beats``, ``flagged_spans``, ``ends_of_stream``.
+    keep_spans : bool
+        Keep the flagged spans in :attr:`spans` (offline); otherwise they are only counted,
+        so memory stays flat on an endless stream.
+    **options
+        For :class:`WaveAnalyzer` (``specs``, ``beat_config``, ``onset_config``,
+        ``settle_s``).
+
+    Per chunk (:meth:`add`), by its stream's continuity event: repeated samples are dropped;
+    before a gap, rate change, restart or end what is held is analysed (held chunks are
+    contiguous); a rate change or restart of the pressure stream finishes the analysis and
+    starts a new one at the new rate (beat numbers from 0 again); a restart of a BCG stream
+    forgets that stream's samples (:meth:`WaveAnalyzer.restart_signal`); once all three
+    streams have ended, the last beats are finished (``ends_of_stream``). The analyzer
+    aligns the streams by sample index, so batching changes when beats come, not what they
+    are: a beat comes at most ``batch_s`` later, and the per-call cost of the analysis is
+    paid once per batch instead of once per chunk.
+
+    Stamps: a beat is stamped at its onset on the time base
+    (:class:`~bcg_nodes.core.continuity.TimeBase`) the pressure stream had when the beat's
+    samples came; its ``onset_time`` counts from the pressure stream's index 0 at the
+    stream's start or restart (after a rate change it is recomputed from the stamp, since
+    the analyzer's clock restarted).
+    """
+
+    def __init__(
+        self,
+        batch_s: float = 0.1,
+        *,
+        counts: Counter[str] | None = None,
+        keep_spans: bool = False,
+        **options: object,
+    ) -> None:
+        self.counts: Counter[str] = Counter() if counts is None else counts
+        self.spans: list[FlaggedSpan] = []
+        """Flagged spans (stream indices), with ``keep_spans``."""
+        self._keep_spans = keep_spans
+        self._options = options
+        self._inputs = {
+            name: StreamTracker(counts=self.counts, prefix=f'{name}_') for name in STREAMS
+        }
+        self._analyzer: WaveAnalyzer | None = None
+        self._start_ns: int | None = None  # stamp of pressure index 0 at its start/restart
+        self._pending: dict[str, list[tuple[int, dict[str, np.ndarray]]]] = {
+            name: [] for name in STREAMS
+        }  # held chunks per stream: contiguous (an event analyses them first)
+        self._pending_n = dict.fromkeys(STREAMS, 0)
+        self._ended: set[str] = set()
+        self._batch_s = batch_s
+        self._batch_n = self._hold_n = 1  # samples, at the analyzer's rate
+
+    @property
+    def batch_s(self) -> float:
+        """The batch length (s); may be changed at any time."""
+        return self._batch_s
+
+    @batch_s.setter
+    def batch_s(self, value: float) -> None:
+        self._batch_s = value
+        if self._analyzer is not None:
+            self._set_batch(self._analyzer.sample_rate)
+
+    def _set_batch(self, fs: float) -> None:
+        self._batch_n = max(1, round(self._batch_s * fs))
+        self._hold_n = max(self._batch_n, round(HOLD_S * fs))
+
+    def add(
+        self,
+        stream: str,
+        first_sample_index: int,
+        sample_rate: float,
+        stamp_ns: int | None,
+        arrays: Mapping[str, np.ndarray],
+    ) -> list[StampedBeat]:
+        """One chunk of ``stream`` (a :data:`STREAMS` name): its first sample's index, the
+        rate (Hz), the first sample's stamp (ns) and its sample arrays by signal name
+        (shape (n,); n = 0 is the end-of-stream marker). Returns the beats now complete."""
+        n = len(next(iter(arrays.values())))
+        verdict = self._inputs[stream].accept(first_sample_index, n, sample_rate, stamp_ns)
+        event = verdict.event
+        if event is Event.REPEAT:
+            return []
+        base = verdict.before if stream == 'pressure' else self._inputs['pressure'].time_base
+        out = [] if event in (Event.START, Event.CONTINUE, Event.OVERLAP) else self._drain(base)
+        if event is Event.END:
+            self._ended.add(stream)
+            if self._ended == set(STREAMS):
+                out += self.finish()
+                self._ended.clear()
+                self.counts['ends_of_stream'] += 1
+            return out
+        self._ended.discard(stream)
+        renewed = stream == 'pressure' and event in (Event.RATE_CHANGE, Event.RESTART)
+        if self._analyzer is None or renewed:
+            if self._analyzer is not None:
+                out += self._stamp(self._analyzer.flush(), base)
+            self._analyzer = WaveAnalyzer(sample_rate, **self._options)  # type: ignore[arg-type]
+            self._set_batch(sample_rate)
+        if stream == 'pressure' and event in (Event.START, Event.RESTART):
+            tb = self._inputs['pressure'].time_base
+            self._start_ns = None if tb is None else tb.origin_ns
+        if event is Event.RESTART and stream != 'pressure':
+            self._analyzer.restart_signal(stream)  # its old samples belong to the old stream
+        self._pending[stream].append(
+            (verdict.first, {k: arrays[k][verdict.new] for k in STREAMS[stream]})
+        )
+        self._pending_n[stream] += verdict.take
+        held = self._pending_n.values()
+        if min(held) >= self._batch_n or max(held) >= self._hold_n:
+            out += self._drain(self._inputs['pressure'].time_base)
+        return out
+
+    def finish(self) -> list[StampedBeat]:
+        """Analyse what is held and finish every beat the signals cover (the streams end)."""
+        base = self._inputs['pressure'].time_base
+        out = self._drain(base)
+        if self._analyzer is not None:
+            out += self._stamp(self._analyzer.flush(), base)
+        return out
+
+    def _drain(self, base: TimeBase | None) -> list[StampedBeat]:
+        """Feed the held chunks to the analyzer, one call per stream; the beats done."""
+        a = self._analyzer
+        records: list[BeatRecord] = []
+        for stream, held in self._pending.items():
+            if not held:
+                continue
+            first = held[0][0]
+            joined = {
+                k: held[0][1][k] if len(held) == 1 else np.concatenate([h[1][k] for h in held])
+                for k in STREAMS[stream]
+            }
+            if stream == 'pressure':
+                records += a.add_pressure(first, joined['p0_inlet'])
+            elif stream == 'limb':
+                records += a.add_limb(
+                    first, joined['scale_displacement'], joined['wrist_acceleration']
+                )
+            else:
+                records += a.add_force(first, joined['force'])
+            held.clear()
+            self._pending_n[stream] = 0
+        return self._stamp(records, base)
+
+    def _stamp(self, records: list[BeatRecord], base: TimeBase | None) -> list[StampedBeat]:
+        """Count the analyzer's spans and the beats; stamp the beats on ``base``."""
+        a = self._analyzer
+        if a is not None and a.spans:
+            self.counts['flagged_spans'] += len(a.spans)
+            if self._keep_spans:
+                self.spans += a.spans
+            a.spans.clear()
+        origin = 0 if base is None else base.origin_ns
+        start = origin if self._start_ns is None else self._start_ns
+        out = []
+        for record in records:
+            self.counts['beats'] += 1
+            self.counts['invalid_beats'] += not record.valid
+            stamp = max(0, origin + round(record.onset_time * 1e9))
+            if origin != start:  # after a rate change the analyzer's clock restarted
+                record = replace(record, onset_time=(stamp - start) / 1e9)
+            out.append(StampedBeat(stamp, record))
+        return out
+
+
 def analyse(
     sample_rate: float,
     p0: np.ndarray,
@@ -339,9 +558,17 @@ def analyse(
     force: np.ndarray,
     **options: object,
 ) -> tuple[list[BeatRecord], list[FlaggedSpan]]:
-    """Whole-signal analysis (arrays of equal length, sample 0 = index 0) in one call."""
-    analyzer = WaveAnalyzer(sample_rate, **options)  # type: ignore[arg-type]
-    analyzer.add_limb(0, scale_displacement, wrist_acceleration)
-    analyzer.add_force(0, force)
-    records = analyzer.add_pressure(0, p0) + analyzer.flush()
-    return records, analyzer.spans
+    """Whole-signal analysis (arrays of equal length, sample 0 = index 0) in one call: the
+    streams through :class:`StreamAnalysis` (stamped from 0), as the node runs them."""
+    analysis = StreamAnalysis(keep_spans=True, **options)
+    beats = analysis.add(
+        'limb',
+        0,
+        sample_rate,
+        0,
+        {'scale_displacement': scale_displacement, 'wrist_acceleration': wrist_acceleration},
+    )
+    beats += analysis.add('force', 0, sample_rate, 0, {'force': force})
+    beats += analysis.add('pressure', 0, sample_rate, 0, {'p0_inlet': p0})
+    beats += analysis.finish()
+    return [b.record for b in beats], analysis.spans

@@ -33,7 +33,6 @@ from bcg_nodes.topics import DIAGNOSTICS
 
 __all__ = [
     'BcgNode',
-    'ChunkInput',
     'Param',
     'chunk_bytes',
     'chunk_message',
@@ -215,89 +214,6 @@ class BcgNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(msg)
-
-
-class ChunkInput:
-    """Follows one chunk stream's sample indices: what is new, what is a gap or a repeat.
-
-    :meth:`accept` returns the part of a chunk not seen before (as ``(first_index, arrays)``)
-    and counts gaps, missing samples, repeated samples, rate changes and restarts into
-    ``counters`` under ``prefix``. A chunk behind the stream position is late (dropped,
-    counted) unless its stamp is clearly later than anything seen: then the publisher
-    restarted and a new stream begins ('restart'). An empty chunk is the end-of-stream
-    marker; it is returned as is.
-    """
-
-    RESTART_MARGIN_NS = 1_000_000_000
-    """A chunk behind the stream position whose stamp is more than this (1 s) after the
-    position's time is a restarted stream, not a late chunk."""
-
-    def __init__(self, counters: Counter[str], prefix: str) -> None:
-        self.counters, self.prefix = counters, prefix
-        self.next_index: int | None = None
-        self.sample_rate: float | None = None
-        self.origin_ns: int | None = None  # stamp of stream index 0 (from the first chunk)
-
-    def accept(self, msg: Any) -> tuple[int, dict[str, Any], str]:
-        """Returns ``(first_index, arrays, event)``; event is '', 'gap', 'rate', 'restart',
-        'repeat' (nothing new: drop it) or 'end' (the end-of-stream marker).
-
-        ``msg`` is a chunk message of either flavour or a :class:`bcg_msgs_py.Chunk`
-        (decoded from a raw subscription's bytes)."""
-        import bcg_msgs_py as bm
-
-        first, rate = int(msg.first_sample_index), float(msg.sample_rate)
-        arrays = bm.chunk_arrays(msg)
-        n = len(next(iter(arrays.values())))
-        c, p = self.counters, self.prefix
-        if n == 0:
-            c[p + '_end_markers'] += 1
-            return first, arrays, 'end'
-        c[p + '_chunks'] += 1
-        event = ''
-        nxt = self.next_index
-        if self.origin_ns is None:
-            self.origin_ns = _stamp_ns(msg) - round(first / rate * 1e9)
-        if self.sample_rate is not None and rate != self.sample_rate:
-            c[p + '_rate_changes'] += 1
-            event = 'rate'
-            self.origin_ns = _stamp_ns(msg) - round(first / rate * 1e9)
-        elif nxt is None or first == nxt:
-            pass
-        elif first < nxt and _stamp_ns(msg) > self.stamp_ns(nxt) + self.RESTART_MARGIN_NS:
-            # behind the stream position but later in time than anything seen: the
-            # publisher restarted (a player replaying from the start) -> a new stream
-            c[p + '_restarts'] += 1
-            event = 'restart'
-            self.origin_ns = _stamp_ns(msg) - round(first / rate * 1e9)
-        elif first + n <= nxt:
-            c[p + '_repeated_samples'] += n
-            return first, {k: v[:0] for k, v in arrays.items()}, 'repeat'
-        elif first < nxt:
-            skip = nxt - first
-            c[p + '_repeated_samples'] += skip
-            arrays = {k: v[skip:] for k, v in arrays.items()}
-            n -= skip
-            first = nxt
-        else:
-            c[p + '_gaps'] += 1
-            c[p + '_missing_samples'] += first - nxt
-            event = 'gap'
-        self.sample_rate = rate
-        self.next_index = first + n
-        c[p + '_samples'] += n
-        return first, arrays, event
-
-    def stamp_ns(self, index: int) -> int:
-        """The stamp of a stream sample index, from the stream's first chunk."""
-        return (self.origin_ns or 0) + round(index / (self.sample_rate or 1.0) * 1e9)
-
-
-def _stamp_ns(msg: Any) -> int:
-    ns = getattr(msg, 'stamp_ns', None)
-    if ns is not None:
-        return ns
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 def chunk_bytes(

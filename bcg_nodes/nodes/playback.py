@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
+from bcg_nodes.core.continuity import SampleChunk, rechunk
 from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative
 from bcg_nodes.topics import CLOCK, PRESSURE, message_class
 
@@ -54,56 +55,6 @@ playback goes on."""
 
 _SIGNALS = bm.chunk_signal_names(bm.PRESSURE_CHUNK)
 _CLOCK = struct.Struct('<4siI')
-
-
-class _Chunk:
-    """One chunk to publish: first index, stamp, rate, frame, arrays."""
-
-    __slots__ = ('first', 'stamp_ns', 'rate', 'frame', 'arrays')
-
-    def __init__(
-        self, first: int, stamp_ns: int, rate: float, frame: str, arrays: dict[str, np.ndarray]
-    ) -> None:
-        self.first, self.stamp_ns, self.rate, self.frame, self.arrays = (
-            first,
-            stamp_ns,
-            rate,
-            frame,
-            arrays,
-        )
-
-    @property
-    def n(self) -> int:
-        return len(self.arrays['p0_inlet'])
-
-
-def rechunk(chunks: Iterator[_Chunk], size: int) -> Iterator[_Chunk]:
-    """Re-cut a chunk stream into ``size``-sample chunks (0: unchanged), keeping gaps."""
-    if size <= 0:
-        yield from chunks
-        return
-    pending: _Chunk | None = None
-    for c in chunks:
-        if pending is not None and (c.first != pending.first + pending.n or c.rate != pending.rate):
-            yield pending  # a gap or a rate change: keep it visible
-            pending = None
-        if pending is None:
-            pending = _Chunk(c.first, c.stamp_ns, c.rate, c.frame, c.arrays)
-        else:
-            pending.arrays = {k: np.concatenate([pending.arrays[k], c.arrays[k]]) for k in _SIGNALS}
-        while pending.n >= size:
-            head = {k: v[:size] for k, v in pending.arrays.items()}
-            yield _Chunk(pending.first, pending.stamp_ns, pending.rate, pending.frame, head)
-            rest = {k: v[size:] for k, v in pending.arrays.items()}
-            pending = _Chunk(
-                pending.first + size,
-                pending.stamp_ns + round(size / pending.rate * 1e9),
-                pending.rate,
-                pending.frame,
-                rest,
-            )
-    if pending is not None and pending.n:
-        yield pending
 
 
 def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
@@ -227,7 +178,7 @@ class PlaybackNode(BcgNode):
         self._stamp_offset = 0
         self._passes = 0
         self._source = self._open()
-        self._next: _Chunk | None = next(self._source, None)
+        self._next: SampleChunk | None = next(self._source, None)
         self._t0: tuple[float, int] | None = None  # (wall s, data ns) at the start
         self.finished = False
         self.done = False
@@ -249,10 +200,10 @@ class PlaybackNode(BcgNode):
 
     # -- source ---------------------------------------------------------------------------
 
-    def _open(self) -> Iterator[_Chunk]:
+    def _open(self) -> Iterator[SampleChunk]:
         offset_ns = round(self.param('start_offset_s') * 1e9)
 
-        def raw() -> Iterator[_Chunk]:
+        def raw() -> Iterator[SampleChunk]:
             start = None
             for m in _read_chunks(self._path, self._topic):
                 rate = float(m.sample_rate)
@@ -267,12 +218,12 @@ class PlaybackNode(BcgNode):
                     arrays = {k: v[skip:] for k, v in arrays.items()}
                     stamp += round(skip / rate * 1e9)
                     first += skip
-                yield _Chunk(
+                yield SampleChunk(
                     first + self._index_offset,
                     stamp + self._stamp_offset,
                     rate,
-                    m.header.frame_id,
                     arrays,
+                    m.header.frame_id,
                 )
 
         return rechunk(raw(), self.param('chunk_size'))
@@ -314,7 +265,7 @@ class PlaybackNode(BcgNode):
             for i in self.get_subscriptions_info_by_topic(topic)
         )
 
-    def _may_publish(self, chunk: _Chunk) -> bool:
+    def _may_publish(self, chunk: SampleChunk) -> bool:
         rate = self._rate
         if rate > 0:
             wall, data = self._t0
@@ -387,7 +338,7 @@ class PlaybackNode(BcgNode):
             self.finished = self.done = True
             self.set_health(self.health[0], 'finished')
 
-    def _publish(self, c: _Chunk) -> None:
+    def _publish(self, c: SampleChunk) -> None:
         if not hasattr(self, '_bag_first'):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
         if self._publish_clock:  # rosgraph_msgs/Clock as CDR: header, sec, nanosec
