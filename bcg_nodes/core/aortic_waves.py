@@ -19,6 +19,7 @@ import numpy as np
 
 from bcg_nodes.core.arteries import ArterialParams
 from bcg_nodes.core.checks import frozen_array
+from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = ['AorticWaves']
 
@@ -61,12 +62,12 @@ class AorticWaves:
         for name in ('p0', 'p1', 'p2'):
             object.__setattr__(self, name, frozen_array(getattr(self, name), name))
         if not self.p0.shape == self.p1.shape == self.p2.shape:
-            raise ValueError(
+            raise InputError(
                 f'p0, p1, p2 must have one shape, got {self.p0.shape}, '
                 f'{self.p1.shape}, {self.p2.shape}'
             )
         if self.fs <= 0:
-            raise ValueError(f'fs must be > 0, got {self.fs:g}')
+            raise ParameterError(f'fs must be > 0, got {self.fs:g}')
         if self.onset_times is not None:
             object.__setattr__(self, 'onset_times', frozen_array(self.onset_times, 'onset_times'))
 

@@ -21,6 +21,7 @@ from scipy import interpolate
 
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.units import pa_to_mmhg
 
 __all__ = ['Standardisation', 'fit_standardisation', 'mean_arteries', 'representative_waves']
@@ -29,7 +30,7 @@ __all__ = ['Standardisation', 'fit_standardisation', 'mean_arteries', 'represent
 def mean_arteries(params: Sequence[ArterialParams]) -> ArterialParams:
     """Field-wise mean of subjects' trees (``aortic_pwv`` None counts as the baseline's)."""
     if not params:
-        raise ValueError('no ArterialParams to average')
+        raise InputError('no ArterialParams to average')
     values = {}
     for f in dataclasses.fields(ArterialParams):
         xs = [
@@ -45,14 +46,14 @@ def _beat_windows(waves: AorticWaves) -> tuple[np.ndarray, np.ndarray]:
     if waves.periodic:
         return np.array([waves.start_time]), np.array([waves.duration])
     if waves.onset_times is None:
-        raise ValueError(
+        raise InputError(
             'the waves have no onset_times: detect the beat onsets first and '
             'pass them with waves.replace(onset_times=...)'
         )
     t = waves.time
     on = waves.onset_times[(waves.onset_times >= t[0]) & (waves.onset_times <= t[-1])]
     if on.size < 2:
-        raise ValueError(f'need >= 2 onsets inside the signal for one whole beat, got {on.size}')
+        raise InputError(f'need >= 2 onsets inside the signal for one whole beat, got {on.size}')
     return on[:-1], np.diff(on)
 
 
@@ -105,12 +106,12 @@ def representative_waves(
     """
     recs = [recordings] if isinstance(recordings, AorticWaves) else list(recordings)
     if not recs:
-        raise ValueError('no recordings to average')
+        raise InputError('no recordings to average')
     periods = np.array([_beat_windows(rec)[1].mean() for rec in recs])
     period = float(periods.mean())
     n_out = int(round(period * recs[0].fs)) if n_samples is None else n_samples
     if n_out < 16:
-        raise ValueError(f'n_samples = {n_out} is too small; use >= 16')
+        raise ParameterError(f'n_samples = {n_out} is too small; use >= 16')
     means = [_beats(rec, n_out).mean(axis=0) for rec in recs]
     delays = [
         np.asarray(rec.delays) / per for rec, per in zip(recs, periods) if rec.delays is not None
@@ -185,14 +186,14 @@ def fit_standardisation(
     Standardisation
     """
     if not reference.periodic:
-        raise ValueError(
+        raise InputError(
             'reference must be the group-average representative beat '
             '(representative_waves(...)), not a multi-beat recording'
         )
     if site not in ('p0', 'p1', 'p2'):
-        raise ValueError(f"site must be 'p0', 'p1' or 'p2', got {site!r}")
+        raise ParameterError(f"site must be 'p0', 'p1' or 'p2', got {site!r}")
     if target_mean <= target_diastolic:
-        raise ValueError(
+        raise ParameterError(
             f'target_mean ({pa_to_mmhg(target_mean):.1f} mmHg) must exceed '
             f'target_diastolic ({pa_to_mmhg(target_diastolic):.1f} mmHg)'
         )

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bcg_nodes.core.checks import RngLike, frozen_array, in_ranges
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.schedule import BeatSchedule, Variability, beat_schedule, sample_count
 from bcg_nodes.core.units import pa_to_mmhg
 
@@ -137,12 +138,12 @@ class BeatShape:
         if self.ejection_duration is not None and (
             self.ejection_duration <= self.foot_to_peak + 0.02
         ):
-            raise ValueError(
+            raise ParameterError(
                 f'ejection_duration {self.ejection_duration:g} s must exceed foot_to_peak '
                 f'{self.foot_to_peak:g} s by at least 0.02 s'
             )
         if self.notch_level + self.notch_depth > 0.9:
-            raise ValueError(
+            raise ParameterError(
                 f'notch_level + notch_depth = '
                 f'{self.notch_level + self.notch_depth:g} must be <= 0.9 so the '
                 'dicrotic wave stays below the systolic peak'
@@ -165,7 +166,7 @@ def _beat_geometry(schedule: BeatSchedule, shape: BeatShape) -> dict[str, np.nda
     bad = np.flatnonzero((diastole < _MIN_DIASTOLE) | (ejection < shape.foot_to_peak + 0.02))
     if bad.size:
         k = bad[0]
-        raise ValueError(
+        raise ParameterError(
             f'beat {k} (t = {schedule.onset_times[k]:.3f} s, {schedule.heart_rate_bpm[k]:.0f} '
             f'bpm, period {period[k]:.3f} s) cannot hold the shape: foot_to_peak '
             f'{shape.foot_to_peak:g} s, ejection {ejection[k]:.3f} s, rebound '
@@ -175,7 +176,7 @@ def _beat_geometry(schedule: BeatSchedule, shape: BeatShape) -> dict[str, np.nda
     bad = np.flatnonzero(rebound - d1 < 0.05 * pp)
     if bad.size:
         k = bad[0]
-        raise ValueError(
+        raise ParameterError(
             f'beat {k} (t = {schedule.onset_times[k]:.3f} s): the next foot '
             f'pressure {pa_to_mmhg(d1[k]):.1f} mmHg is not below the dicrotic '
             f'wave {pa_to_mmhg(rebound[k]):.1f} mmHg; diastole must decay -- '
@@ -220,7 +221,7 @@ def evaluate_p0(
     on = schedule.onset_times
     k = np.searchsorted(on, t, side='right') - 1
     if np.any(k < 0) or np.any(k >= on.size - 1):
-        raise ValueError(
+        raise InputError(
             f'times span [{t.min():.4f}, {t.max():.4f}] s, outside the schedule '
             f'[{on[0]:.4f}, {on[-1]:.4f}) s'
         )

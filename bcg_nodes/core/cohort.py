@@ -21,6 +21,7 @@ from scipy import stats
 
 from bcg_nodes.core.arteries import ArterialParams
 from bcg_nodes.core.checks import RngLike, generator
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.core.propagation import EjectionFlow
 from bcg_nodes.core.subject import FittedSubject, Subject, fit_subject
 from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
@@ -47,7 +48,7 @@ class Spread:
 
     def __post_init__(self) -> None:
         if not (self.low <= self.mean <= self.high) or self.sd < 0:
-            raise ValueError(f'need low <= mean <= high and sd >= 0, got {self}')
+            raise ParameterError(f'need low <= mean <= high and sd >= 0, got {self}')
 
     def sample(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """`size` independent draws."""
@@ -186,7 +187,7 @@ def generate_cohort(
     tuple of FittedSubject
     """
     if n < 1:
-        raise ValueError(f'n must be >= 1, got {n}')
+        raise ParameterError(f'n must be >= 1, got {n}')
     gen = generator(rng)
     out: list[FittedSubject] = []
     failures = 0
@@ -197,7 +198,7 @@ def generate_cohort(
             if sbp - dbp >= spec.min_pulse_pressure:
                 break
         else:
-            raise ValueError(
+            raise ParameterError(
                 f'{spec.name}: cannot draw SBP/DBP pairs with pulse pressure >= '
                 f'{pa_to_mmhg(spec.min_pulse_pressure):.0f} mmHg'
             )

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from scipy import ndimage, optimize
 
+from bcg_nodes.core.errors import InputError
+
 __all__ = ['estimate_delay', 'fractional_delay']
 
 
@@ -44,7 +46,7 @@ def fractional_delay(x: np.ndarray, delay: float, *, periodic: bool = False) -> 
     """
     x = np.asarray(x, dtype=float)
     if x.ndim != 1 or x.size < 2:
-        raise ValueError(f'x must be 1-D with >= 2 samples, got shape {x.shape}')
+        raise InputError(f'x must be 1-D with >= 2 samples, got shape {x.shape}')
     return ndimage.shift(x, delay, order=5, mode='grid-wrap' if periodic else 'nearest')
 
 
@@ -85,10 +87,10 @@ def estimate_delay(
     a = np.asarray(reference, dtype=float)
     b = np.asarray(delayed, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
-        raise ValueError(f'signals must be 1-D of one length, got {a.shape} and {b.shape}')
+        raise InputError(f'signals must be 1-D of one length, got {a.shape} and {b.shape}')
     margin = 0 if periodic else int(math.ceil(max_delay * fs)) + 2
     if a.size < 4 * margin or a.size < 8:
-        raise ValueError(
+        raise InputError(
             f'signals of {a.size} samples are too short to search delays up to '
             f'{max_delay:g} s: need >= {max(8, 4 * margin)} samples'
         )

@@ -17,6 +17,7 @@ from scipy import optimize
 
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.propagation import PressurePropagator, propagate_periodic
 
 __all__ = ['perturb', 'ppa_reach']
@@ -110,12 +111,12 @@ def perturb(waves: AorticWaves, *, pwv_change: float = 0.0, ppa_change: float = 
         beat has none).
     """
     if not (-0.5 < pwv_change < 1.0 and -0.5 < ppa_change < 1.0):
-        raise ValueError(
+        raise ParameterError(
             f'pwv_change ({pwv_change:g}) and ppa_change ({ppa_change:g}) must '
             'be in (-0.5, 1) (fractions: 0.2 means +20 %)'
         )
     if waves.arteries is None:
-        raise ValueError(
+        raise InputError(
             'these waves carry no arterial tree (measured three-site waves?): '
             'perturb needs waves made by simulate / import of one site, or '
             'waves.replace(arteries=ArterialParams(...))'
@@ -134,7 +135,7 @@ def perturb(waves: AorticWaves, *, pwv_change: float = 0.0, ppa_change: float = 
         k = _solve_distal(miss, params.distal_reflection)
         if k is None:
             lo, hi = ppa_reach(waves.replace(arteries=params))
-            raise ValueError(
+            raise ParameterError(
                 f'PPA {ppa_change:+.0%} is out of reach of this tree: its lower-body '
                 f'impedance x{_DISTAL_RANGE[0]:g}-{_DISTAL_RANGE[1]:g} moves '
                 f'PP(P2)/PP(P0) = {nominal:.3f} only by {lo:+.1%} to {hi:+.1%} '
@@ -155,7 +156,7 @@ def ppa_reach(waves: AorticWaves, *, pwv_change: float = 0.0) -> tuple[float, fl
     paper's +-20 %.
     """
     if waves.arteries is None:
-        raise ValueError('these waves carry no arterial tree: see perturb')
+        raise InputError('these waves carry no arterial tree: see perturb')
     base = perturb(waves, pwv_change=pwv_change) if pwv_change else waves
     params = base.arteries
     nominal = _amplification(waves, params)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bcg_nodes.core.checks import RngLike, frozen_array, generator, in_range, in_ranges
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
 
 __all__ = [
@@ -48,7 +49,7 @@ def sample_count(fs: float, duration: float) -> int:
     in_range('fs', fs, *FS_RANGE, 'Hz')
     n = int(round(duration * fs))
     if n < 2:
-        raise ValueError(f'duration {duration:g} s at {fs:g} Hz gives {n} samples; need >= 2')
+        raise ParameterError(f'duration {duration:g} s at {fs:g} Hz gives {n} samples; need >= 2')
     return n
 
 
@@ -62,7 +63,7 @@ def check_levels(heart_rate_bpm: float, sbp: float, dbp: float) -> None:
     """
     in_range('heart_rate_bpm', heart_rate_bpm, 30.0, 200.0, 'bpm')
     if sbp - dbp < MIN_PULSE:
-        raise ValueError(
+        raise ParameterError(
             f'sbp {pa_to_mmhg(sbp):.1f} mmHg must exceed dbp '
             f'{pa_to_mmhg(dbp):.1f} mmHg by at least '
             f'{pa_to_mmhg(MIN_PULSE):.0f} mmHg'
@@ -107,7 +108,7 @@ class Variability:
     def __post_init__(self) -> None:
         for name in ('hr_sd_bpm', 'sbp_sd', 'dbp_sd', 'resp_hr_bpm', 'resp_sbp', 'resp_dbp'):
             if getattr(self, name) < 0:
-                raise ValueError(f'{name} must be >= 0, got {getattr(self, name):g}')
+                raise ParameterError(f'{name} must be >= 0, got {getattr(self, name):g}')
         in_ranges(self, {'resp_rate': (0.05, 1.0)}, {'resp_rate': 'Hz'})
 
     @classmethod
@@ -158,13 +159,13 @@ class BeatSchedule:
             object.__setattr__(self, name, frozen_array(getattr(self, name), name))
         k = self.sbp.size
         if k < 1 or self.onset_times.size != k + 1 or self.foot_pressure.size != k + 1:
-            raise ValueError(
+            raise InputError(
                 f'a schedule of {k} beats needs {k + 1} onset_times and '
                 f'foot_pressure values, got {self.onset_times.size} and '
                 f'{self.foot_pressure.size}'
             )
         if np.any(np.diff(self.onset_times) <= 0):
-            raise ValueError('onset_times must increase strictly')
+            raise InputError('onset_times must increase strictly')
 
     @property
     def periods(self) -> np.ndarray:
@@ -217,7 +218,7 @@ def beat_schedule(
     """
     check_levels(heart_rate_bpm, sbp, dbp)
     if t_stop < t_start:
-        raise ValueError(f't_stop {t_stop:g} s is before t_start {t_start:g} s')
+        raise ParameterError(f't_stop {t_stop:g} s is before t_start {t_start:g} s')
     var = variability if variability is not None else Variability()
     forward, backward = generator(rng).spawn(2) if var.is_random else (None, None)
 
@@ -228,12 +229,12 @@ def beat_schedule(
         s = sbp + var.sbp_sd * z[1] + var.resp_sbp * resp
         d = dbp + var.dbp_sd * z[2] + var.resp_dbp * resp
         if not 30.0 <= hr <= 200.0:
-            raise ValueError(
+            raise ParameterError(
                 f'beat at t = {t:.3f} s drew heart rate {hr:.1f} bpm, outside '
                 '30-200 bpm: reduce the heart-rate variability'
             )
         if s - d < MIN_PULSE:
-            raise ValueError(
+            raise ParameterError(
                 f'beat at t = {t:.3f} s drew pulse pressure '
                 f'{pa_to_mmhg(s - d):.1f} mmHg (< {pa_to_mmhg(MIN_PULSE):.0f}):'
                 ' reduce the pressure variability'

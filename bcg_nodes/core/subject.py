@@ -26,6 +26,7 @@ from scipy import optimize
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import OUTFLOW_PRESSURE, ArterialParams, ArterialTree
 from bcg_nodes.core.checks import RngLike
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.core.propagation import (
     EjectionFlow,
     PressurePropagator,
@@ -76,7 +77,7 @@ class Subject:
     def __post_init__(self) -> None:
         check_levels(self.heart_rate_bpm, self.sbp, self.dbp)
         if self.dbp <= OUTFLOW_PRESSURE:
-            raise ValueError(
+            raise ParameterError(
                 f"dbp {pa_to_mmhg(self.dbp):.1f} mmHg must exceed the beds' "
                 f'outflow pressure {pa_to_mmhg(OUTFLOW_PRESSURE):.1f} mmHg'
             )
@@ -143,7 +144,7 @@ def fit_subject(subject: Subject) -> FittedSubject:
     p0, p2, _ = _steady_beat(fitted)
     miss = max(abs(p0.max() - subject.sbp), abs(p0.min() - subject.dbp))
     if miss > mmhg_to_pa(0.5):
-        raise ValueError(
+        raise ParameterError(
             f'cannot reach {pa_to_mmhg(subject.sbp):.0f}/{pa_to_mmhg(subject.dbp):.0f} mmHg at '
             f'the aortic root with this tree (got {pa_to_mmhg(p0.max()):.1f}/'
             f'{pa_to_mmhg(p0.min()):.1f} mmHg at stroke volume '
