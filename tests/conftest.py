@@ -1,4 +1,5 @@
-"""Shared test set-up: DDS on loopback with a domain of its own, and sample messages."""
+"""Shared test set-up: DDS on loopback with a domain of its own, sample messages, and the
+test layers (markers registered in pyproject.toml; helpers in helpers.py)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,20 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
 from msgsamples import make_samples  # noqa: E402
+
+LAYERS = ('unit', 'ros', 'cli')
+"""Every test is in at least one layer: pure (unit), on rclpy / DDS (ros), a subprocess (cli)."""
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """A test with no layer marker fails (it would be missed by ``-m unit`` and the like)."""
+    if not any(item.get_closest_marker(m) for m in LAYERS):
+        pytest.fail(
+            f'{item.nodeid} has no layer marker: mark it (or its module, with pytestmark) '
+            f'{" / ".join(LAYERS)} (pyproject.toml, [tool.pytest.ini_options] markers)',
+            pytrace=False,
+        )
 
 
 @pytest.fixture
@@ -24,6 +37,8 @@ def samples() -> dict[str, object]:
 @pytest.fixture
 def context():
     """A private rclpy context for one test (discovery on loopback), shut down after it."""
+    import rclpy
+
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

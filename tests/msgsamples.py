@@ -1,9 +1,8 @@
-"""Test helpers: sample bcg_msgs messages, content equality, spinning an executor."""
+"""Sample bcg_msgs messages and content equality (other test helpers: helpers.py)."""
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -169,16 +168,6 @@ def cdr_padding(msg) -> set[int]:
     walk(msg, msg.__msgtype__)
     assert pos == len(cdr(msg)), 'padding walker out of step with the serializer'
     return pads
-
-
-def spin_until(executor, condition, timeout: float) -> bool:
-    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; returns it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
 
 
 def plain(value):

@@ -14,8 +14,9 @@ from bcg_nodes.core.aorta import (
     force_bcg,
 )
 from bcg_nodes.core.streaming import simulate
+from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
-MMHG = 133.322  # Pa
+pytestmark = pytest.mark.unit
 
 
 def pressures(n: int = 2000, fs: float = 1000.0) -> tuple[np.ndarray, ...]:

@@ -15,6 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 
 import bcg_msgs_py as bm
 
+pytestmark = pytest.mark.unit
+
 TOPICS = {
     bm.PRESSURE_CHUNK: '/bp/aortic',
     bm.FORCE_CHUNK: '/bcg/force',

@@ -23,6 +23,8 @@ from bcg_nodes.core.body import (
     transfer_function,
 )
 
+pytestmark = pytest.mark.unit
+
 P = BodyParams()
 NAMES = BodyParams.names()
 

@@ -32,6 +32,8 @@ from bcg_nodes.core.units import (
     to_pa,
 )
 
+pytestmark = pytest.mark.unit
+
 
 def beat_windows(g: GeneratedP0) -> list[tuple[int, int]]:
     """(first, last) sample of each whole beat, from the exact onsets."""
@@ -322,6 +324,7 @@ def test_pwv_perturbation_maps_to_the_aortic_wave_speeds() -> None:
 # --- cohort, averaging, standardisation --------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cohort_is_seedable_and_spread_as_documented() -> None:
     a = generate_cohort(4, rng=11)
     assert len(a) == 4

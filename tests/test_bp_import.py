@@ -28,6 +28,8 @@ from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
 from bcg_nodes.samples import shared_record
 
+pytestmark = pytest.mark.unit
+
 RECORD = shared_record()
 FS = 250.0
 
@@ -339,7 +341,7 @@ def real() -> object:
 def test_wfdb_real_record_by_name_and_index(real) -> None:
     raw = wfdb.rdrecord(str(RECORD))
     assert real.fs == 125.0 and real.n_samples == 37500 and real.start_time == 0.0
-    np.testing.assert_allclose(real.p0, raw.p_signal[:, 2] * 133.322387415, rtol=1e-12)
+    np.testing.assert_allclose(real.p0, raw.p_signal[:, 2] * PA_PER_MMHG, rtol=1e-12)
     assert "'ABP' (index 2, mmHg)" in real.source
     by_index = read_wfdb(str(RECORD) + '.hea', channels=2)
     np.testing.assert_array_equal(by_index.p0, real.p0)

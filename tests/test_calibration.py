@@ -28,6 +28,8 @@ from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.core.subject import simulate
 from bcg_nodes.core.waves import SCALE, WRIST, detect_waves
 
+pytestmark = pytest.mark.unit
+
 NOMINAL = BodyParams()
 TRUE = NOMINAL.replace(c14=1.3 * NOMINAL.c14, c5=0.8 * NOMINAL.c5, k5=1.2 * NOMINAL.k5)
 PAIRS = ('scale_ij', 'scale_jk', 'wrist_jk', 'wrist_kl')
@@ -98,6 +100,7 @@ def test_missing_amplitudes_give_a_large_finite_penalty():
 # -- the typical beat -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_amplitude_definitions_are_consistent(rep):
     a = model_amplitudes(NOMINAL, rep)
     assert set(a) == set(TERMS)
@@ -111,6 +114,7 @@ def test_amplitude_definitions_are_consistent(rep):
     assert 20 < a['wrist_jk'] < 200 and 10 < a['wrist_kl'] < 200
 
 
+@pytest.mark.slow
 def test_steady_state_equals_repeated_beats_through_run_model(rep):
     """The exact periodic response vs the pipeline's filter on the beat repeated 8 times,
     last beat, waves by the project's detector (parabola): agree to 0.1 %."""
@@ -133,6 +137,7 @@ def test_steady_state_equals_repeated_beats_through_run_model(rep):
         assert a[name] == pytest.approx(ref[name], rel=1e-3), name
 
 
+@pytest.mark.slow
 def test_inputs_force_array_recordings_shift_and_rate_agree(rep):
     a = model_amplitudes(NOMINAL, rep)
     force = force_bcg(rep.p0, rep.p1, rep.p2)
@@ -154,6 +159,7 @@ def test_inputs_force_array_recordings_shift_and_rate_agree(rep):
         model_amplitudes(NOMINAL, force)
 
 
+@pytest.mark.slow
 def test_one_evaluation_is_fast(rep):
     objective(NOMINAL, rep)
     t0 = time.perf_counter()
@@ -183,6 +189,7 @@ def _check_recovered(result: CalibrationResult) -> None:
         )
 
 
+@pytest.mark.slow
 def test_recovers_known_parameters_global(rep, synthetic):
     result = calibrate(rep, targets=synthetic)  # default: differential evolution
     _check_recovered(result)
@@ -203,6 +210,7 @@ def test_recovers_known_parameters_global(rep, synthetic):
     assert result.n_iterations == len(h) - 1 and result.n_evaluations >= h[-1].n_evaluations
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('method', ['Nelder-Mead', 'L-BFGS-B'])
 def test_recovers_known_parameters_local(rep, synthetic, method):
     result = calibrate(rep, targets=synthetic, method=method)
@@ -210,6 +218,7 @@ def test_recovers_known_parameters_local(rep, synthetic, method):
     assert result.success and result.method == method
 
 
+@pytest.mark.slow
 def test_bounds_are_respected(rep, synthetic):
     bounds = {'c14': (0.9 * NOMINAL.c14, 1.1 * NOMINAL.c14)}  # excludes the true 1.3x
     result = calibrate(rep, targets=synthetic, bounds=bounds, method='Nelder-Mead')
@@ -224,6 +233,7 @@ def test_bounds_are_respected(rep, synthetic):
     assert result.j_after < result.j_before
 
 
+@pytest.mark.slow
 def test_more_free_parameters(rep, synthetic):
     result = calibrate(
         rep,
@@ -237,6 +247,7 @@ def test_more_free_parameters(rep, synthetic):
     assert result.j_after < result.j_before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     'kwargs, match',
     [
@@ -255,6 +266,7 @@ def test_invalid_arguments(rep, kwargs, match):
         calibrate(rep, **kwargs)
 
 
+@pytest.mark.slow
 def test_plot_convergence_writes_png(rep, synthetic, tmp_path):
     result = calibrate(rep, targets=synthetic, method='Nelder-Mead')
     path = plot_convergence(result, tmp_path / 'convergence.png')

@@ -3,34 +3,22 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from helpers import ROOT, bcg
 from mcap.reader import make_reader
 from msgsamples import cdr
 
 import bcg_msgs_py as bm
+from bcg_nodes.core.units import PA_PER_MMHG
 from bcg_nodes.samples import shared_record, write_cohort_bag, write_representative_bag
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.cli
+
 RECORD = shared_record()
-MMHG = 133.322387415
-
-
-def bcg(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=cwd,
-        env=dict(os.environ),
-    )
 
 
 def custom_data(bag: Path) -> dict[str, str]:
@@ -203,13 +191,18 @@ def test_features_over_a_cohort():
 
 def test_import_csv_to_bag_to_features(tmp_path):
     fs = 250.0
-    from bcg_nodes.core import bp
+    from bcg_nodes.core.subject import Subject, simulate
 
-    waves = bp.simulate(bp.Subject(), fs, 20.0, first_onset=0.3)
+    waves = simulate(Subject(), fs, 20.0, first_onset=0.3)
     csv = tmp_path / 'bp.csv'
     t = np.arange(waves.n_samples) / fs
     np.savetxt(
-        csv, np.c_[t, waves.p0 / MMHG], delimiter=',', header='t,p0 [mmHg]', comments='', fmt='%.9g'
+        csv,
+        np.c_[t, waves.p0 / PA_PER_MMHG],
+        delimiter=',',
+        header='t,p0 [mmHg]',
+        comments='',
+        fmt='%.9g',
     )
     bag = tmp_path / 'bp'
     done = bcg('import', 'csv', csv, '--time-column', 't', '--out', bag)
@@ -302,6 +295,7 @@ def test_import_wfdb_radial_record_says_what_was_estimated(tmp_path):
     assert done.returncode == 2 and 'radial' in done.stderr
 
 
+@pytest.mark.slow
 def test_shipped_sample_bags_are_what_the_command_makes(tmp_path):
     total = sum(f.stat().st_size for f in (ROOT / 'bags').rglob('*') if f.is_file())
     assert total < 5e6

@@ -6,22 +6,23 @@ traceback, never a hang) or are read with the bad part skipped and counted.
 
 from __future__ import annotations
 
-import os
+import functools
 import random
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
+import helpers
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 import bcg_msgs_py as bm
-from bcg_nodes.core import bp
 from bcg_nodes.core.analysis import analyse
 from bcg_nodes.core.pipeline import run_model
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 from bcg_nodes.harness import Graph
 
@@ -30,14 +31,8 @@ SAMPLE = ROOT / 'bags' / 'representative'
 COMMANDS = (('info',), ('features',), ('replay',))
 
 
-def bcg(*args, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, '-m', 'bcg_nodes.cli', *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=dict(os.environ),
-    )
+# bad input must fail in seconds: a command still running after 120 s hangs
+bcg = functools.partial(helpers.bcg, timeout=120)
 
 
 def one_line_error(done: subprocess.CompletedProcess, *needles: str) -> None:
@@ -61,6 +56,7 @@ def copy_with(tmp: Path, name: str, payload: bytes) -> Path:
 # --- bad bags ------------------------------------------------------------------------------
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize('command', COMMANDS)
 def test_empty_file_and_empty_bag(tmp_path, command):
     empty = tmp_path / 'empty.mcap'
@@ -75,6 +71,8 @@ def test_empty_file_and_empty_bag(tmp_path, command):
         one_line_error(done, 'nothing' if command == ('replay',) else 'no topics')
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_truncated_at_random_bytes_then_repaired(tmp_path):
     """Refused with a hint; repair recovers exactly the messages of the complete chunks."""
     from mcap.reader import make_reader
@@ -105,6 +103,7 @@ def test_truncated_at_random_bytes_then_repaired(tmp_path):
             assert info.message_count == 0
 
 
+@pytest.mark.cli
 def test_corrupt_chunk(tmp_path):
     data = bytearray(next(SAMPLE.glob('*.mcap')).read_bytes())
     mid = len(data) // 2
@@ -114,6 +113,7 @@ def test_corrupt_chunk(tmp_path):
         one_line_error(bcg(*command, bag), 'damaged', 'bcg bag repair')
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize('command', (('features',), ('replay',)))
 def test_foreign_types_and_missing_topics(tmp_path, command):
     with bm.BagWriter(tmp_path / 'foreign') as writer:
@@ -122,6 +122,7 @@ def test_foreign_types_and_missing_topics(tmp_path, command):
     one_line_error(bcg('echo', SAMPLE, '--topic', '/nope'), 'has no topic /nope', '/bp/aortic')
 
 
+@pytest.mark.cli
 def test_wrong_schema_under_our_type_name(tmp_path):
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(
@@ -146,6 +147,7 @@ def test_wrong_schema_under_our_type_name(tmp_path):
         one_line_error(bcg(*command, tmp_path / 'wrong'), 'another definition', 'p0_inlet, note')
 
 
+@pytest.mark.cli
 def test_duplicates_and_out_of_order_stamps_offline(tmp_path):
     """Offline tools join by sample index: duplicates dropped and counted, order restored."""
     msgs = list(bm.read_messages(SAMPLE))
@@ -178,9 +180,7 @@ FS = 500.0
 
 @pytest.fixture(scope='module')
 def clean_waves():
-    return bp.simulate(
-        bp.Subject(), FS, 60.0, first_onset=0.3, variability=bp.Variability.typical(), rng=3
-    )
+    return simulate(Subject(), FS, 60.0, first_onset=0.3, variability=Variability.typical(), rng=3)
 
 
 def _corrupt(waves, kind: str):
@@ -206,6 +206,7 @@ def _corrupt(waves, kind: str):
     return p, ((a + 100, a + 103) if kind == 'spike' else (a, b))
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     'kind', ['nan', 'inf', 'flat', 'clipping', 'spike', 'negative', 'implausible', 'unit_mistake']
 )
@@ -244,6 +245,7 @@ def test_bad_samples_flagged_and_recovered(clean_waves, kind):
         assert all(w.found for w in r.scale.waves) and np.isfinite(r.scale.pairs[0].interval)
 
 
+@pytest.mark.unit
 def test_clean_reference_counts(clean_waves):
     """The reference for the cases above: the clean signal's beats are all counted."""
     sim = run_model(clean_waves.p0, clean_waves.p1, clean_waves.p2, FS)
@@ -255,8 +257,8 @@ def test_clean_reference_counts(clean_waves):
 
 
 def _waves(seconds: float = 24.0, fs: float = FS):
-    return bp.simulate(
-        bp.Subject(), fs, seconds, first_onset=0.3, variability=bp.Variability.typical(), rng=21
+    return simulate(
+        Subject(), fs, seconds, first_onset=0.3, variability=Variability.typical(), rng=21
     )
 
 
@@ -300,13 +302,14 @@ def _publish_all(graph, msgs, per_step: int = 1) -> None:
     from bcg_nodes.topics import PRESSURE
 
     graph.wait_for_connections()
-    graph.spin_until(lambda: graph._collector.count_subscribers(PRESSURE) > 1, 10.0)
+    graph.spin_until(lambda: graph.collector.count_subscribers(PRESSURE) > 1, 10.0)
     for m in msgs:
-        graph._feeder.publish(m)
+        graph.feeder.publish(m)
         for _ in range(per_step):
             graph.executor.spin_once(timeout_sec=0.001)
 
 
+@pytest.mark.ros
 def test_duplicated_and_reordered_chunks_are_dropped_and_counted():
     """Live nodes keep the stream position: a repeated chunk is dropped (counted); a chunk
     that arrives after a later one is late, dropped and counted, and its samples are a
@@ -332,6 +335,7 @@ def test_duplicated_and_reordered_chunks_are_dropped_and_counted():
         assert np.isfinite(seg.signals['scale_displacement']).all()
 
 
+@pytest.mark.ros
 def test_sample_rate_change_mid_stream():
     """At a new rate the body filter is re-discretised carrying its state and the analysis
     restarts; beats go on being found at the new rate."""
@@ -366,6 +370,7 @@ def test_sample_rate_change_mid_stream():
     assert beat.onset_time == pytest.approx(t, abs=0.002)
 
 
+@pytest.mark.ros
 def test_clock_jump_in_sim_time_does_not_change_processing():
     """Processing is driven by sample indices: a /clock jump changes clocks, not outputs."""
     from rosgraph_msgs.msg import Clock
@@ -377,7 +382,7 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
     msgs.append(_end(waves.n_samples))
     params = {name: {'use_sim_time': True} for name in ('aorta', 'body', 'wave_analysis')}
     with Graph(nodes=('aorta', 'body', 'wave_analysis'), params=params) as g:
-        clock_pub = g._collector.create_publisher(Clock, '/clock', 10)
+        clock_pub = g.collector.create_publisher(Clock, '/clock', 10)
         g.wait_for_connections()
         half = len(msgs) // 2
         _publish_all(g, msgs[:half])
@@ -398,6 +403,7 @@ def test_clock_jump_in_sim_time_does_not_change_processing():
     )
 
 
+@pytest.mark.ros
 def test_publisher_restart_starts_a_new_stream():
     """A player restarted from the start (indices back to 0, stamps later than anything seen)
     is a new stream: nodes restart their state (counted), nothing of it is dropped."""

@@ -10,15 +10,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import stop_processes
 from msgsamples import assert_same_beat
 from rclpy.parameter import Parameter
 
 import bcg_msgs_py as bm
 from bcg_nodes.bags import write_pressure
-from bcg_nodes.core import bp
 from bcg_nodes.core.pipeline import run_model
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.harness import Graph
 from bcg_nodes.topics import BEATS, FORCE, LIMB
+
+pytestmark = pytest.mark.ros
 
 FS = 500.0
 
@@ -26,8 +30,8 @@ FS = 500.0
 @pytest.fixture(scope='module')
 def bp_bag(tmp_path_factory) -> Path:
     """20 s of generated BP at 500 Hz in 50-sample chunks."""
-    waves = bp.simulate(
-        bp.Subject(), FS, 20.0, first_onset=0.3, variability=bp.Variability.typical(), rng=11
+    waves = simulate(
+        Subject(), FS, 20.0, first_onset=0.3, variability=Variability.typical(), rng=11
     )
     path = tmp_path_factory.mktemp('bags') / 'bp'
     with bm.BagWriter(path) as writer:
@@ -181,7 +185,7 @@ def test_diagnostics_and_sim_time(bp_bag):
     params = {'bp_playback': {'bag': str(bp_bag), 'rate': 1.0}, 'aorta': {'use_sim_time': True}}
     with Graph(nodes=('bp_playback', 'aorta'), params=params, collect=(FORCE,)) as g:
         seen: list = []
-        g._collector.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 50)
+        g.collector.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 50)
         g.spin_until(lambda: False, timeout=2.6)
         names = [s.name for m in seen for s in m.status]
         assert names.count('limb_bcg: /aorta') >= 2 and names.count('limb_bcg: /bp_playback') >= 2
@@ -221,6 +225,8 @@ def test_bad_bag_is_a_clear_error(tmp_path):
         Graph(nodes=('bp_playback',))
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_one_process_per_node_gives_the_same_features(bp_bag, offline):
     """aorta, body and wave_analysis as separate processes; playback here; same beats."""
     _, records = offline
@@ -255,17 +261,11 @@ def test_one_process_per_node_gives_the_same_features(bp_bag, offline):
         }
         with Graph(nodes=('bp_playback',), params=params) as g:
             assert g.spin_until(
-                lambda: all(g._collector.count_publishers(t) >= 1 for t in (FORCE, LIMB, BEATS)),
+                lambda: all(g.collector.count_publishers(t) >= 1 for t in (FORCE, LIMB, BEATS)),
                 timeout=30,
             )
             g.spin_until(lambda: len(g.messages[BEATS]) >= len(records), timeout=90)
         assert_same_beats(g.messages[BEATS], records)
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs, signal.SIGINT)
     assert all(p.returncode == 0 for p in procs), [p.stderr.read() for p in procs]

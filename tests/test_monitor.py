@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from msgsamples import spin_until
+from helpers import spin_to, spin_until, stop_processes
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -66,6 +66,7 @@ def chunk_stream(
 # --- TopicStats, pure ------------------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_percentile_matches_numpy():
     rng = np.random.default_rng(3)
     values = list(rng.normal(size=101))
@@ -77,6 +78,7 @@ def test_percentile_matches_numpy():
         percentile(values, 101)
 
 
+@pytest.mark.unit
 def test_rate_is_exact_for_a_periodic_stream_and_decays_once_it_stops():
     stats = TopicStats('/bp/aortic', bm.PRESSURE_CHUNK, chunks=True, window_s=2.0)
     assert stats.snapshot(T0)['rate_hz'] == 0.0
@@ -95,6 +97,7 @@ def test_rate_is_exact_for_a_periodic_stream_and_decays_once_it_stops():
     assert math.isnan(gone['latency_ms_p50'])
 
 
+@pytest.mark.unit
 def test_latency_percentiles_over_the_window():
     stats = TopicStats('/bcg/beats', bm.BEAT_FEATURES, chunks=False, window_s=10.0)
     for k in range(100):  # latencies 1..100 ms, at 10 Hz
@@ -111,6 +114,7 @@ def test_latency_percentiles_over_the_window():
     assert stats.snapshot(T0 + 99 * 100 * MS)['latency_ms_p50'] == pytest.approx(95.5)
 
 
+@pytest.mark.unit
 def test_continuity_counts_gaps_duplicates_reordering_and_restarts():
     stats = TopicStats('/bp/aortic', bm.PRESSURE_CHUNK, chunks=True)
     # 0 50 | skip 100 | 150 200 200(dup) 250 | 100 arrives late | 300 | skip 350,400 | 450
@@ -138,6 +142,7 @@ def test_continuity_counts_gaps_duplicates_reordering_and_restarts():
     assert stats.snapshot(T0 + 3 * 10**9)['restarts'] == 1
 
 
+@pytest.mark.unit
 def test_memory_stays_bounded_over_100k_updates():
     stats = TopicStats(
         '/bcg/limb', bm.LIMB_BCG_CHUNK, chunks=True, window_s=5.0, max_messages=1_000, max_holes=16
@@ -170,6 +175,7 @@ def test_memory_stays_bounded_over_100k_updates():
 # --- beats, diagnostics, rendering -------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_beat_summary_converts_to_display_units(samples):
     beat = samples[bm.BEAT_FEATURES]
     b = beat_summary(beat)
@@ -203,6 +209,7 @@ def _snapshot_with_everything(samples) -> dict:
     return monitor.snapshot(T0 + 120 * MS)  # 20 ms after the last chunk
 
 
+@pytest.mark.unit
 def test_json_line_is_valid_json_with_null_for_nan(samples):
     snap = _snapshot_with_everything(samples)
     line = to_json_line(snap)
@@ -217,6 +224,7 @@ def test_json_line_is_valid_json_with_null_for_nan(samples):
     assert back['window_s'] == 2.0
 
 
+@pytest.mark.unit
 def test_table_shows_topics_beat_and_statuses(samples):
     text = format_table(_snapshot_with_everything(samples))
     assert '\x1b' not in text
@@ -277,6 +285,7 @@ def _diagnostics(node: Node):
     return msg
 
 
+@pytest.mark.ros
 def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, samples):
     from bcg_nodes.nodes.monitor import MonitorNode
 
@@ -320,9 +329,7 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
                 beat.header.stamp = talker.get_clock().now().to_msg()
                 pubs[BEATS].publish(beat)
                 pubs['/diagnostics'].publish(_diagnostics(talker))
-            deadline = start + (k + 1) * period
-            while (left := deadline - time.monotonic()) > 0:
-                executor.spin_once(timeout_sec=left)
+            spin_to(executor, start + (k + 1) * period)
         assert spin_until(
             executor,
             lambda: (
@@ -382,6 +389,7 @@ def test_monitor_node_reports_rates_gaps_duplicates_beats_and_statuses(context, 
     json.loads(to_json_line(snap), parse_constant=lambda c: pytest.fail(c))
 
 
+@pytest.mark.ros
 def test_monitor_parameters_file_explicit_topics_and_updates(context):
     from bcg_nodes.nodes.monitor import MonitorNode
 
@@ -417,6 +425,8 @@ def test_monitor_parameters_file_explicit_topics_and_updates(context):
         MonitorNode(context=context, parameter_overrides=[Parameter('topics', value=[''])])
 
 
+@pytest.mark.ros
+@pytest.mark.cli
 def test_monitor_process_prints_json_lines_while_the_graph_publishes(context):
     proc = subprocess.Popen(
         [
@@ -466,12 +476,7 @@ def test_monitor_process_prints_json_lines_while_the_graph_publishes(context):
     finally:
         executor.shutdown()
         talker.destroy_node()
-        proc.send_signal(signal.SIGINT)  # Ctrl-C
-        try:
-            rc = proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            rc = proc.wait()
+        (rc,) = stop_processes([proc], signal.SIGINT)  # Ctrl-C
     assert rc == 0, proc.stderr.read()
     assert len(seen) >= 2
     bp = seen[-1]['topics'][PRESSURE]

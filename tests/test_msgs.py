@@ -12,10 +12,12 @@ from rclpy.serialization import deserialize_message, serialize_message
 import bcg_msgs_py as bm
 
 
+@pytest.mark.unit
 def test_every_type_has_a_sample(samples):
     assert sorted(samples) == sorted(bm.MSG_TYPES)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('msgtype', bm.MSG_TYPES)
 def test_rclpy_bytes_equal_rosbags_bytes(samples, msgtype):
     """Equal bytes, except CDR alignment padding, which Fast CDR leaves uninitialised.
@@ -34,6 +36,7 @@ def test_rclpy_bytes_equal_rosbags_bytes(samples, msgtype):
     assert cdr(bm.typestore().deserialize_cdr(theirs, msgtype)) == ours
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('msgtype', bm.MSG_TYPES)
 def test_round_trips_are_exact(samples, msgtype):
     msg = samples[msgtype]
@@ -46,6 +49,7 @@ def test_round_trips_are_exact(samples, msgtype):
     assert cdr(bm.typestore().deserialize_cdr(cdr(msg), msgtype)) == cdr(msg)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('msgtype', bm.CHUNK_TYPES)
 def test_chunk_arrays_exact_for_both_flavours(samples, msgtype):
     msg = samples[msgtype]
@@ -58,6 +62,7 @@ def test_chunk_arrays_exact_for_both_flavours(samples, msgtype):
             np.testing.assert_array_equal(got[name], want[name])
 
 
+@pytest.mark.ros
 def test_special_values_survive():
     values = np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, 1.7976931348623157e308])
     msg = bm.make_chunk(
@@ -67,6 +72,7 @@ def test_special_values_survive():
     assert back.force.tobytes() == values.tobytes()
 
 
+@pytest.mark.ros
 def test_missing_wave_keeps_nan_and_reason(samples):
     wave = samples[bm.SIGNAL_WAVES].waves[2]
     assert wave.label == 'L' and not wave.found and wave.missing_reason
@@ -74,6 +80,7 @@ def test_missing_wave_keeps_nan_and_reason(samples):
     assert np.isnan(back.time_after_onset) and back.missing_reason == wave.missing_reason
 
 
+@pytest.mark.ros
 def test_constants():
     from bcg_msgs.msg import Wave
 
@@ -82,6 +89,7 @@ def test_constants():
     assert (cls.PEAK, cls.VALLEY) == (1, -1)
 
 
+@pytest.mark.unit
 def test_chunk_names():
     assert bm.chunk_signal_names(bm.PRESSURE_CHUNK) == ('p0_inlet', 'p1_arch', 'p2_outlet')
     assert bm.chunk_signal_names(bm.FORCE_CHUNK) == ('force',)
@@ -94,6 +102,7 @@ def test_chunk_names():
         bm.chunk_signal_names(bm.WAVE)
 
 
+@pytest.mark.ros
 def test_stamp_and_header():
     header = bm.make_header(3_000_000_001, 'x')
     assert (header.stamp.sec, header.stamp.nanosec, header.frame_id) == (3, 1, 'x')
@@ -105,6 +114,7 @@ def test_stamp_and_header():
         bm.make_header(1.5)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     'kwargs, match',
     [
@@ -122,6 +132,7 @@ def test_make_chunk_rejects_bad_input(kwargs, match):
         bm.make_chunk(bm.FORCE_CHUNK, **args)
 
 
+@pytest.mark.unit
 def test_make_chunk_rejects_unequal_lengths():
     with pytest.raises(ValueError, match='equal lengths'):
         bm.make_chunk(
@@ -135,6 +146,7 @@ def test_make_chunk_rejects_unequal_lengths():
         )
 
 
+@pytest.mark.ros
 def test_msg_files_are_the_source_of_truth():
     """The typestore is built from the .msg files, and rclpy's types agree with them."""
     from bcg_msgs.msg import BeatFeatures, PressureChunk
@@ -148,6 +160,7 @@ def test_msg_files_are_the_source_of_truth():
     }
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize('msgtype', bm.MSG_TYPES)
 def test_every_field_is_commented(msgtype):
     """Each field line in the .msg carries a comment (units for physical quantities)."""

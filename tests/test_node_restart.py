@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from helpers import stop_processes
 from msgsamples import assert_same_beat
 
 import bcg_msgs_py as bm
@@ -69,6 +70,8 @@ from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.harness import Graph
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
+
+pytestmark = [pytest.mark.ros, pytest.mark.cli, pytest.mark.slow]
 
 FS = 500.0
 SECONDS = 72.0
@@ -190,15 +193,7 @@ class Rig:
             self.diagnostics.append((s.hardware_id, stamp, {v.key: v.value for v in s.values}))
 
     def close(self) -> None:
-        for p in self.procs:
-            if p.proc.poll() is None:
-                p.proc.send_signal(signal.SIGINT)
-        for p in self.procs:
-            try:
-                p.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.proc.kill()
-                p.proc.wait(timeout=10)
+        stop_processes([p.proc for p in self.procs], signal.SIGINT)
         self.g.executor.remove_node(self.probe)
         self.probe.destroy_node()
 

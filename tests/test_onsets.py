@@ -12,6 +12,8 @@ from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 from bcg_nodes.samples import shared_record
 
+pytestmark = pytest.mark.unit
+
 RECORD = shared_record()
 TOLERANCE_S = 0.020  # Zong et al. 2003 judge onsets within 20 ms of the reference foot
 
@@ -142,7 +144,7 @@ def test_memory_stays_flat():
     sizes = []
     for i in range(0, p.size, 500):
         det.process(p[i : i + 500])
-        sizes.append(det._raw.size)
+        sizes.append(det.buffered_samples)
     assert max(sizes[20:]) <= det.config.buffer_s * fs + 500
     assert max(sizes[-100:]) == max(sizes[20:120])
 

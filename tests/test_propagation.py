@@ -37,10 +37,12 @@ from bcg_nodes.core.propagation import (
 )
 from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.subject import Subject, _steady_beat, fit_subject, simulate
-from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
+from bcg_nodes.core.units import PA_PER_MMHG, mmhg_to_pa, pa_to_mmhg
 
-ML_PER_MMHG = 1e-6 / 133.322  # m^3/Pa per ml/mmHg
-MMHG_S_PER_ML = 133.322 / 1e-6  # Pa s/m^3 per mmHg s/ml
+pytestmark = pytest.mark.unit
+
+ML_PER_MMHG = 1e-6 / PA_PER_MMHG  # m^3/Pa per ml/mmHg
+MMHG_S_PER_ML = PA_PER_MMHG / 1e-6  # Pa s/m^3 per mmHg s/ml
 
 
 def foot_delay(p0: np.ndarray, px: np.ndarray, fs: float) -> float:
@@ -238,7 +240,7 @@ def test_propagator_is_chunk_invariant_with_flat_memory() -> None:
     while i < g.p0.size:
         n = int(rng.choice([1, 3, 17, 64, 500, 4000]))
         out.append(prop.process(g.p0[i : i + n]))
-        sizes.append(prop._history.size)
+        sizes.append(prop.history_samples)
         i += n
     np.testing.assert_allclose(np.concatenate(out, axis=1), whole, rtol=0, atol=1e-8)
     assert set(sizes) == {prop.n_taps - 1}
@@ -323,6 +325,7 @@ def test_pwv_perturbation_shortens_the_foot_delays_by_its_factor(old_and_young) 
     assert measured == pytest.approx(1 / 1.2, rel=0.05)
 
 
+@pytest.mark.slow
 def test_ppa_perturbation_changes_p2s_pulse_by_its_factor(old_and_young) -> None:
     w = old_and_young['older']
     lo, hi = ppa_reach(w)

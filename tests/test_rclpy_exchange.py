@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from msgsamples import cdr, spin_until
+import pytest
+from helpers import spin_until
+from msgsamples import cdr
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 import bcg_msgs_py as bm
+
+pytestmark = pytest.mark.ros
 
 TOPIC = {t: '/test/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
 COPIES = 5

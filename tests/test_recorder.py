@@ -22,9 +22,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers import ROOT, spin_until, wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from msgsamples import cdr, plain, same, spin_until
+from msgsamples import cdr, plain, same
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -37,7 +38,6 @@ import bcg_msgs_py as bm
 from bcg_nodes.nodes.recorder import RecorderNode
 from bcg_nodes.recording import RecordingWriter, repair_bag, repair_main
 
-ROOT = Path(__file__).resolve().parents[1]
 TOPIC = {t: '/rec/' + t.rsplit('/', 1)[1].lower() for t in bm.MSG_TYPES}
 BEST_EFFORT_TOPIC = '/rec/best_effort'  # PressureChunk from a best-effort publisher
 LATCHED_TOPIC = '/rec/latched'  # ForceChunk, transient local, sent before start
@@ -61,6 +61,7 @@ def _recorder(context, output: Path, namespace: str = '', **params) -> RecorderN
 # -- (a) in-process: exact content, three readers, selection, QoS, unknown types ----------
 
 
+@pytest.mark.ros
 def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
     from nav_msgs.msg import Goals
     from std_msgs.msg import String
@@ -206,6 +207,7 @@ def test_records_every_type_exactly_and_selects(context, samples, tmp_path):
 # -- (d) run-time parameter updates --------------------------------------------------------
 
 
+@pytest.mark.ros
 def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, samples, tmp_path):
     recorder = _recorder(context, tmp_path / 'bag', regex='^/par/')
     client_node = Node('rec_param_client', context=context)
@@ -253,6 +255,7 @@ def test_invalid_parameter_updates_are_refused_and_recording_goes_on(context, sa
     assert bm.bag_info(tmp_path / 'bag').message_count == 5
 
 
+@pytest.mark.ros
 def test_bag_time_is_the_node_clock_under_sim_time(context, samples, tmp_path):
     from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -285,6 +288,7 @@ def test_bag_time_is_the_node_clock_under_sim_time(context, samples, tmp_path):
     assert m.log_time_ns == sim_ns
 
 
+@pytest.mark.ros
 def test_bad_start_parameters_say_what_to_do(context, tmp_path):
     with pytest.raises(ValueError, match='output must name the bag directory'):
         RecorderNode(context=context)
@@ -364,12 +368,12 @@ class _SteadyTalker:
         self.sent_at: list[float] = []  # monotonic send time of seq i
 
     def wait_for(self, subscribers: int, procs: list[subprocess.Popen]) -> None:
-        deadline = time.monotonic() + 30.0
-        while self.pub.get_subscription_count() < subscribers:
-            for p in procs:
-                assert p.poll() is None, p.communicate()[1]
-            assert time.monotonic() < deadline, 'recorder processes did not subscribe in 30 s'
-            time.sleep(0.02)
+        wait_until(
+            lambda: self.pub.get_subscription_count() >= subscribers,
+            30.0,
+            'recorder processes did not subscribe in 30 s',
+            alive=procs,
+        )
 
     def publish_until(self, t_end: float, events: list[tuple[float, object]] = ()) -> None:
         """Publish at RATE_HZ until monotonic t_end, calling each event's function at its time."""
@@ -405,6 +409,8 @@ def _recorded_seqs(bag: Path, talker: _SteadyTalker, topic: str) -> list[int]:
     return seqs
 
 
+@pytest.mark.ros
+@pytest.mark.cli
 @pytest.mark.parametrize(
     'sig, entry',
     [(signal.SIGINT, 'node'), (signal.SIGTERM, 'record')],
@@ -444,6 +450,8 @@ KILL_WINDOW_S = (0.3, 2.5)  # kill moments, s after publishing starts
 MAX_LOSS_S = 1.0
 
 
+@pytest.mark.ros
+@pytest.mark.cli
 @pytest.mark.parametrize('batch', range(4), ids=lambda b: f'batch{b}')
 def test_sigkill_loses_only_the_last_second(context, samples, tmp_path, batch, capsys):
     """Five recorders record the same stream; each is killed at its own random moment.
@@ -503,6 +511,7 @@ def test_sigkill_loses_only_the_last_second(context, samples, tmp_path, batch, c
         )
 
 
+@pytest.mark.unit
 def test_repair_cli(tmp_path, samples, capsys):
     bag = tmp_path / 'bag'
     writer = RecordingWriter(bag, fsync=False)

@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import ast
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import rclpy
 import yaml
+from helpers import ROOT, python
 from rclpy.parameter import Parameter
 
 from bcg_nodes.harness import node_class
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+
 PKG = ROOT / 'ros_ws' / 'src' / 'limb_bcg'
 OURS = ('bp_playback', 'aorta', 'body', 'wave_analysis')
 
@@ -34,12 +32,12 @@ def test_params_yaml_matches_the_node(name):
             else []
         )
         node = node_class(name)(context=ctx, parameter_overrides=overrides)
-        declared = {n for n in node._param_specs}
+        declared = set(node.param_specs)
         assert set(params) == declared, set(params) ^ declared
         for key, value in params.items():
             if key == 'bag':
                 continue
-            default = node._param_specs[key].default
+            default = node.param_specs[key].default
             assert value == default or (isinstance(default, list) and key == 'pace_topics'), (
                 key,
                 value,
@@ -50,6 +48,7 @@ def test_params_yaml_matches_the_node(name):
         ctx.try_shutdown()
 
 
+@pytest.mark.cli
 def test_node_process_reads_params_file_and_overrides(tmp_path):
     """bcg node NAME --ros-args --params-file ... -p ...: the node starts with those values."""
     probe = tmp_path / 'probe.py'
@@ -60,20 +59,14 @@ def test_node_process_reads_params_file_and_overrides(tmp_path):
         'n = BodyNode()\n'
         "print(n.param('k5'), n.param('m2'), n.param('qos_depth'))\n"
     )
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(probe),
-            '--ros-args',
-            '--params-file',
-            str(PKG / 'config' / 'body.yaml'),
-            '-p',
-            'k5:=900000.0',
-        ],
-        capture_output=True,
-        text=True,
+    done = python(
+        probe,
+        '--ros-args',
+        '--params-file',
+        PKG / 'config' / 'body.yaml',
+        '-p',
+        'k5:=900000.0',
         timeout=60,
-        env=dict(os.environ),
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ['900000.0', '8.0', '1000']

@@ -21,6 +21,8 @@ from bcg_nodes.core.sensitivity import (
     typical_force_spectrum,
 )
 
+pytestmark = pytest.mark.unit
+
 P = BodyParams()
 NAMES = BodyParams.names()
 F_CHECK = np.geomspace(0.1, 60.0, 41)

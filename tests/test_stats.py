@@ -11,6 +11,8 @@ from bcg_nodes.core.analysis import BeatRecord
 from bcg_nodes.core.stats import mean_se, summarise_beats, summarise_subjects
 from bcg_nodes.core.waves import FORCE, SCALE, WRIST, detect_waves
 
+pytestmark = pytest.mark.unit
+
 FS = 1000.0
 
 

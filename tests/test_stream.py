@@ -7,6 +7,8 @@ import pytest
 
 import bcg_msgs_py as bm
 
+pytestmark = pytest.mark.unit
+
 RATE = 500.0
 
 

@@ -13,6 +13,8 @@ from bcg_nodes.core.body import BodyParams, dc_gain, frequency_response, state_s
 from bcg_nodes.core.discretisation import EQUALISER_TAPS, LATENCY, discretise
 from bcg_nodes.core.streaming import StreamingBodyFilter, StreamOutput, simulate
 
+pytestmark = pytest.mark.unit
+
 P = BodyParams()
 NAMES = ('x5', 'x2', 'a2')
 RATES = (100.0, 1000.0, 10000.0)

@@ -24,6 +24,8 @@ from bcg_nodes.core.waves import (
     prominences,
 )
 
+pytestmark = pytest.mark.unit
+
 FS = 1000.0
 
 
@@ -284,7 +286,7 @@ def test_chunking_and_interleaving_do_not_change_results():
         pos[which] = min(n, a + k)
     got += an.flush()
     assert got == whole and len(whole) > 25
-    assert max(b.data.size for b in an._buffers.values()) < 10 * FS
+    assert max(an.buffered_samples.values()) < 10 * FS
 
 
 def test_gaps_mark_beats_invalid_or_restart():

@@ -197,6 +197,11 @@ class WaveAnalyzer:
         """Delay from a beat's end (next onset) to its emission, when BCG is on time (s)."""
         return self._segmenter.latency_s
 
+    @property
+    def buffered_samples(self) -> dict[str, int]:
+        """Samples held now per BCG / force signal (bounded: trimmed behind the beats)."""
+        return {name: int(buf.data.size) for name, buf in self._buffers.items()}
+
     # -- inputs ---------------------------------------------------------------------------
 
     def add_pressure(self, first_sample_index: int, p0: np.ndarray) -> list[BeatRecord]:

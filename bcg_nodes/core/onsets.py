@@ -178,6 +178,11 @@ class OnsetDetector:
         return self._n
 
     @property
+    def buffered_samples(self) -> int:
+        """Samples held in memory now (bounded by ``config.buffer_s`` plus one chunk)."""
+        return int(self._raw.size)
+
+    @property
     def pending_from(self) -> int:
         """No onset reported from now on lies before this sample index."""
         start = self._scan if self._peaks else self._learn_at

@@ -182,6 +182,11 @@ class PressurePropagator:
     def n_taps(self) -> int:
         return self.taps.shape[1]
 
+    @property
+    def history_samples(self) -> int:
+        """Root-pressure samples held from earlier chunks (``n_taps - 1`` once started)."""
+        return 0 if self._history is None else int(self._history.size)
+
     def settling_samples(self, tolerance: float = 0.01) -> int:
         """Samples after which every site's step response stays within `tolerance` of its
         final value: how long a start (or restart) from rest shows."""

@@ -19,6 +19,7 @@ import math
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -148,6 +149,12 @@ class BcgNode(Node):
     def param(self, name: str) -> Any:
         """The current value of a parameter."""
         return self.get_parameter(name).value
+
+    @property
+    def param_specs(self) -> Mapping[str, Param]:
+        """Every parameter the node declares (the common ones and its own), by name, with its
+        default, description and check (read-only)."""
+        return MappingProxyType(self._param_specs)
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         """Called after an accepted run-time update, with the new values. Override."""

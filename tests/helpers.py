@@ -1,0 +1,100 @@
+"""What the tests share: running the project's commands, spinning, stopping processes.
+
+Pressures in tests are in Pa; for mmHg use :mod:`bcg_nodes.core.units`
+(``PA_PER_MMHG``, ``mmhg_to_pa``, ``pa_to_mmhg``), never a literal.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The repository's root."""
+
+
+def python(
+    *args: object, timeout: float = 300, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
+    """Run this interpreter with ``args`` in this environment (DDS on loopback, this run's
+    domain); stdout and stderr captured as text."""
+    return subprocess.run(
+        [sys.executable, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+        env=dict(os.environ),
+    )
+
+
+def python_module(
+    module: str, *args: object, timeout: float = 300, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
+    """Run ``python -m module args...`` (see :func:`python`)."""
+    return python('-m', module, *args, timeout=timeout, cwd=cwd)
+
+
+def bcg(
+    *args: object, timeout: float = 300, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
+    """Run the ``bcg`` command (``python -m bcg_nodes.cli``) as a user would."""
+    return python_module('bcg_nodes.cli', *args, timeout=timeout, cwd=cwd)
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; returns it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return condition()
+
+
+def spin_to(executor, deadline: float) -> None:
+    """Spin ``executor`` until the monotonic time ``deadline`` (s)."""
+    while (left := deadline - time.monotonic()) > 0:
+        executor.spin_once(timeout_sec=left)
+
+
+def stop_processes(
+    procs: Iterable[subprocess.Popen], sig: int = signal.SIGINT, timeout: float = 10.0
+) -> list[int]:
+    """Send ``sig`` to every process still running, wait up to ``timeout`` s for each and kill
+    what is left; returns the exit codes."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait(timeout=timeout))
+    return codes
+
+
+def wait_until(
+    condition: Callable[[], bool],
+    timeout: float,
+    message: str = 'timed out',
+    *,
+    alive: Sequence[subprocess.Popen] = (),
+    interval: float = 0.02,
+) -> None:
+    """Poll ``condition()`` (no spinning) until it holds; fail after ``timeout`` s, or at
+    once when a process of ``alive`` has exited (with its stderr)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        for p in alive:
+            assert p.poll() is None, p.communicate()[1]
+        assert time.monotonic() < deadline, message
+        time.sleep(interval)
