@@ -63,6 +63,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from bcg_nodes.core.body import OUTPUTS, BodyParams, state_space
+from bcg_nodes.core.errors import ParameterError
 
 __all__ = [
     'EQUALISER_TAPS',
@@ -132,9 +133,9 @@ def check_fs(fs: float) -> float:
     try:
         value = float(fs)
     except (TypeError, ValueError):
-        raise ValueError(f'fs = {fs!r} is not a sample rate: give a number in Hz') from None
+        raise ParameterError(f'fs = {fs!r} is not a sample rate: give a number in Hz') from None
     if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(
+        raise ParameterError(
             f'fs = {fs!r} Hz is not allowed: the sample rate must be finite and > 0 '
             f'(accuracy is verified for 100 Hz .. 10 kHz)'
         )
@@ -247,7 +248,7 @@ def discretise(
     lam, v = np.linalg.eig(ss.A)
     cond = np.linalg.cond(v)
     if not np.isfinite(cond) or cond > 1e10:
-        raise ValueError(
+        raise ParameterError(
             f'the parameters give a (nearly) repeated eigenvalue (eigenvector condition '
             f'number {cond:.3g}); the modal discretisation would be inaccurate -- change a '
             f'damping or stiffness value by a small relative amount (e.g. 1e-6)'

@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bcg_nodes.core.body import DISPLACEMENTS, OUTPUTS, BodyParams
 from bcg_nodes.core.discretisation import LATENCY, WINDOW, Discretisation, check_fs, discretise
+from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.kernels import lfilter
 
 __all__ = ['StreamOutput', 'StreamingBodyFilter', 'simulate']
@@ -401,7 +402,7 @@ class StreamingBodyFilter:
     ) -> None:
         transition = float(transition)
         if not math.isfinite(transition) or transition < 0.0:
-            raise ValueError(
+            raise ParameterError(
                 f'transition = {transition!r} s is not allowed: give a crossfade time >= 0 '
                 f'(0 switches parameters at once)'
             )
@@ -460,7 +461,7 @@ class StreamingBodyFilter:
         """
         z = np.zeros(10) if state is None else np.asarray(state, dtype=float)
         if z.shape != (10,) or not np.all(np.isfinite(z)):
-            raise ValueError(
+            raise InputError(
                 f'state must be 10 finite numbers [x1..x5 (m), v1..v5 (m/s)], got shape '
                 f'{z.shape}' + ('' if z.shape != (10,) else ' with non-finite values')
             )
@@ -622,18 +623,18 @@ class StreamingBodyFilter:
                 return chunk
             u = chunk
         elif np.iscomplexobj(chunk):
-            raise ValueError('force chunk is complex: give real force samples in N')
+            raise InputError('force chunk is complex: give real force samples in N')
         else:
             u = np.asarray(chunk, dtype=np.float64)
         if u.ndim != 1:
-            raise ValueError(
+            raise InputError(
                 f'force chunk must be 1-D (samples in N), got shape {u.shape}; '
                 f'use np.ravel() for a single channel'
             )
         bad = ~np.isfinite(u)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(
+            raise InputError(
                 f'force sample {self._n_in + i} of the stream (index {i} in this chunk) is '
                 f'{float(u[i])!r}; the filter accepts finite values only -- fill or drop '
                 f'gaps before streaming (nothing of this chunk was used)'
