@@ -36,8 +36,10 @@ __all__ = [
     'as_mapping',
     'chunk_arrays',
     'chunk_from_cdr',
+    'chunk_header',
     'chunk_to_cdr',
     'chunk_signal_names',
+    'clock_to_cdr',
     'from_rclpy',
     'make_chunk',
     'make_header',
@@ -257,6 +259,11 @@ class Chunk:
 
 _HEAD = struct.Struct('<4siII')  # encapsulation, stamp sec, nanosec, frame_id length
 _RATE_INDEX = struct.Struct('<dQ')
+_CLOCK = struct.Struct('<4siI')  # encapsulation, sec, nanosec
+_CHUNK_HEAD = {
+    order: (struct.Struct(order + 'iII'), struct.Struct(order + 'dQ'), struct.Struct(order + 'I'))
+    for order in '<>'
+}  # per byte order: stamp and frame_id length; sample_rate, first_sample_index; array length
 _ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 
 
@@ -323,12 +330,8 @@ def chunk_from_cdr(msgtype: str, data: bytes) -> Chunk:
             int(msg.first_sample_index),
             {k: np.asarray(getattr(msg, k), dtype=np.float64) for k in chunk_signal_names(msgtype)},
         )
-    _, sec, nanosec, length = _HEAD.unpack_from(data, 0)
+    stamp_ns, length, rate, first, offset = _chunk_head(data, '<')
     frame = data[16 : 15 + length].decode() if length > 1 else ''
-    offset = 12 + length
-    offset += -offset % 8
-    rate, first = _RATE_INDEX.unpack_from(data, 4 + offset)
-    offset += 16
     arrays = {}
     for name in chunk_signal_names(msgtype):
         (n,) = struct.unpack_from('<I', data, 4 + offset)
@@ -339,7 +342,40 @@ def chunk_from_cdr(msgtype: str, data: bytes) -> Chunk:
             offset += 8 * n
         else:
             arrays[name] = np.empty(0)
-    return Chunk(msgtype, sec * _NS + nanosec, frame, rate, first, arrays)
+    return Chunk(msgtype, stamp_ns, frame, rate, first, arrays)
+
+
+def chunk_header(data: bytes) -> tuple[int, int, int]:
+    """``(stamp_ns, first_sample_index, n_samples)`` of the CDR bytes of a chunk message of
+    any chunk type, without decoding its arrays.
+
+    For code that only needs where a chunk sits in its stream (pacing on a stream, spotting
+    the empty end-of-stream chunk, matching chunks by index), on a raw subscription's bytes
+    or a bag's: a few struct reads, the same whatever the chunk's size. Either CDR byte order.
+    """
+    order = '<' if data[1] == 1 else '>'
+    stamp_ns, _, _, first, offset = _chunk_head(data, order)
+    (n,) = _CHUNK_HEAD[order][2].unpack_from(data, 4 + offset)
+    return stamp_ns, first, n
+
+
+def _chunk_head(data: bytes, order: str) -> tuple[int, int, float, int, int]:
+    """The fields every chunk type starts with, from its CDR bytes in byte ``order``
+    (``'<'`` or ``'>'``): ``(stamp_ns, frame_id length with its NUL, sample_rate,
+    first_sample_index, CDR offset of the first sample array's length)``. CDR offsets count
+    from after the 4-byte encapsulation header."""
+    stamp, rate_index, _ = _CHUNK_HEAD[order]
+    sec, nanosec, length = stamp.unpack_from(data, 4)
+    offset = 12 + length
+    offset += -offset % 8
+    rate, first = rate_index.unpack_from(data, 4 + offset)
+    return sec * _NS + nanosec, length, rate, first, offset + 16
+
+
+def clock_to_cdr(stamp_ns: int) -> bytes:
+    """The CDR bytes of a ``rosgraph_msgs/msg/Clock`` at ``stamp_ns`` (what ``/clock``
+    carries), byte for byte what rosbags' ``serialize_cdr`` gives."""
+    return _CLOCK.pack(_ENCAPSULATION, *divmod(int(stamp_ns), _NS))
 
 
 # --- any record with the fields' names -> message ------------------------------------------

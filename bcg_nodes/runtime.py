@@ -5,7 +5,9 @@
   peers; see ``docs/dds.md``. Call it before rclpy is initialised.
 - :func:`jsonable` turns results (numpy scalars, NaN, tuples) into values ``json.dumps``
   writes as valid JSON; :func:`to_json` is the one JSON writer of the CLI and benchmarks.
-- :func:`shutdown` destroys nodes and shuts their context down, never raising on the way out.
+- :func:`shutdown` destroys nodes and shuts their context down, never raising on the way out;
+  :func:`stop_processes` ends child processes (a signal, then a kill for what stays).
+- :func:`spin_until` spins an executor until a condition holds or a timeout passes.
 """
 
 from __future__ import annotations
@@ -13,12 +15,22 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
-__all__ = ['ensure_local_discovery', 'jsonable', 'shutdown', 'to_json']
+__all__ = [
+    'ensure_local_discovery',
+    'jsonable',
+    'shutdown',
+    'spin_until',
+    'stop_processes',
+    'to_json',
+]
 
 
 def ensure_local_discovery() -> None:
@@ -82,3 +94,35 @@ def shutdown(
         except Exception:  # a node half-built or already destroyed
             pass
     context.try_shutdown()
+
+
+def stop_processes(
+    procs: Iterable[subprocess.Popen], sig: int = signal.SIGINT, timeout: float = 10.0
+) -> list[int]:
+    """Send ``sig`` to every process still running, wait up to ``timeout`` s for each and kill
+    what is left; returns the exit codes."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait(timeout=timeout))
+    return codes
+
+
+def spin_until(
+    executor: Any, condition: Callable[[], bool], timeout: float, *, step: float = 0.01
+) -> bool:
+    """Spin ``executor`` (``spin_once`` of at most ``step`` s) until ``condition()`` holds or
+    ``timeout`` s pass; returns the condition."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=step)
+    return condition()

@@ -7,12 +7,13 @@ Pressures in tests are in Pa; for mmHg use :mod:`bcg_nodes.core.units`
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from bcg_nodes.runtime import stop_processes as stop_processes  # re-exported for the tests
 
 ROOT = Path(__file__).resolve().parents[1]
 """The repository's root."""
@@ -61,25 +62,6 @@ def spin_to(executor, deadline: float) -> None:
     """Spin ``executor`` until the monotonic time ``deadline`` (s)."""
     while (left := deadline - time.monotonic()) > 0:
         executor.spin_once(timeout_sec=left)
-
-
-def stop_processes(
-    procs: Iterable[subprocess.Popen], sig: int = signal.SIGINT, timeout: float = 10.0
-) -> list[int]:
-    """Send ``sig`` to every process still running, wait up to ``timeout`` s for each and kill
-    what is left; returns the exit codes."""
-    procs = list(procs)
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(sig)
-    codes = []
-    for p in procs:
-        try:
-            codes.append(p.wait(timeout=timeout))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            codes.append(p.wait(timeout=timeout))
-    return codes
 
 
 def wait_until(

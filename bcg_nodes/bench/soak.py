@@ -1,6 +1,6 @@
 """Soak: hours of 1 kHz BP through the ROS graph as fast as it goes (not part of CI).
 
-Usage: .venv/bin/python bench/soak.py [--hours 24] [--fs 1000] [--chunk 100] [--json]
+Usage: python -m bcg_nodes.bench.soak [--hours 24] [--fs 1000] [--chunk 100] [--json]
                                       [--plot soak.png]
 
 Generates a continuous aortic pressure stream block by block (one beat schedule for the whole
@@ -17,35 +17,28 @@ process (paced on the limb stream, so nothing may drop), and checks at the end:
 
 Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json, which
 also holds the RSS / feature series); ``--plot`` draws peak RSS and features against hours.
+DDS discovery stays on loopback and the run takes a domain of its own (150 + pid mod 60)
+unless the environment says otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import resource
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
-
-from bcg_nodes.core import bp
+from bcg_nodes.bench.common import ensure_environment, peak_rss_mb
 from bcg_nodes.core.arteries import ArterialParams
-from bcg_nodes.core.propagation import PressurePropagator  # noqa: E402
-from bcg_nodes.core.units import mmhg_to_pa  # noqa: E402
-from bcg_nodes.harness import Graph  # noqa: E402
-from bcg_nodes.topics import BEATS, LIMB  # noqa: E402
-
-
-def rss_mb() -> float:
-    """Peak resident set size of this process so far (MB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+from bcg_nodes.core.beat_shape import BeatShape, evaluate_p0
+from bcg_nodes.core.propagation import PressurePropagator
+from bcg_nodes.core.schedule import Variability, beat_schedule
+from bcg_nodes.core.units import mmhg_to_pa
+from bcg_nodes.harness import Graph
+from bcg_nodes.runtime import to_json
+from bcg_nodes.topics import BEATS, LIMB
 
 
 def unmatched(reference: np.ndarray, found: np.ndarray, tolerance_s: float) -> list[float]:
@@ -81,18 +74,19 @@ def main(argv: list[str] | None = None) -> int:
         help='s to wait for the end of the stream after the last block',
     )
     args = parser.parse_args(argv)
+    ensure_environment(first_domain=150, domains=60)
     fs, total_s = args.fs, args.hours * 3600.0
-    schedule = bp.beat_schedule(
+    schedule = beat_schedule(
         0.0,
         total_s,
         heart_rate_bpm=72.0,
         sbp=mmhg_to_pa(120),
         dbp=mmhg_to_pa(70),
-        variability=bp.Variability.typical(),
+        variability=Variability.typical(),
         rng=24,
         first_onset=0.3,
     )
-    shape = bp.BeatShape()
+    shape = BeatShape()
     propagator = PressurePropagator(fs, ArterialParams(aortic_pwv=7.0))  # streams P1, P2
     beats_in = int(np.sum((schedule.onset_times >= 0) & (schedule.onset_times < total_s)))
     n_total = int(round(total_s * fs))
@@ -118,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
 
         for start in range(0, n_total, block):
             t = np.arange(start, min(start + block, n_total)) / fs
-            p0 = bp.evaluate_p0(t, schedule, shape)
+            p0 = evaluate_p0(t, schedule, shape)
             p1, p2 = propagator.process(p0)
             graph.feed(
                 p0,
@@ -134,11 +128,11 @@ def main(argv: list[str] | None = None) -> int:
                 graph.messages.pop(LIMB, None)  # (the end marker stays for ended())
             take_beats()
             done_s = (start + t.size) / fs
-            memory.append((done_s / 3600.0, rss_mb(), len(onset_list)))
+            memory.append((done_s / 3600.0, peak_rss_mb(), len(onset_list)))
             wall = time.monotonic() - t0
             print(
                 f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
-                f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {rss_mb():.0f} MB, '
+                f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {peak_rss_mb():.0f} MB, '
                 f'{graph.nodes["wave_analysis"].counters["beats"]} beats',
                 end='',
                 file=sys.stderr,
@@ -222,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f'plot: {args.plot}', file=sys.stderr)
     if args.json:
-        print(json.dumps(result))
+        print(to_json(result))
     else:
         for k, v in result.items():
             if k != 'series':

@@ -10,25 +10,24 @@ foot (Zong et al. 2003 report 99.3 % for theirs), and the timing error, on
    R-to-foot delay; the delay's spread is the timing error. Beats in flagged spans are
    left out of both counts.
 
-Usage: .venv/bin/python bench/eval_onsets.py [--json]
+Usage: python -m bcg_nodes.bench.eval_onsets [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
+from collections.abc import Sequence
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bcg_nodes.core import bp  # noqa: E402
-from bcg_nodes.core.beats import segment_beats  # noqa: E402
-from bcg_nodes.core.onsets import detect_onsets  # noqa: E402
-from bcg_nodes.core.units import PA_PER_MMHG as MMHG  # noqa: E402
-from bcg_nodes.samples import shared_record  # noqa: E402
+from bcg_nodes.core.beat_shape import BeatShape, generate_p0
+from bcg_nodes.core.beats import segment_beats
+from bcg_nodes.core.onsets import detect_onsets
+from bcg_nodes.core.schedule import Variability
+from bcg_nodes.core.units import PA_PER_MMHG as MMHG
+from bcg_nodes.runtime import to_json
+from bcg_nodes.samples import shared_record
 
 RECORD = shared_record()
 TOL = 0.020
@@ -65,18 +64,18 @@ def synthetic_cases() -> list[dict]:
             for noise, wander in ((0.0, 0.0), (2.0, 8.0), (4.0, 15.0)):
                 rng = np.random.default_rng(hr + int(fs))
                 shape = (
-                    bp.BeatShape()
+                    BeatShape()
                     if hr <= 150
-                    else bp.BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
+                    else BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
                 )
-                gen = bp.generate_p0(
+                gen = generate_p0(
                     fs,
                     120.0,
                     heart_rate_bpm=hr,
                     sbp=125 * MMHG,
                     dbp=75 * MMHG,
                     shape=shape,
-                    variability=bp.Variability.typical(),
+                    variability=Variability.typical(),
                     rng=rng,
                     first_onset=0.41,
                 )
@@ -135,13 +134,13 @@ def real_record() -> dict | None:
     }
 
 
-def main() -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--json', action='store_true')
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     rows, real = synthetic_cases(), real_record()
     if args.json:
-        print(json.dumps({'synthetic': rows, 'real': real}))
+        print(to_json({'synthetic': rows, 'real': real}))
         return 0
     print('synthetic BP, exact feet; Se / PPV within 20 ms; error = detected - true foot (ms)')
     print(
