@@ -395,7 +395,8 @@ def rechunk(chunks: Iterable[SampleChunk], size: int) -> Iterator[SampleChunk]:
     pending: SampleChunk | None = None
     for c in chunks:
         if pending is not None and (c.first != pending.first + pending.n or c.rate != pending.rate):
-            yield pending
+            if pending.n:  # (an empty one would be an end-of-stream marker)
+                yield pending
             pending = None
         if pending is None:
             pending = c
