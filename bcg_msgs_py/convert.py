@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike
 from rosbags.interfaces import Nodetype
 
 from bcg_msgs_py.typestore import CHUNK_TYPES, typestore
+from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = [
     'Chunk',
@@ -81,7 +82,7 @@ def stamp_to_ns(stamp: Any) -> int:
 def make_header(stamp_ns: int, frame_id: str = '') -> Any:
     """Return a rosbags ``std_msgs/msg/Header`` for a stamp in integer nanoseconds (>= 0)."""
     if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, (int, np.integer)) or stamp_ns < 0:
-        raise ValueError(
+        raise ParameterError(
             f'stamp_ns must be a non-negative integer number of nanoseconds, got {stamp_ns!r}'
         )
     types = typestore().types
@@ -148,7 +149,7 @@ def make_chunk(
     missing = [n for n in names if n not in signals]
     unknown = [n for n in signals if n not in names]
     if missing or unknown:
-        raise ValueError(
+        raise ParameterError(
             f'{msgtype} takes the sample fields {", ".join(names)}; '
             f'missing: {", ".join(missing) or "none"}, '
             f'unknown: {", ".join(unknown) or "none"}'
@@ -158,22 +159,24 @@ def make_chunk(
         and math.isfinite(sample_rate)
         and sample_rate > 0
     ):
-        raise ValueError(f'sample_rate must be a finite number > 0 Hz, got {sample_rate!r}')
+        raise ParameterError(f'sample_rate must be a finite number > 0 Hz, got {sample_rate!r}')
     if (
         isinstance(first_sample_index, bool)
         or not isinstance(first_sample_index, (int, np.integer))
         or first_sample_index < 0
     ):
-        raise ValueError(f'first_sample_index must be an integer >= 0, got {first_sample_index!r}')
+        raise ParameterError(
+            f'first_sample_index must be an integer >= 0, got {first_sample_index!r}'
+        )
     arrays = {}
     for name in names:
         a = np.ascontiguousarray(signals[name], dtype=np.float64)
         if a.ndim != 1:
-            raise ValueError(f'{name} must be a 1-D array of samples, got shape {a.shape}')
+            raise InputError(f'{name} must be a 1-D array of samples, got shape {a.shape}')
         arrays[name] = a
     lengths = {name: a.size for name, a in arrays.items()}
     if len(set(lengths.values())) > 1:
-        raise ValueError(f'{msgtype} sample arrays must have equal lengths, got {lengths}')
+        raise InputError(f'{msgtype} sample arrays must have equal lengths, got {lengths}')
     return typestore().types[msgtype](
         header=make_header(stamp_ns, frame_id),
         sample_rate=float(sample_rate),
@@ -284,7 +287,7 @@ def chunk_to_cdr(
     of equal length."""
     names = chunk_signal_names(msgtype)
     if len(signals) != len(names):
-        raise ValueError(
+        raise ParameterError(
             f'{msgtype} takes the sample fields {", ".join(names)}, got {", ".join(signals)}'
         )
     frame = frame_id.encode() + b'\x00'
@@ -302,7 +305,7 @@ def chunk_to_cdr(
         if n is None:
             n = a.size
         elif a.size != n:
-            raise ValueError(
+            raise InputError(
                 f'{msgtype} sample arrays must have equal lengths, got '
                 f'{ {k: np.size(v) for k, v in signals.items()} }'
             )
