@@ -12,8 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bcg_nodes import paper
+from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.units import pa_to_mmhg
+from bcg_nodes.paper.analyses import COLLINEAR_R, SENSITIVITY_METRICS, table3, williams_t
+from bcg_nodes.paper.reference import PAPER
+from bcg_nodes.paper.reproduce import N_STEPS
+from bcg_nodes.paper.study import TARGET_DIASTOLIC_MMHG, TARGET_MEAN_MMHG, Study, make_study
+from bcg_nodes.runtime import jsonable
 
 TARGET_MAP, TARGET_DBP = 90.0, 72.0  # not the defaults: the CLI must pass them through
 N_SUBJECTS = 5
@@ -67,7 +72,7 @@ def results(run):
 
 @pytest.fixture(scope='module')
 def small_study():
-    return paper.make_study(N_SUBJECTS, duration=10.0)
+    return make_study(N_SUBJECTS, duration=10.0)
 
 
 def test_outputs_and_progress(run):
@@ -76,7 +81,7 @@ def test_outputs_and_progress(run):
         assert (out / name).stat().st_size > 1000, name
     for name in FIGURES:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC, name
-    assert all(f'[{i}/{paper.N_STEPS}]' in done.stderr for i in range(0, paper.N_STEPS + 1))
+    assert all(f'[{i}/{N_STEPS}]' in done.stderr for i in range(0, N_STEPS + 1))
 
 
 def test_figures_are_referenced(run, results):
@@ -111,12 +116,12 @@ def test_results_cover_every_analysis(results):
     ):
         assert key in r, key
     assert r['presence']['subjects'] == N_SUBJECTS
-    assert set(r['time_domain']['percent_change']) == set(paper.BodyParams.names())
+    assert set(r['time_domain']['percent_change']) == set(BodyParams.names())
     assert r['calibration']['j_after'] <= r['calibration']['j_before']
     assert max(r['decomposition']['superposition_max_relative_error'].values()) < 1e-12
     for which in ('pwv', 'ppa'):
         stated = {n: v for n, v in r['pwv_ppa'][which]['slopes'].items() if v['paper'] is not None}
-        assert set(stated) == set(paper.PAPER[which])
+        assert set(stated) == set(PAPER[which])
         assert all(isinstance(v['agrees'], bool) for v in stated.values())
     assert len(r['table3']['pairs']) == 6
     t2 = r['table2']['after_calibration']
@@ -144,8 +149,8 @@ def test_standardised_representative_hits_the_cli_targets(run, results):
 
 
 def test_make_study_standardises_every_subject():
-    raw = paper.make_study(3, duration=8.0, target_mean_mmhg=None)
-    std = paper.make_study(3, duration=8.0, target_mean_mmhg=95.0, target_diastolic_mmhg=65.0)
+    raw = make_study(3, duration=8.0, target_mean_mmhg=None)
+    std = make_study(3, duration=8.0, target_mean_mmhg=95.0, target_diastolic_mmhg=65.0)
     assert raw.standardisation is None and not raw.standardisation_info['applied']
     g, off = std.standardisation.gain, std.standardisation.offset
     assert g > 0 and not math.isclose(g, 1.0, abs_tol=1e-3)
@@ -164,11 +169,11 @@ def test_make_study_standardises_every_subject():
 
 
 def test_default_targets_are_young_adult_levels():
-    defaults = paper.make_study.__kwdefaults__
-    assert defaults['target_mean_mmhg'] == paper.TARGET_MEAN_MMHG
-    assert defaults['target_diastolic_mmhg'] == paper.TARGET_DIASTOLIC_MMHG
-    assert 80 <= paper.TARGET_MEAN_MMHG <= 95 and 60 <= paper.TARGET_DIASTOLIC_MMHG <= 80
-    assert 'ccNexfin' in paper.make_study.__doc__ and 'brachial' in paper.make_study.__doc__
+    defaults = make_study.__kwdefaults__
+    assert defaults['target_mean_mmhg'] == TARGET_MEAN_MMHG
+    assert defaults['target_diastolic_mmhg'] == TARGET_DIASTOLIC_MMHG
+    assert 80 <= TARGET_MEAN_MMHG <= 95 and 60 <= TARGET_DIASTOLIC_MMHG <= 80
+    assert 'ccNexfin' in make_study.__doc__ and 'brachial' in make_study.__doc__
 
 
 # --- Table 3 -------------------------------------------------------------------------------
@@ -192,7 +197,7 @@ def _check_table3(t3: dict) -> None:
         assert math.isfinite(b['r_margin']) and b['r_margin'] >= 0
         assert b['second'] in events and b['second'] not in (b['best'], *b['collinear_with_best'])
         assert b['paper_is_best'] in (True, False, None)
-    paper_event = {x: e for e, xs in paper.PAPER['table3'].items() for x in xs}
+    paper_event = {x: e for e, xs in PAPER['table3'].items() for x in xs}
     assert {w: t3['best'][w]['paper_event'] for w in waves} == paper_event
     for k, v in t3['pairs'].items():  # the old keys are the paper's cells
         e, w = k.split(' - ')
@@ -201,7 +206,7 @@ def _check_table3(t3: dict) -> None:
     p1, p2 = (np.asarray(t3['per_subject_event_ms'][e], float) for e in ('P1 onset', 'P2 onset'))
     r = float(np.corrcoef(p1, p2)[0, 1])
     assert col['r_p1_onset_p2_onset'] == pytest.approx(r, abs=1e-9)
-    assert col['p1_p2_onsets_collinear'] == (abs(r) > paper.COLLINEAR_R)
+    assert col['p1_p2_onsets_collinear'] == (abs(r) > COLLINEAR_R)
     assert (
         sum(
             t3[k]
@@ -234,13 +239,13 @@ def test_table3_tells_decorrelated_events_apart(small_study):
         k = int(round(d * 1e-3 * w.fs))
         p2 = np.concatenate([np.full(k, w.p2[0]), w.p2[: w.p2.size - k]])
         shifted.append(w.replace(p2=p2))
-    base = paper.table3(study, Path('.'), study.params)
-    moved = paper.table3(
-        paper.Study(study.fs, study.subjects, shifted, study.representative),
+    base = table3(study, Path('.'), study.params)
+    moved = table3(
+        Study(study.fs, study.subjects, shifted, study.representative),
         Path('.'),
         study.params,
     )
-    _check_table3(paper._clean(moved))
+    _check_table3(jsonable(moved))
     dp2 = np.asarray(moved['per_subject_event_ms']['P2 onset']) - np.asarray(
         base['per_subject_event_ms']['P2 onset']
     )
@@ -250,20 +255,20 @@ def test_table3_tells_decorrelated_events_apart(small_study):
         base['per_subject_event_ms']['P1 onset'],
         atol=1e-9,
     )
-    assert abs(moved['collinearity']['r_p1_onset_p2_onset']) < paper.COLLINEAR_R
+    assert abs(moved['collinearity']['r_p1_onset_p2_onset']) < COLLINEAR_R
     assert moved['collinearity']['p1_p2_onsets_collinear'] is False
     for b in moved['best'].values():  # no wave may call the two onsets tied now
         assert not {'P1 onset', 'P2 onset'} <= {b['best'], *b['collinear_with_best']}
 
 
 def test_williams_t():
-    t, p = paper.williams_t(0.6, 0.6, 0.3, 20)
+    t, p = williams_t(0.6, 0.6, 0.3, 20)
     assert t == 0.0 and p == pytest.approx(1.0)
-    t1, p1 = paper.williams_t(0.9, 0.5, 0.4, 20)
-    t2, p2 = paper.williams_t(0.5, 0.9, 0.4, 20)
+    t1, p1 = williams_t(0.9, 0.5, 0.4, 20)
+    t2, p2 = williams_t(0.5, 0.9, 0.4, 20)
     assert t1 > 0 and t1 == pytest.approx(-t2) and p1 == pytest.approx(p2) and p1 < 0.01
-    assert paper.williams_t(0.9, 0.5, 0.4, 200)[1] < p1  # more subjects, smaller p
-    assert math.isnan(paper.williams_t(0.9, 0.5, 0.4, 3)[0])
+    assert williams_t(0.9, 0.5, 0.4, 200)[1] < p1  # more subjects, smaller p
+    assert math.isnan(williams_t(0.9, 0.5, 0.4, 3)[0])
 
 
 # --- sensitivity headline and report ---------------------------------------------------------
@@ -277,7 +282,7 @@ def test_sensitivity_headline_names_both_metrics(run, results):
             s[o][metric]['agree'][g] for o in ('x5', 'a2') for g in ('mass', 'damping', 'stiffness')
         )
         assert hl[metric]['agree'] == agree and hl[metric]['of'] == 6
-        assert hl[metric]['metric'] == paper.SENSITIVITY_METRICS[metric]
+        assert hl[metric]['metric'] == SENSITIVITY_METRICS[metric]
     text = (run[0] / 'report.md').read_text()
     summary = text.split('## Summary', 1)[1].split('\n## ', 1)[0]
     assert (

@@ -25,7 +25,7 @@ from bcg_nodes.bench.common import (
 )
 from bcg_nodes.bench.graph import pipeline
 from bcg_nodes.bench.probe import Probe
-from bcg_nodes.core.streaming import LATENCY
+from bcg_nodes.core.discretisation import LATENCY
 from bcg_nodes.harness import Graph
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
 

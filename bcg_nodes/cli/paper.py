@@ -25,19 +25,19 @@ def register(sub: Subparsers) -> None:
         type=float,
         default=None,
         help='BP standardisation: group-average mean pressure, mmHg (default: '
-        "young healthy adults like the paper's Data 2, paper.TARGET_MEAN_MMHG)",
+        "young healthy adults like the paper's Data 2, paper.study.TARGET_MEAN_MMHG)",
     )
     p.add_argument(
         '--target-dbp-mmhg',
         type=float,
         default=None,
         help='BP standardisation: group-average diastolic pressure, mmHg '
-        '(default: paper.TARGET_DIASTOLIC_MMHG)',
+        '(default: paper.study.TARGET_DIASTOLIC_MMHG)',
     )
 
 
 def _paper(args: argparse.Namespace) -> int:
-    from bcg_nodes import paper
+    from bcg_nodes.paper.reproduce import run
 
     targets = {
         k: v
@@ -47,7 +47,7 @@ def _paper(args: argparse.Namespace) -> int:
         )
         if v is not None
     }
-    paper.run(
+    run(
         args.out,
         n_subjects=args.subjects,
         duration=args.duration,
