@@ -59,6 +59,7 @@ from rosbags.interfaces import (
 
 from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.nodes.common import ERROR, OK, BcgNode, Param, finite_positive
 from bcg_nodes.recording import RecordingWriter
 from bcg_nodes.runtime import ensure_local_discovery, shutdown
@@ -210,7 +211,7 @@ class RecorderNode(BcgNode):
             )
         except BagError as exc:  # a start-up problem, reported like a bad parameter
             super().destroy_node()
-            raise ValueError(f'{NAME}: {exc}') from exc
+            raise ParameterError(f'{NAME}: {exc}') from exc
         self._subs: dict[str, Subscription] = {}
         self._skipped: dict[str, str] = {}  # topic -> why it is not recorded (warned once)
         self._error: str | None = None
