@@ -27,7 +27,6 @@ flushes) and the node reports ``finished`` in diagnostics.
 from __future__ import annotations
 
 import math
-import struct
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -54,7 +53,6 @@ the samples they are missing are taken as dropped downstream (late or repeated c
 playback goes on."""
 
 _SIGNALS = bm.chunk_signal_names(bm.PRESSURE_CHUNK)
-_CLOCK = struct.Struct('<4siI')
 
 
 def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
@@ -341,10 +339,8 @@ class PlaybackNode(BcgNode):
     def _publish(self, c: SampleChunk) -> None:
         if not hasattr(self, '_bag_first'):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
-        if self._publish_clock:  # rosgraph_msgs/Clock as CDR: header, sec, nanosec
-            self._clock_pub.publish(
-                _CLOCK.pack(b'\x00\x01\x00\x00', *divmod(c.stamp_ns, 1_000_000_000))
-            )
+        if self._publish_clock:
+            self._clock_pub.publish(bm.clock_to_cdr(c.stamp_ns))
         self._pub.publish(
             chunk_bytes(
                 bm.PRESSURE_CHUNK,
