@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.runtime import ensure_local_discovery, shutdown, spin_until
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE, TOPIC_TYPES, message_class
 
 __all__ = ['Graph', 'NODES', 'PIPELINE', 'Result']
@@ -184,12 +184,7 @@ class Graph:
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = 60.0) -> bool:
         """Spin until ``condition()`` is true or ``timeout`` s pass; returns the condition."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return condition()
+        return spin_until(self.executor, condition, timeout)
 
     def wait_for_connections(self, timeout: float = 10.0) -> bool:
         """Spin until every collected topic with a publisher in the graph is matched."""

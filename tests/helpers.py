@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from bcg_nodes import runtime
 from bcg_nodes.runtime import stop_processes as stop_processes  # re-exported for the tests
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,12 +51,7 @@ def bcg(
 
 def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
     """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; returns it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
+    return runtime.spin_until(executor, condition, timeout, step=0.02)
 
 
 def spin_to(executor, deadline: float) -> None:
