@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import bcg
 
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.units import pa_to_mmhg
@@ -39,27 +37,19 @@ FIGURES = (
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp('paper')
-    done = subprocess.run(
-        [
-            sys.executable,
-            '-m',
-            'bcg_nodes.cli',
-            'paper',
-            '--out',
-            str(out),
-            '--subjects',
-            str(N_SUBJECTS),
-            '--duration',
-            '12',
-            '--target-map-mmhg',
-            str(TARGET_MAP),
-            '--target-dbp-mmhg',
-            str(TARGET_DBP),
-        ],
-        capture_output=True,
-        text=True,
+    done = bcg(
+        'paper',
+        '--out',
+        out,
+        '--subjects',
+        N_SUBJECTS,
+        '--duration',
+        '12',
+        '--target-map-mmhg',
+        TARGET_MAP,
+        '--target-dbp-mmhg',
+        TARGET_DBP,
         timeout=600,
-        env=dict(os.environ),
     )
     assert done.returncode == 0, done.stderr
     return out, done
@@ -75,6 +65,8 @@ def small_study():
     return make_study(N_SUBJECTS, duration=10.0)
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_outputs_and_progress(run):
     out, done = run
     for name in ('report.md', 'results.json', *FIGURES):
@@ -84,6 +76,8 @@ def test_outputs_and_progress(run):
     assert all(f'[{i}/{N_STEPS}]' in done.stderr for i in range(0, N_STEPS + 1))
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_figures_are_referenced(run, results):
     out, _ = run
     text = (out / 'report.md').read_text()
@@ -97,6 +91,8 @@ def test_figures_are_referenced(run, results):
     assert results['table2']['figure'] == 'table2.png'
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_results_cover_every_analysis(results):
     r = results
     for key in (
@@ -131,6 +127,8 @@ def test_results_cover_every_analysis(results):
 # --- standardisation --------------------------------------------------------------------------
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_standardised_representative_hits_the_cli_targets(run, results):
     st = results['standardisation']
     assert st['applied'] and st['site'] == 'p0'
@@ -148,6 +146,8 @@ def test_standardised_representative_hits_the_cli_targets(run, results):
     assert f'to mean {TARGET_MAP:g} mmHg and diastolic {TARGET_DBP:g} mmHg' in text
 
 
+@pytest.mark.unit
+@pytest.mark.slow
 def test_make_study_standardises_every_subject():
     raw = make_study(3, duration=8.0, target_mean_mmhg=None)
     std = make_study(3, duration=8.0, target_mean_mmhg=95.0, target_diastolic_mmhg=65.0)
@@ -168,6 +168,7 @@ def test_make_study_standardises_every_subject():
     )
 
 
+@pytest.mark.unit
 def test_default_targets_are_young_adult_levels():
     defaults = make_study.__kwdefaults__
     assert defaults['target_mean_mmhg'] == TARGET_MEAN_MMHG
@@ -220,6 +221,8 @@ def _check_table3(t3: dict) -> None:
     )
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_table3_every_event_against_every_wave(run, results):
     t3 = results['table3']
     _check_table3(t3)
@@ -229,6 +232,7 @@ def test_table3_every_event_against_every_wave(run, results):
         assert '**Collinear events**: the P1 and P2 onsets' in text
 
 
+@pytest.mark.unit
 def test_table3_tells_decorrelated_events_apart(small_study):
     """P2 shifted by its own delay per subject (as when outlet distances / PWVs differ):
     the P1 and P2 onsets are then no longer collinear and the table says so."""
@@ -261,6 +265,7 @@ def test_table3_tells_decorrelated_events_apart(small_study):
         assert not {'P1 onset', 'P2 onset'} <= {b['best'], *b['collinear_with_best']}
 
 
+@pytest.mark.unit
 def test_williams_t():
     t, p = williams_t(0.6, 0.6, 0.3, 20)
     assert t == 0.0 and p == pytest.approx(1.0)
@@ -274,6 +279,8 @@ def test_williams_t():
 # --- sensitivity headline and report ---------------------------------------------------------
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_sensitivity_headline_names_both_metrics(run, results):
     s = results['sensitivity']
     hl = s['headline']
@@ -292,6 +299,8 @@ def test_sensitivity_headline_names_both_metrics(run, results):
     assert hl['text'] in text
 
 
+@pytest.mark.cli
+@pytest.mark.slow
 def test_report_names_paper_values_and_differences(run):
     out, _ = run
     text = (out / 'report.md').read_text()
