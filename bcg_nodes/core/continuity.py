@@ -98,6 +98,8 @@ from enum import Enum
 
 import numpy as np
 
+from bcg_nodes.core.errors import ParameterError
+
 __all__ = ['COUNTS', 'Event', 'SampleChunk', 'StreamTracker', 'TimeBase', 'Verdict', 'rechunk']
 
 COUNTS = (
@@ -231,7 +233,7 @@ class StreamTracker:
         prefix: str = '',
     ) -> None:
         if max_holes < 0:
-            raise ValueError(f'max_holes must be >= 0, got {max_holes}')
+            raise ParameterError(f'max_holes must be >= 0, got {max_holes}')
         self.counts: Counter[str] = Counter() if counts is None else counts
         self.prefix = prefix
         self.detect_restarts = detect_restarts
