@@ -4,6 +4,9 @@
 index of its first sample, and emits one :class:`BeatRecord` per beat as soon as the beat is
 final (its next onset found) and every signal covers it. Streams are aligned by sample
 index, never by arrival order, so they may arrive interleaved in any way.
+:class:`StreamAnalysis` is what live consumers and :func:`analyse` feed: it follows each
+chunk stream's continuity (:mod:`bcg_nodes.core.continuity`), batches chunks, starts a new
+analysis at a restart or rate change of the pressure stream and stamps the beats.
 
 Gaps: a jump forward in a stream's index is a gap. In the pressure stream it ends the beat
 in progress (the beat detector restarts after the gap; the gap is returned as a flagged
