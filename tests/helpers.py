@@ -49,6 +49,27 @@ def bcg(
     return python_module('bcg_nodes.cli', *args, timeout=timeout, cwd=cwd)
 
 
+def start_python(
+    *args: object, stdout=None, stderr=subprocess.PIPE, cwd: Path | None = None
+) -> subprocess.Popen:
+    """Start this interpreter with ``args`` in this environment, without waiting (text
+    streams); end it with :func:`stop_processes`."""
+    return subprocess.Popen(
+        [sys.executable, *map(str, args)],
+        cwd=cwd,
+        env=dict(os.environ),
+        stdout=stdout,
+        stderr=stderr,
+        text=True,
+    )
+
+
+def start_bcg(*args: object, **streams) -> subprocess.Popen:
+    """Start the ``bcg`` command without waiting, e.g. a node as its own process:
+    ``start_bcg('node', 'body', '--ros-args', '-p', 'qos_depth:=2000')``."""
+    return start_python('-m', 'bcg_nodes.cli', *args, **streams)
+
+
 def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
     """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; returns it."""
     return runtime.spin_until(executor, condition, timeout, step=0.02)

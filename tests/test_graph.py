@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import stop_processes
+from helpers import start_bcg, stop_processes
 from msgsamples import assert_same_beat
 from rclpy.parameter import Parameter
 
@@ -230,23 +227,8 @@ def test_bad_bag_is_a_clear_error(tmp_path):
 def test_one_process_per_node_gives_the_same_features(bp_bag, offline):
     """aorta, body and wave_analysis as separate processes; playback here; same beats."""
     _, records = offline
-    env = dict(os.environ)
     procs = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                '-m',
-                'bcg_nodes.cli',
-                'node',
-                name,
-                '--ros-args',
-                '-p',
-                'qos_depth:=2000',
-            ],
-            env=env,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        start_bcg('node', name, '--ros-args', '-p', 'qos_depth:=2000')
         for name in ('aorta', 'body', 'wave_analysis')
     ]
     try:

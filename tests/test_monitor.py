@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import queue
 import signal
 import subprocess
-import sys
 import threading
 import time
 import tracemalloc
@@ -17,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from helpers import spin_to, spin_until, stop_processes
+from helpers import spin_to, spin_until, start_python, stop_processes
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -428,22 +426,16 @@ def test_monitor_parameters_file_explicit_topics_and_updates(context):
 @pytest.mark.ros
 @pytest.mark.cli
 def test_monitor_process_prints_json_lines_while_the_graph_publishes(context):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            '-m',
-            'bcg_nodes.nodes.monitor',
-            '--ros-args',
-            '-p',
-            'json:=true',
-            '-p',
-            'refresh_s:=0.5',
-        ],
+    proc = start_python(
+        '-m',
+        'bcg_nodes.nodes.monitor',
+        '--ros-args',
+        '-p',
+        'json:=true',
+        '-p',
+        'refresh_s:=0.5',
         cwd=ROOT,
-        env=os.environ.copy(),
         stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
     )
     lines: queue.Queue[str] = queue.Queue()
     reader = threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True)

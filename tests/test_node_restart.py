@@ -49,10 +49,8 @@ waited for and do not block the writers here (KEEP_LAST history).
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,7 +58,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from helpers import stop_processes
+from helpers import start_bcg, stop_processes
 from msgsamples import assert_same_beat
 
 import bcg_msgs_py as bm
@@ -284,18 +282,12 @@ class Rig:
         old.update({'out:' + t: self._gids(t, False) for t in OUTPUTS[name]})
         log = self.tmp / f'{name}-{len(self.procs)}.log'
         with log.open('w') as out:
-            proc = subprocess.Popen(
-                [
-                    sys.executable,
-                    '-m',
-                    'bcg_nodes.cli',
-                    'node',
-                    name,
-                    '--ros-args',
-                    '-p',
-                    'qos_depth:=2000',
-                ],
-                env=dict(os.environ),
+            proc = start_bcg(
+                'node',
+                name,
+                '--ros-args',
+                '-p',
+                'qos_depth:=2000',
                 stdout=out,
                 stderr=subprocess.STDOUT,
             )

@@ -16,13 +16,12 @@ import os
 import random
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers import ROOT, spin_until, wait_until
+from helpers import ROOT, spin_until, start_python, wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from msgsamples import cdr, plain, same
@@ -340,14 +339,7 @@ def _start_recorder(bag: Path, regex: str, entry: str = 'node') -> subprocess.Po
             '--discovery-period',
             '0.2',
         ]
-    return subprocess.Popen(
-        [sys.executable, *argv],
-        cwd=ROOT,
-        env=dict(os.environ),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    return start_python(*argv, cwd=ROOT, stdout=subprocess.PIPE)
 
 
 def _seq_message(template, seq: int):
