@@ -32,6 +32,7 @@ import numpy as np
 
 from bcg_nodes.core.beats import Beat, BeatConfig, BeatSegmenter
 from bcg_nodes.core.continuity import Event, StreamTracker, TimeBase
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.core.onsets import OnsetConfig
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.waves import SIGNALS, SignalResult, SignalSpec, detect_waves
@@ -173,10 +174,10 @@ class WaveAnalyzer:
         settle_s: float = 3.0,
     ) -> None:
         if not (math.isfinite(settle_s) and settle_s >= 0):
-            raise ValueError(f'settle_s = {settle_s!r} s: give a time >= 0 (0: no settling)')
+            raise ParameterError(f'settle_s = {settle_s!r} s: give a time >= 0 (0: no settling)')
         missing = sorted(set(_SOURCES) - set(specs))
         if missing:
-            raise ValueError(f'specs needs a SignalSpec for {", ".join(missing)}')
+            raise ParameterError(f'specs needs a SignalSpec for {", ".join(missing)}')
         self.sample_rate = float(sample_rate)
         self.specs = dict(specs)
         self._segmenter = BeatSegmenter(sample_rate, beat_config, onset_config)
