@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from bcg_nodes.core.errors import InputError
 from bcg_nodes.core.onsets import detect_onsets
 
 __all__ = ['BeatLevels', 'DiastolicDecay', 'beat_levels', 'diastolic_decay', 'feet', 'foot_delay']
@@ -50,7 +51,7 @@ def beat_levels(p: np.ndarray, onset_indices: np.ndarray) -> BeatLevels:
     idx = idx[(idx >= 0) & (idx <= p.size)]
     beats = [p[a:b] for a, b in zip(idx[:-1], idx[1:]) if b - a > 2]
     if not beats:
-        raise ValueError('need at least two onsets inside the signal for one whole beat')
+        raise InputError('need at least two onsets inside the signal for one whole beat')
     sys_, dia = np.mean([b.max() for b in beats]), np.mean([b.min() for b in beats])
     return BeatLevels(
         float(sys_),
@@ -128,7 +129,7 @@ def diastolic_decay(
     beat = np.asarray(beat, dtype=float)
     lo, hi = int(start_fraction * beat.size), beat.size - int(end_margin * fs)
     if hi - lo < 10:
-        raise ValueError('the beat is too short for a diastolic fit')
+        raise InputError('the beat is too short for a diastolic fit')
     y = beat[lo:hi]
     x = np.arange(y.size) / fs
     line = np.polyval(np.polyfit(x, y, 1), x)

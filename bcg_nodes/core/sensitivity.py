@@ -65,6 +65,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bcg_nodes.core.errors import InputError, ParameterError
+
 from .body import PAIRS, BodyParams, damping_matrix, mass_matrix, stiffness_matrix
 
 __all__ = [
@@ -116,7 +118,7 @@ def _parse_output(output: str) -> tuple[int, int]:
         or output[0] not in 'xva'
         or output[1] not in '12345'
     ):
-        raise ValueError(
+        raise ParameterError(
             f"unknown output {output!r}: use 'x5' (scale displacement, H_s), 'a2' (wrist "
             f"acceleration, H_w) or any of 'x1'..'x5', 'v1'..'v5', 'a1'..'a5'"
         )
@@ -129,7 +131,7 @@ def _solve(
     """``s``, ``x = Z^-1 e1`` and ``u = Z^-1 e_index``, flattened over frequency."""
     f = np.asarray(f_hz, dtype=float)
     if not np.all(np.isfinite(f)):
-        raise ValueError('f_hz must be finite (Hz)')
+        raise InputError('f_hz must be finite (Hz)')
     s = 2j * np.pi * f.ravel()
     z = (
         (s**2)[:, None, None] * mass_matrix(params)
@@ -292,7 +294,7 @@ def typical_force_spectrum(f_hz: ArrayLike) -> NDArray[np.float64]:
 def _check_band(band: Sequence[float]) -> tuple[float, float]:
     lo, hi = (float(b) for b in band)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
-        raise ValueError(f'band must be (low, high) Hz with 0 < low < high, got {band!r}')
+        raise ParameterError(f'band must be (low, high) Hz with 0 < low < high, got {band!r}')
     return lo, hi
 
 
@@ -342,13 +344,15 @@ def criticality(
         elif callable(weighting) and not isinstance(weighting, str):
             force = np.asarray(weighting(f), dtype=float)
         else:
-            raise ValueError(f"weighting must be 'bcg', 'flat' or a callable, got {weighting!r}")
+            raise ParameterError(
+                f"weighting must be 'bcg', 'flat' or a callable, got {weighting!r}"
+            )
         power, index = _parse_output(output)
         _, x, _, _ = _solve(params, f, index)
         h = (2j * np.pi * f) ** power * x[:, index]
         w = np.abs(h) ** 2 * force
         if w.shape != f.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
-            raise ValueError('the weighting spectrum must be finite, >= 0 and not all 0')
+            raise ParameterError('the weighting spectrum must be finite, >= 0 and not all 0')
         measure = f
     norm = np.trapezoid(w, measure)
     return {
