@@ -1,4 +1,5 @@
-"""Figures: one beat through the model (like the paper's Fig. 3), and a beat's detected waves.
+"""Figures: one beat through the model (like the paper's Fig. 3), a beat's detected waves,
+the sensitivity functions (eq. 3) and a calibration's convergence (eq. 4).
 
 Units on every axis: pressure in mmHg (converted here, at the edge), force in N,
 displacement in µm, acceleration in mm/s², time in ms after the beat onset.
@@ -14,12 +15,23 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
+from bcg_nodes.core import calibration, sensitivity  # noqa: E402
 from bcg_nodes.core.analysis import BeatRecord  # noqa: E402
+from bcg_nodes.core.body import BodyParams  # noqa: E402
 from bcg_nodes.core.pipeline import Simulation  # noqa: E402
 from bcg_nodes.core.units import pa_to_mmhg  # noqa: E402
 
-__all__ = ['plot_beat', 'plot_limb_bcg', 'plot_pressures_and_force', 'plot_soak', 'plot_table2']
+__all__ = [
+    'plot_beat',
+    'plot_convergence',
+    'plot_limb_bcg',
+    'plot_pressures_and_force',
+    'plot_sensitivities',
+    'plot_soak',
+    'plot_table2',
+]
 
 # (Simulation attribute, axis label, scale to the plotted unit, BeatRecord field)
 _PANELS = (
@@ -277,3 +289,115 @@ def plot_table2(
     fig.suptitle(title or 'Table 2: mean ± SE over subjects')
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_sensitivities(
+    params: BodyParams,
+    path: str | Path,
+    band: Sequence[float] = sensitivity.DEFAULT_BAND,
+    outputs: Sequence[str] = ('x5', 'a2'),
+    f_range: Sequence[float] = (0.1, 100.0),
+) -> Path:
+    """Bode magnitude plots of the sensitivity functions (eq. 3), saved as PNG.
+
+    One row per output, one panel per parameter group (masses, dampers, springs):
+    :math:`|S_\\theta(jf)|` against frequency in Hz, both axes logarithmic, the band shaded.
+
+    Parameters
+    ----------
+    params : BodyParams
+        Nominal values.
+    path : str or Path
+        PNG file to write (parent directories are created).
+    band : (float, float), optional
+        Band in Hz to shade (default 0.5-25, where the BCG has its energy).
+    outputs : sequence of str, optional
+        Outputs, one row each; default scale ``"x5"`` and wrist acceleration ``"a2"``.
+    f_range : (float, float), optional
+        Plotted frequencies, Hz (default 0.1-100).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    lo, hi = sensitivity.check_band(band)
+    f0, f1 = sensitivity.check_band(f_range)
+    f = np.geomspace(f0, f1, 1500)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    titles = {'mass': 'masses', 'damping': 'dampers', 'stiffness': 'springs'}
+    fig = Figure(figsize=(13, 3.6 * len(outputs)))
+    axes = fig.subplots(len(outputs), 3, sharex=True, squeeze=False)
+    for row, output in enumerate(outputs):
+        sens = sensitivity.sensitivity(params, f, output)
+        for col, (group, names) in enumerate(sensitivity.GROUPS.items()):
+            ax = axes[row, col]
+            for name in names:
+                mag = np.abs(sens[name])
+                ax.loglog(f, np.where(mag > 0, mag, np.nan), label=f'${name[0]}_{{{name[1:]}}}$')
+            ax.axvspan(lo, hi, color='0.92', zorder=0)
+            ax.set_ylim(1e-4, None)
+            ax.grid(True, which='both', alpha=0.3)
+            label = sensitivity.OUTPUT_LABELS.get(output, output)
+            ax.set_title(f'{label}: {titles[group]}', fontsize=9)
+            ax.legend(fontsize=7, ncol=2, loc='best')
+            if col == 0:
+                ax.set_ylabel(r'$|S_\theta(jf)|$ (dimensionless)')
+            if row == len(outputs) - 1:
+                ax.set_xlabel('frequency $f$ (Hz)')
+    fig.suptitle(f'Parametric sensitivity functions, eq. 3 (shaded: band {lo:g}-{hi:g} Hz)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_convergence(result: calibration.CalibrationResult, path: str | Path) -> Path:
+    """Save a PNG: J vs iteration (log y) and each free parameter vs iteration.
+
+    Parameters are drawn relative to their start (``theta / theta_0``, log y), with the
+    bounds dashed; a dotted line marks where a polish stage begins. ``J = 0`` (an exact
+    fit) is drawn at a tenth of the smallest positive J. Returns the path written.
+    """
+    path = Path(path)
+    it = np.array([h.iteration for h in result.history])
+    j = np.array([h.j for h in result.history])
+    floor = max(float(np.min(j[j > 0])) if np.any(j > 0) else 1e-300, 1e-300) * 0.1
+    fig = Figure(figsize=(7.0, 6.0), layout='constrained')
+    ax_j, ax_p = fig.subplots(2, 1, sharex=True)
+    ax_j.semilogy(it, np.maximum(j, floor), 'o-', ms=3)
+    ax_j.set_ylabel('J (eq. 4)')
+    ax_j.set_title(
+        f'calibration ({result.method}): J {result.j_before:.3g} -> {result.j_after:.3g}'
+    )
+    ax_j.grid(True, which='both', alpha=0.3)
+    for name in result.free:
+        start = getattr(result.initial, name)
+        ratio = np.array([h.values[name] for h in result.history]) / start
+        (line,) = ax_p.semilogy(
+            it,
+            ratio,
+            'o-',
+            ms=3,
+            label=f'{name} (start {start:.4g}, end {getattr(result.params, name):.4g})',
+        )
+        for b in result.bounds[name]:
+            ax_p.axhline(b / start, color=line.get_color(), ls='--', lw=0.8, alpha=0.5)
+    polish = [h.iteration for h in result.history if h.stage == 'polish']
+    if polish:
+        for ax in (ax_j, ax_p):
+            ax.axvline(polish[0] - 0.5, color='0.5', lw=0.8, ls=':')
+        ax_j.annotate(
+            'polish',
+            (polish[0], 1.0),
+            xycoords=('data', 'axes fraction'),
+            va='top',
+            fontsize='small',
+            color='0.4',
+        )
+    ax_p.set_xlabel('iteration')
+    ax_p.set_ylabel('parameter / start')
+    ax_p.grid(True, which='both', alpha=0.3)
+    ax_p.legend(fontsize='small')
+    fig.savefig(path, dpi=100)
+    return path

@@ -21,12 +21,12 @@ from bcg_nodes.core.calibration import (
     model_amplitudes,
     objective,
     penalty,
-    plot_convergence,
 )
 from bcg_nodes.core.cohort import generate_cohort
 from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.core.subject import simulate
 from bcg_nodes.core.waves import SCALE, WRIST, detect_waves
+from bcg_nodes.plots import plot_convergence
 
 pytestmark = pytest.mark.unit
 

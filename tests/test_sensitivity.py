@@ -15,11 +15,11 @@ from bcg_nodes.core.sensitivity import (
     criticality,
     derivative,
     most_critical,
-    plot_sensitivities,
     rank,
     sensitivity,
     typical_force_spectrum,
 )
+from bcg_nodes.plots import plot_sensitivities
 
 pytestmark = pytest.mark.unit
 

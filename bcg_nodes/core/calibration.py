@@ -84,7 +84,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -111,7 +110,6 @@ __all__ = [
     'model_amplitudes',
     'objective',
     'penalty',
-    'plot_convergence',
 ]
 
 #: The paper's calibrated parameters (Section 3: spinal damping c14, scale c5, k5).
@@ -817,61 +815,3 @@ def _nelder_mead(
     return scipy.optimize.minimize(
         fun, u0, method='Nelder-Mead', bounds=bounds, callback=callback, options=opts
     )
-
-
-# ============================================================================================
-# Plot
-# ============================================================================================
-
-
-def plot_convergence(result: CalibrationResult, path: str | Path) -> Path:
-    """Save a PNG: J vs iteration (log y) and each free parameter vs iteration.
-
-    Parameters are drawn relative to their start (``theta / theta_0``, log y), with the
-    bounds dashed; a dotted line marks where a polish stage begins. ``J = 0`` (an exact
-    fit) is drawn at a tenth of the smallest positive J. Returns the path written.
-    """
-    from matplotlib.figure import Figure
-
-    path = Path(path)
-    it = np.array([h.iteration for h in result.history])
-    j = np.array([h.j for h in result.history])
-    floor = max(float(np.min(j[j > 0])) if np.any(j > 0) else 1e-300, 1e-300) * 0.1
-    fig = Figure(figsize=(7.0, 6.0), layout='constrained')
-    ax_j, ax_p = fig.subplots(2, 1, sharex=True)
-    ax_j.semilogy(it, np.maximum(j, floor), 'o-', ms=3)
-    ax_j.set_ylabel('J (eq. 4)')
-    ax_j.set_title(
-        f'calibration ({result.method}): J {result.j_before:.3g} -> {result.j_after:.3g}'
-    )
-    ax_j.grid(True, which='both', alpha=0.3)
-    for name in result.free:
-        start = getattr(result.initial, name)
-        ratio = np.array([h.values[name] for h in result.history]) / start
-        (line,) = ax_p.semilogy(
-            it,
-            ratio,
-            'o-',
-            ms=3,
-            label=f'{name} (start {start:.4g}, end {getattr(result.params, name):.4g})',
-        )
-        for b in result.bounds[name]:
-            ax_p.axhline(b / start, color=line.get_color(), ls='--', lw=0.8, alpha=0.5)
-    polish = [h.iteration for h in result.history if h.stage == 'polish']
-    if polish:
-        for ax in (ax_j, ax_p):
-            ax.axvline(polish[0] - 0.5, color='0.5', lw=0.8, ls=':')
-        ax_j.annotate(
-            'polish',
-            (polish[0], 1.0),
-            xycoords=('data', 'axes fraction'),
-            va='top',
-            fontsize='small',
-            color='0.4',
-        )
-    ax_p.set_xlabel('iteration')
-    ax_p.set_ylabel('parameter / start')
-    ax_p.grid(True, which='both', alpha=0.3)
-    ax_p.legend(fontsize='small')
-    fig.savefig(path, dpi=100)
-    return path

@@ -59,7 +59,6 @@ from __future__ import annotations
 import functools
 import itertools
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -81,7 +80,8 @@ __all__ = [
     'rank',
     'most_critical',
     'compare_with_paper',
-    'plot_sensitivities',
+    'check_band',
+    'OUTPUT_LABELS',
 ]
 
 #: Parameter groups of the paper's ranking: masses, dampers (damping), springs (stiffness).
@@ -104,7 +104,7 @@ Weighting = Literal['bcg', 'flat'] | Callable[[NDArray[np.float64]], NDArray[np.
 
 _N_MASS = 5
 _N_GRID = 2000
-_OUTPUT_LABEL = {
+OUTPUT_LABELS = {
     'x5': 'scale displacement $x_5$ ($H_s$)',
     'a2': 'wrist acceleration $\\ddot x_2$ ($H_w$)',
 }
@@ -291,7 +291,8 @@ def typical_force_spectrum(f_hz: ArrayLike) -> NDArray[np.float64]:
     return (np.abs(spec) ** 2).reshape(f.shape)
 
 
-def _check_band(band: Sequence[float]) -> tuple[float, float]:
+def check_band(band: Sequence[float]) -> tuple[float, float]:
+    """``(low, high)`` Hz of a frequency band, checked: finite, ``0 < low < high``."""
     lo, hi = (float(b) for b in band)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
         raise ParameterError(f'band must be (low, high) Hz with 0 < low < high, got {band!r}')
@@ -332,7 +333,7 @@ def criticality(
     Trapezoidal integration on 2000 log-spaced frequencies spanning the band (the
     narrowest resonance of Table 1, 2.35 Hz with damping ratio 0.12, spans ~50 of them).
     """
-    lo, hi = _check_band(band)
+    lo, hi = check_band(band)
     f = np.geomspace(lo, hi, _N_GRID)
     sens = sensitivity(params, f, output)
     if isinstance(weighting, str) and weighting == 'flat':
@@ -441,7 +442,7 @@ def compare_with_paper(
         (``scan_paper_pick_is_top``) and how often each parameter is (``scan_winners``).
     """
     params = BodyParams() if params is None else params
-    lo, hi = _check_band(band)
+    lo, hi = check_band(band)
     result: dict[str, Any] = {
         'note': (
             'Evaluated at the given parameters (default: the calibrated Table 1 values). '
@@ -479,65 +480,3 @@ def compare_with_paper(
             }
         result[output] = entry
     return result
-
-
-def plot_sensitivities(
-    params: BodyParams,
-    path: str | Path,
-    band: Sequence[float] = DEFAULT_BAND,
-    outputs: Sequence[str] = ('x5', 'a2'),
-    f_range: Sequence[float] = (0.1, 100.0),
-) -> Path:
-    """Bode magnitude plots of the sensitivity functions (eq. 3), saved as PNG.
-
-    One row per output, one panel per parameter group (masses, dampers, springs):
-    :math:`|S_\\theta(jf)|` against frequency in Hz, both axes logarithmic, the band shaded.
-
-    Parameters
-    ----------
-    params : BodyParams
-        Nominal values.
-    path : str or Path
-        PNG file to write (parent directories are created).
-    band : (float, float), optional
-        Band in Hz to shade (default 0.5-25, where the BCG has its energy).
-    outputs : sequence of str, optional
-        Outputs, one row each; default scale ``"x5"`` and wrist acceleration ``"a2"``.
-    f_range : (float, float), optional
-        Plotted frequencies, Hz (default 0.1-100).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    from matplotlib.figure import Figure  # renders with Agg; no pyplot state is touched
-
-    lo, hi = _check_band(band)
-    f0, f1 = _check_band(f_range)
-    f = np.geomspace(f0, f1, 1500)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    titles = {'mass': 'masses', 'damping': 'dampers', 'stiffness': 'springs'}
-    fig = Figure(figsize=(13, 3.6 * len(outputs)))
-    axes = fig.subplots(len(outputs), 3, sharex=True, squeeze=False)
-    for row, output in enumerate(outputs):
-        sens = sensitivity(params, f, output)
-        for col, (group, names) in enumerate(GROUPS.items()):
-            ax = axes[row, col]
-            for name in names:
-                mag = np.abs(sens[name])
-                ax.loglog(f, np.where(mag > 0, mag, np.nan), label=f'${name[0]}_{{{name[1:]}}}$')
-            ax.axvspan(lo, hi, color='0.92', zorder=0)
-            ax.set_ylim(1e-4, None)
-            ax.grid(True, which='both', alpha=0.3)
-            ax.set_title(f'{_OUTPUT_LABEL.get(output, output)}: {titles[group]}', fontsize=9)
-            ax.legend(fontsize=7, ncol=2, loc='best')
-            if col == 0:
-                ax.set_ylabel(r'$|S_\theta(jf)|$ (dimensionless)')
-            if row == len(outputs) - 1:
-                ax.set_xlabel('frequency $f$ (Hz)')
-    fig.suptitle(f'Parametric sensitivity functions, eq. 3 (shaded: band {lo:g}-{hi:g} Hz)')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path

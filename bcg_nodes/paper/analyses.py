@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from bcg_nodes import plots
 from bcg_nodes.core.analysis import BeatRecord
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.onsets import detect_onsets
@@ -224,7 +225,7 @@ def sensitivity(study: Study, out: Path) -> dict[str, Any]:
     from bcg_nodes.core import sensitivity as sens
 
     result = sens.compare_with_paper(study.params.body)
-    sens.plot_sensitivities(study.params.body, out / 'sensitivity.png')
+    plots.plot_sensitivities(study.params.body, out / 'sensitivity.png')
     result['figure'] = 'sensitivity.png'
     result['headline'] = sensitivity_headline(result)
     return result
@@ -301,7 +302,7 @@ def calibration(study: Study, out: Path) -> dict[str, Any]:
     from bcg_nodes.core import calibration as cal
 
     result = cal.calibrate(study.representative, study.representative.fs, params=study.params.body)
-    cal.plot_convergence(result, out / 'calibration.png')
+    plots.plot_convergence(result, out / 'calibration.png')
     summary = {
         'method': result.method,
         'free': list(result.free),
