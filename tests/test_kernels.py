@@ -18,7 +18,7 @@ def path(request, monkeypatch) -> str:
     if request.param == 'public':
         monkeypatch.setattr(kernels, '_linear_filter', None)
         monkeypatch.setattr(kernels, '_sosfilt', None)
-    elif kernels._linear_filter is None or kernels._sosfilt is None:
+    elif not kernels.PRIVATE_KERNELS:
         pytest.skip('this scipy has no private filter kernels')
     return request.param
 

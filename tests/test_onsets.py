@@ -5,34 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bcg_nodes.core.beat_shape import BeatShape, generate_p0
+from bcg_nodes.bench.eval_onsets import TOL as TOLERANCE_S
+from bcg_nodes.bench.eval_onsets import match, noisy_bp
 from bcg_nodes.core.beats import BeatConfig, BeatSegmenter, segment_beats
 from bcg_nodes.core.onsets import OnsetConfig, OnsetDetector, detect_onsets
-from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 from bcg_nodes.samples import shared_record
 
 pytestmark = pytest.mark.unit
 
 RECORD = shared_record()
-TOLERANCE_S = 0.020  # Zong et al. 2003 judge onsets within 20 ms of the reference foot
-
-
-def match(detected: np.ndarray, reference: np.ndarray, tol: float = TOLERANCE_S):
-    """Sensitivity, positive predictivity and timing errors (s) of detected vs reference."""
-    errors, hits = [], 0
-    used = np.zeros(detected.size, bool)
-    for r in reference:
-        if detected.size == 0:
-            break
-        k = int(np.argmin(np.abs(detected - r)))
-        if abs(detected[k] - r) <= tol and not used[k]:
-            used[k] = True
-            hits += 1
-            errors.append(detected[k] - r)
-    se = hits / max(reference.size, 1)
-    ppv = used.sum() / max(detected.size, 1)
-    return se, ppv, np.asarray(errors)
 
 
 def synthetic(
@@ -44,26 +26,16 @@ def synthetic(
     wander_mmhg: float = 0.0,
 ):
     rng = np.random.default_rng(seed)
-    # fast hearts eject briefly: shorten the upstroke and ejection as physiology does
-    shape = BeatShape() if hr <= 150 else BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
-    gen = generate_p0(
+    return noisy_bp(
         fs,
         duration,
-        heart_rate_bpm=hr,
-        sbp=125 * MMHG,
-        dbp=75 * MMHG,
-        shape=shape,
-        variability=Variability.typical(),
-        rng=rng,
+        hr,
+        rng,
+        noise_mmhg=noise_mmhg,
+        wander_mmhg=wander_mmhg,
         first_onset=0.37,
+        wander_phase=1.0,
     )
-    t = gen.time
-    p = (
-        gen.p0
-        + noise_mmhg * MMHG * rng.standard_normal(t.size)
-        + wander_mmhg * MMHG * np.sin(2 * np.pi * 0.2 * t + 1.0)
-    )
-    return p, gen
 
 
 @pytest.mark.parametrize('hr', [40, 60, 90, 120, 150, 180])

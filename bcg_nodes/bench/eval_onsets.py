@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from bcg_nodes.core.beat_shape import BeatShape, generate_p0
+from bcg_nodes.core.beat_shape import BeatShape, GeneratedP0, generate_p0
 from bcg_nodes.core.beats import segment_beats
 from bcg_nodes.core.onsets import detect_onsets
 from bcg_nodes.core.schedule import Variability
@@ -33,8 +33,14 @@ RECORD = shared_record()
 TOL = 0.020
 
 
-def score(detected: np.ndarray, reference: np.ndarray, tol: float = TOL) -> dict:
-    """Greedy one-to-one matching within ``tol``: Se, PPV, error mean / SD / max (ms)."""
+def match(
+    detected: np.ndarray, reference: np.ndarray, tol: float = TOL
+) -> tuple[float, float, np.ndarray]:
+    """Greedy one-to-one matching of onset times (s) within ``tol`` (s).
+
+    Returns Se (matched / reference), PPV (matched / detected) and the matched onsets'
+    timing errors, detected - reference (s).
+    """
     used = np.zeros(detected.size, bool)
     errors = []
     for r in reference:
@@ -44,17 +50,65 @@ def score(detected: np.ndarray, reference: np.ndarray, tol: float = TOL) -> dict
         if abs(detected[k] - r) <= tol and not used[k]:
             used[k] = True
             errors.append(detected[k] - r)
-    e = np.asarray(errors) * 1e3
+    se = used.sum() / max(reference.size, 1)
+    ppv = used.sum() / max(detected.size, 1)
+    return float(se), float(ppv), np.asarray(errors)
+
+
+def score(detected: np.ndarray, reference: np.ndarray, tol: float = TOL) -> dict:
+    """:func:`match` as a table row: counts, Se, PPV, error mean / SD / max (ms)."""
+    se, ppv, errors = match(detected, reference, tol)
+    e = errors * 1e3
     return {
         'reference': int(reference.size),
         'detected': int(detected.size),
-        'matched': int(used.sum()),
-        'se': used.sum() / max(reference.size, 1),
-        'ppv': used.sum() / max(detected.size, 1),
+        'matched': int(e.size),
+        'se': se,
+        'ppv': ppv,
         'error_mean_ms': float(e.mean()) if e.size else None,
         'error_sd_ms': float(e.std()) if e.size else None,
         'error_max_ms': float(np.abs(e).max()) if e.size else None,
     }
+
+
+def noisy_bp(
+    fs: float,
+    duration: float,
+    heart_rate_bpm: float,
+    rng: np.random.Generator,
+    *,
+    noise_mmhg: float = 0.0,
+    wander_mmhg: float = 0.0,
+    first_onset: float = 0.41,
+    wander_phase: float = 0.0,
+) -> tuple[np.ndarray, GeneratedP0]:
+    """Generated root pressure (Pa, 125/75 mmHg, typical variability) with exactly known
+    feet, plus white noise (SD ``noise_mmhg``) and a 0.2 Hz baseline wander (amplitude
+    ``wander_mmhg``). Hearts above 150 bpm eject briefly: a shorter upstroke and ejection,
+    as physiology does. Returns the noisy samples and the clean generated record."""
+    shape = (
+        BeatShape()
+        if heart_rate_bpm <= 150
+        else BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
+    )
+    gen = generate_p0(
+        fs,
+        duration,
+        heart_rate_bpm=heart_rate_bpm,
+        sbp=125 * MMHG,
+        dbp=75 * MMHG,
+        shape=shape,
+        variability=Variability.typical(),
+        rng=rng,
+        first_onset=first_onset,
+    )
+    t = gen.time
+    p = (
+        gen.p0
+        + noise_mmhg * MMHG * rng.standard_normal(t.size)
+        + wander_mmhg * MMHG * np.sin(2 * np.pi * 0.2 * t + wander_phase)
+    )
+    return p, gen
 
 
 def synthetic_cases() -> list[dict]:
@@ -63,28 +117,7 @@ def synthetic_cases() -> list[dict]:
         for hr in (40, 60, 90, 120, 150, 180):
             for noise, wander in ((0.0, 0.0), (2.0, 8.0), (4.0, 15.0)):
                 rng = np.random.default_rng(hr + int(fs))
-                shape = (
-                    BeatShape()
-                    if hr <= 150
-                    else BeatShape(foot_to_peak=0.06, ejection_duration=0.17)
-                )
-                gen = generate_p0(
-                    fs,
-                    120.0,
-                    heart_rate_bpm=hr,
-                    sbp=125 * MMHG,
-                    dbp=75 * MMHG,
-                    shape=shape,
-                    variability=Variability.typical(),
-                    rng=rng,
-                    first_onset=0.41,
-                )
-                t = gen.time
-                p = (
-                    gen.p0
-                    + noise * MMHG * rng.standard_normal(t.size)
-                    + wander * MMHG * np.sin(2 * np.pi * 0.2 * t)
-                )
+                p, gen = noisy_bp(fs, 120.0, hr, rng, noise_mmhg=noise, wander_mmhg=wander)
                 onsets, _ = detect_onsets(p, fs)
                 got = np.array([o.time for o in onsets])
                 row = score(got, gen.onset_times)

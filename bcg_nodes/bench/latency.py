@@ -112,7 +112,7 @@ def live(seconds: float, bag: str, workdir: str, record: bool) -> dict[str, Any]
     )
     with Graph(nodes=names, params=params, collect=(), executor='events') as g:
         playback = g.nodes['bp_playback']
-        spin(g.executor, lambda: playback._t0 is not None, 20.0)
+        spin(g.executor, lambda: playback.started is not None, 20.0)
         busy0 = dict(probe.busy)
         cpu0 = cpu_seconds()
         t0 = time.monotonic()
@@ -120,7 +120,7 @@ def live(seconds: float, bag: str, workdir: str, record: bool) -> dict[str, Any]
         wall = time.monotonic() - t0
         cpu = cpu_seconds() - cpu0
         busy = {k: v - busy0.get(k, 0.0) for k, v in probe.busy.items()}
-        start = playback._t0
+        start = playback.started
         if record:
             g.nodes['recorder'].finish()
     result = latencies(probe.publish_times, start)

@@ -138,12 +138,12 @@ def multi_process(
                 lambda: all(listener.count_publishers(t) >= 1 for t in (FORCE, LIMB, BEATS)),
                 30.0,
             )
-            spin(executor, lambda play=play: play._t0 is not None, 30.0)
+            spin(executor, lambda play=play: play.started is not None, 30.0)
             start = int(round(offset * FS))
             t0 = time.monotonic()
             if rate:
                 spin(executor, lambda: False, seconds)
-                playback_start = play._t0
+                playback_start = play.started
                 window = (t0, time.monotonic())
             else:
                 total = start + int(seconds * FS)

@@ -28,7 +28,10 @@ try:  # sosfilt's loop over second-order sections
 except ImportError:  # another scipy layout: the public function
     _sosfilt = None
 
-__all__ = ['lfilter', 'sosfilt']
+__all__ = ['PRIVATE_KERNELS', 'lfilter', 'sosfilt']
+
+PRIVATE_KERNELS = _linear_filter is not None and _sosfilt is not None
+"""Whether this scipy has both private loops (else the public functions run)."""
 
 
 def lfilter(

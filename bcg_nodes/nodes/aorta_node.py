@@ -21,7 +21,7 @@ from typing import Any
 import bcg_msgs_py as bm
 from bcg_nodes.core.aorta import AortaParams
 from bcg_nodes.core.stages import AortaStage
-from bcg_nodes.nodes.common import WARN, BcgNode, Param, chunk_bytes, finite_positive
+from bcg_nodes.nodes.common import WARN, BcgNode, Param, finite_positive, sample_chunk_bytes
 from bcg_nodes.topics import FORCE, PRESSURE
 
 __all__ = ['AortaNode', 'main']
@@ -94,16 +94,7 @@ class AortaNode(BcgNode):
         frame = chunk.header.frame_id
         for out in outputs:
             for pub, name in self._pubs:
-                pub.publish(
-                    chunk_bytes(
-                        bm.FORCE_CHUNK,
-                        stamp_ns=out.stamp_ns,
-                        sample_rate=out.rate,
-                        first_sample_index=out.first,
-                        frame_id=frame,
-                        force=out.arrays[name],
-                    )
-                )
+                pub.publish(sample_chunk_bytes(bm.FORCE_CHUNK, out, frame, force=out.arrays[name]))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -23,7 +23,7 @@ import bcg_msgs_py as bm
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.continuity import SampleChunk
 from bcg_nodes.core.stages import BodyStage
-from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes
+from bcg_nodes.nodes.common import BcgNode, Param, sample_chunk_bytes
 from bcg_nodes.topics import FORCE, LIMB
 
 __all__ = ['BodyNode', 'main']
@@ -97,16 +97,7 @@ class BodyNode(BcgNode):
 
     def _publish(self, outputs: list[SampleChunk]) -> None:
         for out in outputs:
-            self._pub.publish(
-                chunk_bytes(
-                    bm.LIMB_BCG_CHUNK,
-                    stamp_ns=out.stamp_ns,
-                    sample_rate=out.rate,
-                    first_sample_index=out.first,
-                    frame_id=self._frame,
-                    **out.arrays,
-                )
-            )
+            self._pub.publish(sample_chunk_bytes(bm.LIMB_BCG_CHUNK, out, self._frame))
 
     def finish(self) -> None:
         """Publish what the filter still holds (the node is stopping)."""

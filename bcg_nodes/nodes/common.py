@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from bcg_nodes.core.continuity import SampleChunk
 from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.topics import DIAGNOSTICS
 
@@ -37,6 +38,7 @@ __all__ = [
     'Param',
     'chunk_bytes',
     'chunk_message',
+    'sample_chunk_bytes',
     'finite_positive',
     'one_of',
     'non_negative',
@@ -244,6 +246,21 @@ def chunk_bytes(
         first_sample_index=first_sample_index,
         frame_id=frame_id,
         **arrays,
+    )
+
+
+def sample_chunk_bytes(
+    msgtype: str, chunk: SampleChunk, frame_id: str | None = None, **arrays: Any
+) -> bytes:
+    """:func:`chunk_bytes` of a core :class:`SampleChunk`: its index, stamp, rate and arrays
+    (or ``arrays`` in their place), with ``frame_id`` (default: the chunk's frame)."""
+    return chunk_bytes(
+        msgtype,
+        stamp_ns=chunk.stamp_ns,
+        sample_rate=chunk.rate,
+        first_sample_index=chunk.first,
+        frame_id=chunk.frame if frame_id is None else frame_id,
+        **(arrays or chunk.arrays),
     )
 
 

@@ -36,7 +36,7 @@ import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.continuity import SampleChunk, rechunk
-from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative
+from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative, sample_chunk_bytes
 from bcg_nodes.topics import CLOCK, PRESSURE, message_class
 
 __all__ = ['PlaybackNode', 'main']
@@ -183,6 +183,11 @@ class PlaybackNode(BcgNode):
         self._settings()
         self._settle_until: float | None = None  # start time once subscribers are there
         self._timer = self.create_timer(0.001, self._tick)
+
+    @property
+    def started(self) -> tuple[float, int] | None:
+        """``(time.monotonic() s, data stamp ns)`` when the first chunk went out, else None."""
+        return self._t0
 
     def _settings(self) -> None:
         """Parameter values read per chunk, cached (get_parameter costs microseconds)."""
@@ -341,16 +346,7 @@ class PlaybackNode(BcgNode):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
         if self._publish_clock:
             self._clock_pub.publish(bm.clock_to_cdr(c.stamp_ns))
-        self._pub.publish(
-            chunk_bytes(
-                bm.PRESSURE_CHUNK,
-                stamp_ns=c.stamp_ns,
-                sample_rate=c.rate,
-                first_sample_index=c.first,
-                frame_id=c.frame,
-                **c.arrays,
-            )
-        )
+        self._pub.publish(sample_chunk_bytes(bm.PRESSURE_CHUNK, c))
         self._last = c
         self.counters['chunks'] += 1
         self.counters['samples'] += c.n
