@@ -19,7 +19,6 @@ the last chunk stream of the graph, so nothing is dropped however fast it runs.
 from __future__ import annotations
 
 import importlib
-import os
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
+from bcg_nodes import domains
 from bcg_nodes.runtime import ensure_local_discovery, shutdown, spin_until
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE, TOPIC_TYPES, message_class
 
@@ -88,8 +88,11 @@ class Graph:
     executor : str
         ``'single'`` (default) or ``'events'``.
     domain_id : int, optional
-        DDS domain; default ``$ROS_DOMAIN_ID``. Discovery stays on loopback unless the
-        environment says otherwise.
+        DDS domain, used as given. Default: the domain this process claimed for its run
+        (:func:`bcg_nodes.domains.claim_process_domain`, as a test session does, so the
+        processes it starts join the graph), else one of the graph's own, leased until
+        :meth:`close` -- no other run's messages reach it (:mod:`bcg_nodes.domains`). It is
+        :attr:`domain_id`. Discovery stays on loopback unless the environment says otherwise.
     """
 
     def __init__(
@@ -120,13 +123,20 @@ class Graph:
                 n in nodes for n in ('aorta', 'wave_analysis', 'recorder', 'monitor')
             )
             params.setdefault('bp_playback', {}).setdefault('wait_for_subscribers', consumers)
+        self._lease: domains.Lease | None = None
+        if domain_id is None:
+            domain_id = domains.process_domain()
+        if domain_id is None:
+            self._lease = domains.allocate({'graph': ' '.join(nodes)})
+            domain_id = self._lease.domain_id
+        self.domain_id: int = domain_id
+        """The graph's DDS domain."""
         self.context = rclpy.Context()
-        rclpy.init(
-            context=self.context,
-            domain_id=domain_id
-            if domain_id is not None
-            else int(os.environ.get('ROS_DOMAIN_ID', '0')),
-        )
+        try:
+            rclpy.init(context=self.context, domain_id=domain_id)
+        except Exception:
+            self._release_domain()
+            raise
         if executor == 'events':
             from rclpy.experimental import EventsExecutor
 
@@ -319,6 +329,12 @@ class Graph:
                 finish()
         nodes = (*getattr(self, 'nodes', {}).values(), getattr(self, '_collector', None))
         shutdown(self.context, nodes, getattr(self, 'executor', None))
+        self._release_domain()
+
+    def _release_domain(self) -> None:
+        lease = getattr(self, '_lease', None)
+        if lease is not None:
+            lease.release()
 
     def __enter__(self) -> Graph:
         return self

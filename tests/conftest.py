@@ -6,13 +6,18 @@ from __future__ import annotations
 import os
 
 # Every process the project starts keeps DDS discovery on this machine (docs/dds.md), and each
-# test run gets its own domain so parallel runs never see each other's topics. This must
-# happen before rclpy is initialised anywhere.
+# test run gets a domain of its own, leased for the session from bcg_nodes.domains (a lock no
+# other run can hold while this one lives), so that test runs side by side -- or beside a
+# `bcg replay` -- never see each other's topics. The processes the tests start inherit it, and
+# the harness's Graph joins it. This must happen before rclpy is initialised anywhere.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 
 import pytest  # noqa: E402
 from msgsamples import make_samples  # noqa: E402
+
+from bcg_nodes import domains  # noqa: E402
+
+domains.claim_process_domain({'tests': 'pytest'})
 
 LAYERS = ('unit', 'ros', 'cli')
 """Every test is in at least one layer: pure (unit), on rclpy / DDS (ros), a subprocess (cli)."""

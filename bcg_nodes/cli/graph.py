@@ -4,6 +4,7 @@ node as this process), ``bcg monitor`` (a live view) and ``bcg record`` (topics 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -45,6 +46,20 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--json', action='store_true', help='the summary as JSON')
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
     p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        '--domain',
+        type=int,
+        metavar='N',
+        help='run on DDS domain N, refused if another run holds it (default: a free domain '
+        "of the run's own, 101-232; stderr names it: bcg monitor --run ID watches it)",
+    )
+    where.add_argument(
+        '--shared-domain',
+        action='store_true',
+        help='run on $ROS_DOMAIN_ID (0 if unset) unchecked, beside whatever else is on it: '
+        "another graph there mixes its messages into this run's",
+    )
 
     p = command(
         sub,
@@ -99,8 +114,7 @@ def _node(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from bcg_nodes.core.stats import summarise_beats
-    from bcg_nodes.harness import PIPELINE, Graph
+    from bcg_nodes.harness import PIPELINE
 
     info = bm.bag_info(args.bag)
     pressure = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK]
@@ -119,8 +133,59 @@ def _replay(args: argparse.Namespace) -> int:
         recording = Path(args.record) / 'bag'
         nodes.append('recorder')
         params['recorder'] = {'output': str(recording), 'overwrite': True}
+    lease, domain_id = _run_domain(args)
+    try:
+        return _replay_on(args, nodes, params, recording, total, domain_id)
+    finally:
+        if lease is not None:
+            lease.release()
+
+
+def _run_domain(args: argparse.Namespace) -> tuple[Any, int]:
+    """The replay's DDS domain and its lease (None with ``--shared-domain``): ``--domain N``,
+    else ``$ROS_DOMAIN_ID`` with ``--shared-domain``, else a free one of its own; announced in
+    one line on stderr."""
+    from bcg_nodes import domains
+    from bcg_nodes.core.errors import ParameterError
+
+    if args.shared_domain:
+        value = os.environ.get('ROS_DOMAIN_ID', '').strip() or '0'
+        if not value.isdigit():
+            raise ParameterError(f'ROS_DOMAIN_ID must be a domain number, got {value!r}')
+        print(
+            f'replay: DDS domain {value} (--shared-domain), shared with every process on it; '
+            'another graph there mixes its messages into this run',
+            file=sys.stderr,
+            flush=True,
+        )
+        return None, int(value)
+    details = {'bag': str(args.bag), **({'record': str(args.record)} if args.record else {})}
+    if args.domain is not None:
+        lease = domains.claim(args.domain, details)
+    else:
+        lease = domains.allocate(details)
+    print(
+        f"replay: DDS domain {lease.domain_id}, this run's own; watch this run: "
+        f'bcg monitor --run {lease.domain_id}',
+        file=sys.stderr,
+        flush=True,
+    )
+    return lease, lease.domain_id
+
+
+def _replay_on(
+    args: argparse.Namespace,
+    nodes: list[str],
+    params: dict[str, dict[str, Any]],
+    recording: Path | None,
+    total: int,
+    domain_id: int,
+) -> int:
+    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.harness import Graph
+
     t0 = time.monotonic()
-    with Graph(nodes, params) as graph:
+    with Graph(nodes, params, domain_id=domain_id) as graph:
         playback = graph.nodes['bp_playback']
         last = [0.0]
 
