@@ -26,9 +26,13 @@ from pathlib import Path
 import numpy as np
 
 import bcg_msgs_py as bm
+from bcg_msgs_py.spans import read_flagged_spans
 from bcg_nodes.core.analysis import BeatRecord, StampedBeat, StreamAnalysis
+from bcg_nodes.core.continuity import SampleChunk
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
+from bcg_nodes.core.plausibility import possible_runs
 from bcg_nodes.core.spans import FlaggedSpan
+from bcg_nodes.core.stages import AortaStage, BodyStage
 from bcg_nodes.topics import (
     BEATS,
     FORCE,
@@ -187,7 +191,12 @@ def bag_features(
 
     With a limb-BCG (and force) stream in the bag, those are analysed as recorded; with
     pressure only, the model is run on each contiguous pressure segment first. Streams are
-    aligned by sample index.
+    aligned by sample index. The spans flagged at import (the bag's ``metadata.yaml``,
+    :func:`bcg_msgs_py.spans.read_flagged_spans`) make the beats they touch invalid, their
+    reason named, as in the graph (the playback publishes them); they are in ``spans`` with
+    the analysis' own. Pressure-only bags go through the graph's stages
+    (:class:`~bcg_nodes.core.stages.AortaStage`, :class:`~bcg_nodes.core.stages.BodyStage`),
+    so non-finite and physically impossible samples are the graph's counted gaps.
     """
     pressure = bm.read_stream(path, bm.PRESSURE_CHUNK, _ns(namespace, PRESSURE))
     topics = {t.topic for t in bm.bag_info(path).topics}
@@ -201,6 +210,8 @@ def bag_features(
         )
     fs = rates.pop()
     analysis = StreamAnalysis(keep_spans=True)  # what the wave_analysis node runs
+    flagged = read_flagged_spans(path) if not namespace else []  # the import's (one record)
+    analysis.add_spans(flagged)
     beats: list[StampedBeat] = []
     sims: list[Simulation] = []
     if recorded:
@@ -212,27 +223,35 @@ def bag_features(
                 beats += analysis.add(stream, seg.first_sample_index, fs, seg.start_ns, seg.signals)
         for seg in pressure.segments:
             beats += analysis.add('pressure', seg.first_sample_index, fs, seg.start_ns, seg.signals)
-    else:
+    else:  # the graph's stages: impossible / non-finite samples are the same counted gaps
+        aorta, body = AortaStage(params.aorta), BodyStage(params.body)
         for seg in pressure.segments:
-            sim = run_model(
-                seg.signals['p0_inlet'],
-                seg.signals['p1_arch'],
-                seg.signals['p2_outlet'],
-                fs,
-                params,
-            )
-            sims.append(sim)
+            p = seg.signals
+            if possible_runs(p['p0_inlet'], p['p1_arch'], p['p2_outlet']) == [(0, seg.n_samples)]:
+                sims.append(run_model(p['p0_inlet'], p['p1_arch'], p['p2_outlet'], fs, params))
             i, at = seg.first_sample_index, seg.start_ns
-            limb = {
-                'scale_displacement': sim.scale_displacement,
-                'wrist_acceleration': sim.wrist_acceleration,
-            }
-            beats += analysis.add('limb', i, fs, at, limb)
-            beats += analysis.add('force', i, fs, at, {'force': sim.force})
-            beats += analysis.add('pressure', i, fs, at, {'p0_inlet': sim.p0})
+            for f in aorta.process(i, fs, at, p):
+                beats += analysis.add(
+                    'force', f.first, fs, f.stamp_ns, {'force': f.arrays['force']}
+                )
+                beats += _add_limb(
+                    analysis, body.process(f.first, fs, f.stamp_ns, f.arrays['force'])
+                )
+            beats += analysis.add('pressure', i, fs, at, {'p0_inlet': p['p0_inlet']})
+        last = pressure.segments[-1]
+        end = last.first_sample_index + last.n_samples
+        beats += _add_limb(analysis, body.process(end, fs, 0, np.empty(0)))
     records = [b.record for b in beats + analysis.finish()]
     start = pressure.segments[0]
     start_ns = start.start_ns - round(start.first_sample_index / fs * 1e9)
-    return BagFeatures(
-        namespace, fs, records, analysis.spans, not recorded, pressure, sims, start_ns
-    )
+    spans = sorted([*flagged, *analysis.spans], key=lambda f: (f.start, f.stop, f.reason))
+    return BagFeatures(namespace, fs, records, spans, not recorded, pressure, sims, start_ns)
+
+
+def _add_limb(analysis: StreamAnalysis, chunks: list[SampleChunk]) -> list[StampedBeat]:
+    """The body stage's limb chunks (an end marker left out) into the analysis."""
+    beats: list[StampedBeat] = []
+    for c in chunks:
+        if c.n:
+            beats += analysis.add('limb', c.first, c.rate, c.stamp_ns, c.arrays)
+    return beats

@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 import bcg_msgs_py as bm
+from bcg_msgs_py.spans import FLAGGED_SPANS_KEY, spans_to_json
 from bcg_nodes.cli.common import EXIT_OK, Subparsers, command, out_options
-from bcg_nodes.runtime import to_json
 from bcg_nodes.topics import PRESSURE
 
 __all__ = ['register']
@@ -107,21 +107,7 @@ def _import(args: argparse.Namespace) -> int:
         writer.set_custom_data('limb_bcg.measured', ','.join(rec.measured))
         writer.set_custom_data('limb_bcg.estimated', ','.join(rec.estimated))
         writer.set_custom_data('limb_bcg.estimation_method', rec.method)
-        writer.set_custom_data(
-            'limb_bcg.flagged_spans',
-            to_json(
-                [
-                    {
-                        'start': f.start,
-                        'stop': f.stop,
-                        'reason': f.reason,
-                        'channel': f.channel,
-                        'detail': f.detail,
-                    }
-                    for f in rec.flags
-                ]
-            ),
-        )
+        writer.set_custom_data(FLAGGED_SPANS_KEY, spans_to_json(rec.flags))
     site_hint = (
         ' (the default: give --site for a peripheral record)'
         if args.site == 'aortic_root' and len(rec.measured) == 1

@@ -19,6 +19,11 @@ a decaying free response (the slowest mode, 2.35 Hz with damping 0.12, decays as
 3.6 % on amplitudes in the first second, 0.03 % after 3 s). Beats that start within
 ``settle_s`` (3 s) after such a point are emitted with ``valid = False``, the reason naming
 it. (A stream's very start is the same, but the beat detector learns for its first 3 s.)
+
+Flagged spans of the record: spans found before the streams (the import's, stored in the
+bag, :func:`bcg_msgs_py.spans.read_flagged_spans`; published by the playback on
+``/bp/flagged_spans``) are given with :meth:`StreamAnalysis.add_spans`; a beat that touches
+one is emitted with ``valid = False``, the span's reason named.
 """
 
 from __future__ import annotations
@@ -195,6 +200,7 @@ class WaveAnalyzer:
         self._beats_seen = 0  # beats numbered so far (over gaps too)
         self._number_offset = 0  # added to the segmenter's numbers
         self.spans: list[FlaggedSpan] = []  # flagged spans so far (stream indices)
+        self._flags: list[FlaggedSpan] = []  # the record's spans (add_spans), by start
 
     @property
     def latency_s(self) -> float:
@@ -226,6 +232,11 @@ class WaveAnalyzer:
             self._p_origin = verdict.first
         self._take(*self._segmenter.process(p0[verdict.new]))  # repeated samples dropped
         return self._emit()
+
+    def add_spans(self, spans: list[FlaggedSpan]) -> None:
+        """Flagged spans of the record (stream indices): the beats touching one are invalid,
+        its reason named. Beats already emitted are not changed."""
+        self._flags = sorted({*self._flags, *spans}, key=lambda f: (f.start, f.stop, f.reason))
 
     def restart_signal(self, stream: str) -> None:
         """Forget the buffered samples of one BCG stream ('limb' or 'force') whose publisher
@@ -290,6 +301,8 @@ class WaveAnalyzer:
         keep -= self._margin
         for buf in self._buffers.values():
             buf.trim(keep)
+        if self._flags and self._flags[0].stop <= keep:
+            self._flags = [f for f in self._flags if f.stop > keep]
         return out
 
     def _analyse(self, beat: Beat, lo: int, hi: int) -> BeatRecord:
@@ -308,6 +321,11 @@ class WaveAnalyzer:
                 f'limb BCG settling after {where} (the body filter restarts at '
                 f'rest; {self._settle_n / self.sample_rate:g} s)'
             )
+        reasons += [
+            f'{f.reason} at samples {f.start}-{f.stop} (flagged in the record)'
+            for f in self._flags
+            if f.start < hi and f.stop > lo
+        ]
         results = {}
         for field, stream in _SOURCES.items():
             buf = self._buffers[stream]
@@ -444,6 +462,7 @@ class StreamAnalysis:
         self._ended: set[str] = set()
         self._batch_s = batch_s
         self._batch_n = self._hold_n = 1  # samples, at the analyzer's rate
+        self._flags: list[FlaggedSpan] = []  # the record's spans (add_spans)
 
     @property
     def batch_s(self) -> float:
@@ -455,6 +474,17 @@ class StreamAnalysis:
         self._batch_s = value
         if self._analyzer is not None:
             self._set_batch(self._analyzer.sample_rate)
+
+    def add_spans(self, spans: list[FlaggedSpan]) -> None:
+        """Flagged spans of the record (pressure-stream sample indices; e.g. the import's):
+        every beat touching one is invalid with its reason (:meth:`WaveAnalyzer.add_spans`).
+        Give them before the beats they touch are complete (before the stream, for a bag);
+        counted as ``record_spans``."""
+        spans = list(spans)
+        self.counts['record_spans'] += len(spans)
+        self._flags += spans
+        if self._analyzer is not None:
+            self._analyzer.add_spans(spans)
 
     def _set_batch(self, fs: float) -> None:
         self._batch_n = max(1, round(self._batch_s * fs))
@@ -491,6 +521,7 @@ class StreamAnalysis:
             if self._analyzer is not None:
                 out += self._stamp(self._analyzer.flush(), base)
             self._analyzer = WaveAnalyzer(sample_rate, **self._options)  # type: ignore[arg-type]
+            self._analyzer.add_spans(self._flags)
             self._set_batch(sample_rate)
         if stream == 'pressure' and event in (Event.START, Event.RESTART):
             tb = self._inputs['pressure'].time_base

@@ -34,6 +34,9 @@ Flagged spans (`FlaggedSpan`) -- the record imports, the span says what is wrong
   ends);
 * ``nan_gap`` -- a longer run: bridged the same way so the arrays stay finite (a NaN would
   poison every filter downstream), but not usable;
+* ``impossible_pressure`` -- samples outside the physically possible range
+  (`bcg_nodes.core.plausibility`, -50 to 500 mmHg): treated as missing (filled and flagged
+  as above too), so no filter carries them on whatever their magnitude;
 * ``implausible_low`` / ``implausible_high`` -- below / above ``rules.plausible_mmhg``
   (the real record's 0 mmHg flush and 270 mmHg saturation);
 * ``no_pulsatility`` -- peak-to-peak below ``rules.min_pulse_mmhg`` over a whole
@@ -75,6 +78,7 @@ from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.errors import InputError
+from bcg_nodes.core.plausibility import IMPOSSIBLE_PRESSURE, PRESSURE_RANGE_PA, possible
 from bcg_nodes.core.propagation import PressurePropagator, central_from_peripheral
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import (
@@ -316,6 +320,29 @@ def fill_missing(
     return p, flags
 
 
+def _drop_impossible(p: np.ndarray, channel: str) -> tuple[np.ndarray, list[FlaggedSpan]]:
+    """Physically impossible samples (Pa; finite, outside `PRESSURE_RANGE_PA`) made missing,
+    so that `fill_missing` fills them and no filter (the tree's propagation) sees them; each
+    run flagged ``impossible_pressure``."""
+    bad = np.isfinite(p) & ~possible(p)
+    if not bad.any():
+        return p, []
+    lo, hi = (pa_to_mmhg(v) for v in PRESSURE_RANGE_PA)
+    flags = [
+        FlaggedSpan(
+            a,
+            b,
+            IMPOSSIBLE_PRESSURE,
+            channel,
+            f'{channel} {b - a} samples outside the physically possible {lo:g} to {hi:g} mmHg '
+            f'(from {pa_to_mmhg(p[a:b].min()):.3g} to {pa_to_mmhg(p[a:b].max()):.3g} mmHg): '
+            'treated as missing',
+        )
+        for a, b in _runs(bad)
+    ]
+    return np.where(bad, np.nan, p), flags
+
+
 def _close(mask: np.ndarray, gap: int) -> np.ndarray:
     """Join runs of True separated by fewer than `gap` False samples."""
     if gap <= 0 or not mask.any():
@@ -449,41 +476,21 @@ def from_arrays(
     -------
     BPRecord
     """
-    if site not in MEASUREMENT_SITES:
-        raise BPImportError(
-            f'unknown measurement site {site!r}; use one of {", ".join(MEASUREMENT_SITES)}'
-        )
-    if len(pressures) == 3 and site != 'aortic_root':
-        raise BPImportError(
-            'three pressures are the aortic P0, P1, P2: a measurement site '
-            'applies to one-site records only'
-        )
-    if len(pressures) not in (1, 3):
-        raise BPImportError(f'give one pressure (P0) or three (P0, P1, P2), got {len(pressures)}')
-    try:
-        unit = pressure_unit(unit)
-    except UnknownUnitError as e:
-        raise BPImportError(str(e)) from None
+    unit = _check_setup(len(pressures), fs, unit, site)
     arrays = [np.asarray(p, dtype=float) for p in pressures]
     if any(a.ndim != 1 for a in arrays) or len({a.size for a in arrays}) != 1:
         raise BPImportError(
             f'pressures must be 1-D of one length, got shapes {[a.shape for a in arrays]}'
         )
-    if not (np.isfinite(fs) and fs >= MIN_FS):
-        raise BPImportError(f'sample rate {fs:g} Hz is too low: the minimum is {MIN_FS:g} Hz')
     n = arrays[0].size
-    if n / fs < MIN_DURATION:
-        raise BPImportError(
-            f'{source}: record too short: {n / fs:.3f} s ({n} samples at '
-            f'{fs:g} Hz); the minimum is {MIN_DURATION:g} s'
-        )
+    _check_duration(n, fs, source)
     sites = SITES[: len(arrays)]
     filled, flags = {}, []
     for name, a in zip(sites, arrays):
-        filled[name], missing = fill_missing(
-            to_pa(a, unit), fs, max_fill=rules.max_fill, channel=name
-        )
-        flags += missing + detect_artefacts(filled[name], fs, rules=rules, channel=name)
+        pa, impossible = _drop_impossible(to_pa(a, unit), name)
+        filled[name], missing = fill_missing(pa, fs, max_fill=rules.max_fill, channel=name)
+        flags += impossible + missing
+        flags += detect_artefacts(filled[name], fs, rules=rules, channel=name)
     if len(arrays) == 3:
         return BPRecord(
             fs=float(fs),
@@ -496,23 +503,97 @@ def from_arrays(
             measured=sites,
         )
     tree = ArterialTree(arteries)
-    d2 = tree.site_transit('iliac_bifurcation')
-    lag = int(math.ceil(d2 * fs))
-    before = after = 0
-    method = ''
     p0 = filled['p0']
     if site != 'aortic_root':
+        p0 = central_from_peripheral(p0, fs, site, tree)
+    propagator = PressurePropagator(fs, tree)
+    p1, p2 = propagator.process(p0)
+    method, measured, source = _one_site_text(site, tree, source)
+    return BPRecord(
+        fs=float(fs),
+        p0=p0,
+        p1=p1,
+        p2=p2,
+        start_time=float(start_time),
+        source=source,
+        flags=_one_site_flags(flags, n, fs, site, propagator),
+        measured=measured,
+        site=site,
+        arteries=arteries,
+        method=method,
+    )
+
+
+def _check_setup(n_channels: int, fs: float, unit: str, site: str) -> str:
+    """The checks of `from_arrays` that need no samples; returns the canonical unit."""
+    if site not in MEASUREMENT_SITES:
+        raise BPImportError(
+            f'unknown measurement site {site!r}; use one of {", ".join(MEASUREMENT_SITES)}'
+        )
+    if n_channels == 3 and site != 'aortic_root':
+        raise BPImportError(
+            'three pressures are the aortic P0, P1, P2: a measurement site '
+            'applies to one-site records only'
+        )
+    if n_channels not in (1, 3):
+        raise BPImportError(f'give one pressure (P0) or three (P0, P1, P2), got {n_channels}')
+    try:
+        unit = pressure_unit(unit)
+    except UnknownUnitError as e:
+        raise BPImportError(str(e)) from None
+    if not (np.isfinite(fs) and fs >= MIN_FS):
+        raise BPImportError(f'sample rate {fs:g} Hz is too low: the minimum is {MIN_FS:g} Hz')
+    return unit
+
+
+def _check_duration(n: int, fs: float, source: str) -> None:
+    if n / fs < MIN_DURATION:
+        raise BPImportError(
+            f'{source}: record too short: {n / fs:.3f} s ({n} samples at '
+            f'{fs:g} Hz); the minimum is {MIN_DURATION:g} s'
+        )
+
+
+def _one_site_text(site: str, tree: ArterialTree, source: str) -> tuple[str, tuple[str, ...], str]:
+    """(method, measured, source) of a one-site record measured at `site`."""
+    method = ''
+    if site != 'aortic_root':
         transit = tree.site_transit(site)
-        spread = int(math.ceil((transit + 0.25) * fs))
-        before = after = spread
-        p0 = central_from_peripheral(filled['p0'], fs, site, tree)
-        edge = min(n, int(math.ceil(max(1.0, 3 * transit) * fs)))
-        flags = [dataclasses.replace(f, channel='p0') for f in flags]
         method = (
             f'P0 estimated from the {ARTERIAL_SITES[site].description} pressure by the '
             f"inverse of the tree's root -> {site} transfer function (transit "
             f'{transit * 1e3:.0f} ms), band-limited to 10-15 Hz; '
         )
+    d2 = tree.site_transit('iliac_bifurcation')
+    pwv = tree.aortic_pwv
+    method += (
+        f'P1, P2 propagated from P0 through the arterial tree (PWDB baseline, aortic '
+        f'PWV {pwv:.1f} m/s, wave-front delays {tree.site_transit("arch") * 1e3:.1f} / '
+        f'{d2 * 1e3:.1f} ms to the arch / iliac bifurcation)'
+    )
+    measured = ('p0',) if site == 'aortic_root' else ()
+    source += (
+        f'; measured at the {ARTERIAL_SITES[site].description}; '
+        f'{"P0 measured; " if measured else ""}{method}'
+    )
+    return method, measured, source
+
+
+def _one_site_flags(
+    flags: list[FlaggedSpan], n: int, fs: float, site: str, propagator: PressurePropagator
+) -> tuple[FlaggedSpan, ...]:
+    """The flags of a one-site record of `n` samples: those of the measured pressure
+    extended for the derived ones, the central estimate's edges, the propagation warm-up."""
+    tree = propagator.tree
+    d2 = tree.site_transit('iliac_bifurcation')
+    lag = int(math.ceil(d2 * fs))
+    before = after = 0
+    if site != 'aortic_root':
+        transit = tree.site_transit(site)
+        spread = int(math.ceil((transit + 0.25) * fs))
+        before = after = spread
+        edge = min(n, int(math.ceil(max(1.0, 3 * transit) * fs)))
+        flags = [dataclasses.replace(f, channel='p0') for f in flags]
         flags += [
             FlaggedSpan(
                 0,
@@ -531,8 +612,6 @@ def from_arrays(
                 'record (mirrored there)',
             ),
         ]
-    propagator = PressurePropagator(fs, tree)
-    p1, p2 = propagator.process(p0)
     warm = max(lag, propagator.settling_samples(0.01))
     flags = [
         FlaggedSpan(
@@ -557,30 +636,7 @@ def from_arrays(
             "at P0's first value",
         )
     )
-    pwv = tree.aortic_pwv
-    method += (
-        f'P1, P2 propagated from P0 through the arterial tree (PWDB baseline, aortic '
-        f'PWV {pwv:.1f} m/s, wave-front delays {tree.site_transit("arch") * 1e3:.1f} / '
-        f'{d2 * 1e3:.1f} ms to the arch / iliac bifurcation)'
-    )
-    measured = ('p0',) if site == 'aortic_root' else ()
-    source += (
-        f'; measured at the {ARTERIAL_SITES[site].description}; '
-        f'{"P0 measured; " if measured else ""}{method}'
-    )
-    return BPRecord(
-        fs=float(fs),
-        p0=p0,
-        p1=p1,
-        p2=p2,
-        start_time=float(start_time),
-        source=source,
-        flags=tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason))),
-        measured=measured,
-        site=site,
-        arteries=arteries,
-        method=method,
-    )
+    return tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason)))
 
 
 # --- CSV --------------------------------------------------------------------------------------

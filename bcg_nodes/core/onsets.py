@@ -15,7 +15,9 @@ blood pressure pulses", Computers in Cardiology 30:259-262), the detector behind
    from a local least-squares (Savitzky-Golay) fit, so noise does not move the foot, and the
    result has sub-sample resolution.
 
-Artefacts are flagged, not counted as beats: non-finite samples, pressure outside a
+Artefacts are flagged, not counted as beats: non-finite samples, physically impossible
+ones (:mod:`bcg_nodes.core.plausibility`; held out of the filter state like non-finite
+samples, so no magnitude reaches the beats after them), pressure outside a
 physiological range (default 20-300 mmHg), flat lines (flush, saturation, a disconnected
 transducer) and pulses far smaller than recent beats. A beat whose search window touches a
 flagged span is not reported; the span is.
@@ -38,6 +40,7 @@ from scipy import signal
 from bcg_nodes.core.checks import positive_fields
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.kernels import sosfilt
+from bcg_nodes.core.plausibility import possible
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import PA_PER_MMHG as MMHG
 
@@ -130,7 +133,12 @@ class Onset:
     pulse_pa: float
 
 
-_REASONS = {1: 'non-finite samples', 2: 'pressure outside the physiological range', 3: 'flat line'}
+_REASONS = {
+    1: 'non-finite samples',
+    2: 'pressure outside the physiological range',
+    3: 'flat line',
+    4: 'physically impossible pressure (outside -50 to 500 mmHg)',
+}
 
 
 class OnsetDetector:
@@ -226,13 +234,15 @@ class OnsetDetector:
         clean = lo >= cfg.min_pa and hi <= cfg.max_pa  # all finite and in range (NaN: no)
         if clean:
             reason = np.zeros(x.size, np.int8)
-        else:
+        else:  # non-finite and impossible samples become NaN: held, never filtered
             finite = np.isfinite(x)
-            x = np.where(finite, x, np.nan)
+            ok = possible(x)
             reason = np.zeros(x.size, np.int8)
             with np.errstate(invalid='ignore'):
                 reason[(x < cfg.min_pa) | (x > cfg.max_pa)] = 2
+            reason[finite & ~ok] = 4
             reason[~finite] = 1
+            x = np.where(ok, x, np.nan)
         # flat lines: a run of flat_s whose range stays below flat_tolerance_pa (a flush,
         # saturation, a stuck transducer); windows reach back into the buffer, and a flat
         # window is marked whole (never behind the look-ahead: flat_s < latency_s)

@@ -23,6 +23,7 @@ import numpy as np
 from bcg_nodes.core.aorta import AortaParams, ascending_component, descending_component
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.continuity import Event, SampleChunk, StreamTracker, TimeBase
+from bcg_nodes.core.plausibility import FORCE_LIMIT_N, possible_runs
 from bcg_nodes.core.streaming import StreamingBodyFilter, StreamOutput
 
 __all__ = ['AortaStage', 'BodyStage', 'finite_runs']
@@ -33,11 +34,7 @@ Report = Callable[[str], None]
 
 def finite_runs(*signals: np.ndarray) -> list[tuple[int, int]]:
     """``[start, end)`` of the runs of samples finite in every signal (equal shapes (n,))."""
-    if math.isfinite(sum(float(s.sum()) for s in signals)):  # the usual case, one pass
-        return [(0, len(signals[0]))] if len(signals[0]) else []
-    good = np.logical_and.reduce([np.isfinite(s) for s in signals])
-    edges = np.flatnonzero(np.diff(np.r_[0, good.astype(np.int8), 0]))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+    return possible_runs(*signals, low=-math.inf, high=math.inf)
 
 
 class AortaStage:
@@ -45,9 +42,12 @@ class AortaStage:
 
     Each output chunk has ``force`` and its ``ascending`` and ``descending`` components
     (eq. 1) and keeps the input's rate, indices and time base. Repeated samples are dropped
-    (continuity counted as ``pressure_*``). Non-finite pressure samples are not passed on:
-    the chunk is split around them and they are skipped (a gap in the force stream's
-    indices, counted as ``skipped_samples``, reported), so no NaN reaches the body filter.
+    (continuity counted as ``pressure_*``). Non-finite pressure samples, and physically
+    impossible ones (outside :data:`~bcg_nodes.core.plausibility.PRESSURE_RANGE_PA`,
+    whatever their magnitude), are not passed on: the chunk is split around them and they
+    are skipped (a gap in the force stream's indices, counted as ``skipped_samples``, the
+    impossible ones also as ``impossible_samples``, reported), so neither NaN nor an
+    impossible force reaches the body filter.
     The end-of-stream marker is passed on. ``force_samples`` counts the force samples.
 
     Parameters
@@ -84,12 +84,16 @@ class AortaStage:
             return [SampleChunk(first, stamp_ns, rate, dict.fromkeys(_FORCES, empty))]
         p = verdict.part(arrays)
         p0, p1, p2 = p['p0_inlet'], p['p1_arch'], p['p2_outlet']
-        runs = finite_runs(p0, p1, p2)
+        runs = possible_runs(p0, p1, p2)
         skipped = len(p0) - sum(hi - lo for lo, hi in runs)
         if skipped:
             self.counts['skipped_samples'] += skipped
+            finite = np.isfinite(p0) & np.isfinite(p1) & np.isfinite(p2)
+            impossible = int(np.count_nonzero(finite)) - (len(p0) - skipped)
+            self.counts['impossible_samples'] += impossible
             if self._report is not None:
-                self._report('non-finite pressure samples skipped (gaps in the force stream)')
+                what = 'non-finite or physically impossible' if impossible else 'non-finite'
+                self._report(f'{what} pressure samples skipped (gaps in the force stream)')
         time_base = self._input.time_base
         out = []
         for lo, hi in runs:
@@ -129,8 +133,11 @@ class BodyStage:
       first, stamped on the old time base;
     * REPEAT: dropped; END: the filter is flushed and the marker passed on.
 
-    A chunk with non-finite force is rejected (counted as ``rejected_chunks``, reported)
-    and the filter keeps running. ``limb_samples`` counts the output samples.
+    A chunk with non-finite force, or force beyond
+    :data:`~bcg_nodes.core.plausibility.FORCE_LIMIT_N` (physically impossible), is rejected
+    (counted as ``rejected_chunks``, reported): the filter is flushed and starts again at
+    rest after it, so the rejected samples are a gap in the limb stream's indices.
+    ``limb_samples`` counts the output samples.
 
     Parameters
     ----------
@@ -188,12 +195,22 @@ class BodyStage:
             self._next_out = verdict.first
         elif event is Event.RATE_CHANGE:
             out += self._chunks(self._filter.set_sample_rate(rate), before)
+        new = force[verdict.new]
         try:
-            limb = self._filter.process(force[verdict.new])
-        except ValueError as exc:  # non-finite force: say so, keep running
+            if new.size and possible_runs(new, low=-FORCE_LIMIT_N, high=FORCE_LIMIT_N) != [
+                (0, new.size)
+            ]:
+                raise ValueError(
+                    f'force must be finite and within +-{FORCE_LIMIT_N:g} N (physically possible)'
+                )
+            limb = self._filter.process(new)
+        except ValueError as exc:  # non-finite or impossible force: say so, keep running
             self.counts['rejected_chunks'] += 1
             if self._report is not None:
                 self._report(f'chunk at {verdict.first} rejected: {exc}')
+            # what the filter holds goes out; it starts again at rest after the chunk
+            out += self._chunks(self._filter.flush(), self._input.time_base)
+            self._filter = None
             return out
         return out + self._chunks(limb, self._input.time_base)
 
