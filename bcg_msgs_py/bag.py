@@ -17,7 +17,6 @@ a bag the normal reader refuses; the recorder node (not this module) deals with 
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +25,9 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
 
+from bcg_msgs_py.errors import BagError
+from bcg_msgs_py.output import StagedOutput
 from bcg_msgs_py.typestore import typestore
-from bcg_nodes.core.errors import InputError
 
 __all__ = [
     'BagError',
@@ -35,14 +35,14 @@ __all__ = [
     'BagMessage',
     'BagWriter',
     'TopicInfo',
+    'COMPLETE_KEY',
+    'INCOMPLETE_REASON_KEY',
     'bag_info',
+    'incomplete_marker',
+    'incomplete_reason',
     'read_messages',
     'read_raw',
 ]
-
-
-class BagError(InputError):
-    """A bag could not be opened, read or written; the message says why and what to do."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,8 @@ class BagInfo:
     message_count : int
     start_ns, end_ns : int
         First and last log time, integer nanoseconds (0 for an empty bag).
+    incomplete : str
+        Empty for a whole bag, else why it is not (see below).
     """
 
     path: Path
@@ -94,6 +96,9 @@ class BagInfo:
     message_count: int
     start_ns: int
     end_ns: int
+    incomplete: str = ''
+    """Why the bag holds only part of its record (its writer was interrupted or stopped
+    early: the ``limb_bcg.complete`` marker, :func:`incomplete_reason`); empty if whole."""
 
     @property
     def duration_s(self) -> float:
@@ -112,30 +117,39 @@ class BagWriter:
     path : str or Path
         The bag directory to create. It must not exist unless ``overwrite`` is true.
     overwrite : bool
-        Replace an existing bag directory at ``path``.
+        Replace an existing bag directory at ``path`` (only a bag: see
+        :mod:`bcg_msgs_py.output`, the rule every writer follows).
+    inputs : iterable of str or Path
+        What the bag is made from: ``path`` must not be, hold or be inside any of them.
+
+    The bag is written at a hidden sibling of ``path`` and put in place by :meth:`close`;
+    :meth:`abort` (or an exception inside a ``with`` block) discards it and leaves ``path``
+    as it was.
 
     Messages are given as rosbags dataclasses (serialized here) or as CDR ``bytes`` already
     serialized (e.g. from a raw rclpy subscription), in non-decreasing or any log-time order.
     """
 
-    def __init__(self, path: str | Path, *, overwrite: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        overwrite: bool = False,
+        inputs: Iterable[str | Path] = (),
+    ) -> None:
         self.path = Path(path)
-        if self.path.exists():
-            if not overwrite:
-                raise BagError(
-                    f'{self.path} already exists; choose another path or pass '
-                    'overwrite=True (--overwrite) to replace it'
-                )
-            if not (self.path / 'metadata.yaml').is_file() and any(self.path.iterdir()):
-                raise BagError(f'{self.path} exists and is not a bag; refusing to replace it')
-            shutil.rmtree(self.path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stage = StagedOutput(self.path, overwrite=overwrite, inputs=inputs)
         self._store = typestore()
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = Writer(self._stage.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._writer.open()
+        try:
+            self._writer.open()
+        except BaseException:
+            self._stage.abort()
+            raise
         self._connections: dict[str, Any] = {}
         self._types: dict[str, str] = {}
+        self.closed = False
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """Declare a topic and its type (``'pkg/msg/Name'``) before writing to it."""
@@ -177,14 +191,94 @@ class BagWriter:
         self._writer.set_custom_data(key, value)
 
     def close(self) -> None:
-        """Write the MCAP summary and ``metadata.yaml``; the bag is complete after this."""
-        self._writer.close()
+        """Write the MCAP summary and ``metadata.yaml`` and put the bag in place (replacing
+        the old one); the bag is complete after this. If that fails the bag is discarded."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._writer.close()
+            self._stage.commit()
+        except BaseException:
+            self._stage.abort()
+            raise
+
+    def abort(self) -> None:
+        """Discard the unfinished bag: nothing is left at :attr:`path` but the old bag, if any."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._writer.close()
+        except Exception:  # the bag is being discarded: a failure to close it changes nothing
+            pass
+        finally:
+            self._stage.abort()
 
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:  # an error or an interrupt inside the block: no partial bag that looks whole
+            self.abort()
+
+
+COMPLETE_KEY = 'limb_bcg.complete'
+"""``custom_data`` key marking a bag that holds only part of its record: ``'false'``."""
+INCOMPLETE_REASON_KEY = 'limb_bcg.incomplete_reason'
+"""``custom_data`` key saying why a bag marked incomplete is (one line)."""
+
+
+def incomplete_marker(reason: str) -> dict[str, str]:
+    """The ``custom_data`` entries that mark a bag as holding part of its record only."""
+    return {COMPLETE_KEY: 'false', INCOMPLETE_REASON_KEY: ' '.join(reason.split())}
+
+
+def incomplete_reason(path: str | Path) -> str:
+    """Why the bag at ``path`` is marked incomplete, or ``''`` when it is whole (unmarked
+    bags, e.g. foreign ones, are taken as whole)."""
+    reader = _open(path)
+    try:
+        return _incomplete(path, reader)
+    finally:
+        reader.close()
+
+
+def _incomplete(path: str | Path, reader: AnyReader) -> str:
+    custom = getattr(reader.readers[0].storage.metadata, 'custom', None) or {}
+    if not custom and Path(path).is_file():  # a bare .mcap: its rosbag2 metadata record
+        custom = _mcap_custom_data(Path(path))
+    if str(custom.get(COMPLETE_KEY, 'true')).lower() != 'false':
+        return ''
+    return str(custom.get(INCOMPLETE_REASON_KEY) or 'its writer did not finish it')
+
+
+def _mcap_custom_data(path: Path) -> dict[str, str]:
+    from mcap.reader import make_reader
+    from ruamel.yaml import YAML
+
+    try:
+        with path.open('rb') as f:
+            for record in make_reader(f).iter_metadata():
+                if record.name == 'rosbag2':
+                    info = YAML(typ='safe').load(record.metadata['serialized_metadata'])
+                    return dict(info.get('custom_data') or {})
+    except Exception:  # no readable metadata record: nothing marked
+        pass
+    return {}
+
+
+class _Rosbag2Path(type(Path())):  # type: ignore[misc]
+    """A bag directory's path whose name may end in ``.bag``: rosbags' AnyReader takes any
+    path ending in ``.bag`` for a ROS 1 bag file, so a rosbag2 directory named ``x.bag``
+    would not open; this path reports no suffix for the ``.bag`` of a directory."""
+
+    @property
+    def suffix(self) -> str:
+        real = super().suffix
+        return '' if real == '.bag' and self.is_dir() else real
 
 
 def _open(path: str | Path) -> AnyReader:
@@ -201,7 +295,7 @@ def _open(path: str | Path) -> AnyReader:
                 f'{path} is not an MCAP file (it starts with {magic[:8]!r}); '
                 'give a rosbag2 bag directory or an .mcap file'
             )
-    reader = AnyReader([path], default_typestore=typestore())
+    reader = AnyReader([_Rosbag2Path(path)], default_typestore=typestore())
     try:
         reader.open()
     except Exception as exc:  # rosbags raises several error types for unreadable input
@@ -264,7 +358,7 @@ def bag_info(path: str | Path) -> BagInfo:
         start, end = (
             (reader.start_time, reader.end_time - 1) if total else (0, 0)
         )  # end_time is exclusive
-        return BagInfo(Path(path), topics, total, start, end)
+        return BagInfo(Path(path), topics, total, start, end, _incomplete(path, reader))
     finally:
         reader.close()
 

@@ -61,7 +61,8 @@ from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos  # rosbags' own v9 Q
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
-from bcg_msgs_py.bag import BagError
+from bcg_msgs_py.bag import BagError, incomplete_marker
+from bcg_msgs_py.output import StagedOutput, check_output
 from bcg_msgs_py.typestore import typestore
 from bcg_nodes.core.errors import ParameterError
 
@@ -204,21 +205,11 @@ def _new_mcap_writer(stream: io.BufferedWriter) -> Writer:
     return writer
 
 
-def _prepare_dir(path: Path, overwrite: bool) -> None:
-    if path.exists():
-        if not overwrite:
-            raise BagError(
-                f'{path} already exists; choose another output, or overwrite it '
-                '(recorder: -p overwrite:=true, bcg record: --overwrite)'
-            )
-        if not path.is_dir():
-            raise BagError(f'{path} exists and is not a directory; refusing to replace it')
-        if not (path / _META).is_file() and any(path.iterdir()):
-            raise BagError(
-                f'{path} exists and is not a bag (no metadata.yaml); refusing to replace it'
-            )
-        shutil.rmtree(path)
-    path.mkdir(parents=True)
+_RECORDING = incomplete_marker(
+    'it is being recorded, or its recorder was stopped before closing it (bcg bag repair '
+    'recovers what reached the disk)'
+)
+"""The marker of a bag while it is recorded (``metadata.yaml``), replaced on close."""
 
 
 class RecordingWriter:
@@ -234,7 +225,11 @@ class RecordingWriter:
     chunk_bytes : int
         A chunk is also closed when its messages reach this many bytes (> 0).
     overwrite : bool
-        Replace an existing bag directory at ``path`` (never a directory that is not a bag).
+        Replace an existing bag at ``path`` (only a bag: :mod:`bcg_msgs_py.output`, the rule
+        of every writer). A new bag is written in place, marked incomplete in its
+        ``metadata.yaml`` until :meth:`close` (a killed recorder's bag says so, and
+        ``bcg bag repair`` recovers it there); a bag that replaces an old one is written at a
+        hidden sibling and put in place by :meth:`close`, so the old one stays until then.
     fsync : bool
         ``fsync`` the file on every chunk (durable across power loss, not only process
         death). Without it a closed chunk is still handed to the OS at once.
@@ -267,11 +262,18 @@ class RecordingWriter:
         self.chunk_bytes = chunk_bytes
         self._fsync = fsync
         self._store = store if store is not None else typestore()
+        self._stage: StagedOutput | None = None
+        self._custom: dict[str, str] = dict(_RECORDING)
         try:
-            _prepare_dir(self.path, overwrite)
+            if check_output(self.path, overwrite=overwrite):
+                self._stage = StagedOutput(self.path, overwrite=overwrite)
+                self._stage.path.mkdir()
+            else:
+                self.path.mkdir(parents=True, exist_ok=True)  # new, or an empty directory
         except OSError as exc:
             raise BagError(f'cannot create bag directory {self.path}: {exc.strerror}') from exc
-        self.mcap_path = self.path / f'{self.path.name}.mcap'
+        self._dir = self._stage.path if self._stage is not None else self.path
+        self.mcap_path = self._dir / f'{self.path.name}.mcap'
         self._file = self.mcap_path.open('xb')
         self._writer = _new_mcap_writer(self._file)
         self._schemas: dict[str, int] = {}
@@ -301,6 +303,11 @@ class RecordingWriter:
         if not isinstance(value, (int, float)) or not value > 0 or value == float('inf'):
             raise ParameterError(f'flush_interval_s must be a finite number > 0 (s), got {value!r}')
         self._flush_interval_s = float(value)
+
+    @property
+    def replaces_old(self) -> bool:
+        """Whether this bag is to replace an old one (written aside until :meth:`close`)."""
+        return self._stage is not None
 
     @property
     def topics(self) -> dict[str, str]:
@@ -407,19 +414,43 @@ class RecordingWriter:
         self._pending_bytes = 0
         self._pending_since = None
 
+    def mark_incomplete(self, reason: str) -> None:
+        """Say in the bag that it holds part of its record only (e.g. the run that fed it was
+        stopped early): :meth:`close` then writes ``limb_bcg.complete: false`` and ``reason``
+        (one line), which every reader reports. A bag that was to replace an old one is
+        discarded instead, and the old one kept (an old bag is replaced by a whole one only)."""
+        self._custom = incomplete_marker(reason)
+
     def close(self) -> None:
         """Write the last chunk, the MCAP summary and footer, and the final metadata.yaml.
 
-        The bag is complete after this. Closing twice does nothing.
+        The bag is complete after this (unless :meth:`mark_incomplete`). Closing twice does
+        nothing. If it fails (e.g. the disk is full), a bag that was to replace an old one is
+        discarded and the old one kept; a new one stays marked incomplete.
         """
         if self.closed:
             return
-        self.flush()
-        _finish_mcap(self._writer, self._info())
-        self._sync()
-        self._file.close()
-        self.closed = True
-        self._write_metadata()
+        if self._custom == _RECORDING:
+            self._custom = {}
+        try:
+            self.flush()
+            _finish_mcap(self._writer, self._info())
+            self._sync()
+            self._file.close()
+            self.closed = True
+            self._write_metadata()
+        except BaseException:
+            self.closed = True
+            self._file.close()
+            if self._stage is not None:
+                self._stage.abort()
+            raise
+        if self._stage is not None:
+            if self._custom:
+                self._stage.abort()  # incomplete: the old bag stays
+            else:
+                self._stage.commit()
+                self.mcap_path = self.path / self.mcap_path.name
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -440,11 +471,15 @@ class RecordingWriter:
 
     def _info(self) -> dict[str, Any]:
         return _bag_metadata(
-            self.mcap_path.name, list(self._topics.values()), self._start_ns, self._end_ns
+            self.mcap_path.name,
+            list(self._topics.values()),
+            self._start_ns,
+            self._end_ns,
+            self._custom,
         )
 
     def _write_metadata(self) -> None:
-        _write_metadata(self.path, self._info())
+        _write_metadata(self._dir, self._info())
 
 
 # -- repair -------------------------------------------------------------------------------
@@ -727,12 +762,15 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
     store = typestore()
     source, bag_dir = _locate(Path(path))
     custom = _read_custom_data(bag_dir)
+    stage = None
     if output is not None:
         out_dir = Path(output)
-        if out_dir.exists():
-            raise BagError(f'{out_dir} already exists; give --out a new directory')
-        out_dir.mkdir(parents=True)
-        target = out_dir / f'{out_dir.name}.mcap'
+        if out_dir.exists() and not out_dir.is_symlink() and out_dir.is_dir():
+            if any(out_dir.iterdir()):
+                raise BagError(f'{out_dir} already exists; give --out a new directory')
+        stage = StagedOutput(out_dir, inputs=[path])
+        stage.path.mkdir()
+        target = stage.path / f'{out_dir.name}.mcap'
         tmp = target
     else:
         out_dir = bag_dir
@@ -754,13 +792,23 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
             writer = _new_mcap_writer(f)
             scan = _scan(source, writer, store)
             topics = list(scan.topics.values())
+            if not scan.complete:  # what the writer did not finish is lost: say so in the bag
+                custom = {
+                    **(custom or {}),
+                    **incomplete_marker(
+                        f'recovered by bcg bag repair from a bag its writer did not close '
+                        f'({scan.stopped}); what it was writing after that is lost'
+                    ),
+                }
             info = _bag_metadata(target.name, topics, scan.start_ns, scan.end_ns, custom)
             _finish_mcap(writer, info)
             f.flush()
             os.fsync(f.fileno())
     except BaseException:
-        if output is None:
+        if stage is None:
             tmp.unlink(missing_ok=True)
+        else:
+            stage.abort()
         raise
     original = None
     if output is None:
@@ -771,7 +819,14 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
             shutil.copy2(source, original)
         os.replace(tmp, target)
         _fsync_dir(target.parent)
-    if out_dir is not None:
+    if stage is not None:
+        try:
+            _write_metadata(stage.path, info)
+            stage.commit()
+        except BaseException:
+            stage.abort()
+            raise
+    elif out_dir is not None:
         _write_metadata(out_dir, info)
     return RepairReport(
         source=source,
