@@ -66,7 +66,7 @@ def test_messages_import_only_themselves_and_the_core_and_no_ros_runtime() -> No
 
 
 def test_shared_runtime_modules_import_no_node_or_command() -> None:
-    for name in ('bcg_nodes.topics', 'bcg_nodes.runtime'):
+    for name in ('bcg_nodes.topics', 'bcg_nodes.runtime', 'bcg_nodes.domains'):
         assert _offences(name, ('bcg_nodes.core', 'bcg_msgs_py'), ()) == []
 
 
@@ -76,6 +76,7 @@ def test_nodes_import_no_command_bench_or_paper() -> None:
         'bcg_nodes.nodes',
         'bcg_nodes.topics',
         'bcg_nodes.runtime',
+        'bcg_nodes.domains',
         'bcg_nodes.recording',
         'bcg_nodes.monitoring',
         'bcg_msgs_py',

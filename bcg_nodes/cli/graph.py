@@ -70,7 +70,9 @@ def register(sub: Subparsers) -> None:
         passthrough=True,
     )
     p.add_argument(
-        'args', nargs=argparse.REMAINDER, help='[--json] [--ros-args -p window_s:=5.0 ...]'
+        'args',
+        nargs=argparse.REMAINDER,
+        help='[--json] [--run ID|latest | --runs | --domain N] [--ros-args -p window_s:=5.0 ...]',
     )
 
     p = command(
@@ -93,7 +95,7 @@ def register(sub: Subparsers) -> None:
 
 
 def monitor(argv: list[str]) -> int:
-    """``bcg monitor [--json] [--ros-args ...]`` (its own options)."""
+    """``bcg monitor [--json] [--run ID|latest | --runs | --domain N] [--ros-args ...]``."""
     from bcg_nodes.nodes.monitor import monitor_main
 
     return monitor_main(argv)

@@ -4,6 +4,8 @@ Run it::
 
     python -m bcg_nodes.nodes.monitor                      # table, refreshed in place
     python -m bcg_nodes.nodes.monitor --json               # one JSON line per refresh
+    bcg monitor --runs                                     # the runs with a domain of their own
+    bcg monitor --run latest                               # watch one of them (or --run 117)
     python -m bcg_nodes.nodes.monitor --ros-args -p json:=true -p window_s:=10.0 \\
         -p topics:="['/bp/aortic', '/bcg/limb', '/diagnostics']"
 
@@ -28,6 +30,11 @@ Parameters (besides the common ``qos_*``, see :mod:`bcg_nodes.nodes.common`):
 ``json`` (false)
     One JSON line per refresh on stdout instead of the table.
 
+Which graph: the monitor joins ``$ROS_DOMAIN_ID`` (a multi-process graph of ``bcg node``
+processes), ``--domain N``, or with ``--run ID`` the DDS domain a run of the in-process graph
+(``bcg replay``, a harness ``Graph``) took for itself (:mod:`bcg_nodes.domains`; the replay
+names it on stderr), and ends when that run ends.
+
 Times are on the node clock. With a bag player publishing ``/clock``, run the monitor (like the
 other nodes) with ``-p use_sim_time:=true``: the chunks carry the bag's stamps, so against
 wall time their latency would be the distance between the two epochs.
@@ -51,6 +58,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Mapping, Sequence
 from typing import Any, TextIO
 
@@ -64,15 +72,18 @@ from rclpy.subscription import Subscription
 from rclpy.utilities import remove_ros_args
 
 import bcg_msgs_py as bm
+from bcg_nodes.domains import RunInfo, holder, runs
 from bcg_nodes.monitoring import GraphMonitor, format_table, to_json_line
 from bcg_nodes.nodes.common import OK, BcgNode, Param, finite_positive
-from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.runtime import ensure_local_discovery, shutdown, to_json
 from bcg_nodes.topics import CLOCK, DIAGNOSTICS, TOPIC_TYPES, message_class
 
 __all__ = ['MonitorNode', 'main', 'monitor_main']
 
 DIAGNOSTIC_ARRAY = TOPIC_TYPES[DIAGNOSTICS]
 DISCOVERY_PERIOD_S = 0.5
+RUN_CHECK_S = 0.5
+"""With ``--run``: how often (s) the monitor checks that the run still lives."""
 """How often the graph is searched for new topics and publishers (s, steady time)."""
 
 _CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
@@ -102,11 +113,18 @@ class MonitorNode(BcgNode):
         refreshed in place with ANSI codes when the stream is a terminal, as plain text
         otherwise, or one JSON line when ``json`` is true. None (the default) prints nothing;
         :meth:`snapshot` still works.
+    publish_status : bool
+        Publish the monitor's own status on ``/diagnostics`` like every node (default). False
+        when it watches a run's own domain (``--run``): it then only listens, so nothing of it
+        reaches that run's recording.
     **kwargs
         Passed to :class:`~bcg_nodes.nodes.common.BcgNode` / :class:`rclpy.node.Node`.
     """
 
-    def __init__(self, *, output: TextIO | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self, *, output: TextIO | None = None, publish_status: bool = True, **kwargs: Any
+    ) -> None:
+        self._publish_status = publish_status
         super().__init__(
             'monitor',
             (
@@ -285,6 +303,11 @@ class MonitorNode(BcgNode):
                 clock=Clock(clock_type=ClockType.STEADY_TIME),
             )
 
+    def publish_diagnostics(self) -> None:
+        """Publish the monitor's status on /diagnostics, unless it only listens."""
+        if self._publish_status:
+            super().publish_diagnostics()
+
     def diagnostic_values(self) -> dict[str, str]:
         """The counters and the number of watched topics."""
         return {**super().diagnostic_values(), 'topics': str(len(self._subs))}
@@ -309,17 +332,54 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         '--json', action='store_true', help='one JSON line per refresh (same as -p json:=true)'
     )
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument(
+        '--run',
+        metavar='ID',
+        help="watch the run ID (its DDS domain, as bcg replay names it) or 'latest'; "
+        'the monitor ends with the run',
+    )
+    where.add_argument(
+        '--runs', action='store_true', help='list the runs with a domain of their own, and exit'
+    )
+    where.add_argument(
+        '--domain', type=int, metavar='N', help='watch DDS domain N (default: $ROS_DOMAIN_ID)'
+    )
     opts = parser.parse_args(remove_ros_args(args))
-    rclpy.init(args=args)
+    if opts.runs:
+        return _list_runs(opts.json)
+    watched = None
+    if opts.run is not None:
+        watched = _find_run(opts.run)
+        if watched is None:
+            print(
+                f'monitor: error: no live run {opts.run!r} (bcg monitor --runs lists them)',
+                file=sys.stderr,
+            )
+            return 1
+        print(
+            f'monitor: watching run {watched.domain_id} (pid {watched.pid}: {watched.command}) '
+            f'on DDS domain {watched.domain_id}',
+            file=sys.stderr,
+            flush=True,
+        )
+    domain_id = watched.domain_id if watched is not None else opts.domain
+    rclpy.init(args=args, domain_id=domain_id)
     node = None
     executor = SingleThreadedExecutor()
     try:
         node = MonitorNode(
             output=sys.stdout,
+            publish_status=watched is None,
             parameter_overrides=[Parameter('json', value=True)] if opts.json else None,
         )
         executor.add_node(node)
-        executor.spin()
+        if watched is None:
+            executor.spin()
+        else:
+            while rclpy.ok() and _still_running(watched):
+                executor.spin_once(timeout_sec=RUN_CHECK_S)
+            print(f'monitor: run {watched.domain_id} ended', file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BrokenPipeError:  # `... --json | head`
@@ -330,6 +390,33 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     finally:
         shutdown(rclpy.utilities.get_default_context(), [node], executor)
     return 0
+
+
+def _list_runs(as_json: bool) -> int:
+    """``--runs``: the live runs, one line each (or one JSON line), oldest first."""
+    found = runs()
+    if as_json:
+        print(to_json([r.to_dict() for r in found]))
+    elif not found:
+        print('no runs with a DDS domain of their own')
+    for r in [] if as_json else found:
+        started = time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(r.started))
+        print(f'run {r.domain_id:3d}  pid {r.pid:<7d} since {started}  {r.command}')
+    return 0
+
+
+def _find_run(run: str) -> RunInfo | None:
+    """The live run ``run`` names: its domain number, or ``latest`` (started last)."""
+    if run == 'latest':
+        found = runs()
+        return found[-1] if found else None
+    return holder(int(run)) if run.isdigit() else None
+
+
+def _still_running(run: RunInfo) -> bool:
+    """The run still holds its domain (the same process: a later run may reuse the id)."""
+    now = holder(run.domain_id)
+    return now is not None and (now.pid, now.started) == (run.pid, run.started)
 
 
 main = monitor_main
