@@ -19,6 +19,7 @@ __all__ = [
     'DIAGNOSTICS',
     'FORCE',
     'FORCE_ASCENDING',
+    'FLAGGED_SPANS',
     'FORCE_DESCENDING',
     'GRAPH_TOPICS',
     'LIMB',
@@ -44,6 +45,9 @@ DIAGNOSTICS = '/diagnostics'
 """Every node's health (``diagnostic_msgs/msg/DiagnosticArray``)."""
 CLOCK = '/clock'
 """Simulated time of a replay (``rosgraph_msgs/msg/Clock``)."""
+FLAGGED_SPANS = '/bp/flagged_spans'
+"""The played record's flagged spans (the import's) as JSON (``std_msgs/msg/String``,
+transient local; :mod:`bcg_msgs_py.spans`)."""
 
 TOPIC_TYPES: dict[str, str] = {
     PRESSURE: 'bcg_msgs/msg/PressureChunk',
@@ -54,6 +58,7 @@ TOPIC_TYPES: dict[str, str] = {
     BEATS: 'bcg_msgs/msg/BeatFeatures',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
+    FLAGGED_SPANS: 'std_msgs/msg/String',
 }
 """Topic (without namespace) -> ROS message type name (``package/msg/Type``)."""
 

@@ -17,6 +17,11 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
 * ``wait_for_subscribers``: start only once this many subscribers are connected (and, when one
   is in another process, ``start_settle_s`` (3 s) later, so that the graph between processes
   is connected too).
+* the bag's flagged spans (the import's, :func:`bcg_msgs_py.spans.read_flagged_spans`) are
+  published once on ``/bp/flagged_spans`` (std_msgs/String JSON, transient local, so a late
+  subscriber gets them too), before the first chunk; with ``wait_for_subscribers`` the
+  start also waits (at most ``start_settle_s``) for a subscriber of it. Spans are in the
+  bag's indices (``loop`` and ``start_offset_s`` keep indices, the spans apply as given).
 * ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, like
   ``ros2 bag play --clock``, for nodes running with ``use_sim_time``.
 
@@ -37,7 +42,7 @@ import numpy as np
 import bcg_msgs_py as bm
 from bcg_nodes.core.continuity import SampleChunk, rechunk
 from bcg_nodes.nodes.common import BcgNode, Param, chunk_bytes, non_negative, sample_chunk_bytes
-from bcg_nodes.topics import CLOCK, PRESSURE, message_class
+from bcg_nodes.topics import CLOCK, FLAGGED_SPANS, PRESSURE, message_class
 
 __all__ = ['PlaybackNode', 'main']
 
@@ -168,6 +173,7 @@ class PlaybackNode(BcgNode):
         self._topic = wanted[0].topic
         self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10)
+        self._publish_spans()
         self._Clock = Clock
         self._pace: dict[str, int] = {}  # samples seen on each pace topic
         self._forgiven = 0  # samples the graph dropped (see _may_publish)
@@ -183,6 +189,36 @@ class PlaybackNode(BcgNode):
         self._settings()
         self._settle_until: float | None = None  # start time once subscribers are there
         self._timer = self.create_timer(0.001, self._tick)
+
+    def _publish_spans(self) -> None:
+        """The bag's flagged spans, once, latched (the wave analysis applies them)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        from bcg_msgs_py.spans import read_flagged_spans, spans_to_json
+
+        spans = read_flagged_spans(self._path)
+        qos = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self._spans_pub = self.create_publisher(String, FLAGGED_SPANS, qos)
+        self._spans_n = len(spans)
+        self._spans_wait_until: float | None = None
+        if spans:
+            self._spans_pub.publish(String(data=spans_to_json(spans)))
+        self.counters['flagged_spans'] = len(spans)
+
+    def _spans_subscribed(self) -> bool:
+        """With spans to deliver and ``wait_for_subscribers``: whether their topic has a
+        subscriber (or ``start_settle_s`` has passed waiting for one)."""
+        if not self._spans_n or not self._wait_for or self._spans_pub.get_subscription_count():
+            return True
+        now = time.monotonic()
+        if self._spans_wait_until is None:
+            self._spans_wait_until = now + self.param('start_settle_s')
+        return now >= self._spans_wait_until
 
     @property
     def started(self) -> tuple[float, int] | None:
@@ -306,6 +342,8 @@ class PlaybackNode(BcgNode):
                 )
             if time.monotonic() < self._settle_until:
                 return
+        if self._t0 is None and not self._spans_subscribed():
+            return
         if self._t0 is None and self._next is not None:
             self._t0 = (time.monotonic(), self._next.stamp_ns)
             self._first_index = self._next.first

@@ -12,6 +12,11 @@ this much later; 0 analyses as soon as the three streams have each brought new s
 see :class:`~bcg_nodes.core.analysis.StreamAnalysis`. Its counts are the diagnostics
 (``flagged_spans``, ``invalid_beats``, ``pressure_gaps`` ...). In one process the analysis
 runs after the limb chunk of the cycle is published, never ahead of it.
+
+The record's flagged spans (the import's, published by the playback on
+``/bp/flagged_spans``, transient local) are handed to the analysis
+(:meth:`~bcg_nodes.core.analysis.StreamAnalysis.add_spans`): the beats touching one are
+invalid with its reason, as offline (:func:`bcg_nodes.bags.bag_features`).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import Any
 import bcg_msgs_py as bm
 from bcg_nodes.core.analysis import StampedBeat, StreamAnalysis
 from bcg_nodes.nodes.common import BcgNode, Param, non_negative
-from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
+from bcg_nodes.topics import BEATS, FLAGGED_SPANS, FORCE, LIMB, PRESSURE
 
 __all__ = ['WaveAnalysisNode', 'main']
 
@@ -54,6 +59,7 @@ class WaveAnalysisNode(BcgNode):
         self._analysis = StreamAnalysis(self.param('batch_s'), counts=self.counters)
         self._frame = ''  # of the pressure stream
         qos = self.qos()
+        self._subscribe_spans()
         self._pub = self.create_publisher(BeatFeatures, self.param('output_topic'), qos)
         # raw: the CDR bytes are decoded straight to numpy views (no rclpy message built)
         for stream, cls, msgtype, topic in (
@@ -68,6 +74,24 @@ class WaveAnalysisNode(BcgNode):
                 qos,
                 raw=True,
             )
+
+    def _subscribe_spans(self) -> None:
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        from bcg_msgs_py.spans import spans_from_json
+
+        qos = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.create_subscription(
+            String,
+            FLAGGED_SPANS,
+            lambda m: self._analysis.add_spans(spans_from_json(m.data, FLAGGED_SPANS)),
+            qos,
+        )
 
     def on_parameters(self, changed: Mapping[str, Any]) -> None:
         if 'batch_s' in changed:
