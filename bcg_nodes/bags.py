@@ -19,7 +19,7 @@ function here takes the ``namespace``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +29,7 @@ import bcg_msgs_py as bm
 from bcg_msgs_py.spans import read_flagged_spans
 from bcg_nodes.core.analysis import BeatRecord, StampedBeat, StreamAnalysis
 from bcg_nodes.core.continuity import SampleChunk
+from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
 from bcg_nodes.core.plausibility import possible_runs
 from bcg_nodes.core.spans import FlaggedSpan
@@ -49,6 +50,7 @@ __all__ = [
     'namespaces',
     'write_features',
     'write_pressure',
+    'write_pressure_stream',
     'write_simulation',
 ]
 
@@ -75,16 +77,59 @@ def write_pressure(
     frame_id: str = '',
 ) -> int:
     """Write P0, P1, P2 (Pa) as a PressureChunk stream; returns the message count."""
-    return bm.write_stream(
+    return write_pressure_stream(
         writer,
-        _ns(namespace, PRESSURE),
-        bm.PRESSURE_CHUNK,
-        sample_rate=sample_rate,
+        [(p0, p1, p2)],
+        sample_rate,
         chunk_size=chunk_size,
         start_ns=start_ns,
-        frame_id=frame_id or namespace,
-        signals={'p0_inlet': p0, 'p1_arch': p1, 'p2_outlet': p2},
+        namespace=namespace,
+        frame_id=frame_id,
     )
+
+
+def write_pressure_stream(
+    writer: bm.BagWriter,
+    chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    sample_rate: float,
+    *,
+    chunk_size: int = 50,
+    start_ns: int = 0,
+    namespace: str = '',
+    frame_id: str = '',
+) -> int:
+    """Write (P0, P1, P2) pieces (Pa, any sizes, in order) as one PressureChunk stream of
+    `chunk_size`-sample messages, holding at most one message's samples; the messages and
+    stamps are those of the joined arrays. Returns the message count."""
+    if chunk_size < 1:
+        raise ParameterError(f'chunk_size must be >= 1 sample, got {chunk_size}')
+    topic, names = _ns(namespace, PRESSURE), ('p0_inlet', 'p1_arch', 'p2_outlet')
+    held: list[np.ndarray] = [np.empty(0)] * 3
+    index = count = 0
+
+    def emit(arrays: list[np.ndarray]) -> None:
+        nonlocal index, count
+        stamp = start_ns + round(index / sample_rate * 1e9)
+        msg = bm.make_chunk(
+            bm.PRESSURE_CHUNK,
+            stamp_ns=stamp,
+            sample_rate=sample_rate,
+            first_sample_index=index,
+            frame_id=frame_id or namespace,
+            **dict(zip(names, arrays)),
+        )
+        writer.write(topic, msg, stamp)
+        index, count = index + arrays[0].size, count + 1
+
+    for piece in chunks:
+        held = [np.concatenate([h, np.asarray(p, dtype=np.float64)]) for h, p in zip(held, piece)]
+        whole = held[0].size - held[0].size % chunk_size
+        for a in range(0, whole, chunk_size):
+            emit([h[a : a + chunk_size] for h in held])
+        held = [h[whole:] for h in held]
+    if held[0].size:
+        emit(held)
+    return count
 
 
 def write_simulation(

@@ -66,10 +66,12 @@ import csv
 import dataclasses
 import math
 import re
+import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Generator, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -77,9 +79,20 @@ from scipy import ndimage
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
+from bcg_nodes.core.bp_scan import (
+    ARTEFACTS,
+    ChannelScan,
+    SpanTracker,
+    artefact_detail,
+    missing_flag,
+)
 from bcg_nodes.core.errors import InputError
 from bcg_nodes.core.plausibility import IMPOSSIBLE_PRESSURE, PRESSURE_RANGE_PA, possible
-from bcg_nodes.core.propagation import PressurePropagator, central_from_peripheral
+from bcg_nodes.core.propagation import (
+    CentralEstimator,
+    PressurePropagator,
+    central_from_peripheral,
+)
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.units import (
     PRESSURE_UNITS,
@@ -106,6 +119,10 @@ __all__ = [
     'from_arrays',
     'read_csv',
     'read_wfdb',
+    'RecordStream',
+    'stream_arrays',
+    'stream_csv',
+    'stream_wfdb',
 ]
 
 MIN_DURATION: float = 2.0
@@ -229,10 +246,7 @@ class BPRecord:
 
     def flagged_intervals(self) -> list[tuple[float, float]]:
         """The union of all flags as merged (start, end) intervals in s."""
-        return [
-            (self.start_time + a / self.fs, self.start_time + b / self.fs)
-            for a, b in _runs(self.flagged_mask())
-        ]
+        return _intervals(self.flags, self.fs, self.start_time)
 
     @property
     def estimated(self) -> tuple[str, ...]:
@@ -299,24 +313,7 @@ def fill_missing(
     if bad.any():
         idx = np.arange(p.size)
         p[bad] = np.interp(idx[bad], idx[~bad], p[~bad])
-        for a, b in _runs(bad):
-            what = f'{b - a} missing samples ({(b - a) / fs:.3f} s) from sample {a}'
-            if (b - a) / fs > max_fill:
-                flags.append(
-                    FlaggedSpan(
-                        a,
-                        b,
-                        'nan_gap',
-                        channel,
-                        f'{what}: longer than {max_fill:g} s, bridged linearly, not usable',
-                    )
-                )
-            else:
-                flags.append(
-                    FlaggedSpan(
-                        a, b, 'nan_interpolated', channel, f'{what}: filled by linear interpolation'
-                    )
-                )
+        flags = [missing_flag(a, b, fs, max_fill, channel) for a, b in _runs(bad)]
     return p, flags
 
 
@@ -327,20 +324,22 @@ def _drop_impossible(p: np.ndarray, channel: str) -> tuple[np.ndarray, list[Flag
     bad = np.isfinite(p) & ~possible(p)
     if not bad.any():
         return p, []
-    lo, hi = (pa_to_mmhg(v) for v in PRESSURE_RANGE_PA)
-    flags = [
-        FlaggedSpan(
-            a,
-            b,
-            IMPOSSIBLE_PRESSURE,
-            channel,
-            f'{channel} {b - a} samples outside the physically possible {lo:g} to {hi:g} mmHg '
-            f'(from {pa_to_mmhg(p[a:b].min()):.3g} to {pa_to_mmhg(p[a:b].max()):.3g} mmHg): '
-            'treated as missing',
-        )
-        for a, b in _runs(bad)
-    ]
+    flags = [_impossible_flag(a, b, p[a:b].min(), p[a:b].max(), channel) for a, b in _runs(bad)]
     return np.where(bad, np.nan, p), flags
+
+
+def _impossible_flag(a: int, b: int, low: float, high: float, channel: str) -> FlaggedSpan:
+    """The ``impossible_pressure`` flag of samples ``a <= n < b`` from `low` to `high` Pa."""
+    lo, hi = (pa_to_mmhg(v) for v in PRESSURE_RANGE_PA)
+    return FlaggedSpan(
+        a,
+        b,
+        IMPOSSIBLE_PRESSURE,
+        channel,
+        f'{channel} {b - a} samples outside the physically possible {lo:g} to {hi:g} mmHg '
+        f'(from {pa_to_mmhg(low):.3g} to {pa_to_mmhg(high):.3g} mmHg): '
+        'treated as missing',
+    )
 
 
 def _close(mask: np.ndarray, gap: int) -> np.ndarray:
@@ -395,44 +394,16 @@ def detect_artefacts(
     steps = np.abs(np.diff(p)) * fs > mmhg_to_pa(rules.max_slew_mmhg_per_s)
     fast[:-1] |= steps
     fast[1:] |= steps
-    checks = [
-        (
-            'implausible_low',
-            p < lo,
-            lambda s: (
-                f'below {rules.plausible_mmhg[0]:g} mmHg (min {pa_to_mmhg(s.min()):.1f} mmHg)'
-            ),
-        ),
-        (
-            'implausible_high',
-            p > hi,
-            lambda s: (
-                f'above {rules.plausible_mmhg[1]:g} mmHg (max {pa_to_mmhg(s.max()):.1f} mmHg)'
-            ),
-        ),
-        (
-            'no_pulsatility',
-            flat,
-            lambda s: (
-                f'peak-to-peak below {rules.min_pulse_mmhg:g} '
-                f'mmHg over {rules.pulse_window:g} s windows (range {pa_to_mmhg(s.min()):.1f} to '
-                f'{pa_to_mmhg(s.max()):.1f} mmHg)'
-            ),
-        ),
-        (
-            'slew',
-            fast,
-            lambda s: (
-                f'changes faster than {rules.max_slew_mmhg_per_s:g} mmHg/s '
-                f'(up to {pa_to_mmhg(np.abs(np.diff(s)).max() * fs):.0f} mmHg/s)'
-            ),
-        ),
-    ]
+    masks = {'implausible_low': p < lo, 'implausible_high': p > hi, 'no_pulsatility': flat}
+    masks['slew'] = fast
     flags = []
     gap = int(round(rules.merge_gap * fs))
-    for reason, mask, describe in checks:
-        for a, b in _runs(_close(mask, gap)):
-            flags.append(FlaggedSpan(a, b, reason, channel, f'{channel} {describe(p[a:b])}'))
+    for reason in ARTEFACTS:
+        for a, b in _runs(_close(masks[reason], gap)):
+            s = p[a:b]
+            step = float(np.abs(np.diff(s)).max()) if reason == 'slew' else 0.0
+            detail = artefact_detail(reason, rules, fs, float(s.min()), float(s.max()), step)
+            flags.append(FlaggedSpan(a, b, reason, channel, f'{channel} {detail}'))
     return flags
 
 
@@ -639,6 +610,195 @@ def _one_site_flags(
     return tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason)))
 
 
+class RecordStream:
+    """A record imported chunk by chunk: what `from_arrays` makes, in bounded memory.
+
+    `stream_arrays`, `stream_csv` and `stream_wfdb` build one. What needs no samples is
+    known at once (`fs`, `start_time`, `source`, `site`, `measured`, `estimated`,
+    `arteries`, `method`); `chunks` yields the record's (P0, P1, P2) in Pa, chunk by chunk,
+    once; after it, `flags` and `n_samples` are set. The samples equal `from_arrays` on the
+    whole arrays: P0 of a measured site and the filled samples bit for bit, P1 and P2 to
+    rounding (the propagation in chunks), a central estimate to 0.01 Pa (its blocks,
+    `bcg_nodes.core.propagation.CentralEstimator`); the flags are the same. Memory holds the
+    filters' spans (about 100 s of samples for a peripheral site, 16 s otherwise), not the
+    record (except a three-site record's longest missing run, held to keep the sites aligned).
+    `record` collects everything into a `BPRecord` (whole arrays).
+    """
+
+    def __init__(
+        self,
+        pieces: Iterable[Sequence[np.ndarray]],
+        n_channels: int,
+        fs: float,
+        unit: str,
+        *,
+        start_time: float = 0.0,
+        source: str = 'arrays',
+        site: str = 'aortic_root',
+        arteries: ArterialParams = DEFAULT_ARTERIES,
+        rules: ArtefactRules = ArtefactRules(),
+    ) -> None:
+        self.unit = _check_setup(n_channels, fs, unit, site)
+        self.fs, self.start_time, self.site, self.rules = float(fs), float(start_time), site, rules
+        self._pieces, self._sites = pieces, SITES[:n_channels]
+        self._raw_source = source
+        self.arteries: ArterialParams | None = None
+        self.tree: ArterialTree | None = None
+        if n_channels == 3:
+            self.source, self.measured, self.method = source, self._sites, ''
+        else:
+            self.arteries, self.tree = arteries, ArterialTree(arteries)
+            self.method, self.measured, self.source = _one_site_text(site, self.tree, source)
+        self.flags: tuple[FlaggedSpan, ...] = ()
+        self.n_samples = 0
+        self._used = False
+
+    @property
+    def estimated(self) -> tuple[str, ...]:
+        """Which of p0, p1, p2 are model estimates."""
+        return tuple(s for s in SITES if s not in self.measured)
+
+    def flagged_intervals(self) -> list[tuple[float, float]]:
+        """The union of all flags as merged (start, end) intervals in s (after `chunks`)."""
+        return _intervals(self.flags, self.fs, self.start_time)
+
+    def chunks(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(P0, P1, P2) in Pa, chunk by chunk (sizes vary); once per stream.
+
+        Raises
+        ------
+        BPImportError
+            As `from_arrays` (too short, a channel with no valid sample); raised when the
+            stream reaches the point where it is known, so a consumer may have taken
+            chunks before (nothing before `MIN_DURATION` s of samples).
+        """
+        if self._used:
+            raise BPImportError('a RecordStream gives its chunks once')
+        self._used = True
+        fs, rules = self.fs, self.rules
+        scans = [ChannelScan(fs, rules, name) for name in self._sites]
+        wrong = [SpanTracker(1) for _ in self._sites]
+        queues: list[list[np.ndarray]] = [[] for _ in self._sites]
+        derive = self._derive()
+        next(derive)
+        n, held = 0, int(math.ceil(MIN_DURATION * fs))
+        for piece in self._pieces:
+            if len(piece) != len(self._sites):
+                raise BPImportError(f'{len(piece)} channels in a chunk, expected {len(scans)}')
+            sizes = {np.size(x) for x in piece}
+            if len(sizes) != 1:
+                raise BPImportError(f'the channels of a chunk differ in length: {sorted(sizes)}')
+            for scan, track, queue, x in zip(scans, wrong, queues, piece):
+                pa = to_pa(np.asarray(x, dtype=float).ravel(), self.unit)
+                bad = np.isfinite(pa) & ~possible(pa)
+                track.push(bad, pa, n)
+                queue += scan.push(np.where(bad, np.nan, pa) if bad.any() else pa)
+            n += sizes.pop()
+            if n >= held:
+                yield from derive.send(_take(queues, final=False))
+        _check_duration(n, fs, self._raw_source)
+        flags: list[FlaggedSpan] = []
+        for name, scan, track, queue in zip(self._sites, scans, wrong, queues):
+            try:
+                rest, found = scan.finish()
+            except InputError as e:
+                raise BPImportError(str(e)) from None
+            track.finish()
+            flags += [_impossible_flag(a, b, lo, hi, name) for a, b, lo, hi, _ in track.spans]
+            flags += found
+            queue += rest
+        yield from derive.send(_take(queues, final=True))
+        yield from derive.send(None)
+        self.n_samples = n
+        if self.tree is None:
+            self.flags = tuple(sorted(flags, key=lambda f: (f.start, f.stop, f.reason)))
+        else:
+            self.flags = _one_site_flags(flags, n, fs, self.site, self._propagator)
+
+    def _derive(self) -> Generator[list, list[np.ndarray] | None, None]:
+        """Coroutine: filled channel samples in (None: the end), (P0, P1, P2) chunks out."""
+        out: list = []
+        if self.tree is None:
+            while (got := (yield out)) is not None:
+                out = [tuple(got)] if got[0].size else []
+            yield []
+            return
+        self._propagator = PressurePropagator(self.fs, self.tree)
+        central = None
+        if self.site != 'aortic_root':
+            central = CentralEstimator(self.fs, self.site, self.tree)
+        while True:
+            got = yield out
+            if got is None:
+                p0 = central.finish() if central is not None else np.empty(0)
+            else:
+                p0 = central.push(got[0]) if central is not None else got[0]
+            out = []
+            if p0.size:
+                p1, p2 = self._propagator.process(p0)
+                out = [(p0, p1, p2)]
+            if got is None:
+                yield out
+                return
+
+    def record(self) -> BPRecord:
+        """Every chunk joined: the whole record."""
+        parts = list(self.chunks())
+        joined = [np.concatenate([c[i] for c in parts]) for i in range(3)] if parts else []
+        return BPRecord(
+            fs=self.fs,
+            p0=joined[0],
+            p1=joined[1],
+            p2=joined[2],
+            start_time=self.start_time,
+            source=self.source,
+            flags=self.flags,
+            measured=self.measured,
+            site=self.site,
+            arteries=self.arteries,
+            method=self.method,
+        )
+
+
+def _intervals(
+    flags: Sequence[FlaggedSpan], fs: float, start_time: float
+) -> list[tuple[float, float]]:
+    """The union of the flags' samples as merged (start, end) intervals, s."""
+    out: list[list[int]] = []
+    for f in sorted((f for f in flags if f.stop > f.start), key=lambda f: f.start):
+        if out and f.start <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], f.stop)
+        else:
+            out.append([f.start, f.stop])
+    return [(start_time + a / fs, start_time + b / fs) for a, b in out]
+
+
+def _take(queues: list[list[np.ndarray]], final: bool) -> list[np.ndarray]:
+    """The samples every channel has (all, when `final`), taken off the queues."""
+    have = [sum(x.size for x in q) for q in queues]
+    m = max(have) if final else min(have)
+    out = []
+    for q in queues:
+        joined = np.concatenate(q) if q else np.empty(0)
+        out.append(joined[:m])
+        q[:] = [joined[m:]] if joined.size > m else []
+    return out
+
+
+def stream_arrays(
+    pressures: Sequence[np.ndarray], fs: float, unit: str, *, chunk: int = 1 << 16, **kw: Any
+) -> RecordStream:
+    """`from_arrays`' input as a `RecordStream` of `chunk`-sample pieces (tests, benches)."""
+    arrays = [np.asarray(p, dtype=float) for p in pressures]
+    if any(a.ndim != 1 for a in arrays) or len({a.size for a in arrays}) != 1:
+        raise BPImportError(
+            f'pressures must be 1-D of one length, got shapes {[a.shape for a in arrays]}'
+        )
+    n = arrays[0].size
+    pieces = ([a[i : i + chunk] for a in arrays] for i in range(0, n, max(1, chunk)))
+    return RecordStream(pieces, len(arrays), fs, unit, **kw)
+
+
 # --- CSV --------------------------------------------------------------------------------------
 
 _HEADER_FIELD = re.compile(
@@ -721,7 +881,7 @@ def _resample(
     return grid, out
 
 
-def read_csv(
+def stream_csv(
     path: str | Path,
     *,
     columns: str | Sequence[str] = 'p0',
@@ -733,8 +893,9 @@ def read_csv(
     site: str = 'aortic_root',
     arteries: ArterialParams = DEFAULT_ARTERIES,
     rules: ArtefactRules = ArtefactRules(),
-) -> BPRecord:
-    """Import pressures from a CSV file.
+    chunk_rows: int = 1 << 16,
+) -> RecordStream:
+    """Import pressures from a CSV file, chunk by chunk (`read_csv`: the whole record).
 
     The first line that is neither blank nor a ``#`` comment is the header; fields are
     ``name`` or ``name [unit]`` / ``name (unit)``, e.g. ``time [s],p0 [mmHg]``. Names are
@@ -774,93 +935,201 @@ def read_csv(
     wanted = [columns] if isinstance(columns, str) else list(columns)
     if len(wanted) not in (1, 3):
         raise BPImportError(f'columns: give one name (P0) or three (P0, P1, P2), got {wanted}')
-    rows: list[list[str]] = []
-    lines: list[int] = []
-    header: list[tuple[str, str | None]] | None = None
-    header_line = 0
-    with path.open(newline='') as fh:
-        for line, row in enumerate(csv.reader(fh, delimiter=delimiter), start=1):
-            if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith('#'):
-                continue
-            if header is None:
-                header, header_line = _parse_header(row, line), line
-            else:
-                rows.append(row)
-                lines.append(line)
-    if header is None:
-        raise BPImportError(f'{path}: empty file (no header line)')
-    names = [name for name, _ in header]
-    idx = [_column(names, w, header_line, 'pressure') for w in wanted]
-
-    units = []
-    for i in idx:
-        name, head_unit = header[i]
-        if head_unit is None and unit is None:
-            raise BPImportError(
-                f'line {header_line}: column {name!r} has no unit: pass unit= or write it in '
-                f'the header, e.g. "{name} [mmHg]"; allowed units: {", ".join(PRESSURE_UNITS)}'
-            )
-        try:
-            col_unit = pressure_unit(head_unit if head_unit is not None else unit)
-            if head_unit is not None and unit is not None and pressure_unit(unit) != col_unit:
+    fh = path.open(newline='')
+    try:
+        numbered = _csv_rows(fh, delimiter)
+        header, header_line = None, 0
+        for line, row in numbered:
+            header, header_line = _parse_header(row, line), line
+            break
+        if header is None:
+            raise BPImportError(f'{path}: empty file (no header line)')
+        names = [name for name, _ in header]
+        idx = [_column(names, w, header_line, 'pressure') for w in wanted]
+        units = [_column_unit(header[i], unit, header_line) for i in idx]
+        if time_column is None and fs is None:
+            found = [n for n in _TIME_NAMES if n in names]
+            if not found:
                 raise BPImportError(
-                    f'line {header_line}: column {name!r} is in {head_unit} '
-                    f'by its header but unit={unit!r} was passed'
+                    f'{path}: no time column (named {" or ".join(_TIME_NAMES)}) '
+                    'and no sample rate: pass fs= or time_column='
                 )
-        except UnknownUnitError as e:
-            raise BPImportError(f'line {header_line}: column {name!r}: {e}') from None
-        units.append(col_unit)
-
-    if time_column is None and fs is None:
-        found = [n for n in _TIME_NAMES if n in names]
-        if not found:
-            raise BPImportError(
-                f'{path}: no time column (named {" or ".join(_TIME_NAMES)}) '
-                'and no sample rate: pass fs= or time_column='
-            )
-        time_column = found[0]
-    t_idx = _column(names, time_column, header_line, 'time') if time_column else None
-    t_scale = 1.0
-    if t_idx is not None:
-        t_unit = header[t_idx][1] or 's'
-        if t_unit not in _TIME_UNITS:
-            raise BPImportError(
-                f'line {header_line}: time unit {t_unit!r} is not one of {", ".join(_TIME_UNITS)}'
-            )
-        t_scale = _TIME_UNITS[t_unit]
-
-    data = np.empty((len(rows), len(header)))
-    needed = set(idx) | ({t_idx} if t_idx is not None else set())
-    for r, (row, line) in enumerate(zip(rows, lines)):
-        if len(row) != len(header):
-            raise BPImportError(f'line {line}: {len(row)} fields, the header has {len(header)}')
-        for c in needed:
-            cell = row[c].strip()
-            if cell.lower() in _MISSING:
-                if c == t_idx:
-                    raise BPImportError(f'line {line}: time is missing')
-                data[r, c] = np.nan
-                continue
-            try:
-                data[r, c] = float(cell)
-            except ValueError:
+            time_column = found[0]
+        t_idx = _column(names, time_column, header_line, 'time') if time_column else None
+        t_scale = 1.0
+        if t_idx is not None:
+            t_unit = header[t_idx][1] or 's'
+            if t_unit not in _TIME_UNITS:
                 raise BPImportError(
-                    f'line {line}: column {names[c]!r}: {cell!r} is not a number'
-                ) from None
-            if c == t_idx and not np.isfinite(data[r, c]):
-                raise BPImportError(f'line {line}: time {cell!r} is not finite')
-    line_no = np.array(lines)
-    values = [data[:, i] for i in idx]
-    start_time = 0.0
-    if t_idx is not None and len(rows) >= 2:
-        t = data[:, t_idx] * t_scale
-        _check_times(t, line_no)
-        start, dt, irregular = _regular_grid(t)
-        if irregular is not None:
-            where = (
-                f'line {line_no[irregular]}: time {t[irregular]:g} s breaks the '
-                f'{dt:g} s sampling interval (median)'
+                    f'line {header_line}: time unit {t_unit!r} is not one of '
+                    f'{", ".join(_TIME_UNITS)}'
+                )
+            t_scale = _TIME_UNITS[t_unit]
+        parse = _RowParser(len(header), idx, t_idx, names, t_scale, chunk_rows)
+        blocks = parse.blocks(numbered)
+        start_time = 0.0
+        if t_idx is not None:
+            timing = _Timing(path, fs, resample, blocks)  # reads the file once, spooled
+            fs, start_time, blocks = timing.fs, timing.start_time, timing.blocks()
+        elif fs is None:
+            raise BPImportError(f'{path}: too few rows (0) to read a sample rate')
+        common = units[0] if len(set(units)) == 1 else 'Pa'
+        pieces = (
+            [b[:, 2 + k] if common != 'Pa' else to_pa(b[:, 2 + k], u) for k, u in enumerate(units)]
+            for b in blocks
+        )
+        described = ', '.join(f'{names[i]!r} ({u})' for i, u in zip(idx, units))
+        return RecordStream(
+            _closing(pieces, fh),
+            len(idx),
+            fs,
+            common,
+            start_time=start_time,
+            source=f'CSV {path}: {described} at {fs:g} Hz',
+            site=site,
+            arteries=arteries,
+            rules=rules,
+        )
+    except BaseException:
+        fh.close()
+        raise
+
+
+def read_csv(path: str | Path, **kw: Any) -> BPRecord:
+    """Import pressures from a CSV file as a whole `BPRecord` (`stream_csv`'s options)."""
+    return stream_csv(path, **kw).record()
+
+
+def _closing(pieces: Iterator[list[np.ndarray]], fh: Any) -> Iterator[list[np.ndarray]]:
+    """`pieces`, closing `fh` at their end (or when dropped)."""
+    with fh:
+        yield from pieces
+
+
+def _csv_rows(fh: Any, delimiter: str) -> Iterator[tuple[int, list[str]]]:
+    """(line number, fields) of the lines that are neither blank nor ``#`` comments."""
+    for line, row in enumerate(csv.reader(fh, delimiter=delimiter), start=1):
+        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith('#'):
+            continue
+        yield line, row
+
+
+def _column_unit(field: tuple[str, str | None], unit: str | None, header_line: int) -> str:
+    """The pressure unit of a column: its header's or the caller's (which must agree)."""
+    name, head_unit = field
+    if head_unit is None and unit is None:
+        raise BPImportError(
+            f'line {header_line}: column {name!r} has no unit: pass unit= or write it in '
+            f'the header, e.g. "{name} [mmHg]"; allowed units: {", ".join(PRESSURE_UNITS)}'
+        )
+    try:
+        col_unit = pressure_unit(head_unit if head_unit is not None else unit)
+        if head_unit is not None and unit is not None and pressure_unit(unit) != col_unit:
+            raise BPImportError(
+                f'line {header_line}: column {name!r} is in {head_unit} '
+                f'by its header but unit={unit!r} was passed'
             )
+    except UnknownUnitError as e:
+        raise BPImportError(f'line {header_line}: column {name!r}: {e}') from None
+    return col_unit
+
+
+class _RowParser:
+    """CSV rows -> float blocks ``[line, time (s), pressure columns...]``, `rows` at a time;
+    a bad row or cell raises naming its line."""
+
+    def __init__(
+        self,
+        width: int,
+        idx: list[int],
+        t_idx: int | None,
+        names: list[str],
+        t_scale: float,
+        rows: int,
+    ) -> None:
+        self.width, self.idx, self.t_idx, self.names = width, idx, t_idx, names
+        self.t_scale, self.rows = t_scale, max(1, int(rows))
+
+    def _block(self, rows: list[tuple[int, list[str]]]) -> np.ndarray:
+        cols = ([self.t_idx] if self.t_idx is not None else [-1]) + self.idx
+        data = np.empty((len(rows), 2 + len(self.idx)))
+        for r, (line, row) in enumerate(rows):
+            if len(row) != self.width:
+                raise BPImportError(f'line {line}: {len(row)} fields, the header has {self.width}')
+            data[r, 0] = line
+            data[r, 1] = np.nan
+            for k, c in enumerate(cols):
+                if c < 0:
+                    continue
+                cell = row[c].strip()
+                if cell.lower() in _MISSING:
+                    if c == self.t_idx:
+                        raise BPImportError(f'line {line}: time is missing')
+                    data[r, 1 + k] = np.nan
+                    continue
+                try:
+                    data[r, 1 + k] = float(cell)
+                except ValueError:
+                    raise BPImportError(
+                        f'line {line}: column {self.names[c]!r}: {cell!r} is not a number'
+                    ) from None
+                if c == self.t_idx and not np.isfinite(data[r, 1 + k]):
+                    raise BPImportError(f'line {line}: time {cell!r} is not finite')
+        data[:, 1] *= self.t_scale
+        return data
+
+    def blocks(self, numbered: Iterator[tuple[int, list[str]]]) -> Iterator[np.ndarray]:
+        rows: list[tuple[int, list[str]]] = []
+        for item in numbered:
+            rows.append(item)
+            if len(rows) == self.rows:
+                yield self._block(rows)
+                rows = []
+        if rows:
+            yield self._block(rows)
+
+
+class _Timing:
+    """A CSV's sample rate and start from its time column, in bounded memory.
+
+    Reads the parsed blocks once into a temporary file (8 bytes a value); the checks and
+    the least-squares grid are then made on it block by block, as `_check_times` and
+    `_regular_grid` make them on the whole column (a fit to rounding of ``np.polyfit``).
+    Only an irregular file (``resample=True``, or sampling jittered by more than 45 % of
+    its interval, which needs the exact median) loads the time column whole.
+    """
+
+    def __init__(
+        self, path: Path, fs: float | None, resample: bool, blocks: Iterator[np.ndarray]
+    ) -> None:
+        self.path, self._spool = path, tempfile.TemporaryFile()
+        self.n, prev, dt_lo, dt_hi, t_sum, width = 0, None, math.inf, 0.0, 0.0, 0
+        for b in blocks:
+            t, width = b[:, 1], b.shape[1]
+            both = t if prev is None else np.concatenate([[prev[1]], t])
+            lines = b[:, 0] if prev is None else np.concatenate([[prev[0]], b[:, 0]])
+            _check_times(both, lines.astype(np.int64))
+            dt = np.diff(both)
+            if dt.size:
+                dt_lo, dt_hi = min(dt_lo, float(dt.min())), max(dt_hi, float(dt.max()))
+            t_sum += float(t.sum())
+            prev = (b[-1, 0], b[-1, 1])
+            self.n += b.shape[0]
+            self._spool.write(np.ascontiguousarray(b).tobytes())
+        self.width = width
+        if self.n < 2:
+            if fs is None:
+                raise BPImportError(f'{path}: too few rows ({self.n}) to read a sample rate')
+            self.fs, self.start_time, self._resampled = float(fs), 0.0, None
+            return
+        if dt_hi - dt_lo <= 0.45 * dt_lo:  # every interval within 50 % of the median
+            start, dt, irregular = self._fit(t_sum / self.n)
+        else:
+            start, dt, irregular = _regular_grid(self._column(1))
+        self._resampled = None
+        if irregular is not None:
+            t, line = self._row(irregular)
+            where = f'line {line}: time {t:g} s breaks the {dt:g} s sampling interval (median)'
             if not resample:
                 raise BPImportError(
                     f'{where}: irregular sampling. Fix the file, or pass '
@@ -870,37 +1139,62 @@ def read_csv(
             warnings.warn(
                 f'{path}: {where}; resampled linearly onto a uniform {1 / dt:g} Hz grid',
                 IrregularSamplingWarning,
-                stacklevel=2,
+                stacklevel=4,
             )
-            grid, values = _resample(t, values, dt)
+            values = [self._column(c) for c in range(2, self.width)]
+            grid, values = _resample(self._column(1), values, dt)
             start = float(grid[0])
+            self._resampled = np.column_stack([np.zeros(grid.size), grid, *values])
         if fs is not None and abs(fs * dt - 1.0) > 1e-3:
             raise BPImportError(f'fs={fs:g} Hz contradicts the time column ({1 / dt:g} Hz)')
-        fs, start_time = 1.0 / dt, start
-    elif fs is None:
-        raise BPImportError(f'{path}: too few rows ({len(rows)}) to read a sample rate')
+        self.fs, self.start_time = 1.0 / dt, start
 
-    if len(set(units)) == 1:
-        pressures, common = values, units[0]
-    else:
-        pressures, common = [to_pa(v, u) for v, u in zip(values, units)], 'Pa'
-    described = ', '.join(f'{names[i]!r} ({u})' for i, u in zip(idx, units))
-    return from_arrays(
-        pressures,
-        fs,
-        common,
-        start_time=start_time,
-        source=f'CSV {path}: {described} at {fs:g} Hz',
-        site=site,
-        arteries=arteries,
-        rules=rules,
-    )
+    def _read(self, rows: int = 1 << 16) -> Iterator[np.ndarray]:
+        self._spool.seek(0)
+        while data := self._spool.read(rows * self.width * 8):
+            yield np.frombuffer(data).reshape(-1, self.width)
+
+    def _column(self, c: int) -> np.ndarray:
+        return np.concatenate([b[:, c] for b in self._read()])
+
+    def _row(self, i: int) -> tuple[float, int]:
+        self._spool.seek(i * self.width * 8)
+        row = np.frombuffer(self._spool.read(self.width * 8))
+        return float(row[1]), int(row[0])
+
+    def _fit(self, t_mean: float) -> tuple[float, float, int | None]:
+        """(intercept, slope, first sample off the line by > 0.25 slope or None)."""
+        n = self.n
+        i_mean, sxy, i0 = (n - 1) / 2.0, 0.0, 0
+        for b in self._read():
+            i = np.arange(i0, i0 + b.shape[0]) - i_mean
+            sxy += float(i @ (b[:, 1] - t_mean))
+            i0 += b.shape[0]
+        slope = sxy / (n * (n * n - 1.0) / 12.0)
+        icpt = t_mean - slope * i_mean
+        i0 = 0
+        for b in self._read():
+            i = np.arange(i0, i0 + b.shape[0])
+            far = np.flatnonzero(np.abs(b[:, 1] - (icpt + slope * i)) > 0.25 * slope)
+            if far.size:
+                return icpt, slope, i0 + int(far[0])
+            i0 += b.shape[0]
+        return icpt, slope, None
+
+    def blocks(self) -> Iterator[np.ndarray]:
+        """The parsed (or resampled) rows again, block by block; the spool closed after."""
+        with self._spool:
+            if self._resampled is not None:
+                for i in range(0, self._resampled.shape[0], 1 << 16):
+                    yield self._resampled[i : i + (1 << 16)]
+            else:
+                yield from self._read()
 
 
 # --- WFDB -------------------------------------------------------------------------------------
 
 
-def read_wfdb(
+def stream_wfdb(
     record: str | Path,
     *,
     channels: str | int | Sequence[str | int] = 'ABP',
@@ -909,8 +1203,11 @@ def read_wfdb(
     site: str = 'aortic_root',
     arteries: ArterialParams = DEFAULT_ARTERIES,
     rules: ArtefactRules = ArtefactRules(),
-) -> BPRecord:
-    """Import pressures from a PhysioNet WFDB record (``.hea`` + signal files).
+    block: int = 1 << 18,
+) -> RecordStream:
+    """Import pressures from a PhysioNet WFDB record (``.hea`` + signal files), read in
+    blocks of `block` samples (``rdrecord``'s ``sampfrom`` / ``sampto``; `read_wfdb`: the
+    whole record).
 
     Parameters
     ----------
@@ -973,18 +1270,39 @@ def read_wfdb(
                 f'{listing}'
             ) from None
     unique = sorted(set(idx))  # wfdb cannot read a channel twice
-    rec = wfdb.rdrecord(str(record), channels=unique, sampfrom=sampfrom, sampto=sampto)
-    signals = np.asarray(rec.p_signal, dtype=float)
-    pressures = [to_pa(signals[:, unique.index(i)], u) for i, u in zip(idx, chan_units)]
-    base = f', base time {rec.base_time}' if rec.base_time is not None else ''
+    fs = float(header.fs or 0.0)
+    if not (math.isfinite(fs) and fs > 0):
+        raise BPImportError(f'{record}: the header gives a sample rate of {header.fs!r} Hz')
+    length = int(header.sig_len or 0)
+    stop = length if sampto is None else min(int(sampto), length)
+    if not 0 <= sampfrom < max(stop, 1):
+        raise BPImportError(
+            f'{record}: sample range {sampfrom}-{stop} is outside the record (0-{length})'
+        )
+
+    def blocks() -> Iterator[list[np.ndarray]]:
+        for a in range(sampfrom, stop, block):
+            rec = wfdb.rdrecord(
+                str(record), channels=unique, sampfrom=a, sampto=min(stop, a + block)
+            )
+            signals = np.asarray(rec.p_signal, dtype=float)
+            yield [to_pa(signals[:, unique.index(i)], u) for i, u in zip(idx, chan_units)]
+
+    base = f', base time {header.base_time}' if header.base_time is not None else ''
     described = ', '.join(f'{names[i]!r} (index {i}, {units[i]})' for i in idx)
-    return from_arrays(
-        pressures,
-        float(rec.fs),
+    return RecordStream(
+        blocks(),
+        len(idx),
+        fs,
         'Pa',
-        start_time=sampfrom / float(rec.fs),
-        source=f'WFDB record {record}: {described} at {rec.fs:g} Hz{base}',
+        start_time=sampfrom / fs,
+        source=f'WFDB record {record}: {described} at {fs:g} Hz{base}',
         site=site,
         arteries=arteries,
         rules=rules,
     )
+
+
+def read_wfdb(record: str | Path, **kw: Any) -> BPRecord:
+    """Import pressures from a WFDB record as a whole `BPRecord` (`stream_wfdb`'s options)."""
+    return stream_wfdb(record, **kw).record()

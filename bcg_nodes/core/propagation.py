@@ -15,7 +15,8 @@ The arterial tree (`bcg_nodes.core.arteries`) is linear, so every path is a filt
   (a representative beat), exact on its harmonics.
 * `central_from_peripheral` -- a peripheral pressure (brachial, radial, femoral, finger) ->
   the aortic-root estimate: the tree's own transfer function inverted, band-limited like a
-  generalized transfer function (Chen et al., Circulation 95:1827, 1997: 0-10 Hz). Offline.
+  generalized transfer function (Chen et al., Circulation 95:1827, 1997: 0-10 Hz). Offline;
+  `CentralEstimator` does it chunk by chunk in bounded memory (blocks with 16 s margins).
 * `EjectionFlow`, `ejection_flow` -- the left-ventricular outflow of a beat schedule.
 
 Units SI: Pa, m^3/s, s, Hz.
@@ -37,6 +38,7 @@ from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = [
     'DESIGN_SECONDS',
+    'CentralEstimator',
     'EjectionFlow',
     'PressurePropagator',
     'central_from_peripheral',
@@ -387,6 +389,134 @@ def central_from_peripheral(
     inv[keep] = w[keep] / tree.pressure_transfer(f[keep], site)
     y = np.fft.irfft(np.fft.rfft(padded, n) * inv, n)
     return y[x.size : 2 * x.size] + p_out
+
+
+class CentralEstimator:
+    """`central_from_peripheral` chunk by chunk, in bounded memory (blocks with margins).
+
+    The whole-record estimate is a convolution with the impulse response of ``W / H_site``,
+    which decays as ``1/t^3`` (the 10-15 Hz raised cosine): below 1e-7 of its peak beyond
+    16 s. Each block of `block_s` seconds of output is computed from its input with `margin_s`
+    seconds either side (mirrored at the record's ends, as the whole-record estimate does),
+    so the estimate equals the whole-record one to 0.01 Pa (measured: 0.002 Pa on a radial
+    record, whose estimate is itself 1000 Pa from the true root pressure) while holding only
+    ``block_s + 2 margin_s`` seconds of samples. A record no longer than one block plus its
+    margins is estimated in one call of `central_from_peripheral` (identical output).
+
+    Output lags input by up to ``block_s + margin_s`` seconds: `push` returns what is
+    complete, `finish` the rest.
+
+    Parameters
+    ----------
+    fs : float
+        Hz.
+    site : str
+        The peripheral site.
+    arteries : ArterialTree or ArterialParams or None
+    band_hz : tuple of float
+        As in `central_from_peripheral`.
+    p_out : float
+        Pa.
+    block_s, margin_s : float
+        Block and margin lengths, s.
+    """
+
+    def __init__(
+        self,
+        fs: float,
+        site: str,
+        arteries: ArterialTree | ArterialParams | None = None,
+        *,
+        band_hz: tuple[float, float] = (10.0, 15.0),
+        p_out: float = OUTFLOW_PRESSURE,
+        block_s: float = 64.0,
+        margin_s: float = 16.0,
+    ) -> None:
+        lo, hi = band_hz
+        if not 0 < lo < hi:
+            raise ParameterError(f'band_hz must satisfy 0 < low < high, got {band_hz}')
+        self.fs, self.site, self.tree = float(fs), site, _tree(arteries)
+        self.band_hz, self.p_out = band_hz, float(p_out)
+        self.block = max(1, int(round(block_s * fs)))
+        self.margin = max(1, int(round(margin_s * fs)))
+        self._buf = np.empty(0)  # input from sample self._b0 on (Pa, p_out not removed)
+        self._b0 = 0
+        self._done = 0  # samples estimated so far
+        self._head: np.ndarray | None = None  # the record's first `margin` samples
+        self._filters: dict[int, np.ndarray] = {}
+
+    def _inverse(self, n: int) -> np.ndarray:
+        """``W / H_site`` on the rfft grid of length n (cached)."""
+        inv = self._filters.get(n)
+        if inv is None:
+            lo, hi = self.band_hz
+            f = np.fft.rfftfreq(n, 1.0 / self.fs)
+            w = np.where(
+                f <= lo,
+                1.0,
+                np.where(f >= hi, 0.0, 0.5 * (1 + np.cos(np.pi * (f - lo) / (hi - lo)))),
+            )
+            keep = w > 0
+            inv = np.zeros(f.size, dtype=complex)
+            inv[keep] = w[keep] / self.tree.pressure_transfer(f[keep], self.site)
+            self._filters[n] = inv
+        return inv
+
+    def _estimate(self, segment: np.ndarray, skip: int, count: int) -> np.ndarray:
+        """`count` output samples from `skip` on of an (extended) input segment, Pa."""
+        x = segment - self.p_out
+        n = sfft.next_fast_len(x.size, real=True)
+        y = np.fft.irfft(np.fft.rfft(x, n) * self._inverse(n), n)
+        return y[skip : skip + count] + self.p_out
+
+    def _blocks(self, final: bool) -> list[np.ndarray]:
+        m, out = self.margin, []
+        while True:
+            a = self._done
+            end = self._b0 + self._buf.size
+            b = min(a + self.block, end) if final else a + self.block
+            if b <= a or (not final and b + m > end):
+                return out
+            lo = a - m
+            seg = self._buf[max(lo, self._b0) - self._b0 : min(b + m, end) - self._b0]
+            if lo < 0:  # mirror at the start: sample -k is sample k - 1
+                seg = np.concatenate([self._head[:-lo][::-1], seg])
+            if b + m > end:  # mirror at the end: sample end - 1 + k is end - k
+                tail = self._buf[self._buf.size - (b + m - end) :][::-1]
+                seg = np.concatenate([seg, tail])
+            out.append(self._estimate(seg, m, b - a))
+            self._done = b
+            keep = max(0, self._done - m - self._b0)
+            self._buf, self._b0 = self._buf[keep:], self._b0 + keep
+
+    def push(self, p: np.ndarray) -> np.ndarray:
+        """Feed the next peripheral samples (Pa, finite); returns the estimates now complete."""
+        x = np.asarray(p, dtype=float)
+        if not np.all(np.isfinite(x)):
+            raise InputError('p must be finite (Pa): fill the gaps first')
+        self._buf = np.concatenate([self._buf, x])
+        if self._head is None or self._head.size < self.margin:
+            first = self._buf[: self.margin] if self._b0 == 0 else self._head
+            self._head = first.copy()
+        if self._b0 + self._buf.size <= self.block + 2 * self.margin:
+            return np.empty(0)  # may still be a one-call record
+        out = self._blocks(final=False)
+        return np.concatenate(out) if out else np.empty(0)
+
+    def finish(self) -> np.ndarray:
+        """The remaining estimates, the record's end mirrored."""
+        n = self._b0 + self._buf.size
+        if self._done == 0 and n <= self.block + 2 * self.margin:
+            self._done = n
+            if n == 0:
+                return np.empty(0)
+            return central_from_peripheral(
+                self._buf, self.fs, self.site, self.tree, band_hz=self.band_hz, p_out=self.p_out
+            )
+        if n < self.margin:
+            raise InputError(f'record too short for a block estimate: {n} samples')
+        out = self._blocks(final=True)
+        return np.concatenate(out) if out else np.empty(0)
 
 
 # --------------------------------------------------------------------------------------------
