@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from bcg_nodes.domains import claim_process_domain
 from bcg_nodes.runtime import ensure_local_discovery, spin_until, to_json
 from bcg_nodes.topics import BEATS, FORCE, FORCE_ASCENDING, FORCE_DESCENDING, LIMB, PRESSURE
 
@@ -87,11 +88,12 @@ def progress(text: str) -> None:
     print(f'[bench {time.strftime("%H:%M:%S")}] {text}', file=sys.stderr, flush=True)
 
 
-def ensure_environment(first_domain: int = 101, domains: int = 100) -> None:
-    """Loopback discovery and a DDS domain of this run's own (``first_domain`` + pid mod
-    ``domains``), each unless the environment already says."""
+def ensure_environment() -> None:
+    """Loopback discovery (unless the environment says otherwise) and a DDS domain of this
+    run's own, leased for the process (:func:`bcg_nodes.domains.claim_process_domain`): the
+    child processes of a run join their parent's, two runs side by side never share one."""
     ensure_local_discovery()
-    os.environ.setdefault('ROS_DOMAIN_ID', str(first_domain + os.getpid() % domains))
+    claim_process_domain({'bench': Path(sys.argv[0]).name})
 
 
 def events_context(**options: Any) -> tuple[Any, Any]:

@@ -17,8 +17,8 @@ process (paced on the limb stream, so nothing may drop), and checks at the end:
 
 Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json, which
 also holds the RSS / feature series); ``--plot`` draws peak RSS and features against hours.
-DDS discovery stays on loopback and the run takes a domain of its own (150 + pid mod 60)
-unless the environment says otherwise.
+DDS discovery stays on loopback (unless the environment says otherwise) and the run takes a
+DDS domain of its own (:mod:`bcg_nodes.domains`).
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         help='s to wait for the end of the stream after the last block',
     )
     args = parser.parse_args(argv)
-    ensure_environment(first_domain=150, domains=60)
+    ensure_environment()
     fs, total_s = args.fs, args.hours * 3600.0
     schedule = beat_schedule(
         0.0,
