@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import wfdb
 
+import bcg_msgs_py as bm
+from bcg_nodes.bags import write_pressure, write_pressure_stream
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.bp_import import (
@@ -21,6 +23,8 @@ from bcg_nodes.core.bp_import import (
     from_arrays,
     read_csv,
     read_wfdb,
+    stream_arrays,
+    stream_wfdb,
 )
 from bcg_nodes.core.propagation import PressurePropagator
 from bcg_nodes.core.schedule import Variability
@@ -502,3 +506,103 @@ def test_measurement_site_errors(waves: AorticWaves) -> None:
         from_arrays([waves.p0], FS, 'Pa', site='wrist')
     with pytest.raises(BPImportError, match="unknown measurement site 'ankle'"):
         read_wfdb(RECORD, channels='ABP', site='ankle')
+
+
+# --- streaming import: chunk by chunk equals the whole-array import ------------------------------
+
+
+def damaged(p: np.ndarray, seed: int) -> np.ndarray:
+    """A pressure (Pa) with every kind of damage the import fills or flags, at random places
+    as well (so that chunk boundaries fall inside runs and merge gaps)."""
+    p = p.copy()
+    rng = np.random.default_rng(seed)
+    p[:7] = p[-20:] = np.nan  # missing at both ends
+    p[1000:1003] = np.nan  # filled
+    p[5000:5400] = np.nan  # a gap
+    p[9000:9800] = mmhg_to_pa(80.0)  # flat
+    p[12000] += mmhg_to_pa(60.0)  # slew
+    p[20000:20100] = mmhg_to_pa(10.0)  # low
+    p[30000:30010] = mmhg_to_pa(900.0)  # impossible
+    for i in rng.integers(0, p.size - 300, 30):
+        p[i : i + rng.integers(1, 300)] = np.nan
+    return p
+
+
+@pytest.fixture(scope='module')
+def long_waves() -> AorticWaves:
+    return simulate(
+        Subject(heart_rate_bpm=68.0), FS, 160.0, variability=Variability.typical(), rng=2
+    )
+
+
+@pytest.mark.parametrize('kind', ['aortic_root', 'radial', 'three_sites'])
+def test_streamed_import_equals_the_whole_array_import(kind: str, long_waves: AorticWaves) -> None:
+    w = long_waves
+    if kind == 'three_sites':
+        pressures, site = [damaged(w.p0, 1), damaged(w.p1, 2), damaged(w.p2, 3)], 'aortic_root'
+    else:
+        pressures, site = [damaged(w.p0, 4)], kind
+    whole = from_arrays(pressures, FS, 'Pa', site=site)
+    # P0 of a measured site and filled samples bit for bit; propagation in chunks to
+    # rounding; the central estimate's blocks (64 s + 16 s margins) to 0.01 Pa
+    tol = {'aortic_root': 1e-8, 'radial': 1e-2, 'three_sites': 0.0}[kind]
+    for chunk in (7, 333, 4096, w.p0.size):
+        streamed = stream_arrays(pressures, FS, 'Pa', site=site, chunk=chunk)
+        assert streamed.flags == () and streamed.method == whole.method
+        rec = streamed.record()
+        assert rec.flags == whole.flags, chunk
+        assert rec.n_samples == whole.n_samples and streamed.n_samples == whole.n_samples
+        assert rec.source == whole.source and rec.measured == whole.measured
+        if kind != 'radial':
+            np.testing.assert_array_equal(rec.p0, whole.p0)
+        for name in ('p0', 'p1', 'p2'):
+            np.testing.assert_allclose(getattr(rec, name), getattr(whole, name), rtol=0, atol=tol)
+        assert rec.flagged_intervals() == whole.flagged_intervals()
+
+
+def test_streamed_csv_equals_the_arrays_at_any_chunk_size(
+    tmp_path: Path, long_waves: AorticWaves
+) -> None:
+    w = long_waves
+    p = pa_to_mmhg(damaged(w.p0, 5))
+    t = 3.0 + np.arange(p.size) / FS
+    path = write_csv(tmp_path / 'long.csv', ['time [s]', 'p0 [mmHg]'], [t, p], fmt='%.9f')
+    data = np.genfromtxt(path, delimiter=',', skip_header=1)
+    slope, icpt = np.polyfit(np.arange(t.size), data[:, 0], 1)
+    records = [read_csv(path, chunk_rows=c) for c in (7, 1000, 1 << 16)]
+    for rec in records:
+        assert rec.fs == pytest.approx(1 / slope, rel=1e-12)
+        assert rec.start_time == pytest.approx(icpt, abs=1e-12)
+        whole = from_arrays([data[:, 1]], rec.fs, 'mmHg', start_time=rec.start_time)
+        assert rec.flags == whole.flags
+        np.testing.assert_array_equal(rec.p0, whole.p0)
+        np.testing.assert_allclose(rec.p2, whole.p2, rtol=0, atol=1e-8)
+        np.testing.assert_array_equal(rec.p2, records[0].p2)  # the same for any chunking
+
+
+def test_streamed_wfdb_reads_blocks_equal_to_the_whole_record(real) -> None:
+    raw = wfdb.rdrecord(str(RECORD), channels=[2])
+    whole = from_arrays([raw.p_signal[:, 0]], raw.fs, 'mmHg')
+    for block in (1000, 4096):
+        rec = stream_wfdb(RECORD, channels='ABP', block=block).record()
+        assert rec.flags == whole.flags == real.flags
+        np.testing.assert_array_equal(rec.p0, whole.p0)
+        np.testing.assert_allclose(rec.p1, whole.p1, rtol=0, atol=1e-8)
+
+
+def test_pressure_written_in_pieces_is_the_whole_arrays_stream(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    p = [rng.normal(1e4, 100, 1037) for _ in range(3)]
+    with bm.BagWriter(tmp_path / 'whole') as writer:
+        n_whole = write_pressure(writer, *p, FS, chunk_size=50, start_ns=123)
+    cuts = [0, 1, 49, 50, 51, 333, 1000, 1037]
+    pieces = [tuple(x[a:b] for x in p) for a, b in zip(cuts[:-1], cuts[1:])]
+    with bm.BagWriter(tmp_path / 'pieces') as writer:
+        n_pieces = write_pressure_stream(writer, pieces, FS, chunk_size=50, start_ns=123)
+    assert n_whole == n_pieces == 21
+    a = list(bm.read_messages(tmp_path / 'whole'))
+    b = list(bm.read_messages(tmp_path / 'pieces'))
+    assert [m.log_time_ns for m in a] == [m.log_time_ns for m in b]
+    for x, y in zip(a, b):
+        assert x.msg.first_sample_index == y.msg.first_sample_index
+        np.testing.assert_array_equal(x.msg.p2_outlet, y.msg.p2_outlet)
