@@ -6,9 +6,10 @@ For tests and scripts; no launch system::
         result = g.run()                      # until the end of the bag
     beats = result.messages['/bcg/beats']
 
-Every node runs on one executor (``SingleThreadedExecutor``, or rclpy's
-``EventsExecutor`` with ``executor='events'``; never rclpy's multi-threaded executor, which
-is unusable with these wheels, docs/dds.md). A collector node subscribes to the graph's topics
+Every node runs on one executor (by default rclpy's ``SingleThreadedExecutor`` made fair,
+:func:`fair_executor`; or rclpy's ``EventsExecutor`` with ``executor='events'``; never
+rclpy's multi-threaded executor, which is unusable with these wheels, docs/dds.md). A
+collector node subscribes to the graph's topics
 and keeps every message it receives (rclpy messages, in arrival order). :meth:`Graph.feed`
 publishes arrays as pressure chunks when there is no playback node.
 
@@ -18,6 +19,7 @@ the last chunk stream of the graph, so nothing is dropped however fast it runs.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import time
 from collections import defaultdict
@@ -32,7 +34,7 @@ from bcg_nodes import domains
 from bcg_nodes.runtime import ensure_local_discovery, shutdown, spin_until
 from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE, TOPIC_TYPES, message_class
 
-__all__ = ['Graph', 'NODES', 'PIPELINE', 'Result']
+__all__ = ['Graph', 'NODES', 'PIPELINE', 'Result', 'fair_executor']
 
 NODES = {
     'bp_playback': 'bcg_nodes.nodes.playback:PlaybackNode',
@@ -44,6 +46,59 @@ NODES = {
 }
 """Node name -> 'module:class'."""
 PIPELINE = ('bp_playback', 'aorta', 'body', 'wave_analysis')
+
+
+def fair_executor(context: Any) -> Any:
+    """A ``SingleThreadedExecutor`` on ``context`` that runs every entity ready after a wait
+    before it waits again, whatever timeouts ``spin_once`` is given.
+
+    rclpy's executor keeps the ready entities of a wait in a generator, one per
+    ``spin_once`` call, but starts a new wait (and drops the rest of that list) whenever
+    ``spin_once`` gets other arguments than in its previous call. Spinning with alternating
+    timeouts (``spin_once(0)`` after each chunk fed, ``spin_once(0.01)`` while waiting for
+    the graph, as the harness and tests do) then runs only the first ready entity of each
+    wait, in node then subscription order: a subscription behind one that data keeps
+    arriving on never runs (the collector's ``/bcg/beats`` got 4 beats of each minute fed;
+    the rest queued in DDS, more than the reader holds over hours: the soak's stall). One
+    ``TimeoutObject`` holds the timeout, so the arguments stay the same and the wait's list
+    is always used up first; the timeout of each new wait is the one given last.
+    """
+    return _fair_executor_class()(context=context)
+
+
+@functools.cache
+def _fair_executor_class() -> type:
+    from rclpy.executors import (
+        ConditionReachedException,
+        ShutdownException,
+        SingleThreadedExecutor,
+        TimeoutException,
+        TimeoutObject,
+    )
+
+    def never() -> bool:
+        return False
+
+    class FairSingleThreadedExecutor(SingleThreadedExecutor):
+        """:func:`fair_executor`."""
+
+        def __init__(self, *, context: Any = None) -> None:
+            super().__init__(context=context)
+            self._timeout = TimeoutObject(None)
+
+        def spin_once(self, timeout_sec: float | None = None) -> None:
+            """Run one ready callback: the next of the last wait's ready list, or wait (at
+            most ``timeout_sec`` s; None: until something is ready) for new ones."""
+            self._timeout.timeout = timeout_sec
+            try:
+                handler, _, _ = self.wait_for_ready_callbacks(self._timeout, None, never)
+            except (ShutdownException, TimeoutException, ConditionReachedException):
+                return
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+
+    return FairSingleThreadedExecutor
 
 
 def node_class(name: str) -> type:
@@ -86,7 +141,7 @@ class Graph:
     collect : sequence of str
         Topics the collector keeps (default: pressure, force, limb, beats).
     executor : str
-        ``'single'`` (default) or ``'events'``.
+        ``'single'`` (default: :func:`fair_executor`) or ``'events'``.
     domain_id : int, optional
         DDS domain, used as given. Default: the domain this process claimed for its run
         (:func:`bcg_nodes.domains.claim_process_domain`, as a test session does, so the
@@ -106,7 +161,6 @@ class Graph:
     ) -> None:
         ensure_local_discovery()
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.parameter import Parameter
 
@@ -142,7 +196,7 @@ class Graph:
 
             self.executor = EventsExecutor(context=self.context)
         elif executor == 'single':
-            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor = fair_executor(self.context)
         else:
             raise ValueError(f"executor must be 'single' or 'events', got {executor!r}")
         self.nodes: dict[str, Any] = {}

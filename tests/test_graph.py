@@ -17,7 +17,8 @@ from bcg_nodes.core.pipeline import run_model
 from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.subject import Subject, simulate
 from bcg_nodes.harness import Graph
-from bcg_nodes.topics import BEATS, FORCE, LIMB
+from bcg_nodes.nodes.common import chunk_message
+from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE
 
 pytestmark = pytest.mark.ros
 
@@ -144,9 +145,16 @@ def test_gap_nan_and_parameter_policies(offline):
         if b.onset_sample_index < 6500 and b.onset_sample_index + b.duration * FS > 6000
     ]
     assert not any(b.valid for b in touching)
-    # (the 'limb BCG settling' flags after these gaps are not asserted here: in some runs the
-    # graph misses them - an open bug, see the README; test_waves and test_node_restart check
-    # the policy)
+    # the body filter restarted at rest after each limb gap: the beats starting within
+    # settle_s (3 s) of a gap's end are invalid, 'limb BCG settling'
+    settle_n = 3.0 * FS
+    settling = [
+        b for b in beats if any(0 <= b.onset_sample_index - end < settle_n for end in (3010, 6500))
+    ]
+    assert settling
+    assert all(not b.valid and 'settling' in b.invalid_reason for b in settling), [
+        (b.onset_sample_index, b.valid, b.invalid_reason) for b in settling
+    ]
     assert sum(b.valid for b in beats) >= 9
 
 
@@ -251,3 +259,95 @@ def test_one_process_per_node_gives_the_same_features(bp_bag, offline):
     finally:
         stop_processes(procs, signal.SIGINT)
     assert all(p.returncode == 0 for p in procs), [p.stderr.read() for p in procs]
+
+
+@pytest.mark.parametrize('order', ['pressure first', 'limb last', 'round robin', 'limb first'])
+def test_settling_flags_in_any_interleaving(offline, order):
+    """The graph's streams arrive in any interleaving (the limb BCG two nodes behind the
+    pressure, or not): the settling flags after a NaN-run gap and a pressure gap are the
+    same in each. (Before the continuity rewrite, the analyzer's buffer trimmed past its end
+    took the next limb chunk for a repeat: the first gap's flags were lost and the second
+    gap placed at 6498-6500, as in the graph test above in about 1 run in 3.)"""
+    from bcg_nodes.core.analysis import STREAMS, StreamAnalysis
+
+    sim, _ = offline
+    keep = np.ones(sim.p0.size, bool)
+    keep[6000:6500] = False  # the pressure gap: nothing downstream either
+    limb_keep = keep.copy()
+    limb_keep[3000:3010] = False  # the NaN run: skipped by the aorta node
+    signals = {
+        'pressure': {'p0_inlet': sim.p0},
+        'limb': {k: getattr(sim, k) for k in STREAMS['limb']},
+        'force': {'force': sim.force},
+    }
+    chunks = {}
+    for stream, mask in (('pressure', keep), ('limb', limb_keep), ('force', limb_keep)):
+        out = []
+        for first in range(0, sim.p0.size, 50):
+            idx = np.flatnonzero(mask[first : first + 50]) + first
+            runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if idx.size else []
+            for run in runs:
+                out.append((int(run[0]), {k: v[run] for k, v in signals[stream].items()}))
+        empty = {k: np.empty(0) for k in STREAMS[stream]}
+        chunks[stream] = [*out, (sim.p0.size, empty)]  # the end-of-stream marker
+    names = {
+        'pressure first': ['pressure', 'force', 'limb'],
+        'limb last': ['force', 'pressure', 'limb'],
+        'limb first': ['limb', 'force', 'pressure'],
+    }
+    if order == 'round robin':
+        sequence = [
+            (s, c)
+            for row in zip(*(chunks[s] for s in ('pressure', 'force', 'limb')))
+            for s, c in zip(('pressure', 'force', 'limb'), row)
+        ]
+    else:
+        sequence = [(s, c) for s in names[order] for c in chunks[s]]
+    analysis = StreamAnalysis(0.1)
+    beats = [
+        b.record
+        for stream, (first, arrays) in sequence
+        for b in analysis.add(stream, first, FS, round(first / FS * 1e9), arrays)
+    ]
+    assert analysis.counts['ends_of_stream'] == 1
+    settling = [
+        b for b in beats if any(0 <= b.onset_sample_index - e < 3 * FS for e in (3010, 6500))
+    ]
+    assert len(settling) >= 8
+    assert all(not b.valid and 'settling' in b.invalid_reason for b in settling), [
+        (b.onset_sample_index, b.invalid_reason) for b in settling
+    ]
+    reasons = ' '.join(b.invalid_reason for b in settling)
+    assert 'gap at samples 3000-3010' in reasons and 'gap at samples 6000-6500' in reasons
+
+
+def test_default_executor_serves_every_ready_subscription():
+    """The harness's default executor runs every subscription that is ready, whichever
+    topic keeps arriving and however spin_once's timeout changes. (rclpy's executor started
+    a new wait at each change of timeout and ran only the first ready entity of each: the
+    collector's /bcg/beats, behind a busier subscription, got 4 beats of each minute fed in
+    the soak, the rest queued in DDS until the reader's limit, then nothing: the 2 h soak's
+    stall at 5292 beats.)"""
+    from bcg_msgs.msg import BeatFeatures
+
+    with Graph(nodes=(), collect=(PRESSURE, BEATS)) as g:
+        beats = g.collector.create_publisher(BeatFeatures, BEATS, 100)
+        assert g.spin_until(lambda: beats.get_subscription_count() == 1, 10)
+        assert g.spin_until(lambda: g.feeder.get_subscription_count() == 1, 10)
+        for i in range(5):
+            beats.publish(BeatFeatures(beat_index=i))
+        chunk = chunk_message(
+            bm.PRESSURE_CHUNK,
+            stamp_ns=0,
+            sample_rate=FS,
+            first_sample_index=0,
+            p0_inlet=np.zeros(5),
+            p1_arch=np.zeros(5),
+            p2_outlet=np.zeros(5),
+        )
+        for _ in range(100):  # /bp/aortic, subscribed before /bcg/beats, is always ready
+            for _ in range(3):
+                g.feeder.publish(chunk)
+            g.executor.spin_once(timeout_sec=0)
+            g.executor.spin_once(timeout_sec=0.01)
+        assert g.received[BEATS] == 5, (g.received[BEATS], g.received[PRESSURE])

@@ -13,7 +13,10 @@ process (paced on the limb stream, so nothing may drop), and checks at the end:
 * memory: peak RSS after each hour of data; growth over the run < 10 MB;
 * features: one BeatFeatures per complete generated beat (one whose successor's foot and
   upstroke lie in the stream), all valid, none that matches no generated beat (a beat whose
-  successor's foot lies in the last 0.2 s may or may not be found: counted apart).
+  successor's foot lies in the last 0.2 s may or may not be found: counted apart);
+* delivery: the soak's own /bcg/beats subscription receives every beat the wave analysis
+  published, and keeps up while the stream is fed (``collector_beats_behind_max``: the most
+  beats published and not yet received after a block), on the harness's default executor.
 
 Progress goes to stderr; the figures to stdout (a table, or one JSON object with --json, which
 also holds the RSS / feature series); ``--plot`` draws peak RSS and features against hours.
@@ -64,8 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         '--executor',
         choices=('single', 'events'),
-        default='events',
-        help="the graph's executor (single: see the README, Reliability)",
+        default='single',
+        help="the graph's executor (default single: the harness's default)",
     )
     parser.add_argument(
         '--end-timeout',
@@ -104,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         limb_seen = {'samples': 0}
         onset_list: list[float] = []  # 8 bytes a beat, not a message
         valid_count = [0]
+        behind = [0]  # most beats published and not yet received, after a block
 
         def take_beats() -> None:
             for b in graph.messages.pop(BEATS, []):
@@ -127,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             if start + block < n_total:  # keep the collector's memory flat
                 graph.messages.pop(LIMB, None)  # (the end marker stays for ended())
             take_beats()
+            wave_beats = graph.nodes['wave_analysis'].counters['beats']
+            behind[0] = max(behind[0], wave_beats - graph.received[BEATS])
             done_s = (start + t.size) / fs
             memory.append((done_s / 3600.0, peak_rss_mb(), len(onset_list)))
             wall = time.monotonic() - t0
@@ -167,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         'wall_s': wall,
         'finished': finished,
         'collector_received': received,
+        'collector_beats_behind_max': behind[0],
+        'beats_published': int(wave['beats']),
         'real_time_factor': total_s / wall,
         'samples_in': n_total,
         'limb_samples_out': limb_seen['samples'],
@@ -193,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         'pass': bool(
             finished
+            and received.get(BEATS, 0) == wave['beats']
             and n_total == limb_seen['samples']
             and not missing
             and not spurious
