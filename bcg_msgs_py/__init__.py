@@ -6,6 +6,7 @@ which need the built ``bcg_msgs`` rclpy package.
 * :mod:`bcg_msgs_py.typestore` — the ``.msg`` definitions registered in a rosbags typestore;
 * :mod:`bcg_msgs_py.convert` — numpy arrays ⇄ messages (rosbags dataclasses, rclpy classes);
 * :mod:`bcg_msgs_py.bag` — rosbag2-compatible MCAP bags;
+* :mod:`bcg_msgs_py.output` — the output rule of every writer (overwrite, input, staging);
 * :mod:`bcg_msgs_py.stream` — arrays ⇄ chunk streams in bags, with gaps and duplicates found.
 """
 
@@ -16,6 +17,7 @@ from bcg_msgs_py.bag import (
     BagWriter,
     TopicInfo,
     bag_info,
+    incomplete_reason,
     read_messages,
 )
 from bcg_msgs_py.convert import (
@@ -35,6 +37,7 @@ from bcg_msgs_py.convert import (
     to_message,
     to_rclpy,
 )
+from bcg_msgs_py.output import StagedOutput, check_file_output, check_output
 from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
 from bcg_msgs_py.typestore import (
     BEAT_FEATURES,
@@ -67,10 +70,13 @@ __all__ = [
     'BagWriter',
     'Chunk',
     'Segment',
+    'StagedOutput',
     'StreamReport',
     'TopicInfo',
     'as_mapping',
     'bag_info',
+    'check_file_output',
+    'check_output',
     'chunk_arrays',
     'chunk_from_cdr',
     'chunk_header',
@@ -78,6 +84,7 @@ __all__ = [
     'chunk_to_cdr',
     'clock_to_cdr',
     'from_rclpy',
+    'incomplete_reason',
     'join_chunks',
     'make_chunk',
     'make_header',

@@ -33,7 +33,14 @@ they share is in :mod:`~bcg_nodes.cli.common`.
 Units: SI in bags and JSON (Pa, N, m, m/s^2, s); tables label their units (ms, µm, mm/s²,
 mmHg). Exit codes: 0 success; 1 the input could not be used (one line on stderr says why:
 one of the project's errors, :mod:`bcg_nodes.core.errors`, or a file that cannot be read);
-2 wrong command-line usage; 3 a bug (any other exception: its traceback, then one line).
+2 wrong command-line usage; 3 a bug (any other exception: its traceback, then one line);
+4 the job stopped before the end of its input (``bcg replay --timeout``: the recording is
+marked incomplete); 130 interrupted by Ctrl-C (one line; an unfinished output is discarded
+or marked incomplete). ``bcg record``, ``bcg node`` and ``bcg monitor``, which run until
+stopped, take Ctrl-C as their normal stop: exit 0 (the recorder closes a complete bag).
+Outputs follow one rule (:mod:`bcg_msgs_py.output`): an existing one is replaced only with
+``--overwrite``, only if it holds nothing but what the command writes, never the input, and
+only once the new one is complete.
 """
 
 from __future__ import annotations
@@ -44,7 +51,7 @@ import traceback
 from collections.abc import Callable, Sequence
 
 from bcg_nodes.cli import bags, bench, demo, features, graph, model, paper, records, simulate
-from bcg_nodes.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
+from bcg_nodes.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
 from bcg_nodes.core.errors import LimbBcgError
 from bcg_nodes.runtime import ensure_local_discovery
 
@@ -85,7 +92,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     words = next((w for w in _PASSTHROUGH if tuple(argv[: len(w)]) == w), None)
     if words is not None:
         return _guarded(' '.join(words), lambda: _PASSTHROUGH[words](argv[len(words) :]))
-    args = parser().parse_args(argv)
+    try:
+        args = parser().parse_args(argv)
+    except KeyboardInterrupt:
+        return _interrupted(argv[0] if argv else '')
     return _guarded(args.command, lambda: args.run(args))
 
 
@@ -94,6 +104,8 @@ def _guarded(name: str, job: Callable[[], int]) -> int:
     and exit 1, any other exception a bug: its traceback, one line and exit 3."""
     try:
         return job()
+    except KeyboardInterrupt:
+        return _interrupted(name)
     except BrokenPipeError:  # `bcg echo ... | head`
         sys.stderr.close()
         return EXIT_OK
@@ -108,6 +120,16 @@ def _guarded(name: str, job: Callable[[], int]) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+
+
+def _interrupted(name: str) -> int:
+    """Ctrl-C: one line, exit 130 (the writers have already discarded their unfinished
+    output, or marked it incomplete)."""
+    prefix = f'bcg {name}' if name else 'bcg'
+    print(
+        f'{prefix}: interrupted (Ctrl-C); nothing unfinished was left as complete', file=sys.stderr
+    )
+    return EXIT_INTERRUPTED
 
 
 def _one_line(exc: BaseException) -> str:

@@ -57,6 +57,8 @@ def _info(args: argparse.Namespace) -> int:
                     'start_ns': info.start_ns,
                     'end_ns': info.end_ns,
                     'duration_s': info.duration_s,
+                    'complete': not info.incomplete,
+                    'incomplete_reason': info.incomplete,
                     'topics': [
                         {'topic': t.topic, 'type': t.msgtype, 'count': t.count} for t in info.topics
                     ],
@@ -68,6 +70,8 @@ def _info(args: argparse.Namespace) -> int:
     print(f'messages:  {info.message_count}')
     print(f'duration:  {info.duration_s:.3f} s')
     print(f'start:     {info.start_ns / 1e9:.9f} s')
+    if info.incomplete:
+        print(f'complete:  no, part of its record only: {info.incomplete}')
     print('topics:')
     width = max((len(t.topic) for t in info.topics), default=0)
     for t in info.topics:

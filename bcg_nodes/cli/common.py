@@ -13,18 +13,26 @@ if TYPE_CHECKING:
 
 __all__ = [
     'EXIT_BAD_INPUT',
+    'EXIT_INCOMPLETE',
     'EXIT_INTERNAL',
+    'EXIT_INTERRUPTED',
     'EXIT_OK',
     'EXIT_USAGE',
     'Subparsers',
     'command',
     'model_params',
     'out_options',
+    'overwrite_option',
     'param_option',
 ]
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 """Success; the input could not be used; wrong usage; a bug (a traceback is printed)."""
+EXIT_INCOMPLETE = 4
+"""The job stopped before the end of its input (``bcg replay --timeout``): what it wrote is
+marked incomplete (or, replacing an old output, discarded), and one line on stderr says so."""
+EXIT_INTERRUPTED = 130
+"""Ctrl-C (SIGINT), as a shell reports it: one line, nothing partial left that looks whole."""
 
 Subparsers = argparse._SubParsersAction
 """What ``ArgumentParser.add_subparsers`` returns, to which each module adds its commands."""
@@ -67,9 +75,19 @@ def out_options(p: argparse.ArgumentParser, default: str | None) -> None:
         required=default is None,
         help='bag directory to write' + (' (default: %(default)s)' if default else ''),
     )
-    p.add_argument('--overwrite', action='store_true', help='replace an existing bag')
+    overwrite_option(p)
     p.add_argument(
         '--chunk', type=int, default=50, help='samples per message (default: %(default)s)'
+    )
+
+
+def overwrite_option(p: argparse.ArgumentParser, what: str = 'bag') -> None:
+    """``--overwrite``: replace an existing output, by the rule of :mod:`bcg_msgs_py.output`."""
+    p.add_argument(
+        '--overwrite',
+        action='store_true',
+        help=f'replace an existing {what} (only a {what}: a directory holding anything else '
+        'is refused, and the old one is replaced only once the new one is complete)',
     )
 
 

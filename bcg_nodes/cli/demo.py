@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+from bcg_nodes.cli.common import EXIT_OK, Subparsers, command, overwrite_option
 
 __all__ = ['register']
 
@@ -32,6 +32,7 @@ def register(sub: Subparsers) -> None:
 
     p = command(sub, 'sample-bags', _sample_bags, 'rebuild the shipped sample BP bags (seeded)')
     p.add_argument('--out', default='bags', help='directory (default: %(default)s)')
+    overwrite_option(p)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -58,13 +59,15 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _sample_bags(args: argparse.Namespace) -> int:
+    import bcg_msgs_py as bm
     from bcg_nodes.samples import write_cohort_bag, write_representative_bag
 
     out = Path(args.out)
-    for path in (
-        write_representative_bag(out / 'representative'),
-        write_cohort_bag(out / 'cohort'),
-    ):
+    bags = {out / 'representative': write_representative_bag, out / 'cohort': write_cohort_bag}
+    for path in bags:  # both refused before either is written
+        bm.check_output(path, overwrite=args.overwrite)
+    for path, write in bags.items():
+        write(path, overwrite=args.overwrite)
         size = sum(f.stat().st_size for f in path.iterdir())
         print(f'wrote {path} ({size / 1e6:.2f} MB)')
     return EXIT_OK

@@ -44,6 +44,15 @@ def _features(args: argparse.Namespace) -> int:
     from bcg_nodes.core.stats import summarise_beats, summarise_subjects
     from bcg_nodes.plots import plot_beat
 
+    if args.png:
+        bm.check_file_output(args.png, [args.bag])
+    incomplete = bm.incomplete_reason(args.bag)
+    if incomplete:
+        print(
+            f'bcg features: warning: {args.bag} is incomplete ({incomplete}); '
+            'these features are of the part it holds, not of a whole record',
+            file=sys.stderr,
+        )
     if args.all_namespaces:
         subjects = {}
         for ns in namespaces(args.bag):
@@ -67,6 +76,8 @@ def _features(args: argparse.Namespace) -> int:
                 {
                     'summary': summary,
                     'simulated': feats.simulated,
+                    'complete': not incomplete,
+                    'incomplete_reason': incomplete,
                     'sample_rate_hz': feats.sample_rate,
                     'flagged_spans': [
                         {

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 import bcg_msgs_py as bm
-from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command, overwrite_option
 from bcg_nodes.cli.features import print_summary
 from bcg_nodes.harness import NODES
 from bcg_nodes.runtime import to_json
@@ -33,6 +33,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument('bag', type=Path, help='BP bag (rosbag2 directory or .mcap)')
     p.add_argument('--record', help='directory to record every topic into (OUT/bag)')
+    overwrite_option(p)
     p.add_argument(
         '--rate',
         type=float,
@@ -45,7 +46,12 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--topic', help='pressure topic in the bag (default: the only one)')
     p.add_argument('--json', action='store_true', help='the summary as JSON')
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
-    p.add_argument('--timeout', type=float, default=3600.0, help='give up after this many s')
+    p.add_argument(
+        '--timeout',
+        type=float,
+        default=3600.0,
+        help='give up after this many s: exit 4, the recording marked incomplete',
+    )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         '--domain',
@@ -119,6 +125,12 @@ def _replay(args: argparse.Namespace) -> int:
     from bcg_nodes.harness import PIPELINE
 
     info = bm.bag_info(args.bag)
+    if info.incomplete:
+        print(
+            f'bcg replay: warning: {args.bag} is incomplete ({info.incomplete}); '
+            'the replay is of the part it holds',
+            file=sys.stderr,
+        )
     pressure = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK]
     total = sum(t.count for t in pressure) or 1
     params: dict[str, dict[str, Any]] = {
@@ -133,8 +145,9 @@ def _replay(args: argparse.Namespace) -> int:
     recording = None
     if args.record:
         recording = Path(args.record) / 'bag'
+        bm.check_output(recording, overwrite=args.overwrite, inputs=[args.bag])
         nodes.append('recorder')
-        params['recorder'] = {'output': str(recording), 'overwrite': True}
+        params['recorder'] = {'output': str(recording), 'overwrite': args.overwrite}
     lease, domain_id = _run_domain(args)
     try:
         return _replay_on(args, nodes, params, recording, total, domain_id)
@@ -186,6 +199,9 @@ def _replay_on(
     from bcg_nodes.core.stats import summarise_beats
     from bcg_nodes.harness import Graph
 
+    png = Path(args.png) if args.png else recording.parent / 'beat.png' if recording else None
+    if png is not None:
+        bm.check_file_output(png, [args.bag])
     t0 = time.monotonic()
     with Graph(nodes, params, domain_id=domain_id) as graph:
         playback = graph.nodes['bp_playback']
@@ -205,14 +221,35 @@ def _replay_on(
                 )
             return False
 
-        result = graph.run(until=lambda: progress() or graph.ended(), timeout=args.timeout)
+        try:
+            result = graph.run(until=lambda: progress() or graph.ended(), timeout=args.timeout)
+        except (TimeoutError, KeyboardInterrupt) as exc:
+            print(file=sys.stderr)
+            why = (
+                f'stopped by --timeout {args.timeout:g} s'
+                if isinstance(exc, TimeoutError)
+                else 'interrupted (Ctrl-C)'
+            )
+            why += f' after {playback.counters["chunks"]} of {total} pressure chunks'
+            kept = ''
+            if recording is not None:
+                recorder = graph.nodes['recorder']
+                recorder.mark_incomplete(f'bcg replay {why}')
+                recorder.finish()
+                kept = (
+                    f'; the new recording was discarded and the old {recording} kept'
+                    if recorder.replaces_old
+                    else f'; the recording {recording} is marked incomplete'
+                )
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            print(f'bcg replay: {why}{kept}', file=sys.stderr)
+            return EXIT_INCOMPLETE
         if recording is not None:
             graph.nodes['recorder'].finish()
     print(file=sys.stderr)
-    if args.png or recording is not None:
-        png = _replay_figure(result, Path(args.png) if args.png else recording.parent / 'beat.png')
-        if png:
-            print(f'wrote {png}')
+    if png is not None and _replay_figure(result, png):
+        print(f'wrote {png}')
     beats = result.messages.get(BEATS, [])
     summary = summarise_beats(beats)
     print(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+from bcg_nodes.cli.common import EXIT_OK, Subparsers, command, overwrite_option
 
 __all__ = ['register']
 
@@ -16,6 +16,7 @@ def register(sub: Subparsers) -> None:
         sub, 'paper', _paper, "reproduce the paper's analyses: report.md, results.json, PNGs"
     )
     p.add_argument('--out', default='out/paper', help='directory (default: %(default)s)')
+    overwrite_option(p, 'results directory')
     p.add_argument('--subjects', type=int, default=20, help='cohort size (default: 20)')
     p.add_argument('--duration', type=float, default=30.0, help='s of BP per subject')
     p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz')
@@ -36,7 +37,17 @@ def register(sub: Subparsers) -> None:
     )
 
 
+def _paper_files(path: Path) -> set[str]:
+    """The files of an earlier ``bcg paper`` output: report.md, results.json, the PNGs."""
+    return {
+        p.name
+        for p in path.iterdir()
+        if p.name in ('report.md', 'results.json') or p.suffix == '.png'
+    }
+
+
 def _paper(args: argparse.Namespace) -> int:
+    import bcg_msgs_py as bm
     from bcg_nodes.paper.reproduce import run
 
     targets = {
@@ -47,14 +58,21 @@ def _paper(args: argparse.Namespace) -> int:
         )
         if v is not None
     }
-    run(
-        args.out,
-        n_subjects=args.subjects,
-        duration=args.duration,
-        fs=args.fs,
-        seed=args.seed,
-        **targets,
+    stage = bm.StagedOutput(
+        args.out, overwrite=args.overwrite, own=_paper_files, what='results directory'
     )
+    try:
+        run(
+            stage.path,
+            n_subjects=args.subjects,
+            duration=args.duration,
+            fs=args.fs,
+            seed=args.seed,
+            **targets,
+        )
+        stage.commit()
+    finally:
+        stage.abort()
     print(
         f'wrote {Path(args.out) / "report.md"}, {Path(args.out) / "results.json"} and the figures'
     )

@@ -69,14 +69,18 @@ def register(sub: Subparsers) -> None:
 
 
 def _import(args: argparse.Namespace) -> int:
-    from bcg_nodes.bags import write_pressure
+    from bcg_nodes.bags import write_pressure_stream
     from bcg_nodes.core import bp_import
     from bcg_nodes.core.arteries import ArterialParams
 
     tree = dict(site=args.site, arteries=ArterialParams(aortic_pwv=args.pwv))
+    source = Path(args.source)
+    inputs = [source] if args.format == 'csv' else [source.with_suffix(s) for s in ('.hea', '.dat')]
+    out = Path(args.out)
+    bm.check_output(out, overwrite=args.overwrite, inputs=inputs)  # before the long read
     if args.format == 'csv':
         columns = args.columns.split(',')
-        rec = bp_import.read_csv(
+        rec = bp_import.stream_csv(
             args.source,
             columns=columns if len(columns) > 1 else columns[0],
             unit=args.unit,
@@ -87,16 +91,13 @@ def _import(args: argparse.Namespace) -> int:
         )
     else:
         channels = [int(c) if c.isdigit() else c for c in args.channel.split(',')]
-        rec = bp_import.read_wfdb(
+        rec = bp_import.stream_wfdb(
             args.source, channels=channels if len(channels) > 1 else channels[0], **tree
         )
-    out = Path(args.out)
-    with bm.BagWriter(out, overwrite=args.overwrite) as writer:
-        n = write_pressure(
+    with bm.BagWriter(out, overwrite=args.overwrite, inputs=inputs) as writer:
+        n = write_pressure_stream(  # chunk by chunk: memory flat in the record's length
             writer,
-            rec.p0,
-            rec.p1,
-            rec.p2,
+            rec.chunks(),
             rec.fs,
             chunk_size=args.chunk,
             start_ns=max(0, round(rec.start_time * 1e9)),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 import bcg_msgs_py as bm
@@ -68,6 +69,11 @@ def _simulate(args: argparse.Namespace) -> int:
     from bcg_nodes.plots import plot_beat
 
     params = model_params(args.param)
+    out = Path(args.out)
+    inputs = [args.bp] if args.bp else []
+    bm.check_output(out, overwrite=args.overwrite, inputs=inputs)
+    if args.png:
+        bm.check_file_output(args.png, [*inputs, out])
     if args.bp:
         src = bm.read_stream(args.bp, bm.PRESSURE_CHUNK, args.topic)
         seg = max(src.segments, key=lambda s: s.n_samples)
@@ -102,11 +108,11 @@ def _simulate(args: argparse.Namespace) -> int:
             f'm/s, PPA root -> bifurcation {ppa:.2f}, {args.duration:g} s at {fs:g} Hz '
             '(P0 from the ejection through the arterial tree, P1 / P2 propagated)'
         )
-    out = Path(args.out)
-    with bm.BagWriter(out, overwrite=args.overwrite) as writer:
-        n = write_simulation(writer, sim, chunk_size=args.chunk)
-    feats = bag_features(out)
-    with bm.BagWriter(out, overwrite=True) as writer:  # rewrite with the features added
+    with tempfile.TemporaryDirectory(prefix='bcg-simulate-') as scratch:
+        with bm.BagWriter(Path(scratch) / 'streams') as writer:  # the features' input
+            write_simulation(writer, sim, chunk_size=args.chunk)
+        feats = bag_features(Path(scratch) / 'streams')
+    with bm.BagWriter(out, overwrite=args.overwrite, inputs=inputs) as writer:
         n = write_simulation(writer, sim, chunk_size=args.chunk)
         n += write_features(writer, feats.records)
     print(f'source: {source}')

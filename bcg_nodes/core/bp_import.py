@@ -935,7 +935,7 @@ def stream_csv(
     wanted = [columns] if isinstance(columns, str) else list(columns)
     if len(wanted) not in (1, 3):
         raise BPImportError(f'columns: give one name (P0) or three (P0, P1, P2), got {wanted}')
-    fh = path.open(newline='')
+    fh = path.open(newline='', encoding='utf-8-sig')  # Excel's 'CSV UTF-8' starts with a BOM
     try:
         numbered = _csv_rows(fh, delimiter)
         header, header_line = None, 0

@@ -322,6 +322,16 @@ class RecorderNode(BcgNode):
         self.set_health(OK, f'closed {self._writer.path}')
         self.get_logger().info(f'closed {self._writer.path}: {self._writer.message_count} messages')
 
+    def mark_incomplete(self, reason: str) -> None:
+        """Say in the bag that it holds part of its record only (e.g. its run was stopped
+        early): :meth:`RecordingWriter.mark_incomplete`, applied on close."""
+        self._writer.mark_incomplete(reason)
+
+    @property
+    def replaces_old(self) -> bool:
+        """Whether the bag is to replace an old one (kept if this one ends incomplete)."""
+        return self._writer.replaces_old
+
     def finish(self) -> None:
         """The project's end-of-run hook (``bcg node``, the harness): same as :meth:`close`."""
         self.close()
