@@ -197,3 +197,22 @@ def test_in_the_graph_an_impossible_run_is_a_flagged_gap(tmp_path):
     assert len(beats) == len(offline.records)
     for msg, rec in zip(beats, offline.records):
         assert_same_beat(msg, rec, tol=1e-9)
+
+
+@pytest.mark.cli
+def test_bcg_simulate_bp_refuses_impossible_pressure_in_one_line(tmp_path):
+    """The whole-array chain (eq. 1 on arrays) refuses impossible samples as it refuses NaN:
+    exit 1, one line naming the sample; ``bcg features`` on the same bag analyses around it."""
+    from helpers import bcg
+
+    fs = 500.0
+    path = tmp_path / 'bad'
+    with bm.BagWriter(path) as writer:
+        write_pressure(writer, *_with_run(fs, 20, 1e300), fs)
+    run = bcg('simulate', '--bp', path, '--out', tmp_path / 'sim', '--png', '')
+    assert run.returncode == 1, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'physically possible' in lines[0] and 'index 5000' in lines[0]
+    run = bcg('features', path, '--json')
+    assert run.returncode == 0, run.stderr
+    assert 'physically impossible' in run.stdout

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .checks import positive
 from .errors import InputError, ParameterError
+from .plausibility import possible
 
 __all__ = [
     'AortaParams',
@@ -80,13 +81,13 @@ def _pressures(**named: ArrayLike) -> list[NDArray[np.float64]]:
     arrays = []
     for name, value in named.items():
         a = np.asarray(value, dtype=np.float64)
-        bad = ~np.isfinite(a)
+        bad = ~possible(a)  # non-finite, or physically impossible (core.plausibility)
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
             where = f' at index {idx[0] if len(idx) == 1 else idx}' if idx else ''
             raise InputError(
-                f'{name}{where} is {float(a[bad].flat[0])!r}: pressures must be finite (Pa); '
-                f'fill or drop gaps first'
+                f'{name}{where} is {float(a[bad].flat[0])!r}: pressures must be finite and '
+                f'physically possible (-50 to 500 mmHg, in Pa); fill or drop gaps first'
             )
         arrays.append(a)
     try:
