@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import start_bcg, start_python, stop_processes
+from helpers import start_bcg, start_python, stop_processes, wait_until
 
 import bcg_msgs_py as bm
 from bcg_nodes import domains
@@ -75,6 +75,21 @@ def _announced(stderr: str) -> int:
     found = ANNOUNCED.search(stderr)
     assert found, stderr
     return int(found.group(1))
+
+
+def _announced_by(proc: subprocess.Popen) -> int:
+    """The domain a running replay names on stderr (once its graph is built)."""
+    lines = []
+    while line := proc.stderr.readline():
+        lines.append(line)
+        if ANNOUNCED.search(line):
+            return _announced(line)
+    raise AssertionError(f'the replay ended without naming its domain: {"".join(lines)}')
+
+
+def _domain_of(proc: subprocess.Popen) -> int | None:
+    """The domain a running process holds (:func:`bcg_nodes.domains.runs`), if any."""
+    return next((r.domain_id for r in domains.runs() if r.pid == proc.pid), None)
 
 
 def _pressure(path: Path) -> bm.StreamReport:
@@ -187,11 +202,13 @@ def test_two_harness_graphs_side_by_side_each_get_only_their_own(bags, monkeypat
 def test_monitor_run_watches_the_chosen_run_only_and_ends_with_it(bags, tmp_path, monkeypatch):
     _user_environment(monkeypatch, '0')
     slow, other = HEART_RATES
-    watched = start_bcg('replay', bags[slow], '--rate', '4', '--record', tmp_path / 'watched')
-    beside = start_bcg('replay', bags[other], '--rate', '4')
+    watched = start_bcg('replay', bags[slow], '--rate', '2', '--record', tmp_path / 'watched')
+    beside = start_bcg('replay', bags[other], '--rate', '2')
     monitor = None
     try:
-        domain_id = _announced(watched.stderr.readline())
+        # the run's lease is taken before its graph is built: watch it from the start
+        wait_until(lambda: _domain_of(watched) is not None, 30, alive=[watched])
+        domain_id = _domain_of(watched)
         monitor = start_bcg('monitor', '--run', str(domain_id), '--json', stdout=subprocess.PIPE)
         out, err = monitor.communicate(timeout=60)  # it ends when the watched run ends
         assert monitor.returncode == 0, err
@@ -219,7 +236,7 @@ def test_a_killed_runs_domain_is_free_for_the_next_run(bags, monkeypatch):
     _user_environment(monkeypatch, '0')
     run = start_bcg('replay', bags[60.0], '--rate', '1')
     try:
-        domain_id = _announced(run.stderr.readline())
+        domain_id = _announced_by(run)
         holder = domains.holder(domain_id)
         assert holder is not None and holder.pid == run.pid, holder
         assert holder.details['bag'] == str(bags[60.0])

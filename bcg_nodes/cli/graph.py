@@ -148,18 +148,19 @@ def _replay(args: argparse.Namespace) -> int:
         bm.check_output(recording, overwrite=args.overwrite, inputs=[args.bag])
         nodes.append('recorder')
         params['recorder'] = {'output': str(recording), 'overwrite': args.overwrite}
-    lease, domain_id = _run_domain(args)
+    lease, domain_id, announcement = _run_domain(args)
     try:
-        return _replay_on(args, nodes, params, recording, total, domain_id)
+        return _replay_on(args, nodes, params, recording, total, domain_id, announcement)
     finally:
         if lease is not None:
             lease.release()
 
 
-def _run_domain(args: argparse.Namespace) -> tuple[Any, int]:
-    """The replay's DDS domain and its lease (None with ``--shared-domain``): ``--domain N``,
-    else ``$ROS_DOMAIN_ID`` with ``--shared-domain``, else a free one of its own; announced in
-    one line on stderr."""
+def _run_domain(args: argparse.Namespace) -> tuple[Any, int, str]:
+    """The replay's DDS domain, its lease (None with ``--shared-domain``) and the line that
+    names it: ``--domain N``, else ``$ROS_DOMAIN_ID`` with ``--shared-domain``, else a free one
+    of its own. The line goes to stderr once the graph is built (an unusable bag stays one
+    line of error)."""
     from bcg_nodes import domains
     from bcg_nodes.core.errors import ParameterError
 
@@ -167,25 +168,23 @@ def _run_domain(args: argparse.Namespace) -> tuple[Any, int]:
         value = os.environ.get('ROS_DOMAIN_ID', '').strip() or '0'
         if not value.isdigit():
             raise ParameterError(f'ROS_DOMAIN_ID must be a domain number, got {value!r}')
-        print(
+        return (
+            None,
+            int(value),
             f'replay: DDS domain {value} (--shared-domain), shared with every process on it; '
             'another graph there mixes its messages into this run',
-            file=sys.stderr,
-            flush=True,
         )
-        return None, int(value)
     details = {'bag': str(args.bag), **({'record': str(args.record)} if args.record else {})}
     if args.domain is not None:
         lease = domains.claim(args.domain, details)
     else:
         lease = domains.allocate(details)
-    print(
+    return (
+        lease,
+        lease.domain_id,
         f"replay: DDS domain {lease.domain_id}, this run's own; watch this run: "
         f'bcg monitor --run {lease.domain_id}',
-        file=sys.stderr,
-        flush=True,
     )
-    return lease, lease.domain_id
 
 
 def _replay_on(
@@ -195,6 +194,7 @@ def _replay_on(
     recording: Path | None,
     total: int,
     domain_id: int,
+    announcement: str,
 ) -> int:
     from bcg_nodes.core.stats import summarise_beats
     from bcg_nodes.harness import Graph
@@ -204,6 +204,7 @@ def _replay_on(
         bm.check_file_output(png, [args.bag])
     t0 = time.monotonic()
     with Graph(nodes, params, domain_id=domain_id) as graph:
+        print(announcement, file=sys.stderr, flush=True)
         playback = graph.nodes['bp_playback']
         last = [0.0]
 
