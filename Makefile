@@ -7,7 +7,7 @@ setup:
 	@scripts/setup.sh
 
 demo: setup
-	.venv/bin/bcg replay bags/representative --record out/replay
+	.venv/bin/bcg replay bags/representative --record out/replay --overwrite
 
 test: setup
 	.venv/bin/python -m pytest
