@@ -8,7 +8,8 @@ message it receives and hands the fields to a :class:`GraphMonitor`, which keeps
   ``first_sample_index`` of chunk streams (gaps, missing samples, duplicates, reordered
   chunks, restarts, rate changes: :mod:`bcg_nodes.core.continuity`) since monitoring began;
 * the features of the last beat of each ``BeatFeatures`` topic (:func:`beat_summary`);
-* the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`).
+* the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`), STALE once
+  its statuses stopped for :data:`STALE_PERIODS` periods (the node stopped).
 
 :meth:`GraphMonitor.snapshot` returns all of it as plain data whose keys carry their units
 (``rate_hz``, ``latency_ms_p50`` ...); :func:`format_table` renders it for a terminal and
@@ -414,10 +415,32 @@ class GraphMonitor:
                 for t, (at, beat) in sorted(self._beats.items())
             },
             'diagnostics': [
-                {**status, 'age_s': (now_ns - at) / _NS}
+                _staled(status, (now_ns - at) / _NS)
                 for _, (at, status) in sorted(self._statuses.items())
             ],
         }
+
+
+STALE_PERIODS = 3
+"""A node whose /diagnostics statuses stopped for more than this many of its periods (its
+status's ``period_s``, else 1 s) is STALE in the monitor: it stopped, or cannot reach it."""
+
+
+def _staled(status: dict[str, Any], age_s: float) -> dict[str, Any]:
+    """A remembered status with its age; STALE, saying since when, once it is overdue."""
+    try:
+        period = float(status['values'].get('period_s', 1.0))
+    except ValueError:
+        period = 1.0
+    if age_s <= STALE_PERIODS * period:
+        return {**status, 'age_s': age_s}
+    last = f'{status["level"]}: {status["message"]}'
+    return {
+        **status,
+        'level': 'STALE',
+        'message': f'no diagnostics for {age_s:.0f} s (last {last})',
+        'age_s': age_s,
+    }
 
 
 # --- rendering ---------------------------------------------------------------------------

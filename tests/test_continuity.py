@@ -120,6 +120,34 @@ def test_a_restart_is_index_0_stamped_later_than_anything_seen():
     assert t.count('restarts') == 0
 
 
+def test_after_the_end_marker_a_chunk_behind_is_a_new_stream_whatever_its_stamp():
+    """A second bag played into running nodes: its indices start over (at 0, or where its
+    offset puts them) and its stamps may be earlier than the first bag's; after the first
+    stream's end marker it is a new stream (RESTART), not repeats dropped."""
+    t = StreamTracker()
+    for i in range(0, 500, 50):
+        t.accept(i, 50, RATE, stamp(i))
+    assert t.accept(500, 0, RATE, stamp(500)).event is Event.END
+    v = t.accept(0, 50, RATE, stamp(0, origin=T0 - 10**9))  # stamped before the first bag
+    assert v.event is Event.RESTART and v.take == 50 and t.position == 50
+    assert t.accept(50, 50, RATE, stamp(50, origin=T0 - 10**9)).event is Event.CONTINUE
+    assert t.accept(100, 0, RATE, None).event is Event.END
+    assert t.accept(30, 50, RATE, stamp(30)).event is Event.RESTART  # any index behind
+    # without an end marker a chunk behind is a repeat; after one, a chunk at or past the
+    # position goes on with the same stream
+    t = StreamTracker()
+    t.accept(0, 50, RATE, stamp(0))
+    assert t.accept(0, 50, RATE, stamp(0)).event is Event.REPEAT
+    t.accept(50, 0, RATE, stamp(50))
+    assert t.accept(50, 50, RATE, stamp(50)).event is Event.CONTINUE
+    assert t.accept(0, 50, RATE, stamp(0)).event is Event.REPEAT  # samples came since
+    assert t.count('restarts') == 0
+    t = StreamTracker(detect_restarts=False)
+    t.accept(0, 50, RATE, stamp(0))
+    t.accept(50, 0, RATE, stamp(50))
+    assert t.accept(0, 50, RATE, stamp(0)).event is Event.REPEAT
+
+
 def test_a_restart_starts_tracking_over_but_keeps_the_counts():
     t = StreamTracker(max_holes=8)
     t.accept(0, 10, RATE, stamp(0))

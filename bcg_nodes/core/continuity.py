@@ -29,7 +29,10 @@ chunk's samples are new). The rules, tried in this order:
     index 0 whose stamp is not later is a copy of the first chunk (a repeat), and a chunk
     back behind the position at any other index is late or repeated, whatever its stamp
     (a source stamping chunks when it sends them gives a late chunk a later stamp). Needs
-    stamps; ``detect_restarts=False`` turns it off (index-sorted input, as in
+    stamps. After the stream's end-of-stream marker, a chunk behind the position at any
+    index and with any stamp is a RESTART too: a new stream (a second bag played into
+    running nodes, whose stamps may be earlier than the first's), not a repeat of the old
+    one. ``detect_restarts=False`` turns both off (index-sorted input, as in
     :func:`bcg_msgs_py.join_chunks`, where a restarted stream cannot be told apart).
 ``RATE_CHANGE``
     The chunk's sample rate differs from the stream's: the time base is re-anchored at the
@@ -245,6 +248,7 @@ class StreamTracker:
         """None until a chunk with a stamp and a rate has been taken."""
         self._newest_ns: int | None = None
         self._holes: deque[tuple[int, int]] = deque(maxlen=max_holes)
+        self._ended = False  # the end-of-stream marker came, and no samples since
 
     def count(self, name: str) -> int:
         """A count by name (:data:`COUNTS`), without the prefix."""
@@ -276,8 +280,11 @@ class StreamTracker:
     def _judge(self, first: int, n: int, rate: float | None, stamp_ns: int | None) -> Verdict:
         before, position = self.time_base, self.position
         if n == 0:
+            self._ended = position is not None
             return Verdict(Event.END, first, before=before)
-        if position is None or self._restarts(first, stamp_ns):
+        restart = position is not None and self._restarts(first, stamp_ns)
+        self._ended = False
+        if position is None or restart:
             self._holes.clear()
             self._newest_ns = None
             event = Event.START if position is None else Event.RESTART
@@ -302,9 +309,12 @@ class StreamTracker:
         return Verdict(event, behind if new else first, n - new, new, filled=filled, before=before)
 
     def _restarts(self, first: int, stamp_ns: int | None) -> bool:
+        if not self.detect_restarts:
+            return False
+        if self._ended and self.position is not None and first < self.position:
+            return True  # behind an ended stream: a new one
         return (
-            self.detect_restarts
-            and first == 0
+            first == 0
             and stamp_ns is not None
             and self._newest_ns is not None
             and stamp_ns > self._newest_ns

@@ -16,6 +16,7 @@ that it keeps its pace under simulated time) with the node's health and counters
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -104,6 +105,32 @@ _COMMON = (
 )
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+DIAGNOSTICS_PERIOD_S = 1.0
+"""Wall s between two /diagnostics statuses of a node: its heartbeat (the status carries
+``heartbeat``, the statuses published so far, and ``period_s``; a monitor takes a node whose
+statuses stopped for a few periods as STALE)."""
+INPUT_STALE_S = 5.0
+"""A node whose input stream stopped mid-stream (chunks came, then neither chunks nor the
+end-of-stream marker for this long, wall s) reports STALE, "no input for X s"."""
+REPEATS_LOG_S = 10.0
+"""Repeated chunks dropped are logged at their first and then at most once in this long (s)."""
+
+
+class _StreamCounters(Counter):
+    """A node's counters: ``on_count(key, total)`` is called when a stream's ``*_restarts``
+    or ``*_repeats`` count goes up (the trackers count there as they judge each chunk)."""
+
+    def __init__(self, on_count: Callable[[str, int], None]) -> None:
+        super().__init__()
+        self._on_count = on_count
+
+    def __setitem__(self, key: str, value: int) -> None:
+        old = self.get(key, 0)
+        super().__setitem__(key, value)
+        if value > old and key.endswith(('_restarts', '_repeats')):
+            self._on_count(key, value)
 
 
 class BcgNode(Node):
@@ -139,11 +166,18 @@ class BcgNode(Node):
                 raise ParameterError(f'{name}: parameter {p.name} {reason}')
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accepted)
-        self.counters: Counter[str] = Counter()
+        self.counters: Counter[str] = _StreamCounters(self._stream_event)
         self.health: tuple[int, str] = (OK, 'ok')
+        self._heartbeat = 0
+        self._repeats_logged: dict[str, float] = {}
+        self._inputs: dict[str, tuple[int, int]] = {}  # stream -> (chunks, end markers)
+        self._ended: set[str] = set()  # input streams whose last event was their end marker
+        self._input_at = time.monotonic()  # when the input last moved (wall s)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._diag_timer = self.create_timer(
-            1.0, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            DIAGNOSTICS_PERIOD_S,
+            self.publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
         )
 
     # -- parameters -----------------------------------------------------------------------
@@ -210,15 +244,67 @@ class BcgNode(Node):
         """Key/values reported in diagnostics; override to add more (call super)."""
         return {k: str(v) for k, v in sorted(self.counters.items())}
 
+    def _stream_event(self, key: str, total: int) -> None:
+        """Log a stream's restart (a new stream: what depends on the old one starts over) and
+        repeated chunks dropped (the first, then at most every :data:`REPEATS_LOG_S`)."""
+        stream = key.rsplit('_', 1)[0]
+        if key.endswith('_restarts'):
+            self.get_logger().warning(
+                f'new {stream} stream (its indices started over: a restarted source or another '
+                f'bag); starting over on it (restart {total})'
+            )
+            return
+        now = time.monotonic()
+        if now - self._repeats_logged.get(key, -math.inf) >= REPEATS_LOG_S:
+            self._repeats_logged[key] = now
+            self.get_logger().warning(
+                f'dropping repeated {stream} chunks: samples already taken ({total} so far; a '
+                'duplicate, or a source sending the same stream again without its end marker)'
+            )
+
+    def input_status(self) -> tuple[int, str]:
+        """``(STALE, 'no input for X s ...')`` once an input stream stopped mid-stream for
+        :data:`INPUT_STALE_S`, else :attr:`health`. Input streams are those counted as
+        ``<stream>_chunks`` (the trackers' counts)."""
+        now = time.monotonic()
+        for key, chunks in list(self.counters.items()):
+            if not key.endswith('_chunks'):
+                continue
+            stream = key[: -len('_chunks')]
+            seen = (chunks, self.counters[f'{stream}_end_markers'])
+            old = self._inputs.get(stream)
+            if seen != old:
+                self._inputs[stream] = seen
+                self._input_at = now
+                before = old or (0, 0)
+                if seen[1] > before[1]:  # its end marker came (after any chunks since)
+                    self._ended.add(stream)
+                elif seen[0] > before[0]:
+                    self._ended.discard(stream)
+        open_streams = sorted(set(self._inputs) - self._ended)
+        idle = now - self._input_at
+        if open_streams and idle > INPUT_STALE_S:
+            return STALE, (
+                f'no input for {idle:.0f} s ({", ".join(open_streams)} stopped before its '
+                'end-of-stream marker)'
+            )
+        return self.health
+
     def publish_diagnostics(self) -> None:
-        """Publish this node's status on /diagnostics now."""
-        level, message = self.health
+        """Publish this node's status on /diagnostics now (with its heartbeat)."""
+        level, message = self.input_status()
+        self._heartbeat += 1
+        values = {
+            **self.diagnostic_values(),
+            'heartbeat': str(self._heartbeat),
+            'period_s': f'{DIAGNOSTICS_PERIOD_S:g}',
+        }
         status = DiagnosticStatus(
             level=bytes([level]) if isinstance(level, int) else level,
             name=f'limb_bcg: {self.get_fully_qualified_name()}',
             message=message,
             hardware_id=self.get_fully_qualified_name(),
-            values=[KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()],
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

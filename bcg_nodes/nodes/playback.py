@@ -16,7 +16,10 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
   passes so downstream sees one continuous stream.
 * ``wait_for_subscribers``: start only once this many subscribers are connected (and, when one
   is in another process, ``start_settle_s`` (3 s) later, so that the graph between processes
-  is connected too).
+  is connected too). The default, -1, waits for the pipeline's subscribers of the output
+  (:data:`PIPELINE_SUBSCRIBERS`: aorta and wave_analysis), so that ``bcg node bp_playback``
+  into running nodes loses nothing; 0 starts at once. After ``wait_timeout_s`` (10 s) without
+  them it starts anyway, with a warning saying how many it has; the start is logged.
 * the bag's flagged spans (the import's, :func:`bcg_msgs_py.spans.read_flagged_spans`) are
   published once on ``/bp/flagged_spans`` (std_msgs/String JSON, transient local, so a late
   subscriber gets them too), before the first chunk; with ``wait_for_subscribers`` the
@@ -51,6 +54,10 @@ START_SETTLE_S = 3.0
 process, start this long (wall s) after they are connected, so that the rest of the graph
 (node to node, across processes) is connected too before data flows: DDS discovery between
 processes took up to 1-3 s here, and volatile topics lose what is published before."""
+
+PIPELINE_SUBSCRIBERS = 2
+"""Subscribers of ``/bp/aortic`` in the pipeline (aorta, wave_analysis): what
+``wait_for_subscribers`` -1 (the default) waits for."""
 
 PACE_STALL_S = 1.0
 """Rate 0: when the pace topics have not moved for this long (wall s) while playback waits,
@@ -126,10 +133,17 @@ class PlaybackNode(BcgNode):
                 ),
                 Param(
                     'wait_for_subscribers',
-                    0,
-                    'do not start before the output topic has this '
-                    'many subscribers (volatile topics lose what is sent before they connect)',
-                    lambda v: None if v >= 0 else f'must be >= 0, got {v}',
+                    -1,
+                    'do not start before the output topic has this many subscribers (volatile '
+                    "topics lose what is sent before they connect); -1: the pipeline's "
+                    f'({PIPELINE_SUBSCRIBERS}); 0: start at once',
+                    lambda v: None if v >= -1 else f'must be >= -1, got {v}',
+                ),
+                Param(
+                    'wait_timeout_s',
+                    10.0,
+                    'start after this long (s) without the subscribers waited for, with a warning',
+                    non_negative,
                 ),
                 Param(
                     'start_settle_s',
@@ -188,6 +202,7 @@ class PlaybackNode(BcgNode):
         self.done = False
         self._settings()
         self._settle_until: float | None = None  # start time once subscribers are there
+        self._wait_since: float | None = None  # when the wait for subscribers began
         self._timer = self.create_timer(0.001, self._tick)
 
     def _publish_spans(self) -> None:
@@ -232,7 +247,8 @@ class PlaybackNode(BcgNode):
         self._publish_clock = self.param('publish_clock')
         self._pace_list = [t for t in self.param('pace_topics') if t]
         self._max_ahead_s = self.param('max_ahead_s')
-        self._wait_for = self.param('wait_for_subscribers')
+        wait = self.param('wait_for_subscribers')
+        self._wait_for = PIPELINE_SUBSCRIBERS if wait < 0 else wait
 
     def on_parameters(self, changed: Any) -> None:
         self._settings()
@@ -333,7 +349,7 @@ class PlaybackNode(BcgNode):
     def _tick(self) -> None:
         if self.finished:
             return
-        if self._t0 is None and self._pub.get_subscription_count() < self._wait_for:
+        if self._t0 is None and not self._subscribers_ready():
             return
         if self._t0 is None and self._wait_for:
             if self._settle_until is None:
@@ -364,20 +380,58 @@ class PlaybackNode(BcgNode):
                 self._source = self._open()
                 self._next = next(self._source, None)
         if self._next is None and not self._loop:
-            last = self._last
-            end = last.first + last.n
+            self._end_stream()
+            self.set_health(self.health[0], 'finished')
+
+    def _end_stream(self) -> None:
+        """Publish the end-of-stream marker after the last chunk sent (once)."""
+        last = getattr(self, '_last', None)
+        if last is not None:
             self._pub.publish(
                 chunk_bytes(
                     bm.PRESSURE_CHUNK,
                     stamp_ns=last.stamp_ns + round(last.n / last.rate * 1e9),
                     sample_rate=last.rate,
-                    first_sample_index=end,
+                    first_sample_index=last.first + last.n,
                     frame_id=last.frame,
                     **{k: np.empty(0) for k in _SIGNALS},
                 )
             )
-            self.finished = self.done = True
-            self.set_health(self.health[0], 'finished')
+        self.finished = self.done = True
+
+    def finish(self) -> None:
+        """Stopped (SIGINT/SIGTERM) before the end of the bag: end the stream there, so the
+        nodes downstream finish it and take a next playback for a new stream."""
+        if not self.finished:
+            self._end_stream()
+            self.get_logger().info(
+                f'stopped: stream ended after {self.counters["samples"]} samples'
+            )
+
+    def _subscribers_ready(self) -> bool:
+        """Whether the wait for ``wait_for_subscribers`` is over (logged once): they are
+        connected, or ``wait_timeout_s`` passed (a warning)."""
+        if self._settle_until is not None or not self._wait_for:
+            return True
+        have, now = self._pub.get_subscription_count(), time.monotonic()
+        if self._wait_since is None:
+            self._wait_since = now
+            self.get_logger().info(
+                f'waiting for {self._wait_for} subscribers of {self._pub.topic_name} '
+                f'(at most {self.param("wait_timeout_s"):g} s)'
+            )
+        if have >= self._wait_for:
+            self.get_logger().info(f'{have} subscribers of {self._pub.topic_name}: starting')
+            return True
+        if now - self._wait_since >= self.param('wait_timeout_s'):
+            self.get_logger().warning(
+                f'starting with {have} of the {self._wait_for} subscribers of '
+                f'{self._pub.topic_name} waited for (wait_timeout_s); those missing lose '
+                'what is published before they connect'
+            )
+            self._settle_until = now  # no settling wait either: it waited long enough
+            return True
+        return False
 
     def _publish(self, c: SampleChunk) -> None:
         if not hasattr(self, '_bag_first'):

@@ -26,7 +26,11 @@ Run it::
     python -m bcg_nodes.nodes.recorder --ros-args -p output:=/tmp/run1
     bcg record --out /tmp/run1 --topics /bp/aortic /bcg/limb
 
-SIGINT and SIGTERM both end it with a complete bag (exit code 0).
+SIGINT and SIGTERM both end it with a complete bag (exit code 0). Before closing, it takes
+what is still coming on the chunk streams in progress: it waits (at most ``end_wait_s``, 5 s;
+a second signal stops the wait) until each chunk topic it recorded samples on has brought
+its end-of-stream marker, so that stopping the recorder right after the playback ends loses
+neither the last chunks nor the markers; a stream still open then is logged.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 
+from bcg_msgs_py import CHUNK_TYPES, chunk_header
 from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
 from bcg_nodes.core.errors import ParameterError
@@ -134,6 +139,13 @@ PARAMS = (
         finite_positive,
     ),
     Param('overwrite', False, 'replace an existing bag directory at output', read_only=True),
+    Param(
+        'end_wait_s',
+        5.0,
+        'on SIGINT/SIGTERM, wait at most this long (s) for the end-of-stream markers of the '
+        'chunk streams in progress before closing',
+        lambda v: None if v >= 0 else f'must be >= 0, got {v}',
+    ),
 )
 
 
@@ -213,6 +225,7 @@ class RecorderNode(BcgNode):
             super().destroy_node()
             raise ParameterError(f'{NAME}: {exc}') from exc
         self._subs: dict[str, Subscription] = {}
+        self._open: set[str] = set()  # chunk topics whose last message had samples
         self._skipped: dict[str, str] = {}  # topic -> why it is not recorded (warned once)
         self._error: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -261,6 +274,12 @@ class RecorderNode(BcgNode):
     def skipped_topics(self) -> dict[str, str]:
         """Selected topics that are not recorded, with the reason (e.g. unknown type)."""
         return dict(self._skipped)
+
+    @property
+    def open_streams(self) -> list[str]:
+        """Chunk topics whose last message recorded had samples: streams in progress, their
+        end-of-stream marker not yet recorded."""
+        return sorted(self._open)
 
     def selected(self, topic: str) -> bool:
         """Whether the selection parameters pick ``topic``."""
@@ -378,6 +397,11 @@ class RecorderNode(BcgNode):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self._writer.closed:
             return
+        if self._writer.topics.get(topic) in CHUNK_TYPES:
+            if chunk_header(data)[2]:
+                self._open.add(topic)
+            else:  # the end-of-stream marker
+                self._open.discard(topic)
         try:
             self._writer.write(topic, data, self.get_clock().now().nanoseconds)
         except OSError as exc:  # disk full, bag removed ...: report, keep the node alive
@@ -403,6 +427,24 @@ def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
             seen, quiet_until = count, now() + _QUIET_S
 
 
+def _wait_for_ends(executor: SingleThreadedExecutor, node: RecorderNode, stop: list[int]) -> None:
+    """Stopping: record on until every chunk stream in progress has brought its end marker,
+    at most ``end_wait_s`` (a further signal stops the wait); say what was not ended."""
+    streams = node.open_streams
+    if not streams:
+        return
+    wait_s, signals = node.param('end_wait_s'), len(stop)
+    log = node.get_logger()
+    log.info(f'stopping: waiting up to {wait_s:g} s for the end of {", ".join(streams)}')
+    deadline = time.monotonic() + wait_s
+    while node.open_streams and time.monotonic() < deadline and len(stop) == signals:
+        executor.spin_once(timeout_sec=0.02)
+    if node.open_streams:
+        log.warning(f'closing before the end of {", ".join(node.open_streams)}')
+    else:
+        log.info(f'{", ".join(streams)}: ended')
+
+
 def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
     """Init a context with ``args``, run a recorder until SIGINT/SIGTERM, close the bag."""
     ensure_local_discovery()
@@ -426,6 +468,7 @@ def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
         executor.add_node(node)
         while not stop and context.ok():
             executor.spin_once(timeout_sec=0.1)
+        _wait_for_ends(executor, node, stop)
         _drain(executor, node)
         return 0
     finally:
@@ -484,6 +527,14 @@ def record_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         '--use-sim-time', action='store_true', help='stamp messages with the /clock time'
     )
+    parser.add_argument(
+        '--end-wait',
+        type=float,
+        default=5.0,
+        metavar='S',
+        help='on Ctrl-C, wait at most this long (s) for the end markers of the chunk streams '
+        'in progress (default 5; a second Ctrl-C stops at once)',
+    )
     args = parser.parse_args(argv)
     overrides = [
         Parameter('output', value=args.out),
@@ -493,6 +544,7 @@ def record_main(argv: Sequence[str] | None = None) -> int:
         Parameter('flush_interval_s', value=args.flush_interval),
         Parameter('discovery_period_s', value=args.discovery_period),
         Parameter('use_sim_time', value=args.use_sim_time),
+        Parameter('end_wait_s', value=args.end_wait),
     ]
     if args.topics:
         overrides.append(Parameter('topics', value=list(args.topics)))
