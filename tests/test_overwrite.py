@@ -274,3 +274,15 @@ def test_unwritable_places_and_wrong_kinds(tmp_path, small):
     assert note.read_text() == 'mine'
     one_line(bcg('features', small, '--png', tmp_path), 1, 'is a directory')
     assert leftovers(tmp_path) == []
+
+
+def test_ctrl_c_during_replay_marks_the_recording_incomplete(tmp_path):
+    """SIGINT to `bcg replay --record` in real time: exit 130, one line; the recording says
+    it was interrupted, and where."""
+    proc = helpers.start_bcg('replay', SAMPLE, '--record', tmp_path, '--rate', '1')
+    helpers.wait_until(lambda: (tmp_path / 'bag' / 'metadata.yaml').exists(), 30, alive=[proc])
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    one_line(subprocess.CompletedProcess(proc.args, proc.returncode, '', err), 130, 'interrupted')
+    assert 'interrupted (Ctrl-C) after' in bm.bag_info(tmp_path / 'bag').incomplete
