@@ -28,6 +28,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, W
 from bcg_msgs_py.errors import BagError
 from bcg_msgs_py.output import StagedOutput
 from bcg_msgs_py.typestore import typestore
+from bcg_nodes.core.files import regular_file
 
 __all__ = [
     'BagError',
@@ -285,6 +286,8 @@ def _open(path: str | Path) -> AnyReader:
     path = Path(path)
     if not path.exists():
         raise BagError(f'{path}: no such bag (neither a bag directory nor an .mcap file)')
+    if not path.is_dir():
+        regular_file(path, 'bag')  # a device or FIFO (/dev/zero) has no end: refused
     if path.is_dir() and not (path / 'metadata.yaml').is_file():
         raise BagError(f'{path} is a directory without metadata.yaml: not a rosbag2 bag')
     if path.is_file():

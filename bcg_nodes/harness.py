@@ -167,7 +167,18 @@ class Graph:
         params = {k: dict(v) for k, v in (params or {}).items()}
         unknown = sorted(set(params) - set(nodes))
         if unknown:
-            raise ValueError(f'parameters for nodes not in the graph: {", ".join(unknown)}')
+            from difflib import get_close_matches
+
+            from bcg_nodes.core.errors import ParameterError
+
+            named = [
+                f'{u} (did you mean {m[0]}?)' if (m := get_close_matches(u, nodes, 1)) else u
+                for u in unknown
+            ]
+            raise ParameterError(
+                f'parameters for nodes not in the graph: {", ".join(named)}; its nodes: '
+                f'{", ".join(nodes)}'
+            )
         if 'bp_playback' in nodes and params.get('bp_playback', {}).get('rate', 1.0) == 0:
             last = next((t for n, t in (('body', LIMB), ('aorta', FORCE)) if n in nodes), None)
             if last and not params['bp_playback'].get('pace_topics'):

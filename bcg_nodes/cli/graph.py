@@ -47,6 +47,14 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--json', action='store_true', help='the summary as JSON')
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
     p.add_argument(
+        '--param',
+        action='append',
+        default=[],
+        metavar='NODE.NAME=VALUE',
+        help='a node parameter, e.g. body.m1=12.5 (repeatable; the value as YAML, as -p takes '
+        'it; an unknown node or parameter is refused, naming the closest)',
+    )
+    p.add_argument(
         '--timeout',
         type=float,
         default=3600.0,
@@ -141,6 +149,8 @@ def _replay(args: argparse.Namespace) -> int:
             **({'topic': args.topic} if args.topic else {}),
         }
     }
+    for node, values in node_params(args.param).items():
+        params.setdefault(node, {}).update(values)
     nodes = list(PIPELINE)
     recording = None
     if args.record:
@@ -154,6 +164,30 @@ def _replay(args: argparse.Namespace) -> int:
     finally:
         if lease is not None:
             lease.release()
+
+
+def node_params(pairs: list[str]) -> dict[str, dict[str, Any]]:
+    """``NODE.NAME=VALUE`` strings -> {node: {name: value}}, each value read as YAML.
+
+    Raises:
+        ParameterError: a string is not ``NODE.NAME=VALUE``.
+    """
+    import yaml
+
+    from bcg_nodes.core.errors import ParameterError
+
+    out: dict[str, dict[str, Any]] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition('=')
+        node, dot, name = key.partition('.')
+        if not (sep and dot and node and name):
+            raise ParameterError(f'--param takes NODE.NAME=VALUE (e.g. body.m1=12.5), got {pair!r}')
+        try:
+            value = yaml.safe_load(text) if text.strip() else ''
+        except yaml.YAMLError:
+            value = text
+        out.setdefault(node, {})[name] = value
+    return out
 
 
 def _run_domain(args: argparse.Namespace) -> tuple[Any, int, str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import tempfile
 from pathlib import Path
 
@@ -15,8 +16,13 @@ from bcg_nodes.cli.common import (
     out_options,
     param_option,
 )
+from bcg_nodes.core.errors import ParameterError
 
-__all__ = ['register']
+__all__ = ['MAX_DURATION_S', 'register']
+
+MAX_DURATION_S = 3600.0
+"""Longest generated run, s: simulate holds every stream of the run in memory at once (measured:
+about 350 bytes a sample, 250 MB peak for 300 s at 1 kHz; an hour at 1 kHz about 1.4 GB)."""
 
 
 def register(sub: Subparsers) -> None:
@@ -43,7 +49,12 @@ def register(sub: Subparsers) -> None:
     p.add_argument(
         '--sv-ml', type=float, default=70.0, help='stroke volume, ml (default: %(default)s)'
     )
-    p.add_argument('--duration', type=float, default=30.0, help='seconds of generated BP')
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=30.0,
+        help=f'seconds of generated BP (at most {MAX_DURATION_S:g})',
+    )
     p.add_argument('--fs', type=float, default=1000.0, help='sample rate, Hz (generated BP)')
     p.add_argument('--seed', type=int, default=0, help='random seed (variability)')
     p.add_argument(
@@ -83,6 +94,12 @@ def _simulate(args: argparse.Namespace) -> int:
         source = f'{Path(args.bp).name} ({src.topic}, {seg.n_samples} samples at {fs:g} Hz)'
     else:
         fs = args.fs
+        if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION_S):
+            raise ParameterError(
+                f'--duration {args.duration:g} s: give 2 to {MAX_DURATION_S:g} s (the limit: '
+                'simulate holds the whole run in memory; for longer data stream a bag '
+                'through bcg replay)'
+            )
         subject = fit_subject(
             Subject(
                 heart_rate_bpm=args.hr,

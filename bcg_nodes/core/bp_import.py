@@ -87,6 +87,7 @@ from bcg_nodes.core.bp_scan import (
     missing_flag,
 )
 from bcg_nodes.core.errors import InputError
+from bcg_nodes.core.files import regular_file
 from bcg_nodes.core.plausibility import IMPOSSIBLE_PRESSURE, PRESSURE_RANGE_PA, possible
 from bcg_nodes.core.propagation import (
     CentralEstimator,
@@ -935,7 +936,9 @@ def stream_csv(
     wanted = [columns] if isinstance(columns, str) else list(columns)
     if len(wanted) not in (1, 3):
         raise BPImportError(f'columns: give one name (P0) or three (P0, P1, P2), got {wanted}')
-    fh = path.open(newline='', encoding='utf-8-sig')  # Excel's 'CSV UTF-8' starts with a BOM
+    fh = regular_file(path, 'CSV file').open(
+        newline='', encoding='utf-8-sig'
+    )  # Excel's 'CSV UTF-8' starts with a BOM
     try:
         numbered = _csv_rows(fh, delimiter)
         header, header_line = None, 0
@@ -1007,11 +1010,31 @@ def _closing(pieces: Iterator[list[np.ndarray]], fh: Any) -> Iterator[list[np.nd
 
 
 def _csv_rows(fh: Any, delimiter: str) -> Iterator[tuple[int, list[str]]]:
-    """(line number, fields) of the lines that are neither blank nor ``#`` comments."""
-    for line, row in enumerate(csv.reader(fh, delimiter=delimiter), start=1):
+    """(line number, fields) of the lines that are neither blank nor ``#`` comments; text
+    that is not UTF-8 or not CSV (a binary file) raises naming the line."""
+    reader = csv.reader(fh, delimiter=delimiter)
+    line = 0
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except (UnicodeDecodeError, csv.Error) as e:
+            what = 'not UTF-8 text' if isinstance(e, UnicodeDecodeError) else 'not CSV'
+            raise BPImportError(
+                f'{fh.name}: line {reader.line_num or line + 1}: {what} ({_said(e)}); is it '
+                'the right file?'
+            ) from None
+        line = reader.line_num
         if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith('#'):
             continue
         yield line, row
+
+
+def _said(e: BaseException) -> str:
+    """An exception's message on one line, at most 200 characters."""
+    text = ' '.join(str(e).split()) or type(e).__name__
+    return text if len(text) <= 200 else text[:197] + '...'
 
 
 def _column_unit(field: tuple[str, str | None], unit: str | None, header_line: int) -> str:
@@ -1235,10 +1258,20 @@ def stream_wfdb(
     record = Path(record)
     if record.suffix in ('.hea', '.dat'):
         record = record.with_suffix('')
+    hea = record.with_name(record.name + '.hea')
+    if hea.exists():
+        regular_file(hea, 'WFDB header')
     try:
         header = wfdb.rdheader(str(record))
     except FileNotFoundError as e:
         raise FileNotFoundError(f'WFDB record {record}: {e}') from None
+    except OSError:
+        raise
+    except Exception as e:  # wfdb raises many types for a header it cannot parse
+        raise BPImportError(f'WFDB record {record}: unreadable header: {_said(e)}') from None
+    for name in dict.fromkeys(header.file_name or []):
+        if (record.parent / name).exists():
+            regular_file(record.parent / name, 'WFDB signal file')
     names, units = list(header.sig_name), list(header.units)
     listing = ', '.join(f'{i} {n!r} ({u})' for i, (n, u) in enumerate(zip(names, units)))
     wanted = [channels] if isinstance(channels, (str, int)) else list(channels)
@@ -1282,9 +1315,17 @@ def stream_wfdb(
 
     def blocks() -> Iterator[list[np.ndarray]]:
         for a in range(sampfrom, stop, block):
-            rec = wfdb.rdrecord(
-                str(record), channels=unique, sampfrom=a, sampto=min(stop, a + block)
-            )
+            try:
+                rec = wfdb.rdrecord(
+                    str(record), channels=unique, sampfrom=a, sampto=min(stop, a + block)
+                )
+            except OSError:
+                raise
+            except Exception as e:  # a truncated or malformed signal file
+                raise BPImportError(
+                    f'WFDB record {record}: samples {a}-{min(stop, a + block)} unreadable: '
+                    f'{_said(e)}'
+                ) from None
             signals = np.asarray(rec.p_signal, dtype=float)
             yield [to_pa(signals[:, unique.index(i)], u) for i, u in zip(idx, chan_units)]
 
