@@ -15,6 +15,7 @@ that it keeps its pace under simulated time) with the node's health and counters
 
 from __future__ import annotations
 
+import difflib
 import math
 import time
 from collections import Counter
@@ -26,6 +27,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -148,22 +150,42 @@ class BcgNode(Node):
 
     Raises
     ------
-    ValueError
-        A start-up parameter value fails its check; the message names it and says why.
+    ParameterError
+        A start-up parameter value fails its check or has the wrong type, or a value is
+        given for a parameter the node does not have (named with its closest match); the
+        message names it and says why. An integer for a float parameter (``m1:=10``) is
+        taken as that float: ROS 2 refuses it, but it is the same value (exact below 2**53),
+        and a user writing ``m1:=10`` or ``m1: 10`` in YAML means 10 kg.
     """
 
     def __init__(self, name: str, params: Sequence[Param], **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self._param_specs = {p.name: p for p in (*_COMMON, *params)}
+        overrides = _overrides(self)
         for p in self._param_specs.values():
-            self.declare_parameter(
-                p.name,
-                p.default,
-                ParameterDescriptor(description=p.description, read_only=p.read_only),
-            )
+            given = overrides.get(p.name)
+            if (
+                given is not None
+                and isinstance(p.default, float)
+                and given.type_ == Parameter.Type.INTEGER
+            ):  # m1:=10 means 10 kg: an integer for a double parameter is taken as that double
+                overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(given.value))
+            try:
+                self.declare_parameter(
+                    p.name,
+                    p.default,
+                    ParameterDescriptor(description=p.description, read_only=p.read_only),
+                )
+            except InvalidParameterTypeException:
+                got = overrides[p.name].value
+                raise ParameterError(
+                    f'{name}: parameter {p.name} must be of type '
+                    f'{type(p.default).__name__}, got {got!r}'
+                ) from None
             reason = self._reason(p, self.get_parameter(p.name).value)
             if reason:
                 raise ParameterError(f'{name}: parameter {p.name} {reason}')
+        _refuse_unknown(self, name, overrides)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._accepted)
         self.counters: Counter[str] = _StreamCounters(self._stream_event)
@@ -309,6 +331,29 @@ class BcgNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(msg)
+
+
+def _overrides(node: Node) -> dict[str, Parameter]:
+    """The parameter values given to a node (``-p``, ``--params-file``, ``parameter_overrides``):
+    rclpy keeps them, unpublished, in ``Node._parameter_overrides``."""
+    got = getattr(node, '_parameter_overrides', None)
+    return got if isinstance(got, dict) else {}
+
+
+def _refuse_unknown(node: Node, name: str, overrides: Mapping[str, Parameter]) -> None:
+    """A value given for a parameter the node does not have (rclpy would drop it silently)
+    stops the node, naming the closest parameter."""
+    unknown = sorted(k for k in overrides if not node.has_parameter(k))
+    if not unknown:
+        return
+    known = [p for p in node._parameters]  # every declared name, rclpy's own included
+    hints = []
+    for k in unknown:
+        close = difflib.get_close_matches(k, known, n=1)
+        hints.append(f'{k} (did you mean {close[0]}?)' if close else k)
+    raise ParameterError(
+        f'{name}: unknown parameter {", ".join(hints)}; its parameters: {", ".join(sorted(known))}'
+    )
 
 
 def chunk_bytes(
