@@ -58,6 +58,8 @@ def verdict(report: dict[str, Any]) -> dict[str, Any]:
         out['memory_growth_mb'] = _below('memory_growth_mb', mem['growth_mb'])
         if 'graph' in mem:
             out['graph_memory_growth_mb'] = _below('memory_growth_mb', mem['graph']['growth_mb'])
+        if 'import' in mem:
+            out['import_memory_growth_mb'] = _below('memory_growth_mb', mem['import']['growth_mb'])
     return out
 
 
@@ -148,6 +150,16 @@ def _memory(mem: dict[str, Any]) -> list[str]:
     lines = [f'4. memory ({mem["what"]}): {_growth(mem, " peak RSS")}']
     if 'graph' in mem:
         lines.append(f'   {mem["graph"]["what"]}: {_growth(mem["graph"])}')
+    if 'import' in mem:
+        imp = mem['import']
+        s, lg = imp['short'], imp['long']
+        lines += [
+            f'   {imp["what"]}: idle {imp["idle_mb"]:.0f} MB; {_growth(imp, " peak RSS")}',
+            f'   peak vs idle {s["vs_idle"]:.2f} ({s["seconds_of_data"] / 3600:g} h) and '
+            f'{lg["vs_idle"]:.2f} ({lg["seconds_of_data"] / 3600:g} h); long / short '
+            f'{imp["long_vs_short"]:.3f}; import {s["import_s"]:.0f} s / {lg["import_s"]:.0f} s; '
+            f'24 h would take about {imp["estimated_24h_s"] / 60:.0f} min (write + import)',
+        ]
     return lines
 
 
