@@ -92,6 +92,7 @@ def test_playback_into_running_nodes_loses_nothing_by_default(tmp_path):
     assert 'waiting for 2 subscribers of /bp/aortic' in text and 'starting' in text, text
 
 
+@pytest.mark.slow  # two playback processes: ~12 s idle, 25 s on a loaded machine
 def test_a_second_bag_into_running_nodes_is_a_new_stream(tmp_path):
     """Two bags played one after the other into a running aorta process, the second stamped
     EARLIER than the first: after the first one's end marker the second is a new stream,
@@ -112,9 +113,17 @@ def test_a_second_bag_into_running_nodes_is_a_new_stream(tmp_path):
             )
             for k, bag in enumerate((first, second), 1):
                 play = start_bcg(
-                    'node', 'bp_playback', '--ros-args', '-p', f'bag:={bag}', '-p', 'rate:=0.0',
+                    'node',
+                    'bp_playback',
+                    '--ros-args',
+                    '-p',
+                    f'bag:={bag}',
+                    '-p',
+                    'rate:=0.0',
+                    '-p',
+                    'start_settle_s:=0.5',
                     stderr=_log(tmp_path, f'playback{k}'),
-                )  # fmt: skip
+                )  # fmt: skip (the settling wait shortened: both ends are matched)
                 procs.append(play)
                 assert g.spin_until(lambda k=k: _ended(g, FORCE, k), TIMEOUT), aorta_log.read_text()
                 play.wait(timeout=TIMEOUT)  # finished: the next one is a new publisher
