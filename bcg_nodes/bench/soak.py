@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f'\rsoak: {done_s / 3600:.2f} h of {args.hours:g} h, '
                 f'{done_s / max(wall, 1e-9):.0f}x real time, RSS {peak_rss_mb():.0f} MB, '
-                f'{graph.nodes["wave_analysis"].counters["beats"]} beats',
+                f'{wave_beats} beats, {graph.received[BEATS]} received',
                 end='',
                 file=sys.stderr,
                 flush=True,
