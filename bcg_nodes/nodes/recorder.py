@@ -29,8 +29,9 @@ Run it::
 SIGINT and SIGTERM both end it with a complete bag (exit code 0). Before closing, it takes
 what is still coming on the chunk streams in progress: it waits (at most ``end_wait_s``, 5 s;
 a second signal stops the wait) until each chunk topic it recorded samples on has brought
-its end-of-stream marker, so that stopping the recorder right after the playback ends loses
-neither the last chunks nor the markers; a stream still open then is logged.
+its end-of-stream marker (or nothing came on them for 1 s), so that stopping the recorder
+right after the playback ends loses neither the last chunks nor the markers; a stream still
+open then is logged. It subscribes to no new topic once stopping.
 """
 
 from __future__ import annotations
@@ -76,6 +77,9 @@ NAME = 'recorder'
 DEFAULT_EXCLUDE = '/rosout|/parameter_events'
 _SHUTDOWN_GRACE_S = 0.5  # at most this long (s) to take messages already delivered on stop
 _QUIET_S = 0.1  # ... and stop early once nothing arrived for this long
+END_QUIET_S = 1.0
+"""Stopping: the wait for the end markers ends early once nothing has arrived on the open
+streams for this long (s): their source stopped without one."""
 
 
 def _regex(value: Any) -> str | None:
@@ -226,6 +230,7 @@ class RecorderNode(BcgNode):
             raise ParameterError(f'{NAME}: {exc}') from exc
         self._subs: dict[str, Subscription] = {}
         self._open: set[str] = set()  # chunk topics whose last message had samples
+        self.last_chunk_at = time.monotonic()  # when a chunk last arrived (s)
         self._skipped: dict[str, str] = {}  # topic -> why it is not recorded (warned once)
         self._error: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -351,6 +356,10 @@ class RecorderNode(BcgNode):
         """Whether the bag is to replace an old one (kept if this one ends incomplete)."""
         return self._writer.replaces_old
 
+    def stop_discovery(self) -> None:
+        """Subscribe to no new topic from now on (the recorder is stopping)."""
+        self._discovery_timer.cancel()
+
     def finish(self) -> None:
         """The project's end-of-run hook (``bcg node``, the harness): same as :meth:`close`."""
         self.close()
@@ -398,6 +407,7 @@ class RecorderNode(BcgNode):
         if self._writer.closed:
             return
         if self._writer.topics.get(topic) in CHUNK_TYPES:
+            self.last_chunk_at = time.monotonic()
             if chunk_header(data)[2]:
                 self._open.add(topic)
             else:  # the end-of-stream marker
@@ -428,16 +438,24 @@ def _drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
 
 
 def _wait_for_ends(executor: SingleThreadedExecutor, node: RecorderNode, stop: list[int]) -> None:
-    """Stopping: record on until every chunk stream in progress has brought its end marker,
-    at most ``end_wait_s`` (a further signal stops the wait); say what was not ended."""
+    """Stopping: record on (no new topics) until every chunk stream in progress has brought
+    its end marker, at most ``end_wait_s``, or until nothing came on them for
+    :data:`END_QUIET_S` (their source stopped) or a further signal; say what was not ended."""
+    node.stop_discovery()
     streams = node.open_streams
     if not streams:
         return
     wait_s, signals = node.param('end_wait_s'), len(stop)
     log = node.get_logger()
     log.info(f'stopping: waiting up to {wait_s:g} s for the end of {", ".join(streams)}')
-    deadline = time.monotonic() + wait_s
-    while node.open_streams and time.monotonic() < deadline and len(stop) == signals:
+    now = time.monotonic
+    deadline = now() + wait_s
+    while (
+        node.open_streams
+        and now() < deadline
+        and now() - node.last_chunk_at < END_QUIET_S
+        and len(stop) == signals
+    ):
         executor.spin_once(timeout_sec=0.02)
     if node.open_streams:
         log.warning(f'closing before the end of {", ".join(node.open_streams)}')

@@ -11,7 +11,8 @@ bp_playback:
     publish_clock: true     # /clock at the data time (for use_sim_time)
     pace_topics: [/bcg/limb]  # rate 0: stay at most max_ahead_s ahead of these streams
     max_ahead_s: 5.0
-    wait_for_subscribers: 0
+    wait_for_subscribers: -1  # -1: the pipeline's 2 subscribers of /bp/aortic; 0: at once
+    wait_timeout_s: 10.0    # start anyway (with a warning) after this long without them
     start_settle_s: 3.0     # a subscriber in another process: start this long after they connect
     qos_reliability: reliable
     qos_depth: 1000
