@@ -148,6 +148,18 @@ def test_after_the_end_marker_a_chunk_behind_is_a_new_stream_whatever_its_stamp(
     assert t.accept(0, 50, RATE, stamp(0)).event is Event.REPEAT
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason='known problem (README): a source restarted without its end marker and stamped '
+    'earlier than the old stream looks like repeats; the chunks carry no source identity',
+)
+def test_a_source_restarted_without_end_marker_and_earlier_stamps_is_a_new_stream():
+    t = StreamTracker()
+    for i in range(0, 500, 50):
+        t.accept(i, 50, RATE, stamp(i))
+    assert t.accept(0, 50, RATE, stamp(0, origin=T0 - 10**9)).event is Event.RESTART
+
+
 def test_a_restart_starts_tracking_over_but_keeps_the_counts():
     t = StreamTracker(max_holes=8)
     t.accept(0, 10, RATE, stamp(0))
