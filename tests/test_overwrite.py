@@ -286,3 +286,21 @@ def test_ctrl_c_during_replay_marks_the_recording_incomplete(tmp_path):
     _, err = proc.communicate(timeout=60)
     one_line(subprocess.CompletedProcess(proc.args, proc.returncode, '', err), 130, 'interrupted')
     assert 'interrupted (Ctrl-C) after' in bm.bag_info(tmp_path / 'bag').incomplete
+
+
+def test_ctrl_c_while_the_command_starts_is_one_line_exit_130():
+    """A SIGINT that arrives while ``bcg`` still imports its subcommands' modules (sent by an
+    import hook when the first of them is imported, as the console script imports them)."""
+    hook = (
+        'import os, signal, sys\n'
+        'class Hook:\n'
+        '    def find_spec(self, name, path=None, target=None):\n'
+        "        if name == 'bcg_nodes.cli.bags':\n"
+        '            os.kill(os.getpid(), signal.SIGINT)\n'
+        'sys.meta_path.insert(0, Hook())\n'
+        "sys.argv = ['bcg', '--help']\n"
+        'from bcg_nodes.cli import main\n'
+        'sys.exit(main())\n'
+    )
+    done = helpers.python('-c', hook, timeout=60)
+    one_line(done, 130, 'interrupted')

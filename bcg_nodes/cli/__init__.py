@@ -43,10 +43,28 @@ Outputs follow one rule (:mod:`bcg_msgs_py.output`): an existing one is replaced
 only once the new one is complete.
 """
 
+# The Ctrl-C guard below is set before the imports that take time:
+# ruff: noqa: E402
 from __future__ import annotations
 
-import argparse
+import signal
 import sys
+
+
+def _interrupted_while_starting(signum: int, frame: object) -> None:
+    """Ctrl-C before :func:`main` runs (the subcommands' modules take ~0.3 s to import):
+    one line and exit 130, as later; nothing has been written yet."""
+    print('bcg: interrupted (Ctrl-C) while starting; nothing was written', file=sys.stderr)
+    raise SystemExit(130)
+
+
+# Only as the command (the console script, or ``python -m bcg_nodes.cli`` while it starts),
+# set before the heavy imports below; main() hands Ctrl-C back to KeyboardInterrupt.
+if sys.argv and sys.argv[0].rsplit('/', 1)[-1] in ('bcg', '-m'):
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _interrupted_while_starting)
+
+import argparse
 import traceback
 from collections.abc import Callable, Sequence
 
@@ -87,6 +105,8 @@ def run(argv: Sequence[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``bcg`` command line; returns the exit code (see the module docstring)."""
+    if signal.getsignal(signal.SIGINT) is _interrupted_while_starting:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     ensure_local_discovery()
     argv = list(sys.argv[1:] if argv is None else argv)
     words = next((w for w in _PASSTHROUGH if tuple(argv[: len(w)]) == w), None)
