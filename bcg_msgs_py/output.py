@@ -30,7 +30,7 @@ from pathlib import Path
 
 from bcg_msgs_py.errors import BagError
 
-__all__ = ['StagedOutput', 'bag_files', 'check_file_output', 'check_output']
+__all__ = ['StagedOutput', 'bag_files', 'check_file_output', 'check_output', 'fsync_dir']
 
 _META = 'metadata.yaml'
 
@@ -211,7 +211,7 @@ class StagedOutput:
             self.abort()
             raise
         self.done = True
-        _fsync_dir(self.final.parent)
+        fsync_dir(self.final.parent)
         shutil.rmtree(self._box, ignore_errors=True)
         if old.exists():
             shutil.rmtree(old)
@@ -223,7 +223,7 @@ class StagedOutput:
             shutil.rmtree(self._box, ignore_errors=True)
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     """Make a rename in ``path`` durable (best effort)."""
     try:
         fd = os.open(path, os.O_RDONLY)

@@ -62,7 +62,7 @@ from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
 from bcg_msgs_py.bag import BagError, incomplete_marker
-from bcg_msgs_py.output import StagedOutput, check_output
+from bcg_msgs_py.output import StagedOutput, check_output, fsync_dir
 from bcg_msgs_py.typestore import typestore
 from bcg_nodes.core.errors import ParameterError
 
@@ -100,19 +100,6 @@ def _dump_yaml(data: Any) -> str:
     return out.getvalue()
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _atomic_write(path: Path, text: str, *, sync: bool = True) -> None:
     """Write a file via a temporary and a rename, so a reader never sees half of it."""
     tmp = path.with_name(path.name + '.tmp')
@@ -123,7 +110,7 @@ def _atomic_write(path: Path, text: str, *, sync: bool = True) -> None:
             os.fsync(f.fileno())
     os.replace(tmp, path)
     if sync:
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
 
 
 @dataclass
@@ -818,7 +805,7 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
         except OSError:
             shutil.copy2(source, original)
         os.replace(tmp, target)
-        _fsync_dir(target.parent)
+        fsync_dir(target.parent)
     if stage is not None:
         try:
             _write_metadata(stage.path, info)
