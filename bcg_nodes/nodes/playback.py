@@ -49,6 +49,9 @@ from bcg_nodes.topics import CLOCK, FLAGGED_SPANS, PRESSURE, message_class
 
 __all__ = ['PlaybackNode', 'main']
 
+SPANS_GRACE_S = 0.5
+"""Time (s) the subscriber of the flagged spans gets, once matched, to take them before the
+first chunk goes out."""
 START_SETTLE_S = 3.0
 """Default ``start_settle_s``: with ``wait_for_subscribers`` and a subscriber in another
 process, start this long (wall s) after they are connected, so that the rest of the graph
@@ -221,6 +224,7 @@ class PlaybackNode(BcgNode):
         self._spans_pub = self.create_publisher(String, FLAGGED_SPANS, qos)
         self._spans_n = len(spans)
         self._spans_wait_until: float | None = None
+        self._spans_matched_at: float | None = None
         if spans:
             self._spans_pub.publish(String(data=spans_to_json(spans)))
         self.counters['flagged_spans'] = len(spans)
@@ -228,9 +232,15 @@ class PlaybackNode(BcgNode):
     def _spans_subscribed(self) -> bool:
         """With spans to deliver and ``wait_for_subscribers``: whether their topic has a
         subscriber (or ``start_settle_s`` has passed waiting for one)."""
-        if not self._spans_n or not self._wait_for or self._spans_pub.get_subscription_count():
+        if not self._spans_n or not self._wait_for:
             return True
         now = time.monotonic()
+        if self._spans_pub.get_subscription_count():
+            # matched on this side; give the subscriber SPANS_GRACE_S to take the
+            # transient-local sample before the first chunk (there is no handshake)
+            if self._spans_matched_at is None:
+                self._spans_matched_at = now
+            return now >= self._spans_matched_at + SPANS_GRACE_S
         if self._spans_wait_until is None:
             self._spans_wait_until = now + self.param('start_settle_s')
         return now >= self._spans_wait_until
