@@ -37,7 +37,12 @@ from bcg_msgs_py.convert import (
     to_message,
     to_rclpy,
 )
-from bcg_msgs_py.output import StagedOutput, check_file_output, check_output
+from bcg_msgs_py.output import (
+    StagedOutput,
+    check_file_output,
+    check_output,
+    write_file_output,
+)
 from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
 from bcg_msgs_py.typestore import (
     BEAT_FEATURES,
@@ -97,5 +102,6 @@ __all__ = [
     'to_message',
     'to_rclpy',
     'typestore',
+    'write_file_output',
     'write_stream',
 ]

@@ -1,7 +1,8 @@
 """The output rule: when a command may write a bag (or a directory of results), and how it
 replaces an old one. Every writer of the project goes through :class:`StagedOutput`
 (:class:`~bcg_msgs_py.bag.BagWriter`, the recorder's ``RecordingWriter``, ``bcg bag repair
---out``, ``bcg paper --out``), so the rule is in this one place:
+--out``, ``bcg paper --out``), and every table file through :func:`write_file_output`
+(``bcg features --csv``), so the rule is in this one place:
 
 1. **Only when asked.** An existing output is replaced only with ``overwrite``
    (``--overwrite``); an empty directory counts as none.
@@ -30,7 +31,14 @@ from pathlib import Path
 
 from bcg_msgs_py.errors import BagError
 
-__all__ = ['StagedOutput', 'bag_files', 'check_file_output', 'check_output', 'fsync_dir']
+__all__ = [
+    'StagedOutput',
+    'bag_files',
+    'check_file_output',
+    'check_output',
+    'fsync_dir',
+    'write_file_output',
+]
 
 _META = 'metadata.yaml'
 
@@ -87,6 +95,41 @@ def check_file_output(path: str | Path, inputs: Iterable[str | Path] = ()) -> Pa
         raise BagError(f'{path} {relation}; refusing to write over it: give another output')
     if path.is_dir():
         raise BagError(f'{path} is a directory; give a file name for this output')
+    return path
+
+
+def write_file_output(
+    path: str | Path, text: str, *, overwrite: bool = False, inputs: Iterable[str | Path] = ()
+) -> Path:
+    """Write a text output *file* (a table) by the rule: rule 3 (:func:`check_file_output`),
+    rule 1 (an existing file is replaced only with ``overwrite``; a symbolic link never),
+    rule 4 (written at the hidden sibling ``.NAME.partial-PID``, renamed into place when
+    complete; removed on any failure). UTF-8. Returns the path.
+
+    Raises
+    ------
+    BagError
+        The output is refused; the one-line message says why and what to do.
+    """
+    path = check_file_output(path, inputs)
+    if path.is_symlink():
+        raise BagError(f'{path} is a symbolic link; give the real path of the output file')
+    if path.exists() and not overwrite:
+        raise BagError(
+            f'{path} already exists; choose another path or pass --overwrite to replace it'
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    staged = path.parent / f'.{path.name}.partial-{os.getpid()}'
+    try:
+        with open(staged, 'w', encoding='utf-8', newline='') as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(staged, path)
+    except BaseException:
+        staged.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
     return path
 
 
