@@ -80,14 +80,19 @@ def _relation(out: Path, inputs: Iterable[str | Path]) -> str | None:
     return None
 
 
-def check_file_output(path: str | Path, inputs: Iterable[str | Path] = ()) -> Path:
-    """Rule 3 for an output *file* (a figure): it must not be, or be inside, an input, nor
-    be a directory. Returns the path.
+def check_file_output(
+    path: str | Path, inputs: Iterable[str | Path] = (), *, overwrite: bool | None = None
+) -> Path:
+    """Rule 3 for an output *file* (a figure, a table): it must not be, or be inside, an
+    input, nor be a directory. With ``overwrite`` given (not None), rule 1 too: an existing
+    file (or a symbolic link) is refused unless ``overwrite`` (a link always). Returns the
+    path.
 
     Raises
     ------
     BagError
-        The file would overwrite or go inside an input, or ``path`` is a directory.
+        The file would overwrite or go inside an input, ``path`` is a directory, or (rule 1)
+        it exists.
     """
     path = Path(path)
     relation = _relation(path, inputs)
@@ -95,29 +100,29 @@ def check_file_output(path: str | Path, inputs: Iterable[str | Path] = ()) -> Pa
         raise BagError(f'{path} {relation}; refusing to write over it: give another output')
     if path.is_dir():
         raise BagError(f'{path} is a directory; give a file name for this output')
+    if overwrite is not None and path.is_symlink():
+        raise BagError(f'{path} is a symbolic link; give the real path of the output file')
+    if overwrite is False and path.exists():
+        raise BagError(
+            f'{path} already exists; choose another path or pass --overwrite to replace it'
+        )
     return path
 
 
 def write_file_output(
     path: str | Path, text: str, *, overwrite: bool = False, inputs: Iterable[str | Path] = ()
 ) -> Path:
-    """Write a text output *file* (a table) by the rule: rule 3 (:func:`check_file_output`),
-    rule 1 (an existing file is replaced only with ``overwrite``; a symbolic link never),
-    rule 4 (written at the hidden sibling ``.NAME.partial-PID``, renamed into place when
-    complete; removed on any failure). UTF-8. Returns the path.
+    """Write a text output *file* (a table) by the rule: rules 3 and 1
+    (:func:`check_file_output` with ``overwrite``), and rule 4: written at the hidden sibling
+    ``.NAME.partial-PID``, renamed into place when complete, removed on any failure. UTF-8.
+    Returns the path.
 
     Raises
     ------
     BagError
         The output is refused; the one-line message says why and what to do.
     """
-    path = check_file_output(path, inputs)
-    if path.is_symlink():
-        raise BagError(f'{path} is a symbolic link; give the real path of the output file')
-    if path.exists() and not overwrite:
-        raise BagError(
-            f'{path} already exists; choose another path or pass --overwrite to replace it'
-        )
+    path = check_file_output(path, inputs, overwrite=overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     staged = path.parent / f'.{path.name}.partial-{os.getpid()}'
     try:
