@@ -17,8 +17,8 @@ a bag the normal reader refuses; the recorder node (not this module) deals with 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -69,11 +69,12 @@ class BagMessage:
 
 @dataclass(frozen=True)
 class TopicInfo:
-    """A topic held in a bag: name, type and number of messages."""
+    """A topic held in a bag: name, type, number of messages and serialization format."""
 
     topic: str
     msgtype: str
     count: int
+    serialization_format: str = 'cdr'
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,12 @@ class BagInfo:
         First and last log time, integer nanoseconds (0 for an empty bag).
     incomplete : str
         Empty for a whole bag, else why it is not (see below).
+    files : tuple of (Path, int)
+        The storage files (the ``.mcap``) and their sizes in bytes.
+    storage_id : str
+        ``'mcap'`` (the only storage read here).
+    custom_data : mapping of str to str
+        rosbag2 ``custom_data`` (``metadata.yaml``, or a bare ``.mcap``'s metadata record).
     """
 
     path: Path
@@ -100,6 +107,14 @@ class BagInfo:
     incomplete: str = ''
     """Why the bag holds only part of its record (its writer was interrupted or stopped
     early: the ``limb_bcg.complete`` marker, :func:`incomplete_reason`); empty if whole."""
+    files: tuple[tuple[Path, int], ...] = ()
+    storage_id: str = 'mcap'
+    custom_data: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def size_bytes(self) -> int:
+        """Bytes of the storage files."""
+        return sum(size for _, size in self.files)
 
     @property
     def duration_s(self) -> float:
@@ -247,10 +262,16 @@ def incomplete_reason(path: str | Path) -> str:
         reader.close()
 
 
-def _incomplete(path: str | Path, reader: AnyReader) -> str:
+def _custom_data(path: str | Path, reader: AnyReader) -> dict[str, str]:
+    """rosbag2 ``custom_data`` of an open bag (a bare ``.mcap``: its metadata record)."""
     custom = getattr(reader.readers[0].storage.metadata, 'custom', None) or {}
     if not custom and Path(path).is_file():  # a bare .mcap: its rosbag2 metadata record
         custom = _mcap_custom_data(Path(path))
+    return {str(k): str(v) for k, v in custom.items()}
+
+
+def _incomplete(path: str | Path, reader: AnyReader) -> str:
+    custom = _custom_data(path, reader)
     if str(custom.get(COMPLETE_KEY, 'true')).lower() != 'false':
         return ''
     return str(custom.get(INCOMPLETE_REASON_KEY) or 'its writer did not finish it')
@@ -349,21 +370,43 @@ def _check_schema(path: Path, conn: Any) -> None:
 
 
 def bag_info(path: str | Path) -> BagInfo:
-    """Return the topics, types, counts and time span of a bag."""
+    """Return the topics, types, counts, formats, time span, files and custom data of a bag."""
     reader = _open(path)
     try:
-        counts: dict[tuple[str, str], int] = {}
+        counts: dict[tuple[str, str, str], int] = {}
         for conn in reader.connections:
-            key = (conn.topic, conn.msgtype)
+            form = getattr(conn.ext, 'serialization_format', None) or 'cdr'
+            key = (conn.topic, conn.msgtype, form)
             counts[key] = counts.get(key, 0) + conn.msgcount
-        topics = tuple(TopicInfo(t, m, n) for (t, m), n in sorted(counts.items()))
+        topics = tuple(TopicInfo(t, m, n, f) for (t, m, f), n in sorted(counts.items()))
         total = sum(counts.values())
         start, end = (
             (reader.start_time, reader.end_time - 1) if total else (0, 0)
         )  # end_time is exclusive
-        return BagInfo(Path(path), topics, total, start, end, _incomplete(path, reader))
+        return BagInfo(
+            Path(path),
+            topics,
+            total,
+            start,
+            end,
+            _incomplete(path, reader),
+            _storage_files(Path(path)),
+            custom_data=_custom_data(path, reader),
+        )
     finally:
         reader.close()
+
+
+def _storage_files(path: Path) -> tuple[tuple[Path, int], ...]:
+    """The ``.mcap`` files of a bag (the file itself for a bare one) and their sizes."""
+    if path.is_file():
+        return ((path, path.stat().st_size),)
+    from ruamel.yaml import YAML
+
+    info = YAML(typ='safe').load((path / 'metadata.yaml').read_text())
+    names = (info.get('rosbag2_bagfile_information') or {}).get('relative_file_paths') or []
+    files = [path / str(n) for n in names]
+    return tuple((f, f.stat().st_size) for f in files if f.is_file())
 
 
 def read_messages(

@@ -18,6 +18,7 @@ assigning a numpy array costs 8-40 µs (docs/dds.md).
 from __future__ import annotations
 
 import array
+import dataclasses
 import functools
 import importlib
 import math
@@ -65,10 +66,53 @@ _NUMERIC = {
     'int64': ('q', np.int64),
     'uint64': ('Q', np.uint64),
 }
+_BYTES = ('byte', 'octet')
+"""The ROS byte types: an int8 in rosbags, a 1-byte ``bytes`` in rclpy (``byte[]``: an int8
+array, a list of 1-byte ``bytes``)."""
+_RAW = ('uint8', 'char', *_BYTES)
+"""Element types whose sequences are raw bytes (images, ids, blobs): ``bytes`` in
+:func:`as_mapping`."""
+
+
+def _byte_int(value: Any) -> int:
+    """A ROS ``byte`` of either flavour (int, or 1-byte ``bytes``) as its value 0-255."""
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return bytes(value)[0] if len(value) else 0
+    return int(value) & 0xFF
+
+
+def _rosbags_byte(value: Any) -> int:
+    """A ROS ``byte`` as rosbags holds it: a signed int, -128-127."""
+    value = _byte_int(value)
+    return value - 256 if value > 127 else value
+
+
+def _rclpy_byte(value: Any) -> bytes:
+    """A ROS ``byte`` as rclpy holds it: ``bytes`` of length 1."""
+    return bytes([_byte_int(value)])
+
+
+def _raw_bytes(value: Any) -> bytes:
+    """A ``uint8[]`` / ``byte[]`` / ``char[]`` field of either flavour as ``bytes``."""
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value)
+    if isinstance(value, list):  # rclpy byte[]: 1-byte bytes each
+        return bytes(_byte_int(v) for v in value)
+    return np.asarray(value).astype(np.uint8).tobytes()
+
+
 _SCALAR = {name: (float if name.startswith('float') else int) for name in _NUMERIC}
 _SCALAR.update(
-    {'bool': bool, 'string': str, 'wstring': str, 'char': int, 'byte': bytes, 'octet': bytes}
+    {
+        'bool': bool,
+        'string': str,
+        'wstring': str,
+        'char': int,
+        'byte': _rosbags_byte,
+        'octet': _rosbags_byte,
+    }
 )
+"""ROS base type -> the Python value rosbags holds for it."""
 
 
 # --- headers and stamps -------------------------------------------------------------------
@@ -597,13 +641,17 @@ def _converter(msgtype: str, target: str) -> Callable[[Any], Any]:
 
 def _field_converter(kind: Nodetype, spec: Any, target: str) -> Callable[[Any], Any]:
     if kind == Nodetype.BASE:
-        return _SCALAR[spec[0]]
+        return _rclpy_byte if target == 'rclpy' and spec[0] in _BYTES else _SCALAR[spec[0]]
     if kind == Nodetype.NAME:
         return lambda v, t=spec: _converter(t, target)(v)
     (elem_kind, elem_spec), _length = spec
     if elem_kind == Nodetype.NAME:
         return lambda seq, t=elem_spec: [_converter(t, target)(v) for v in seq]
     base = elem_spec[0]
+    if base in _BYTES:
+        if target == 'rclpy':
+            return lambda seq: [_rclpy_byte(v) for v in seq]
+        return lambda seq: np.frombuffer(_raw_bytes(seq), dtype=np.int8).copy()
     if base not in _NUMERIC:  # strings, bools: plain lists on both sides
         return lambda seq, f=_SCALAR[base]: [f(v) for v in seq]
     typecode, dtype = _NUMERIC[base]
@@ -619,18 +667,48 @@ def _field_converter(kind: Nodetype, spec: Any, target: str) -> Callable[[Any], 
 def as_mapping(msg: Any) -> dict[str, Any]:
     """Return a message of either flavour as nested plain Python data (for JSON output).
 
-    Numeric arrays become lists; nested messages become dicts; NaN stays NaN.
+    Numeric arrays become lists, raw-byte arrays (``uint8[]``, ``byte[]``, ``char[]``:
+    images, ids) ``bytes``, a ``byte`` its value 0-255 (a diagnostic ``level``: 0-3), nested
+    messages dicts; NaN stays NaN. The same for both flavours of a message. A rosbags
+    message of a type outside the project's typestore (a foreign bag's own type) is walked
+    by its dataclass fields.
     """
     msgtype = _msgtype_of(msg)
+    fields = typestore().fielddefs.get(msgtype)
+    if fields is None:
+        return _plain_fields(msg)
     out: dict[str, Any] = {}
-    for name, (kind, spec) in typestore().fielddefs[msgtype][1]:
+    for name, (kind, spec) in fields[1]:
         value = getattr(msg, name)
         if kind == Nodetype.NAME:
             out[name] = as_mapping(value)
         elif kind == Nodetype.BASE:
-            out[name] = _SCALAR[spec[0]](value)
+            out[name] = _byte_int(value) if spec[0] in _BYTES else _SCALAR[spec[0]](value)
         elif spec[0][0] == Nodetype.NAME:
             out[name] = [as_mapping(v) for v in value]
+        elif spec[0][1][0] in _RAW:
+            out[name] = _raw_bytes(value)
         else:
             out[name] = np.asarray(value).tolist()
     return out
+
+
+def _plain_fields(msg: Any) -> dict[str, Any]:
+    """A rosbags dataclass of a type the typestore lacks, as :func:`as_mapping` gives it."""
+    if not dataclasses.is_dataclass(msg):
+        raise TypeError(f'{type(msg).__qualname__}: no field definitions for {_msgtype_of(msg)}')
+    return {
+        f.name: _plain_value(getattr(msg, f.name))
+        for f in dataclasses.fields(msg)
+        if f.name != '__msgtype__'
+    }
+
+
+def _plain_value(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return _plain_fields(value)
+    if isinstance(value, np.ndarray):
+        return value.tobytes() if value.dtype == np.uint8 else value.tolist()
+    if isinstance(value, list):
+        return [_plain_value(v) for v in value]
+    return value

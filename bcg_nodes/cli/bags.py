@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 import bcg_msgs_py as bm
 from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
-from bcg_nodes.runtime import jsonable, to_json
+from bcg_nodes.echo import echo_record, echo_text
+from bcg_nodes.runtime import to_json
 
 __all__ = ['register', 'repair']
 
@@ -79,39 +77,8 @@ def _info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _summarise(value: Any, full: bool) -> Any:
-    """Long arrays become {n, min, max, first}; NaN becomes null (valid JSON)."""
-    if isinstance(value, dict):
-        return {k: _summarise(v, full) for k, v in value.items()}
-    if isinstance(value, list):
-        if not full and len(value) > 8 and all(isinstance(v, float) for v in value):
-            a = np.asarray(value)
-            finite = a[np.isfinite(a)]
-            return {
-                'n': a.size,
-                'min': float(finite.min()) if finite.size else None,
-                'max': float(finite.max()) if finite.size else None,
-                'first': jsonable(value[:3]),
-            }
-        return [_summarise(v, full) for v in value]
-    return jsonable(value)
-
-
 def _echo(args: argparse.Namespace) -> int:
     for item in bm.read_messages(args.bag, topics=args.topic or None):
-        body = _summarise(bm.as_mapping(item.msg), args.full)
-        if args.json:
-            print(
-                to_json(
-                    {
-                        'topic': item.topic,
-                        'type': item.msgtype,
-                        'log_time_ns': item.log_time_ns,
-                        'msg': body,
-                    }
-                )
-            )
-        else:
-            print(f'--- {item.topic} [{item.msgtype}] at {item.log_time_ns / 1e9:.6f} s')
-            print(to_json(body, indent=2))
+        record = echo_record(item.topic, item.msgtype, item.log_time_ns, item.msg, full=args.full)
+        print(echo_text(record, as_json=args.json))
     return EXIT_OK
