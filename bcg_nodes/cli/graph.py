@@ -10,16 +10,24 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import bcg_msgs_py as bm
-from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command, overwrite_option
+from bcg_nodes.cli.common import (
+    EXIT_INCOMPLETE,
+    EXIT_OK,
+    EXIT_USAGE,
+    Subparsers,
+    command,
+    overwrite_option,
+)
 from bcg_nodes.cli.features import print_summary
 from bcg_nodes.harness import NODES
 from bcg_nodes.runtime import to_json
-from bcg_nodes.topics import BEATS, CHUNK_TOPICS, PRESSURE
+from bcg_nodes.topics import BEATS, CHUNK_TOPICS, PRESSURE, namespaced
 
-__all__ = ['monitor', 'record', 'register']
+__all__ = ['DEFAULT_CLOCK_HZ', 'monitor', 'record', 'register']
+
+DEFAULT_CLOCK_HZ = 40.0
+"""``bcg replay --clock`` without a rate: /clock at 40 Hz, as ``ros2 bag play --clock``."""
 
 
 def register(sub: Subparsers) -> None:
@@ -38,13 +46,53 @@ def register(sub: Subparsers) -> None:
         '--rate',
         type=float,
         default=0.0,
-        help='playback rate: 1.0 real time, 0 = as fast as the graph consumes (default)',
+        help='playback rate: 1.0 real time, any factor, 0 = as fast as the graph consumes '
+        '(default 0, unlike ros2 bag play, whose default is 1.0; nothing is dropped)',
+    )
+    p.add_argument(
+        '--start-offset',
+        type=float,
+        default=0.0,
+        metavar='S',
+        help="skip the first S s of the bag's data (as ros2 bag play --start-offset)",
+    )
+    p.add_argument(
+        '--duration',
+        type=float,
+        default=0.0,
+        metavar='S',
+        help='play only S s of data from the start offset (default: to the end)',
+    )
+    p.add_argument(
+        '--loop',
+        action='store_true',
+        help='play the bag again and again (sample indices and stamps going on) until '
+        'Ctrl-C or --timeout, then print the summary of what was played, marked partial',
+    )
+    p.add_argument(
+        '--clock',
+        type=float,
+        nargs='?',
+        const=DEFAULT_CLOCK_HZ,
+        metavar='HZ',
+        help=f'publish /clock at HZ (Hz of wall time; {DEFAULT_CLOCK_HZ:g} when HZ is not '
+        'given, as ros2 bag play --clock; without --clock: once per chunk, at its stamp)',
     )
     p.add_argument(
         '--chunk', type=int, default=0, help='re-chunk to this many samples (default: as recorded)'
     )
-    p.add_argument('--topic', help='pressure topic in the bag (default: the only one)')
-    p.add_argument('--json', action='store_true', help='the summary as JSON')
+    subject = p.add_mutually_exclusive_group()
+    subject.add_argument(
+        '--namespace', default='', help='subject namespace: plays NS/bp/aortic, e.g. subject_03'
+    )
+    subject.add_argument(
+        '--topic', help='pressure topic in the bag, in full (default: the only one)'
+    )
+    p.add_argument(
+        '--json',
+        action='store_true',
+        help='one JSON object on stdout: summary, what was played and recorded, complete',
+    )
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
     p.add_argument(
         '--param',
@@ -58,7 +106,9 @@ def register(sub: Subparsers) -> None:
         '--timeout',
         type=float,
         default=3600.0,
-        help='give up after this many s: exit 4, the recording marked incomplete',
+        metavar='S',
+        help='stop after S s of wall time: exit 4, the summary of what was played (partial), '
+        'the recording marked incomplete (default: %(default)g)',
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument(
@@ -99,12 +149,18 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument('args', nargs=argparse.REMAINDER, help='recorder options (--help for them)')
 
-    p = command(sub, 'node', _node, 'run one node of the graph as this process (Ctrl-C stops it)')
-    p.add_argument('name', choices=list(NODES), help='node')
+    p = command(
+        sub,
+        'node',
+        node,
+        'run one node of the graph as this process (Ctrl-C stops it); bcg node NAME --help: '
+        'its parameters; bcg node: the nodes',
+        passthrough=True,
+    )
     p.add_argument(
-        'ros_args',
+        'args',
         nargs=argparse.REMAINDER,
-        help='--ros-args -p name:=value -r from:=to ... (ROS 2 syntax)',
+        help=f'NAME ({", ".join(NODES)}) [--help] [--ros-args -p name:=value -r from:=to ...]',
     )
 
 
@@ -122,11 +178,42 @@ def record(argv: list[str]) -> int:
     return record_main(argv)
 
 
-def _node(args: argparse.Namespace) -> int:
-    from bcg_nodes.harness import node_class
-    from bcg_nodes.nodes.runner import run_node
+def node(argv: list[str]) -> int:
+    """``bcg node NAME [--help] [--ros-args ...]``; ``bcg node`` (or ``--help``) lists the
+    nodes. An unknown NAME is a usage error (exit 2) naming the closest node."""
+    import difflib
 
-    return run_node(node_class(args.name), args.ros_args)
+    from bcg_nodes.harness import node_class
+    from bcg_nodes.nodes.runner import node_help, node_summary, run_node
+
+    helps = ('-h', '--help')
+    if not argv or argv[0] in helps:
+        print('usage: bcg node NAME [--help] [--ros-args -p NAME:=VALUE ...]\n\nnodes:')
+        for name in NODES:
+            print(f'  {name:14s} {node_summary(node_class(name))}')
+        print('\nbcg node NAME --help: its parameters (defaults, units, descriptions)')
+        return EXIT_OK
+    name, rest = argv[0], argv[1:]
+    if name not in NODES:
+        close = difflib.get_close_matches(name, list(NODES), n=1)
+        hint = f' (did you mean {close[0]}?)' if close else ''
+        print(
+            f'bcg node: error: unknown node {name!r}{hint}; nodes: {", ".join(NODES)}',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    own = rest[: rest.index('--ros-args')] if '--ros-args' in rest else rest
+    if any(a in helps for a in own):
+        print(node_help(name, node_class(name)))
+        return EXIT_OK
+    if own:
+        print(
+            f'bcg node {name}: error: unrecognized arguments {" ".join(own)} (ROS arguments '
+            'follow --ros-args; --help lists the parameters)',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    return run_node(node_class(name), rest)
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -139,14 +226,21 @@ def _replay(args: argparse.Namespace) -> int:
             'the replay is of the part it holds',
             file=sys.stderr,
         )
-    pressure = [t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK]
-    total = sum(t.count for t in pressure) or 1
+    topic = args.topic or (namespaced(args.namespace, PRESSURE) if args.namespace else None)
+    pressure = [
+        t for t in info.topics if t.msgtype == bm.PRESSURE_CHUNK and topic in (None, t.topic)
+    ]
+    total = _chunks_to_play(sum(t.count for t in pressure), info.duration_s, args)
     params: dict[str, dict[str, Any]] = {
         'bp_playback': {
             'bag': str(args.bag),
             'rate': args.rate,
             'chunk_size': args.chunk,
-            **({'topic': args.topic} if args.topic else {}),
+            'start_offset_s': args.start_offset,
+            'duration_s': args.duration,
+            'loop': args.loop,
+            **({'clock_rate_hz': args.clock} if args.clock is not None else {}),
+            **({'topic': topic} if topic else {}),
         }
     }
     for node, values in node_params(args.param).items():
@@ -164,6 +258,17 @@ def _replay(args: argparse.Namespace) -> int:
     finally:
         if lease is not None:
             lease.release()
+
+
+def _chunks_to_play(count: int, span_s: float, args: argparse.Namespace) -> int:
+    """About how many of the bag's ``count`` pressure chunks (over ``span_s`` s of data) one
+    pass plays, with ``--start-offset`` and ``--duration`` (at least 1)."""
+    if span_s <= 0:
+        return max(count, 1)
+    part = max(0.0, span_s - args.start_offset)
+    if args.duration > 0:
+        part = min(part, args.duration)
+    return max(1, round(count * part / span_s))
 
 
 def node_params(pairs: list[str]) -> dict[str, dict[str, Any]]:
@@ -230,114 +335,154 @@ def _replay_on(
     domain_id: int,
     announcement: str,
 ) -> int:
-    from bcg_nodes.core.stats import summarise_beats
-    from bcg_nodes.harness import Graph
+    """Run the graph, then print what it did and the beat summary (partial, marked so, when
+    ``--timeout`` or Ctrl-C stopped it). Stdout holds only the report: with ``--json`` one
+    JSON object, the human lines going to stderr (``replay: ...``)."""
+    from bcg_nodes.harness import Graph, Result
 
     png = Path(args.png) if args.png else recording.parent / 'beat.png' if recording else None
     if png is not None:
         bm.check_file_output(png, [args.bag])
     t0 = time.monotonic()
+    stopped = ''  # why the replay ended before its input ('' when it played it all)
+    interrupted = False
     with Graph(nodes, params, domain_id=domain_id) as graph:
         print(announcement, file=sys.stderr, flush=True)
         playback = graph.nodes['bp_playback']
-        last = [0.0]
-
-        def progress() -> bool:
-            now = time.monotonic()
-            if now - last[0] >= 1.0:
-                last[0] = now
-                done = playback.counters['chunks']
-                print(
-                    f'\rreplay: {done} chunks played ({done / total:.0%} of the bag), '
-                    f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s',
-                    end='',
-                    file=sys.stderr,
-                    flush=True,
-                )
-            return False
-
+        progress = _progress_line(graph, playback, total, args.loop, t0)
         try:
             result = graph.run(until=lambda: progress() or graph.ended(), timeout=args.timeout)
         except (TimeoutError, KeyboardInterrupt) as exc:
-            print(file=sys.stderr)
-            why = (
-                f'stopped by --timeout {args.timeout:g} s'
-                if isinstance(exc, TimeoutError)
-                else 'interrupted (Ctrl-C)'
-            )
-            why += f' after {playback.counters["chunks"]} of {total} pressure chunks'
-            kept = ''
-            if recording is not None:
-                recorder = graph.nodes['recorder']
-                recorder.mark_incomplete(f'bcg replay {why}')
-                recorder.finish()
-                kept = (
-                    f'; the new recording was discarded and the old {recording} kept'
-                    if recorder.replaces_old
-                    else f'; the recording {recording} is marked incomplete'
-                )
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            print(f'bcg replay: {why}{kept}', file=sys.stderr)
-            return EXIT_INCOMPLETE
+            interrupted = isinstance(exc, KeyboardInterrupt)
+            stopped = (
+                'interrupted (Ctrl-C)'
+                if interrupted
+                else f'stopped by --timeout {args.timeout:g} s'
+            ) + f' after {_played(playback.counters["chunks"], total, args.loop)}'
+            result = Result(dict(graph.messages), dict(graph.nodes), time.monotonic() - t0)
+        kept = ''
         if recording is not None:
-            graph.nodes['recorder'].finish()
-    print(file=sys.stderr)
-    if png is not None and _replay_figure(result, png):
-        print(f'wrote {png}')
+            recorder = graph.nodes['recorder']
+            if stopped:
+                recorder.mark_incomplete(f'bcg replay {stopped}')
+            recorder.finish()
+            if stopped and recorder.replaces_old:
+                kept = f'; the new recording was discarded and the old {recording} kept'
+                recording = None
+            elif stopped:
+                kept = f'; the recording {recording} is marked incomplete'
+        played = {k: int(playback.counters[k]) for k in ('samples', 'chunks')}
+    print(file=sys.stderr)  # ends the progress line
+    if stopped and not interrupted:
+        print(f'bcg replay: {stopped}{kept}', file=sys.stderr)
+    _report(args, result, played, recording, png, stopped)
+    if interrupted:
+        raise KeyboardInterrupt  # after the partial report: one line and exit 130
+    return EXIT_INCOMPLETE if stopped else EXIT_OK
+
+
+def _progress_line(graph: Any, playback: Any, total: int, loop: bool, t0: float) -> Any:
+    """A callable that rewrites the progress line on stderr once a second (returns False)."""
+    last = [0.0]
+
+    def progress() -> bool:
+        now = time.monotonic()
+        if now - last[0] >= 1.0:
+            last[0] = now
+            print(
+                f'\rreplay: {_played(playback.counters["chunks"], total, loop)} played, '
+                f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s',
+                end='',
+                file=sys.stderr,
+                flush=True,
+            )
+        return False
+
+    return progress
+
+
+def _played(chunks: int, total: int, loop: bool) -> str:
+    """``12 of 48 pressure chunks`` (or, with ``--loop``, how many passes they make)."""
+    if loop:
+        return f'{chunks} pressure chunks ({chunks / total:.1f} passes)'
+    return f'{chunks} of {total} pressure chunks'
+
+
+def _report(
+    args: argparse.Namespace,
+    result: Any,
+    played: dict[str, int],
+    recording: Path | None,
+    png: Path | None,
+    stopped: str,
+) -> None:
+    """What the replay played and recorded, and the summary of the beats the graph
+    published: a table (``partial:`` first when ``stopped`` says why it ended early), or
+    with ``--json`` one JSON object on stdout (``complete``, ``incomplete_reason``,
+    ``played``, ``recording``, ``figure``, ``summary``; times in s)."""
+    from bcg_nodes.core.stats import summarise_beats
+
+    say = sys.stderr if args.json else sys.stdout
+    prefix = 'replay: ' if args.json else ''
+    figure = png if png is not None and _replay_figure(result, png, args.bag) else None
+    if figure is not None:
+        print(f'{prefix}wrote {figure}', file=say)
     beats = result.messages.get(BEATS, [])
     summary = summarise_beats(beats)
     print(
-        f'replayed {args.bag}: {playback.counters["samples"]} samples in '
-        f'{playback.counters["chunks"]} chunks, {result.wall_s:.1f} s wall'
+        f'{prefix}replayed {args.bag}: {played["samples"]} samples in {played["chunks"]} '
+        f'chunks, {result.wall_s:.1f} s wall',
+        file=say,
     )
+    recorded = None
     if recording is not None:
         rec = bm.bag_info(recording)
-        print(f'recorded {recording}: {rec.message_count} messages on {len(rec.topics)} topics')
-    if args.json:
-        print(to_json({'summary': summary}))
-    else:
-        feats = argparse.Namespace(
-            simulated=False,
-            sample_rate=float(result.messages[PRESSURE][0].sample_rate),
-            spans=[],
+        recorded = {
+            'path': str(recording),
+            'message_count': rec.message_count,
+            'topics': len(rec.topics),
+            'complete': not rec.incomplete,
+        }
+        print(
+            f'{prefix}recorded {recording}: {rec.message_count} messages on '
+            f'{len(rec.topics)} topics',
+            file=say,
         )
-        print_summary(Path(args.bag), feats, summary, 'limb BCG from the ROS graph')
-    return EXIT_OK
+    if args.json:
+        facts = {
+            'bag': str(args.bag),
+            'complete': not stopped,
+            'incomplete_reason': stopped,
+            'played': {**played, 'wall_s': result.wall_s},
+            'recording': recorded,
+            'figure': str(figure) if figure is not None else None,
+            'summary': summary,
+        }
+        print(to_json(facts), flush=True)
+        return
+    if stopped:
+        print(f'partial: the replay was {stopped}; the summary is of the {len(beats)} beats so far')
+    pressure = result.messages.get(PRESSURE, [])
+    feats = argparse.Namespace(
+        simulated=False,
+        sample_rate=float(pressure[0].sample_rate) if pressure else float('nan'),
+        spans=[],
+    )
+    print_summary(Path(args.bag), feats, summary, 'limb BCG from the ROS graph')
+    sys.stdout.flush()
 
 
-def _replay_figure(result: Any, path: Path) -> Path | None:
-    """Fig. 3-like PNG of the first valid beat, from the streams the graph published."""
-    from bcg_nodes.core.pipeline import Simulation
-    from bcg_nodes.plots import plot_beat
+def _replay_figure(result: Any, path: Path, bag: Path | None = None) -> Path | None:
+    """The representative beat (ensemble average ± SD of the valid beats, waves marked) from
+    the streams and beats the graph published; None when no valid beat lies in them."""
+    from bcg_nodes.core.errors import InputError
+    from bcg_nodes.plots import plot_beat, segments_from_streams
 
-    streams = [result.chunks(t) for t in CHUNK_TOPICS]
-    if any(len(s.segments) != 1 for s in streams):
-        return None  # gaps: no single time base to draw on
-    p, f, limb = (s.segments[0] for s in streams)
-    n = min(p.n_samples, f.n_samples, limb.n_samples)
-    beat = next((b for b in result.messages.get(BEATS, []) if b.valid), None)
-    if beat is None or not (
-        p.first_sample_index == f.first_sample_index == limb.first_sample_index
-    ):
+    segments = segments_from_streams(*(result.chunks(t) for t in CHUNK_TOPICS))
+    beats = result.messages.get(BEATS, [])
+    if not segments or not any(b.valid for b in beats):
         return None
-    nan = np.full(n, np.nan)
-    sim = Simulation(
-        p.sample_rate,
-        *(p.signals[k][:n] for k in ('p0_inlet', 'p1_arch', 'p2_outlet')),
-        f.signals['force'][:n],
-        nan,
-        nan,
-        limb.signals['scale_displacement'][:n],
-        limb.signals['wrist_displacement'][:n],
-        limb.signals['wrist_acceleration'][:n],
-    )
-    onset = beat.onset_time * p.sample_rate - p.first_sample_index
-    return plot_beat(
-        sim,
-        onset,
-        onset + beat.duration * p.sample_rate,
-        path,
-        record=beat,
-        title=f'beat {beat.beat_index}, from the ROS graph',
-    )
+    try:
+        return plot_beat(segments, beats, path, bag=bag, source='limb BCG from the ROS graph')
+    except InputError:  # no valid beat lies whole inside the published streams
+        return None

@@ -12,6 +12,8 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
 * ``chunk_size``: re-chunk to this many samples (0 = as recorded); a gap in the recorded
   indices is kept (the partial chunk before it is published as is).
 * ``start_offset_s``: skip this much of the bag's start (s of data).
+* ``duration_s``: play only this much data (s) from the start offset (0: to the end), like
+  ``ros2 bag play --playback-duration``; with ``loop`` each pass plays that part.
 * ``loop``: play again from the start; sample indices and stamps keep increasing across
   passes so downstream sees one continuous stream.
 * ``wait_for_subscribers``: start only once this many subscribers are connected (and, when one
@@ -25,8 +27,11 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
   subscriber gets them too), before the first chunk; with ``wait_for_subscribers`` the
   start also waits (at most ``start_settle_s``) for a subscriber of it. Spans are in the
   bag's indices (``loop`` and ``start_offset_s`` keep indices, the spans apply as given).
-* ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, like
-  ``ros2 bag play --clock``, for nodes running with ``use_sim_time``.
+* ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, for nodes
+  running with ``use_sim_time``: with ``clock_rate_hz`` 0 (the default) once per chunk, at
+  its stamp; with ``clock_rate_hz`` > 0 at that rate (Hz of wall time) from the first chunk
+  to the end of the stream, like ``ros2 bag play --clock HZ`` (the playback time: at rate > 0
+  the data time the rate has reached, at rate 0 the end of the data published so far).
 
 At the end (without ``loop``) an empty chunk marks the end of the stream (downstream
 flushes) and the node reports ``finished`` in diagnostics.
@@ -121,6 +126,13 @@ class PlaybackNode(BcgNode):
                     read_only=True,
                 ),
                 Param(
+                    'duration_s',
+                    0.0,
+                    'play only this much data (s) from the start offset (0: to the end)',
+                    non_negative,
+                    read_only=True,
+                ),
+                Param(
                     'chunk_size',
                     0,
                     'samples per published chunk (0 = as recorded)',
@@ -128,6 +140,13 @@ class PlaybackNode(BcgNode):
                     read_only=True,
                 ),
                 Param('publish_clock', True, 'publish /clock at the data time'),
+                Param(
+                    'clock_rate_hz',
+                    0.0,
+                    '/clock rate, Hz of wall time (0: once per chunk, at its stamp)',
+                    non_negative,
+                    read_only=True,
+                ),
                 Param(
                     'pace_topics',
                     [''],
@@ -207,6 +226,10 @@ class PlaybackNode(BcgNode):
         self._settle_until: float | None = None  # start time once subscribers are there
         self._wait_since: float | None = None  # when the wait for subscribers began
         self._timer = self.create_timer(0.001, self._tick)
+        clock_hz = self.param('clock_rate_hz')
+        self._clock_each_chunk = clock_hz == 0
+        if clock_hz > 0:
+            self._clock_timer = self.create_timer(1.0 / clock_hz, self._publish_clock_tick)
 
     def _publish_spans(self) -> None:
         """The bag's flagged spans, once, latched (the wave analysis applies them)."""
@@ -267,6 +290,7 @@ class PlaybackNode(BcgNode):
 
     def _open(self) -> Iterator[SampleChunk]:
         offset_ns = round(self.param('start_offset_s') * 1e9)
+        duration_ns = round(self.param('duration_s') * 1e9) or None
 
         def raw() -> Iterator[SampleChunk]:
             start = None
@@ -276,11 +300,18 @@ class PlaybackNode(BcgNode):
                 stamp = m.stamp_ns
                 first = int(m.first_sample_index)
                 start = stamp if start is None else start
+                n = len(arrays['p0_inlet'])
                 skip = max(0, math.ceil((start + offset_ns - stamp) * rate / 1e9))
-                if skip >= len(arrays['p0_inlet']):
+                keep = n
+                if duration_ns is not None:  # samples stamped before the end of the part
+                    end = start + offset_ns + duration_ns
+                    keep = min(n, math.ceil((end - stamp) * rate / 1e9))
+                    if keep <= 0:
+                        return
+                if skip >= keep:
                     continue
-                if skip:
-                    arrays = {k: v[skip:] for k, v in arrays.items()}
+                if skip or keep < n:
+                    arrays = {k: v[skip:keep] for k, v in arrays.items()}
                     stamp += round(skip / rate * 1e9)
                     first += skip
                 yield SampleChunk(
@@ -446,12 +477,26 @@ class PlaybackNode(BcgNode):
     def _publish(self, c: SampleChunk) -> None:
         if not hasattr(self, '_bag_first'):
             self._bag_first, self._bag_stamp = c.first, c.stamp_ns
-        if self._publish_clock:
+        if self._publish_clock and self._clock_each_chunk:
             self._clock_pub.publish(bm.clock_to_cdr(c.stamp_ns))
         self._pub.publish(sample_chunk_bytes(bm.PRESSURE_CHUNK, c))
         self._last = c
         self.counters['chunks'] += 1
         self.counters['samples'] += c.n
+
+    def _publish_clock_tick(self) -> None:
+        """``clock_rate_hz`` > 0: /clock at the playback time, from the first chunk sent to
+        the end of the stream: at rate > 0 the data time the rate has reached (at most the end
+        of the data sent), at rate 0 the end of the data sent (ns; never going back)."""
+        last = getattr(self, '_last', None)
+        if not self._publish_clock or self.finished or self._t0 is None or last is None:
+            return
+        end = last.stamp_ns + round(last.n / last.rate * 1e9)
+        if self._rate > 0:
+            wall, data = self._t0
+            end = min(end, data + round((time.monotonic() - wall) * self._rate * 1e9))
+        self._clock_ns = max(end, getattr(self, '_clock_ns', end))
+        self._clock_pub.publish(bm.clock_to_cdr(self._clock_ns))
 
     def destroy_node(self) -> None:
         self._source.close()  # closes the bag reader
