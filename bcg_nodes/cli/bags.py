@@ -6,8 +6,10 @@ import argparse
 from pathlib import Path
 
 import bcg_msgs_py as bm
+from bcg_msgs_py.bag_report import BagReport, bag_report
 from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
 from bcg_nodes.echo import echo_record, echo_text
+from bcg_nodes.monitoring import _table as table
 from bcg_nodes.runtime import to_json
 
 __all__ = ['register', 'repair']
@@ -15,7 +17,13 @@ __all__ = ['register', 'repair']
 
 def register(sub: Subparsers) -> None:
     """Add ``info``, ``echo`` and ``bag repair``."""
-    p = command(sub, 'info', _info, 'show the topics, types, message counts and time span of a bag')
+    p = command(
+        sub,
+        'info',
+        _info,
+        'show what a bag holds: files, size, time span, topics (type, count, format), '
+        'chunk streams (rate, samples, span) and flagged spans',
+    )
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
     p.add_argument('--json', action='store_true', help='one JSON object instead of a table')
 
@@ -45,36 +53,69 @@ def repair(argv: list[str]) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
-    info = bm.bag_info(args.bag)
+    report = bag_report(args.bag)
     if args.json:
-        print(
-            to_json(
-                {
-                    'path': str(info.path),
-                    'message_count': info.message_count,
-                    'start_ns': info.start_ns,
-                    'end_ns': info.end_ns,
-                    'duration_s': info.duration_s,
-                    'complete': not info.incomplete,
-                    'incomplete_reason': info.incomplete,
-                    'topics': [
-                        {'topic': t.topic, 'type': t.msgtype, 'count': t.count} for t in info.topics
-                    ],
-                }
-            )
-        )
+        print(to_json(report.to_dict()))
         return EXIT_OK
-    print(f'bag:       {info.path}')
-    print(f'messages:  {info.message_count}')
-    print(f'duration:  {info.duration_s:.3f} s')
-    print(f'start:     {info.start_ns / 1e9:.9f} s')
-    if info.incomplete:
-        print(f'complete:  no, part of its record only: {info.incomplete}')
-    print('topics:')
-    width = max((len(t.topic) for t in info.topics), default=0)
-    for t in info.topics:
-        print(f'  {t.topic:<{width}}  {t.count:>8} msgs  {t.msgtype}')
+    print('\n'.join(_info_lines(report)))
     return EXIT_OK
+
+
+def _info_lines(report: BagReport) -> list[str]:
+    """The human form of ``bcg info``: ``ros2 bag info``'s fields, then the chunk streams."""
+    info, d = report.info, report.to_dict()
+    files = ', '.join(f'{f.name} ({n} bytes)' for f, n in info.files) or 'none'
+    lines = [
+        f'bag:       {info.path}',
+        f'files:     {files}',
+        f'size:      {info.size_bytes} bytes ({info.size_bytes / 2**20:.2f} MiB)',
+        f'storage:   {info.storage_id}',
+        f'messages:  {info.message_count}',
+        f'duration:  {info.duration_s:.3f} s',
+    ]
+    if info.message_count:
+        lines += [
+            f'start:     {_seconds(info.start_ns)} s ({d["start_iso"]})',
+            f'end:       {_seconds(info.end_ns)} s ({d["end_iso"]})',
+        ]
+    if info.incomplete:
+        lines.append(f'complete:  no, part of its record only: {info.incomplete}')
+    else:
+        lines.append('complete:  yes')
+    spans = report.spans
+    if spans.spans:
+        seconds = (
+            'unknown s (no pressure stream)' if spans.seconds is None else f'{spans.seconds:.3f} s'
+        )
+        lines.append(f'flagged:   {len(spans.spans)} spans, {seconds} (from {spans.source})')
+    else:
+        lines.append('flagged:   no spans')
+    lines.append('topics:')
+    rows = [(t.topic, t.msgtype, str(t.count), t.serialization_format) for t in info.topics]
+    lines += ['  ' + r for r in table(('topic', 'type', 'count', 'format'), rows, align='llrl')]
+    if report.streams:
+        lines.append('streams:')
+        rows = [
+            (
+                s.topic,
+                '/'.join(f'{r:g}' for r in s.sample_rates_hz),
+                str(s.samples),
+                f'{s.start_ns / 1e9:.3f}',
+                f'{s.span_s:.3f}',
+                str(s.gaps),
+                str(s.missing_samples),
+                str(s.repeated_samples),
+            )
+            for s in report.streams.values()
+        ]
+        header = ('topic', 'rate Hz', 'samples', 'first s', 'span s', 'gaps', 'missing', 'repeated')
+        lines += ['  ' + r for r in table(header, rows)]
+    return lines
+
+
+def _seconds(ns: int) -> str:
+    """Integer nanoseconds as seconds with all 9 decimals (no float rounding)."""
+    return f'{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}'
 
 
 def _echo(args: argparse.Namespace) -> int:
