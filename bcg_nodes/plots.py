@@ -1,5 +1,7 @@
-"""Figures: one beat through the model (like the paper's Fig. 3), a beat's detected waves,
-the sensitivity functions (eq. 3) and a calibration's convergence (eq. 4).
+"""Figures: a recording's representative beat (the ensemble average ± SD of its valid beats,
+waves marked, missing ones named) and the whole recording (pressure, BCG, onsets, J waves,
+flagged spans, heart rate); one beat through the model (like the paper's Fig. 2 and 3), the
+sensitivity functions (eq. 3) and a calibration's convergence (eq. 4).
 
 Units on every axis: pressure in mmHg (converted here, at the edge), force in N,
 displacement in µm, acceleration in mm/s², time in ms after the beat onset.
@@ -7,8 +9,11 @@ displacement in µm, acceleration in mm/s², time in ms after the beat onset.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -16,79 +21,437 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from bcg_nodes.core import calibration, sensitivity  # noqa: E402
 from bcg_nodes.core.analysis import BeatRecord  # noqa: E402
+from bcg_nodes.core.averaging import aligned_beats, ensemble_mean_sd  # noqa: E402
 from bcg_nodes.core.body import BodyParams  # noqa: E402
+from bcg_nodes.core.errors import InputError  # noqa: E402
 from bcg_nodes.core.pipeline import Simulation  # noqa: E402
+from bcg_nodes.core.spans import FlaggedSpan  # noqa: E402
 from bcg_nodes.core.units import pa_to_mmhg  # noqa: E402
 
 __all__ = [
+    'Segment',
+    'beat_figure',
     'plot_beat',
     'plot_convergence',
     'plot_limb_bcg',
     'plot_pressures_and_force',
+    'plot_recording',
     'plot_sensitivities',
     'plot_soak',
     'plot_table2',
+    'recording_figure',
+    'segments_from_streams',
 ]
+
+Segment = tuple[int, Simulation]
+"""A run of a recording's signals: (stream sample index of the Simulation's sample 0, the
+signals). Beats' ``onset_time`` (s) counts from stream index 0."""
 
 # (Simulation attribute, axis label, scale to the plotted unit, BeatRecord field)
 _PANELS = (
     ('force', 'force BCG (N)', 1.0, 'force'),
-    ('scale_displacement', 'scale displacement (µm)', 1e6, 'scale'),
+    ('scale_displacement', 'scale BCG (µm)', 1e6, 'scale'),
     ('wrist_displacement', 'wrist displacement (µm)', 1e6, None),
-    ('wrist_acceleration', 'wrist acceleration (mm/s²)', 1e3, 'wrist'),
+    ('wrist_acceleration', 'wrist BCG (mm/s²)', 1e3, 'wrist'),
 )
+_PRESSURES = (('p0', 'P0 inlet'), ('p1', 'P1 arch'), ('p2', 'P2 outlet'))
+_LEGEND = {'fontsize': 8, 'framealpha': 0.85, 'loc': 'upper left', 'bbox_to_anchor': (1.01, 1.0)}
+"""Every figure's legend: outside the data, to the right of its panel, 8 pt."""
 
 
-def plot_beat(
-    sim: Simulation,
-    onset_index: float,
-    end_index: float,
-    path: str | Path,
+_WAVE_KEYS = [
+    Line2D([], [], marker='o', color='tab:red', ls='-', label='wave: mean, bar ± SD of time'),
+    Line2D(
+        [],
+        [],
+        marker='o',
+        color='tab:red',
+        mfc='white',
+        ls='none',
+        label='wave missing in most beats',
+    ),
+]
+
+
+def _segments(signals: Simulation | Sequence[Segment]) -> list[Segment]:
+    return [(0, signals)] if isinstance(signals, Simulation) else list(signals)
+
+
+def segments_from_streams(pressure: Any, force: Any, limb: Any) -> list[Segment]:
+    """The figures' input from three chunk streams (``bcg_msgs_py`` stream reports: pressure,
+    force, limb BCG), one :data:`Segment` per run of samples all three cover; the force
+    components, not in those streams, are NaN."""
+    out: list[Segment] = []
+    for p in pressure.segments:
+        lo, hi = p.first_sample_index, p.first_sample_index + p.n_samples
+        for f in force.segments:
+            for b in limb.segments:
+                a = max(lo, f.first_sample_index, b.first_sample_index)
+                z = min(hi, f.first_sample_index + f.n_samples, b.first_sample_index + b.n_samples)
+                if z - a < 2:
+                    continue
+
+                def cut(seg: Any, name: str, a: int = a, z: int = z) -> np.ndarray:
+                    k = a - seg.first_sample_index
+                    return np.asarray(seg.signals[name][k : k + z - a], dtype=float)
+
+                nan = np.full(z - a, np.nan)
+                sim = Simulation(
+                    p.sample_rate,
+                    *(cut(p, k) for k in ('p0_inlet', 'p1_arch', 'p2_outlet')),
+                    cut(f, 'force'),
+                    nan,
+                    nan,
+                    *(
+                        cut(b, k)
+                        for k in ('scale_displacement', 'wrist_displacement', 'wrist_acceleration')
+                    ),
+                )
+                out.append((a, sim))
+    return sorted(out, key=lambda s: s[0])
+
+
+def _headline(subject: str, bag: str | Path | None, what: str) -> str:
+    where = f'  ·  bag {Path(bag).name}' if bag else ''
+    return f'{subject}: {what}{where}' if subject else f'{what}{where}'
+
+
+@dataclass(frozen=True)
+class _Ensemble:
+    """The averaged beats: time grid (ms after onset, shape (n,)), the records averaged, and
+    per Simulation attribute the (mean, SD) in SI units, shapes (n,)."""
+
+    t_ms: np.ndarray
+    records: list[Any]
+    stats: dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+_ATTRS = ('p0', 'p1', 'p2', *(a for a, *_ in _PANELS))
+
+
+def _ensemble(segments: list[Segment], records: Sequence[Any], pre_s: float) -> _Ensemble:
+    valid = [r for r in records if r.valid]
+    if not valid or not segments:
+        raise InputError('no valid beat to draw')
+    fs = segments[0][1].sample_rate
+    n_before = int(round(pre_s * fs))
+    n_after = max(2, int(round(float(np.median([r.duration for r in valid])) * fs)))
+    windows, used_records = [], []
+    for first, sim in segments:
+        on = np.array([r.onset_time * fs - first for r in valid])
+        mine = (on >= 0) & (on < sim.n_samples)
+        stacked = np.stack([getattr(sim, a) for a in _ATTRS])
+        w, used = aligned_beats(stacked, on[mine], n_before, n_after)
+        windows.append(w)
+        used_records += [r for r, u in zip((r for r, m in zip(valid, mine) if m), used) if u]
+    all_w = np.concatenate(windows, axis=1)
+    if not used_records:
+        raise InputError('no valid beat lies whole inside the signals')
+    mean, sd = ensemble_mean_sd(all_w)
+    t_ms = np.arange(-n_before, n_after) / fs * 1e3
+    return _Ensemble(t_ms, used_records, {a: (mean[i], sd[i]) for i, a in enumerate(_ATTRS)})
+
+
+def _band(ax: plt.Axes, t: np.ndarray, mean: np.ndarray, sd: np.ndarray, scale: float, **kw: Any):
+    (line,) = ax.plot(t, mean * scale, lw=1.3, gid='mean', **kw)
+    ax.fill_between(
+        t,
+        (mean - sd) * scale,
+        (mean + sd) * scale,
+        color=line.get_color(),
+        alpha=0.25,
+        lw=0,
+        gid='band',
+    )
+    return line
+
+
+def _mark_mean_waves(ax: plt.Axes, records: Sequence[Any], field: str, scale: float) -> bool:
+    """Each wave at its mean time and amplitude over the beats that have it, its time SD as
+    a horizontal bar; hollow when missing in most beats, and every wave absent from some
+    beats named in a note. True when a wave is hollow or absent from every beat."""
+    notes = []
+    hollow = False
+    n = len(records)
+    for label in [w.label for w in getattr(records[0], field).waves]:
+        waves = [next(w for w in getattr(r, field).waves if w.label == label) for r in records]
+        found = [w for w in waves if w.found]
+        if len(found) < n:
+            notes.append(f'{label}: not found in {n - len(found)} of {n} beats')
+        most = 2 * len(found) > n
+        hollow |= not most
+        if not found:
+            continue
+        t = np.array([w.time_after_onset for w in found]) * 1e3
+        a = np.array([w.amplitude for w in found]) * scale
+        sd = float(t.std(ddof=1)) if t.size > 1 else 0.0
+        ax.errorbar(
+            [t.mean()],
+            [a.mean()],
+            xerr=[sd],
+            fmt='o',
+            ms=6,
+            color='tab:red',
+            mfc='tab:red' if most else 'white',
+            capsize=3,
+            lw=1.2,
+            zorder=5,
+            gid=f'wave:{label}' if most else f'missing:{label}',
+        )
+        ax.annotate(
+            label if most else f'{label} (missing)',
+            (t.mean(), a.mean()),
+            textcoords='offset points',
+            xytext=(0, 8 if waves[0].polarity > 0 else -14),
+            ha='center',
+            color='tab:red',
+            fontweight='bold',
+            fontsize=9,
+        )
+    if notes:
+        ax.text(
+            0.01,
+            0.03,
+            '\n'.join(notes),
+            transform=ax.transAxes,
+            fontsize=8,
+            color='tab:red',
+            va='bottom',
+            bbox={'facecolor': 'white', 'alpha': 0.85, 'edgecolor': 'tab:red', 'lw': 0.6},
+            gid='missing-note',
+        )
+    return hollow
+
+
+def beat_figure(
+    signals: Simulation | Sequence[Segment],
+    records: Sequence[Any],
     *,
-    record: BeatRecord | None = None,
-    title: str = '',
-) -> Path:
-    """Draw one beat: P0/P1/P2, force, scale and wrist displacement, wrist acceleration.
+    subject: str = '',
+    bag: str | Path | None = None,
+    source: str = '',
+    pre_s: float = 0.05,
+) -> Figure:
+    """The representative beat: the ensemble average ± SD of the valid beats, waves marked.
+
+    Every valid beat is aligned at its onset and cut over one common window, ``pre_s``
+    before the onset to the median beat duration after it
+    (:func:`bcg_nodes.core.averaging.aligned_beats`); the panels (P0/P1/P2 in mmHg, force
+    in N, scale BCG in µm, wrist displacement in µm, wrist BCG in mm/s²) show the mean and a
+    ± 1 SD band. Each signal's waves (I/J/K force and scale, J/K/L wrist) are drawn at their
+    mean time and amplitude over the beats that have them, a horizontal bar ± 1 SD of the
+    time; a wave found in at most half of the beats is hollow and labelled missing, and
+    every wave absent from some beats is listed ('K: not found in 12 of 40 beats').
 
     Parameters
     ----------
-    sim : Simulation
-    onset_index, end_index : float
-        The beat, as (fractional) sample indices into ``sim``'s arrays.
-    path : str or Path
-        PNG to write.
-    record : BeatRecord, optional
-        When given, the detected waves are marked and labelled on their signals.
+    signals : Simulation or sequence of Segment
+        The recording's signals (SI units); a Simulation alone starts at stream index 0.
+    records : sequence of BeatRecord (or ``bcg_msgs/BeatFeatures`` messages)
+        Every beat of the recording; the valid ones are averaged, all are counted.
+    subject, bag, source : str
+        Named in the title (the subject or namespace, the bag, where the signals came from).
+    pre_s : float
+        Window before the onset, s.
+
+    Returns
+    -------
+    Figure
+        Not yet saved (:func:`plot_beat` saves it).
     """
-    fs = sim.sample_rate
-    lo = max(0, int(onset_index - 0.05 * fs))
-    hi = min(sim.n_samples, int(np.ceil(end_index)) + 1)
-    t_ms = (np.arange(lo, hi) - onset_index) / fs * 1e3
-    fig, axes = plt.subplots(5, 1, figsize=(7, 11), sharex=True)
-    ax = axes[0]
-    for name, label in (('p0', 'P0 inlet'), ('p1', 'P1 arch'), ('p2', 'P2 outlet')):
-        ax.plot(t_ms, pa_to_mmhg(getattr(sim, name)[lo:hi]), label=label)
-    ax.set_ylabel('aortic pressure (mmHg)')
-    ax.legend(loc='upper right', fontsize=8)
+    segments = _segments(signals)
+    ens = _ensemble(segments, records, pre_s)
+    n, n_valid = len(ens.records), sum(1 for r in records if r.valid)
+    fig = Figure(figsize=(9.5, 12), layout='constrained')
+    axes = fig.subplots(5, 1, sharex=True)
+    for (attr, label), colour in zip(_PRESSURES, ('tab:blue', 'tab:orange', 'tab:green')):
+        _band(axes[0], ens.t_ms, *ens.stats[attr], pa_to_mmhg(1.0), color=colour, label=label)
+    axes[0].fill_between([], [], [], color='0.5', alpha=0.25, label='± 1 SD')
+    axes[0].set_ylabel('aortic pressure (mmHg)')
+    axes[0].legend(title=f'mean of {n} beats', title_fontsize=8, **_LEGEND)
     for ax, (attr, label, scale, field) in zip(axes[1:], _PANELS):
-        ax.plot(t_ms, getattr(sim, attr)[lo:hi] * scale, color='k', lw=1.2)
+        _band(ax, ens.t_ms, *ens.stats[attr], scale, color='k', label=f'mean of {n} beats')
+        ax.fill_between([], [], [], color='k', alpha=0.25, label='± 1 SD')
+        handles, _ = ax.get_legend_handles_labels()
+        if field is not None:
+            hollow = _mark_mean_waves(ax, ens.records, field, scale)
+            handles += _WAVE_KEYS[: 2 if hollow else 1]
         ax.set_ylabel(label)
-        if record is not None and field is not None:
-            _mark(ax, getattr(record, field).waves, scale)
+        ax.margins(y=0.12)  # room for the wave labels
+        ax.legend(handles=handles, **_LEGEND)
     for ax in axes:
         ax.axvline(0.0, color='0.6', lw=0.8, ls='--')
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel('time after beat onset (ms)')
-    fig.suptitle(title or 'one beat through the model')
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    what = f'representative beat, mean ± SD of {n} beats ({n_valid} valid of {len(records)})'
+    wrapped = textwrap.fill(source, 130) if source else ''
+    fig.suptitle(_headline(subject, bag, what) + (f'\n{wrapped}' if source else ''), fontsize=10)
+    return fig
+
+
+def plot_beat(
+    signals: Simulation | Sequence[Segment], records: Sequence[Any], path: str | Path, **kw: Any
+) -> Path:
+    """Write :func:`beat_figure` (same arguments, ``kw``) as a PNG at ``path``."""
+    return _save(beat_figure(signals, records, **kw), path)
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` for drawing: unchanged when short, else min / max per bin (``max_points``
+    points in all, each bin's minimum then maximum) so every peak survives the decimation."""
+    if y.size <= max_points:
+        return t, y
+    edges = np.unique(np.linspace(0, y.size, max_points // 2 + 1).astype(int))
+    starts, ends = edges[:-1], edges[1:] - 1
+    lo, hi = np.fmin.reduceat(y, starts), np.fmax.reduceat(y, starts)
+    return np.column_stack([t[starts], t[ends]]).ravel(), np.column_stack([lo, hi]).ravel()
+
+
+_SPAN_COLOURS = ('tab:orange', 'tab:purple', 'tab:brown', 'tab:pink', 'tab:olive', 'tab:cyan')
+
+
+def recording_figure(
+    signals: Simulation | Sequence[Segment],
+    records: Sequence[Any],
+    spans: Sequence[FlaggedSpan] = (),
+    *,
+    subject: str = '',
+    bag: str | Path | None = None,
+    max_points: int = 6000,
+) -> Figure:
+    """The whole recording: P0 (mmHg) with the beat onsets as ticks, the scale BCG (µm) and
+    wrist BCG (mm/s²) with each beat's J wave marked, and the heart rate (bpm, 60 / beat
+    duration, at each onset; invalid beats hollow) over time (s from stream index 0).
+
+    Long signals are drawn as a min / max envelope of at most ``max_points`` points
+    (:func:`_envelope`), so peaks survive. Flagged spans (sample indices of the stream) are
+    shaded in every panel, one colour per reason, the reasons in the legend.
+
+    Parameters
+    ----------
+    signals : Simulation or sequence of Segment
+        The recording's signals (SI units); a Simulation alone starts at stream index 0.
+    records : sequence of BeatRecord (or ``bcg_msgs/BeatFeatures`` messages)
+    spans : sequence of FlaggedSpan
+    subject, bag : str
+        Named in the title.
+    """
+    segments = _segments(signals)
+    if not segments:
+        raise InputError('no signals to draw')
+    fs = segments[0][1].sample_rate
+    fig = Figure(figsize=(13, 9.5), layout='constrained')
+    ax_p, ax_s, ax_w, ax_hr = fig.subplots(4, 1, sharex=True)
+    rows = (
+        (ax_p, 'p0', pa_to_mmhg(1.0), 'P0 aortic pressure (mmHg)', None),
+        (ax_s, 'scale_displacement', 1e6, 'scale BCG (µm)', 'scale'),
+        (ax_w, 'wrist_acceleration', 1e3, 'wrist BCG (mm/s²)', 'wrist'),
+    )
+    for ax, attr, scale, label, field in rows:
+        for k, (first, sim) in enumerate(segments):
+            t = (first + np.arange(sim.n_samples)) / fs
+            ax.plot(
+                *_envelope(t, getattr(sim, attr) * scale, max_points),
+                color='k',
+                lw=0.6,
+                gid='signal',
+                label=label.split(' (')[0] if k == 0 else None,
+            )
+        ax.set_ylabel(label)
+        if field is not None:
+            js = [
+                (r.onset_time, next(w for w in getattr(r, field).waves if w.label == 'J'))
+                for r in records
+            ]
+            js = [(on + w.time_after_onset, w.amplitude * scale) for on, w in js if w.found]
+            if js:
+                x, y = np.array(js).T
+                ax.plot(
+                    x,
+                    y,
+                    'v' if field == 'scale' else '^',
+                    color='tab:red',
+                    ms=3,
+                    ls='none',
+                    gid='J',
+                    label=f'J wave ({len(js)} beats)',
+                )
+    onsets = np.array([r.onset_time for r in records])
+    ax_p.vlines(
+        onsets,
+        0.0,
+        0.07,
+        transform=ax_p.get_xaxis_transform(),
+        color='tab:blue',
+        lw=0.8,
+        gid='onsets',
+        label=f'beat onsets ({onsets.size})',
+    )
+    ok = np.array([bool(r.valid) for r in records], bool)
+    hr = 60.0 / np.array([r.duration for r in records]) if records else np.empty(0)
+    ax_hr.plot(
+        onsets[ok],
+        hr[ok],
+        'o-',
+        ms=3,
+        lw=0.9,
+        color='tab:green',
+        gid='hr',
+        label=f'valid beats ({ok.sum()})',
+    )
+    if (~ok).any():
+        ax_hr.plot(
+            onsets[~ok],
+            hr[~ok],
+            'o',
+            ms=4,
+            mfc='white',
+            color='tab:red',
+            gid='hr-invalid',
+            label=f'invalid beats ({(~ok).sum()})',
+        )
+    ax_hr.set_ylabel('heart rate (bpm)')
+    ax_hr.set_xlabel('time (s)')
+    colours: dict[str, str] = {}
+    for span in spans:
+        colour = colours.setdefault(span.reason, _SPAN_COLOURS[len(colours) % len(_SPAN_COLOURS)])
+        for ax in (ax_p, ax_s, ax_w, ax_hr):
+            ax.axvspan(
+                span.start / fs,
+                span.stop / fs,
+                color=colour,
+                alpha=0.25,
+                lw=0,
+                gid=f'span:{span.reason}',
+            )
+    for ax in (ax_p, ax_s, ax_w, ax_hr):
+        ax.grid(alpha=0.3)
+        handles, _ = ax.get_legend_handles_labels()
+        if ax is ax_p:  # the spans' reasons once, beside the top panel
+            handles += [
+                Patch(color=c, alpha=0.25, label=f'flagged: {r}') for r, c in colours.items()
+            ]
+        ax.legend(handles=handles, **_LEGEND)
+    n_valid = int(ok.sum())
+    what = f'whole recording, {len(records)} beats ({n_valid} valid), {len(spans)} flagged spans'
+    fig.suptitle(_headline(subject, bag, what), fontsize=10)
+    return fig
+
+
+def plot_recording(
+    signals: Simulation | Sequence[Segment],
+    records: Sequence[Any],
+    path: str | Path,
+    spans: Sequence[FlaggedSpan] = (),
+    **kw: Any,
+) -> Path:
+    """Write :func:`recording_figure` (same arguments, ``kw``) as a PNG at ``path``."""
+    return _save(recording_figure(signals, records, spans, **kw), path)
 
 
 def _mark(ax: plt.Axes, waves: Sequence, scale: float) -> None:

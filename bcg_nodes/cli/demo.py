@@ -21,7 +21,7 @@ def register(sub: Subparsers) -> None:
         'demo',
         _demo,
         'main job: the shipped sample BP bag through the model, '
-        'bag + figure + per-beat wave summary',
+        'bag, the representative beat and the whole-recording figures, per-beat wave summary',
     )
     p.add_argument(
         '--bag',
@@ -55,7 +55,7 @@ def _demo(args: argparse.Namespace) -> int:
     if code:
         return code
     print('\n== per-beat waves ==')
-    return run(['features', str(out / 'simulated')])
+    return run(['features', str(out / 'simulated'), '--recording-png', str(out / 'recording.png')])
 
 
 def _sample_bags(args: argparse.Namespace) -> int:

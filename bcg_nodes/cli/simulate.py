@@ -134,16 +134,7 @@ def _simulate(args: argparse.Namespace) -> int:
         n += write_features(writer, feats.records)
     print(f'source: {source}')
     print(f'wrote {out}: {n} messages, {len(feats.records)} beats')
-    beat = next((r for r in feats.records if r.valid), None)
-    if args.png and beat is not None:
-        k = beat.onset_sample_index
-        png = plot_beat(
-            sim,
-            k + (beat.onset_time * fs - k),
-            beat.onset_time * fs + beat.duration * fs,
-            args.png,
-            record=beat,
-            title=f'beat {beat.beat_index} of {Path(args.out).name}: {source}',
-        )
+    if args.png and any(r.valid for r in feats.records):
+        png = plot_beat(sim, feats.records, args.png, bag=out, source=f'source: {source}')
         print(f'wrote {png}')
     return EXIT_OK

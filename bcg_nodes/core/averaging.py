@@ -3,9 +3,11 @@
 `representative_waves` is the onset-aligned ensemble average: one periodic beat of P0, P1,
 P2, time-normalised beat by beat and averaged with equal weight per recording (the paper's
 group average over subjects), with the field-wise mean of the subjects' trees
-(`mean_arteries`). `fit_standardisation` is the paper's affine scaling of BP
-(`Standardisation`, ``P -> gain P + offset``) so that the group mean and diastolic levels
-hit targets (paper, Methods).
+(`mean_arteries`). `aligned_beats` and `ensemble_mean_sd` are the plain onset-aligned
+ensemble of any signals over a common window in real time (not time-normalised): the
+representative beat ± SD of a recording's figures. `fit_standardisation` is the paper's
+affine scaling of BP (`Standardisation`, ``P -> gain P + offset``) so that the group mean
+and diastolic levels hit targets (paper, Methods).
 
 Conventions: pressures in Pa, times in s.
 """
@@ -24,7 +26,14 @@ from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.units import pa_to_mmhg
 
-__all__ = ['Standardisation', 'fit_standardisation', 'mean_arteries', 'representative_waves']
+__all__ = [
+    'Standardisation',
+    'aligned_beats',
+    'ensemble_mean_sd',
+    'fit_standardisation',
+    'mean_arteries',
+    'representative_waves',
+]
 
 
 def mean_arteries(params: Sequence[ArterialParams]) -> ArterialParams:
@@ -39,6 +48,62 @@ def mean_arteries(params: Sequence[ArterialParams]) -> ArterialParams:
         ]
         values[f.name] = float(np.mean(xs))
     return ArterialParams(**values)
+
+
+def aligned_beats(
+    signals: np.ndarray, onsets: Sequence[float] | np.ndarray, n_before: int, n_after: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Windows of every signal around each onset, on a common grid: the onset-aligned ensemble.
+
+    Window ``k`` of a beat is the signal at fractional index ``onset + j`` for
+    ``j = -n_before .. n_after - 1`` (linear interpolation between samples), so beats are
+    aligned at their onsets to a fraction of a sample. A beat is used only when its whole
+    window lies inside the signals and every signal is finite over it.
+
+    Parameters
+    ----------
+    signals : ndarray, shape (n_signals, n)
+        Signals on one time base (any unit; samples at one rate).
+    onsets : sequence of float, shape (n_beats,)
+        Beat onsets as fractional sample indices into ``signals``.
+    n_before, n_after : int
+        Samples of the window before and from the onset (>= 0, n_before + n_after >= 2).
+
+    Returns
+    -------
+    windows : ndarray, shape (n_signals, n_used, n_before + n_after)
+        The used beats' windows, in the order of ``onsets``.
+    used : ndarray of bool, shape (n_beats,)
+        Which onsets gave a window.
+    """
+    x = np.atleast_2d(np.asarray(signals, dtype=float))
+    on = np.asarray(onsets, dtype=float).reshape(-1)
+    if n_before < 0 or n_after < 0 or n_before + n_after < 2:
+        raise ParameterError(
+            f'window of {n_before} + {n_after} samples: need n_before, n_after >= 0 and >= 2 in all'
+        )
+    offsets = np.arange(-n_before, n_after, dtype=float)
+    grid = on[:, None] + offsets[None, :]  # (n_beats, n_window)
+    inside = np.isfinite(on) & (grid[:, 0] >= 0) & (grid[:, -1] <= x.shape[1] - 1)
+    g = grid[inside]
+    i0 = np.minimum(np.floor(g).astype(int), x.shape[1] - 2) if g.size else g.astype(int)
+    frac = g - i0  # in [0, 1]: the weight of the next sample
+    windows = x[:, i0] * (1.0 - frac) + x[:, np.minimum(i0 + 1, x.shape[1] - 1)] * frac
+    finite = np.all(np.isfinite(windows), axis=(0, 2))
+    used = inside.copy()
+    used[inside] = finite
+    return windows[:, finite, :], used
+
+
+def ensemble_mean_sd(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sample SD (``ddof=1``; 0 for a single beat) over the beats of
+    :func:`aligned_beats`'s windows, shape (..., n_beats, n_window) -> two of (..., n_window),
+    in the windows' unit."""
+    w = np.asarray(windows, dtype=float)
+    if w.shape[-2] == 0:
+        raise InputError('no beats to average')
+    sd = w.std(axis=-2, ddof=1) if w.shape[-2] > 1 else np.zeros_like(w[..., 0, :])
+    return w.mean(axis=-2), sd
 
 
 def _beat_windows(waves: AorticWaves) -> tuple[np.ndarray, np.ndarray]:
