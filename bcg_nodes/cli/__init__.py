@@ -79,6 +79,7 @@ _PASSTHROUGH: dict[tuple[str, ...], Callable[[list[str]], int]] = {
     ('record',): graph.record,
     ('bag', 'repair'): bags.repair,
     ('monitor',): graph.monitor,
+    ('node',): graph.node,
     ('bench',): bench.bench,
 }
 """Subcommands that parse their own options (and ``--ros-args``): words -> run(rest)."""

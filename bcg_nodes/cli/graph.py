@@ -41,7 +41,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument('bag', type=Path, help='BP bag (rosbag2 directory or .mcap)')
     p.add_argument('--record', help='directory to record every topic into (OUT/bag)')
-    overwrite_option(p)
+    overwrite_option(p, 'recording or figure')
     p.add_argument(
         '--rate',
         type=float,
@@ -342,7 +342,7 @@ def _replay_on(
 
     png = Path(args.png) if args.png else recording.parent / 'beat.png' if recording else None
     if png is not None:
-        bm.check_file_output(png, [args.bag])
+        bm.check_file_output(png, [args.bag], overwrite=args.overwrite)
     t0 = time.monotonic()
     stopped = ''  # why the replay ended before its input ('' when it played it all)
     interrupted = False

@@ -10,19 +10,58 @@ the node), 2 ``--ros-args`` rcl cannot parse.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import fnmatch
+import os
+import re
 import signal
 import sys
-from collections.abc import Callable, Sequence
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from bcg_nodes.core.errors import ParameterError
+from bcg_nodes.core.errors import LimbBcgError, ParameterError
 from bcg_nodes.core.files import read_bounded
 from bcg_nodes.runtime import ensure_local_discovery, shutdown
 
-__all__ = ['params_files', 'run_node']
+if TYPE_CHECKING:
+    from bcg_nodes.nodes.common import Param
+
+__all__ = [
+    'declared_params',
+    'node_help',
+    'node_summary',
+    'params_files',
+    'ros_options',
+    'run_node',
+]
+
+
+_PARAM = ('-p', '--param')
+_RULES = {
+    **dict.fromkeys(_PARAM, 'NAME:=VALUE'),
+    **dict.fromkeys(('-r', '--remap'), 'FROM:=TO (or NODE:FROM:=TO)'),
+}
+_WITH_VALUE = frozenset(
+    {*_RULES, '--params-file', '--log-level', '--log-config-file', '-e', '--enclave'}
+)
+"""The ``--ros-args`` options that take a value (the next argument)."""
+
+
+def ros_options(args: Sequence[str]) -> Iterator[tuple[str, str | None]]:
+    """The options of the ``--ros-args`` sections of ``args`` (each up to ``--``), in order:
+    ``(option, value)``, the value None for a flag or an option missing its value at the end."""
+    words = iter(args)
+    ros = False
+    for a in words:
+        if a == '--ros-args':
+            ros = True
+        elif a == '--':
+            ros = False
+        elif ros:
+            yield a, next(words, None) if a in _WITH_VALUE else None
 
 
 def params_files(args: Sequence[str]) -> dict[str, list[str]]:
@@ -36,14 +75,9 @@ def params_files(args: Sequence[str]) -> dict[str, list[str]]:
     import yaml
 
     out: dict[str, list[str]] = {}
-    ros = False
-    for i, a in enumerate(args):
-        if a == '--ros-args':
-            ros = True
-        elif a == '--':
-            ros = False
-        elif ros and a == '--params-file' and i + 1 < len(args):
-            path = Path(args[i + 1])
+    for option, value in ros_options(args):
+        if option == '--params-file' and value is not None:
+            path = Path(value)
             if not path.is_file():
                 what = 'no such file' if not path.exists() else 'not a regular file'
                 raise ParameterError(f'--params-file {path}: {what}')
@@ -70,19 +104,18 @@ def params_files(args: Sequence[str]) -> dict[str, list[str]]:
     return out
 
 
-def _bad_override(args: Sequence[str]) -> str | None:
-    """The first ``-p`` / ``--param`` value of ``--ros-args`` that is not ``NAME:=VALUE``."""
-    ros = False
-    for i, a in enumerate(args):
-        if a == '--ros-args':
-            ros = True
-        elif a == '--':
-            ros = False
-        elif ros and a in ('-p', '--param'):
-            value = args[i + 1] if i + 1 < len(args) else ''
-            name, sep, _ = value.partition(':=')
-            if not (sep and name):
-                return value
+def _bad_rule(args: Sequence[str]) -> str | None:
+    """What is wrong with the first ``-p`` / ``-r`` of ``--ros-args`` that is not
+    ``NAME:=VALUE`` / ``FROM:=TO`` (or an option missing its value), else None: rcl would log
+    its own error line, with its source paths, before refusing it."""
+    for option, value in ros_options(args):
+        if option in _RULES:
+            name, sep, rest = (value or '').partition(':=')
+            if not (sep and name and (option in _PARAM or (rest and ':=' not in rest))):
+                got = 'nothing' if value is None else repr(value)
+                return f'{option} takes {_RULES[option]}, got {got}'
+        elif option in _WITH_VALUE and value is None:
+            return f'{option} takes a value, got nothing'
     return None
 
 
@@ -101,6 +134,82 @@ def _check_section(path: str, sections: Sequence[str], name: str, qualified: str
     )
 
 
+@contextlib.contextmanager
+def _rcl_log_held() -> Iterator[None]:
+    """Hold what rcl writes to stderr (fd 2) while it parses the arguments: on success it
+    is written out, on an error dropped (rcl logs "Failed to parse global arguments" before
+    it raises; the caller prints the one line)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        sys.stderr.write(held.read().decode(errors='replace'))
+
+
+def _rcl_reason(exc: BaseException) -> str:
+    """rcl's refusal of an argument on one line, without its source locations."""
+    text = ' '.join(str(exc).split()).removeprefix('failed to initialize rcl: ')
+    return re.split(r'\. Error: |, at /', text, maxsplit=1)[0]
+
+
+def declared_params(cls: type) -> list[Param]:
+    """The parameters node class ``cls`` declares (the common ``qos_*`` and its own), in
+    order, read from a node built in a context that discovers nothing (a node whose required
+    parameters are left at their defaults stops after declaring them: that is enough)."""
+    import rclpy
+    from rclpy.node import Node
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # this process only prints the help
+    context = rclpy.Context()
+    rclpy.init(
+        args=[], context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
+    )
+    node = cls.__new__(cls)
+    try:
+        cls.__init__(node, context=context)
+    except (LimbBcgError, ValueError, OSError):
+        pass  # a required parameter without a value (bp_playback's bag, recorder's output)
+    specs = list(getattr(node, '_param_specs', {}).values())
+    try:
+        Node.destroy_node(node)
+    finally:
+        context.try_shutdown()
+    return specs
+
+
+def node_summary(cls: type) -> str:
+    """The first line of a node class's docstring, as plain text (no reST roles or quotes)."""
+    lines = (cls.__doc__ or '').strip().splitlines()
+    text = re.sub(r':\w+:`~?([^`]*)`', r'\1', lines[0] if lines else '')
+    return text.replace('``', '')
+
+
+def node_help(name: str, cls: type) -> str:
+    """``bcg node NAME --help``: what the node is, how to run it and each parameter with its
+    type, default and description (units there, SI)."""
+    about = node_summary(cls)
+    lines = [
+        f'usage: bcg node {name} [--ros-args -p NAME:=VALUE ... --params-file FILE -r FROM:=TO]',
+        '',
+        f'{name}: {about}',
+        '',
+        'parameters (name, type, default; SI units; run-time updates checked, read-only ones '
+        'fixed at start):',
+    ]
+    for p in declared_params(cls):
+        flag = ', read-only' if p.read_only else ''
+        lines.append(f'  {p.name} ({type(p.default).__name__}{flag}) = {p.default!r}')
+        lines.append(f'      {p.description}')
+    lines.append("  use_sim_time (bool) = False\n      rclpy's: the node clock follows /clock")
+    return '\n'.join(lines)
+
+
 def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int:
     """Create the node from ``make(context=...)`` with ``--ros-args`` from argv and spin it."""
     ensure_local_discovery()
@@ -108,9 +217,9 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     args = list(sys.argv if argv is None else ['bcg-node', *argv])
-    bad = _bad_override(args)
-    if bad is not None:  # rcl would log its own error line before refusing it
-        print(f'error: bad --ros-args: -p takes NAME:=VALUE, got {bad!r}', file=sys.stderr)
+    bad = _bad_rule(args)
+    if bad is not None:
+        print(f'error: bad --ros-args: {bad}', file=sys.stderr)
         return 2
     try:
         files = params_files(args)
@@ -119,13 +228,14 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
         return 1
     context = rclpy.Context()
     try:
-        rclpy.init(
-            args=args,
-            context=context,
-            signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
-        )
+        with _rcl_log_held():
+            rclpy.init(
+                args=args,
+                context=context,
+                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
+            )
     except RuntimeError as exc:  # rcl's RCLError: --ros-args it cannot parse
-        print(f'error: bad --ros-args: {" ".join(str(exc).split())}', file=sys.stderr)
+        print(f'error: bad --ros-args: {_rcl_reason(exc)}', file=sys.stderr)
         return 2
     stop = {'now': False}
 
