@@ -1,14 +1,24 @@
-"""Beat and subject statistics: mean ± SE, counts, presence; missing waves are not filled."""
+"""Beat and subject statistics: mean ± SE, SD, median and quartiles, counts, presence, the
+tally of invalid-beat reasons, one signal order; missing waves are not filled."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import statistics
 
 import numpy as np
 import pytest
 
 from bcg_nodes.core.analysis import BeatRecord
-from bcg_nodes.core.stats import mean_se, summarise_beats, summarise_subjects
+from bcg_nodes.core.stats import (
+    describe,
+    mean_se,
+    reason_kind,
+    reason_tally,
+    summarise_beats,
+    summarise_subjects,
+)
 from bcg_nodes.core.waves import FORCE, SCALE, WRIST, detect_waves
 
 pytestmark = pytest.mark.unit
@@ -71,3 +81,65 @@ def test_summarise_subjects_means_of_means():
     assert scale['pairs']['I-J']['interval_s']['mean'] == pytest.approx(0.08, abs=1e-4)
     assert scale['pairs']['I-J']['interval_s']['n'] == 3
     assert scale['pairs']['J-K']['interval_s']['n'] == 2
+
+
+def test_describe_gives_sd_se_median_and_quartiles():
+    values = [3.0, 1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0, math.nan]
+    finite = [v for v in values if math.isfinite(v)]
+    d = describe(values)
+    q1, median, q3 = statistics.quantiles(finite, n=4, method='inclusive')
+    assert (d.median, d.q1, d.q3) == pytest.approx((median, q1, q3))
+    assert d.median == statistics.median(finite)
+    assert d.sd == pytest.approx(statistics.stdev(finite))
+    assert d.se == pytest.approx(statistics.stdev(finite) / math.sqrt(len(finite)))
+    assert (d.mean, d.n) == (pytest.approx(statistics.fmean(finite)), len(finite))
+    assert list(d.as_dict()) == ['mean', 'sd', 'se', 'median', 'q1', 'q3', 'n']
+    one = describe([2.5]).as_dict()
+    assert (one['median'], one['q1'], one['q3'], one['sd'], one['se']) == (
+        2.5,
+        2.5,
+        2.5,
+        None,
+        None,
+    )
+    assert describe([]).as_dict()['median'] is None and describe([]).n == 0
+
+
+def test_invalid_beats_are_tallied_by_the_kind_of_their_reason():
+    def invalid(i: int, reason: str) -> BeatRecord:
+        return dataclasses.replace(_beat(i, [0.04, 0.11, 0.20], valid=False), invalid_reason=reason)
+
+    beats = [_beat(0, [0.04, 0.11, 0.20])]
+    beats += [invalid(1, 'gap in the limb stream at samples 6000-6500')]
+    beats += [invalid(2, 'gap in the limb stream at samples 9000-9120; non-finite force samples')]
+    beats += [invalid(3, 'beat duration 0.21 s outside 0.3-2 s')]
+    assert reason_kind('beat duration 2.45 s outside 0.3-2 s') == 'beat duration # s outside #-# s'
+    s = summarise_beats(beats)
+    assert s['invalid_reasons'] == {
+        'gap in the limb stream at samples #-#': 2,
+        'beat duration # s outside #-# s': 1,
+        'non-finite force samples': 1,
+    }
+    assert list(s['invalid_reasons'])[0] == 'gap in the limb stream at samples #-#'
+    assert reason_tally(beats[:1]) == {}
+    cohort = summarise_subjects({'a': s, 'b': summarise_beats(beats[2:])})
+    assert cohort['invalid_reasons']['gap in the limb stream at samples #-#'] == 3
+    assert cohort['invalid_reasons']['non-finite force samples'] == 2
+
+
+def test_summaries_keep_one_signal_order_and_describe_each_wave():
+    beats = [_beat(i, [0.04, 0.11 + 0.002 * i, 0.20]) for i in range(6)]
+    s = summarise_beats(beats)
+    order = ['scale_displacement', 'wrist_acceleration', 'force']
+    assert list(s['signals']) == order
+    cohort = summarise_subjects({'a': s, 'b': summarise_beats(beats[:3])})
+    assert list(cohort['signals']) == order
+    j = s['signals']['scale_displacement']['waves']['J']['time_s']
+    want = [b.scale.waves[1].time_after_onset for b in beats]
+    assert j['median'] == pytest.approx(statistics.median(want))
+    assert (j['q1'], j['q3']) == pytest.approx(
+        statistics.quantiles(want, n=4, method='inclusive')[::2]
+    )
+    assert j['sd'] == pytest.approx(statistics.stdev(want)) and j['n'] == 6
+    hr = cohort['heart_rate_bpm']
+    assert hr['n'] == 2 and hr['mean'] == pytest.approx(80.0)
