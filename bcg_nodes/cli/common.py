@@ -86,8 +86,8 @@ def overwrite_option(p: argparse.ArgumentParser, what: str = 'bag') -> None:
     p.add_argument(
         '--overwrite',
         action='store_true',
-        help=f'replace an existing {what} (only a {what}: a directory holding anything else '
-        'is refused, and the old one is replaced only once the new one is complete)',
+        help=f'replace an existing {what}: only what this command writes (a directory '
+        'holding anything else is refused), once the new one is complete',
     )
 
 

@@ -23,12 +23,9 @@ def register(sub: Subparsers) -> None:
         'main job: the shipped sample BP bag through the model, '
         'bag, the representative beat and the whole-recording figures, per-beat wave summary',
     )
-    p.add_argument(
-        '--bag',
-        default=str(_SHIPPED_BAGS / 'representative'),
-        help='BP bag (default: %(default)s)',
-    )
+    p.add_argument('--bag', type=Path, help="BP bag (default: the project's bags/representative)")
     p.add_argument('--out', default='out/demo', help='output directory (default: %(default)s)')
+    overwrite_option(p, 'demo output (its bag and figure)')
 
     p = command(sub, 'sample-bags', _sample_bags, 'rebuild the shipped sample BP bags (seeded)')
     p.add_argument('--out', default='bags', help='directory (default: %(default)s)')
@@ -39,15 +36,16 @@ def _demo(args: argparse.Namespace) -> int:
     from bcg_nodes.cli import run  # the package imports this module to build its parser
 
     out = Path(args.out)
-    print(f'== the sample BP bag {args.bag} through the model ==')
+    bag = args.bag or _SHIPPED_BAGS / 'representative'
+    print(f'== the sample BP bag {bag} through the model ==')
     code = run(
         [
             'simulate',
             '--bp',
-            str(args.bag),
+            str(bag),
             '--out',
             str(out / 'simulated'),
-            '--overwrite',
+            *(['--overwrite'] if args.overwrite else []),
             '--png',
             str(out / 'beat.png'),
         ]

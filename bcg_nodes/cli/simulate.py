@@ -17,6 +17,7 @@ from bcg_nodes.cli.common import (
     param_option,
 )
 from bcg_nodes.core.errors import ParameterError
+from bcg_nodes.topics import PRESSURE, namespaced
 
 __all__ = ['MAX_DURATION_S', 'register']
 
@@ -35,7 +36,11 @@ def register(sub: Subparsers) -> None:
         'stream and the beat features, and a Fig. 3-like PNG',
     )
     p.add_argument('--bp', type=Path, help='BP bag to use (default: generate BP)')
-    p.add_argument('--topic', help='pressure topic in --bp (default: the only one)')
+    subject = p.add_mutually_exclusive_group()
+    subject.add_argument(
+        '--namespace', default='', help='subject namespace in --bp: NS/bp/aortic, e.g. subject_03'
+    )
+    subject.add_argument('--topic', help='pressure topic in --bp, in full (default: the only one)')
     p.add_argument('--hr', type=float, default=72.0, help='heart rate, bpm (generated BP)')
     p.add_argument('--sbp-mmhg', type=float, default=120.0, help='aortic systolic, mmHg')
     p.add_argument('--dbp-mmhg', type=float, default=70.0, help='aortic diastolic, mmHg')
@@ -84,9 +89,10 @@ def _simulate(args: argparse.Namespace) -> int:
     inputs = [args.bp] if args.bp else []
     bm.check_output(out, overwrite=args.overwrite, inputs=inputs)
     if args.png:
-        bm.check_file_output(args.png, [*inputs, out])
+        bm.check_file_output(args.png, [*inputs, out], overwrite=args.overwrite)
     if args.bp:
-        src = bm.read_stream(args.bp, bm.PRESSURE_CHUNK, args.topic)
+        topic = args.topic or (namespaced(args.namespace, PRESSURE) if args.namespace else None)
+        src = bm.read_stream(args.bp, bm.PRESSURE_CHUNK, topic)
         seg = max(src.segments, key=lambda s: s.n_samples)
         fs = seg.sample_rate
         p = seg.signals

@@ -24,9 +24,10 @@ and ``bcg bag repair`` recovers the rest.
 Run it::
 
     python -m bcg_nodes.nodes.recorder --ros-args -p output:=/tmp/run1
-    bcg record --out /tmp/run1 --topics /bp/aortic /bcg/limb
+    bcg record --out /tmp/run1 --topic /bp/aortic --topic /bcg/limb  # or --topics A B
 
-SIGINT and SIGTERM both end it with a complete bag (exit code 0). Before closing, it takes
+SIGINT and SIGTERM both end it with a complete bag (exit code 0); so does ``bcg record
+--timeout S`` after S s, with exit code 4 and one line saying so. Before closing, it takes
 what is still coming on the chunk streams in progress: it waits (at most ``end_wait_s``, 5 s;
 a second signal stops the wait) until each chunk topic it recorded samples on has brought
 its end-of-stream marker (or nothing came on them for 1 s), so that stopping the recorder
@@ -463,8 +464,12 @@ def _wait_for_ends(executor: SingleThreadedExecutor, node: RecorderNode, stop: l
         log.info(f'{", ".join(streams)}: ended')
 
 
-def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
-    """Init a context with ``args``, run a recorder until SIGINT/SIGTERM, close the bag."""
+def _run(
+    args: Sequence[str], overrides: Sequence[Parameter] = (), timeout_s: float | None = None
+) -> int:
+    """Init a context with ``args``, run a recorder until SIGINT/SIGTERM (or ``timeout_s``
+    of wall time: then one line on stderr, what was recorded on stdout and exit 4), close the
+    bag."""
     ensure_local_discovery()
     context = Context()
     # our own handlers, not rclpy's: rclpy's SIGINT handler shuts the context down under the
@@ -484,11 +489,22 @@ def _run(args: Sequence[str], overrides: Sequence[Parameter] = ()) -> int:
             print(exc, file=sys.stderr)
             return 1
         executor.add_node(node)
-        while not stop and context.ok():
+        deadline = float('inf') if timeout_s is None else time.monotonic() + timeout_s
+        while not stop and context.ok() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         _wait_for_ends(executor, node, stop)
         _drain(executor, node)
-        return 0
+        if stop or time.monotonic() < deadline:
+            return 0
+        node.close()
+        n = sum(node.counts.values())
+        print(
+            f'bcg record: stopped by --timeout {timeout_s:g} s after {n} messages on '
+            f'{len(node.counts)} topics; the bag is closed, complete',
+            file=sys.stderr,
+        )
+        print(f'recorded {node.param("output")}: {n} messages on {len(node.counts)} topics')
+        return 4
     finally:
         if node is not None:
             node.close()
@@ -515,11 +531,25 @@ def record_main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument('--out', required=True, help='bag directory to create')
     parser.add_argument(
+        '--topic',
+        action='append',
+        default=[],
+        metavar='TOPIC',
+        help='record this topic (repeatable; default: every topic)',
+    )
+    parser.add_argument(
         '--topics',
         nargs='+',
         default=[],
         metavar='TOPIC',
-        help='record these topics (default: every topic)',
+        help='several topics at once, as ros2 bag record takes them (the same as --topic)',
+    )
+    parser.add_argument(
+        '--timeout',
+        type=float,
+        metavar='S',
+        help='stop after S s of wall time as Ctrl-C does (the bag closed, complete), then '
+        'exit 4 with what was recorded (default: until Ctrl-C)',
     )
     parser.add_argument('--regex', default='', help='also record topics matching this regex')
     parser.add_argument(
@@ -564,9 +594,9 @@ def record_main(argv: Sequence[str] | None = None) -> int:
         Parameter('use_sim_time', value=args.use_sim_time),
         Parameter('end_wait_s', value=args.end_wait),
     ]
-    if args.topics:
-        overrides.append(Parameter('topics', value=list(args.topics)))
-    return _run(['bcg'], overrides)
+    if args.topic or args.topics:
+        overrides.append(Parameter('topics', value=[*args.topic, *args.topics]))
+    return _run(['bcg'], overrides, args.timeout)
 
 
 if __name__ == '__main__':
