@@ -552,7 +552,7 @@ def plot_pressures_and_force(
         t_ms, sim.force_descending[win], color='tab:orange', lw=1, label='descending A_D(P1−P2)'
     )
     ax_f.set_ylabel('force BCG (N, headward +)')
-    ax_f.legend(loc='lower right', fontsize=7)
+    ax_f.legend(loc='lower right', fontsize=8, framealpha=0.85)
     if record is not None:
         _mark(ax_f, record.force.waves, 1.0)
     for ax in (ax_p, ax_f):
@@ -648,7 +648,7 @@ def plot_table2(
         ax.set_title(_T2_UNITS[unit][0], fontsize=10)
         ax.set_ylabel(_T2_UNITS[unit][1])
         ax.grid(alpha=0.3, axis='y')
-    axes[0][0].legend(fontsize=7, loc='best')
+    axes[0][0].legend(fontsize=8, loc='best', framealpha=0.85)
     fig.suptitle(title or 'Table 2: mean ± SE over subjects')
     fig.tight_layout()
     return _save(fig, path)
@@ -704,7 +704,7 @@ def plot_sensitivities(
             ax.grid(True, which='both', alpha=0.3)
             label = sensitivity.OUTPUT_LABELS.get(output, output)
             ax.set_title(f'{label}: {titles[group]}', fontsize=9)
-            ax.legend(fontsize=7, ncol=2, loc='best')
+            ax.legend(fontsize=8, ncol=2, loc='best', framealpha=0.85)
             if col == 0:
                 ax.set_ylabel(r'$|S_\theta(jf)|$ (dimensionless)')
             if row == len(outputs) - 1:

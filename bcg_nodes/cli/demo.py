@@ -25,7 +25,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument('--bag', type=Path, help="BP bag (default: the project's bags/representative)")
     p.add_argument('--out', default='out/demo', help='output directory (default: %(default)s)')
-    overwrite_option(p, 'demo output (its bag and figure)')
+    overwrite_option(p, 'demo output (its bag and figures)')
 
     p = command(sub, 'sample-bags', _sample_bags, 'rebuild the shipped sample BP bags (seeded)')
     p.add_argument('--out', default='bags', help='directory (default: %(default)s)')
@@ -53,7 +53,10 @@ def _demo(args: argparse.Namespace) -> int:
     if code:
         return code
     print('\n== per-beat waves ==')
-    return run(['features', str(out / 'simulated'), '--recording-png', str(out / 'recording.png')])
+    figure = ['--recording-png', str(out / 'recording.png')]
+    return run(
+        ['features', str(out / 'simulated'), *figure, *(['--overwrite'] if args.overwrite else [])]
+    )
 
 
 def _sample_bags(args: argparse.Namespace) -> int:

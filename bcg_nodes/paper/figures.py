@@ -19,9 +19,26 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ['plot_decomposition', 'plot_physiology', 'plot_pwv_ppa', 'plot_time_domain']
+__all__ = [
+    'feature_label',
+    'plot_decomposition',
+    'plot_physiology',
+    'plot_pwv_ppa',
+    'plot_time_domain',
+]
 
 _DPI = 100
+
+_NAME_UNITS = {'ms': 'ms', 'um': 'µm', 'mm/s2': 'mm/s²', 'N': 'N'}
+"""The unit word a feature name ends with (``'scale I-J um'``) -> its display spelling."""
+
+
+def feature_label(name: str) -> str:
+    """A feature name as figures show it: ``'scale I-J um'`` -> ``'scale I-J (µm)'``,
+    ``'wrist K-L mm/s2'`` -> ``'wrist K-L (mm/s²)'``, ``'scale J-K ms'`` -> ``'scale J-K
+    (ms)'``; a name without a unit word unchanged."""
+    head, _, unit = name.rpartition(' ')
+    return f'{head} ({_NAME_UNITS[unit]})' if head and unit in _NAME_UNITS else name
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -77,7 +94,13 @@ def plot_time_domain(
         grid = np.array([[rows[p][key][n] for n in names] for p in rows])
         lim = np.nanmax(np.abs(grid)) or 1.0
         im = ax.imshow(grid, cmap='RdBu_r', vmin=-lim, vmax=lim, aspect='auto')
-        ax.set_xticks(range(len(names)), names, rotation=60, ha='right', fontsize=8)
+        ax.set_xticks(
+            range(len(names)),
+            [feature_label(n) for n in names],
+            rotation=60,
+            ha='right',
+            fontsize=8,
+        )
         ax.set_yticks(range(len(rows)), list(rows))
         ax.set_title(f'parameter {key}: change of feature (%)')
         fig.colorbar(im, ax=ax, label='change (%)')
@@ -112,7 +135,7 @@ def plot_decomposition(
         ax.plot(t, d[lo:hi] * k, 'tab:orange', label='descending (A_D(P1−P2))')
         ax.set_ylabel(f'{name.replace("_", " ")} ({unit})', fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=8, framealpha=0.85)
     axes[-1].set_xlabel('time after beat onset (ms)')
     fig.suptitle('decomposition of the representative beat (Fig. 4)')
     _save(fig, path)
@@ -133,10 +156,16 @@ def plot_pwv_ppa(path: Path, rows: dict[str, Any]) -> None:
             for n, values in rows[which]['values'].items():
                 if (kind == 'ms') == n.endswith('ms'):
                     v = np.asarray(values)
-                    ax.plot(steps * 100, 100 * (v / v[len(v) // 2] - 1), 'o-', label=n, ms=3)
+                    ax.plot(
+                        steps * 100,
+                        100 * (v / v[len(v) // 2] - 1),
+                        'o-',
+                        label=feature_label(n),
+                        ms=3,
+                    )
             ax.set_xlabel(f'{which.upper()} change (%)')
             ax.set_ylabel('feature change (%)')
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=8, framealpha=0.85, loc='upper left', bbox_to_anchor=(1.01, 1.0))
     fig.suptitle('PWV and PPA perturbations (Fig. 5)')
     _save(fig, path)
