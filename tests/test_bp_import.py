@@ -181,7 +181,7 @@ def test_csv_irregular_sampling_is_an_error_or_resampled(tmp_path: Path) -> None
     with pytest.raises(
         BPImportError,
         match=r'line 302: time 2.48 s breaks the 0.008 s '
-        r'sampling interval.*resample=True',
+        r'sampling interval.*--resample',
     ):
         read_csv(path)
     with pytest.warns(IrregularSamplingWarning, match='line 302'):
@@ -223,17 +223,23 @@ def test_csv_columns_header_and_rate(tmp_path: Path) -> None:
     rows = beat_rows()
     with pytest.raises(
         BPImportError,
-        match=r"line 1: no column 'abp' for pressure; the "
+        match=r"line 1: no column 'abp' for pressure \(--columns\); the "
         r"columns are \['time', 'p0'\]",
     ):
         read_csv(small_csv(tmp_path, rows), columns='abp')
-    with pytest.raises(BPImportError, match='line 1: no header'):
-        read_csv(small_csv(tmp_path, rows[1:], header=rows[0]), fs=125.0, unit='mmHg')
-    with pytest.raises(BPImportError, match='no time column.*pass fs= or time_column='):
+    # no header: the columns are numbered; with --fs both may be the pressure
+    headerless = small_csv(tmp_path, rows[1:], header=rows[0])
+    with pytest.raises(
+        BPImportError, match=r"2 columns may be the pressure: '1', '2' \(no header.*--columns"
+    ):
+        read_csv(headerless, fs=125.0, unit='mmHg')
+    rec = read_csv(headerless, fs=125.0, unit='mmHg', columns='2')
+    assert rec.n_samples == len(rows)
+    with pytest.raises(BPImportError, match='no time column.*pass --fs or --time-column'):
         read_csv(small_csv(tmp_path, [r.split(',')[1] for r in rows], header='p0 [mmHg]'))
-    with pytest.raises(BPImportError, match=r'fs=100 Hz contradicts the time column \(125 Hz\)'):
+    with pytest.raises(BPImportError, match=r'--fs 100 Hz contradicts the time column \(125 Hz\)'):
         read_csv(small_csv(tmp_path, rows), fs=100.0, time_column='time')
-    with pytest.raises(BPImportError, match='columns: give one name.*or three'):
+    with pytest.raises(BPImportError, match='--columns: give one name.*or three'):
         read_csv(small_csv(tmp_path, rows), columns=['p0', 'time'])
 
 
@@ -247,7 +253,7 @@ def test_csv_units_must_be_known_and_declared(tmp_path: Path) -> None:
         read_csv(small_csv(tmp_path, rows, header='time [s],p0 [psi]'))
     with pytest.raises(
         BPImportError,
-        match=r"line 1: column 'p0' has no unit: pass unit= or "
+        match=r"line 1: column 'p0' has no unit: pass --unit or "
         r'write it in the header.*Pa, kPa, mmHg',
     ):
         read_csv(small_csv(tmp_path, rows, header='time,p0'))
@@ -256,7 +262,7 @@ def test_csv_units_must_be_known_and_declared(tmp_path: Path) -> None:
     with pytest.raises(
         BPImportError,
         match=r"column 'p0' is in mmHg by its header but "
-        r"unit='kPa' was passed",
+        r'--unit kPa was passed',
     ):
         read_csv(small_csv(tmp_path, rows), unit='kPa')
     with pytest.raises(BPImportError, match=r"time unit 'min' is not one of s, ms"):

@@ -29,20 +29,29 @@ def register(sub: Subparsers) -> None:
     )
     isub = imp.add_subparsers(dest='format', required=True, metavar='FORMAT')
     csv = command(isub, 'csv', _import, 'import a CSV file')
-    csv.add_argument('source', help='CSV file with a header row')
+    csv.add_argument(
+        'source', help='CSV file: delimiter (, ; tab blanks), decimal comma and header detected'
+    )
     csv.add_argument(
         '--columns',
-        default='p0',
-        help='pressure column(s): one name, or three '
-        'comma-separated for P0,P1,P2 (default: %(default)s)',
+        help='pressure column(s): one name, or three comma-separated for P0,P1,P2 (default: '
+        'the one column not time, or p0,p1,p2; without a header columns are numbered 1, 2, ...)',
     )
     csv.add_argument(
-        '--unit', help='pressure unit, mmHg, kPa or Pa (or in the header: "p0 [mmHg]")'
+        '--unit',
+        help='pressure unit, mmHg, kPa or Pa (or in the header: "p0 [mmHg]", "p0 (kPa)", "p0_Pa")',
     )
     csv.add_argument('--fs', type=float, help='sample rate, Hz, when there is no time column')
-    csv.add_argument('--time-column', help='time column (s, or "t [ms]")')
+    csv.add_argument(
+        '--time-column', help='time column (default: time or t; s, or ms as "t [ms]" / "t_ms")'
+    )
     csv.add_argument(
         '--resample', action='store_true', help='resample irregular timing (default: refuse it)'
+    )
+    csv.add_argument(
+        '--no-unit-check',
+        action='store_true',
+        help='import values that look like another pressure unit (default: refuse them)',
     )
     wfdb = command(isub, 'wfdb', _import, 'import a PhysioNet WFDB record')
     wfdb.add_argument('source', help='record path without extension')
@@ -79,14 +88,15 @@ def _import(args: argparse.Namespace) -> int:
     out = Path(args.out)
     bm.check_output(out, overwrite=args.overwrite, inputs=inputs)  # before the long read
     if args.format == 'csv':
-        columns = args.columns.split(',')
+        columns = args.columns.split(',') if args.columns is not None else None
         rec = bp_import.stream_csv(
             args.source,
-            columns=columns if len(columns) > 1 else columns[0],
+            columns=columns,
             unit=args.unit,
             fs=args.fs,
             time_column=args.time_column,
             resample=args.resample,
+            unit_check=not args.no_unit_check,
             **tree,
         )
     else:

@@ -15,13 +15,15 @@ What bad input gives
 --------------------
 Errors (`BPImportError`, a `ValueError`) -- the input cannot be used as it is:
 
-* CSV structure: no header, a missing or duplicated column, a row with the wrong number
-  of fields, a value that is not a number -- the message names the line (1-based, as in
-  an editor) and the column;
+* CSV structure: a missing or duplicated column, several that may be the pressure and
+  none chosen (lists them), a row with the wrong number of fields, a value that is not a
+  number -- the message names the line (1-based, as in an editor), the column and the
+  ``bcg import csv`` flag that fixes it (`bcg_nodes.core.csv_layout` reads the layout);
 * time: not strictly increasing (names the line and the previous one); irregular
-  sampling (names the first irregular line) unless ``resample=True``;
-* units: an unknown pressure unit (lists the allowed ones), none declared, or a header
-  unit that contradicts the caller's;
+  sampling (names the first irregular line) unless ``resample=True`` (``--resample``);
+* units: an unknown pressure unit (lists the allowed ones), none declared, a header
+  unit that contradicts the caller's, or values that are no arterial pressure in their unit
+  but typical in another (kPa given as mmHg: names that unit; CSV, ``unit_check``);
 * WFDB: a channel that does not exist or is not a pressure (names the channel and its
   unit, lists the record's channels);
 * too short (below `MIN_DURATION` s, names the minimum) or too slowly sampled (below
@@ -62,10 +64,9 @@ inside holes longer than 1.5 intervals become missing samples (flagged as above)
 
 from __future__ import annotations
 
-import csv
 import dataclasses
+import itertools
 import math
-import re
 import tempfile
 import warnings
 from collections.abc import Generator, Iterable, Iterator, Sequence
@@ -76,6 +77,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from bcg_nodes.core import csv_layout
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.arteries import SITES as ARTERIAL_SITES
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
@@ -88,7 +90,12 @@ from bcg_nodes.core.bp_scan import (
 )
 from bcg_nodes.core.errors import InputError
 from bcg_nodes.core.files import regular_file
-from bcg_nodes.core.plausibility import IMPOSSIBLE_PRESSURE, PRESSURE_RANGE_PA, possible
+from bcg_nodes.core.plausibility import (
+    IMPOSSIBLE_PRESSURE,
+    PRESSURE_RANGE_PA,
+    likely_unit,
+    possible,
+)
 from bcg_nodes.core.propagation import (
     CentralEstimator,
     PressurePropagator,
@@ -115,6 +122,7 @@ __all__ = [
     'IrregularSamplingWarning',
     'MEASUREMENT_SITES',
     'PERIPHERAL_SITES',
+    'UNIT_CHECK_ROWS',
     'detect_artefacts',
     'fill_missing',
     'from_arrays',
@@ -138,9 +146,9 @@ MEASUREMENT_SITES = ('aortic_root',) + PERIPHERAL_SITES
 DEFAULT_ARTERIES = ArterialParams(aortic_pwv=7.0)
 """The tree imports use unless told otherwise: the PWDB baseline at an aortic PWV of 7 m/s
 (a middle-aged adult; Reference Values for Arterial Stiffness' Collaboration 2010)."""
-_TIME_UNITS = {'s': 1.0, 'ms': 1e-3}
-_TIME_NAMES = ('time', 't')
-_MISSING = {'', 'nan', 'na', 'n/a', 'null', 'none', '-'}
+UNIT_CHECK_ROWS = 10_000
+"""Rows of a CSV whose pressures are checked against their unit (`stream_csv`'s
+``unit_check``): 10 s at 1 kHz, 40 s at 250 Hz."""
 
 
 class BPImportError(InputError):
@@ -802,44 +810,6 @@ def stream_arrays(
 
 # --- CSV --------------------------------------------------------------------------------------
 
-_HEADER_FIELD = re.compile(
-    r'^\s*(?P<name>[^\[\(]*?)\s*(?:[\[\(]\s*(?P<unit>[^\]\)]*?)\s*'
-    r'[\]\)])?\s*$'
-)
-
-
-def _parse_header(fields: list[str], line: int) -> list[tuple[str, str | None]]:
-    out = []
-    for f in fields:
-        m = _HEADER_FIELD.match(f)
-        if m is None or not m['name']:
-            raise BPImportError(f'line {line}: header field {f!r} is not "name" or "name [unit]"')
-        out.append((m['name'].lower(), m['unit'] or None))
-    names = [name for name, _ in out]
-    for name in names:
-        try:
-            float(name)
-        except ValueError:
-            continue
-        raise BPImportError(
-            f'line {line}: no header: the first line must name the columns, '
-            'e.g. "time [s],p0 [mmHg]" (lines starting with "#" are comments, '
-            'so a header written as "# time,..." is not seen)'
-        )
-    dup = sorted({name for name in names if names.count(name) > 1})
-    if dup:
-        raise BPImportError(f'line {line}: duplicate column name(s) {dup}')
-    return out
-
-
-def _column(names: list[str], wanted: str, line: int, role: str) -> int:
-    try:
-        return names.index(wanted.lower())
-    except ValueError:
-        raise BPImportError(
-            f'line {line}: no column {wanted!r} for {role}; the columns are {names}'
-        ) from None
-
 
 def _check_times(t: np.ndarray, lines: np.ndarray) -> None:
     dt = np.diff(t)
@@ -885,12 +855,13 @@ def _resample(
 def stream_csv(
     path: str | Path,
     *,
-    columns: str | Sequence[str] = 'p0',
+    columns: str | Sequence[str] | None = None,
     unit: str | None = None,
     fs: float | None = None,
     time_column: str | None = None,
-    delimiter: str = ',',
+    delimiter: str | None = None,
     resample: bool = False,
+    unit_check: bool = True,
     site: str = 'aortic_root',
     arteries: ArterialParams = DEFAULT_ARTERIES,
     rules: ArtefactRules = ArtefactRules(),
@@ -898,78 +869,75 @@ def stream_csv(
 ) -> RecordStream:
     """Import pressures from a CSV file, chunk by chunk (`read_csv`: the whole record).
 
-    The first line that is neither blank nor a ``#`` comment is the header; fields are
-    ``name`` or ``name [unit]`` / ``name (unit)``, e.g. ``time [s],p0 [mmHg]``. Names are
-    matched case-insensitively. Empty cells and ``nan`` / ``NA`` are missing samples.
+    The file's layout is read by `bcg_nodes.core.csv_layout`: the delimiter (tab, ``;``,
+    ``,``, blanks) and a decimal comma detected, blank and ``#`` comment lines skipped, the
+    header (or none: columns ``1``, ``2``, ...) with units as ``name [unit]``, ``name
+    (unit)``, ``name_unit`` or a row of units under it. Names are matched
+    case-insensitively. Empty cells and ``nan`` / ``NA`` are missing samples. The messages
+    name the ``bcg import csv`` flags (``--columns`` for `columns`, and so on).
 
     Parameters
     ----------
     path : str or Path
         The CSV file.
-    columns : str or sequence of str
+    columns : str or sequence of str, optional
         One pressure column (at `site`; P0, P1, P2 derived) or three (P0, P1, P2), by name.
+        Default: the one column that may be a pressure (not time; a pressure unit or
+        none), or ``p0, p1, p2`` if those are the ones; several others are an error that
+        lists them.
     unit : str, optional
         Pressure unit (``'mmHg'``, ``'kPa'``, ``'Pa'``) for columns whose header gives none;
         a header unit that differs is an error.
     fs : float, optional
         Sample rate, Hz. Without it the time column gives the times.
     time_column : str, optional
-        Name of the time column (unit ``s`` or ``ms`` in its header; default s). Default:
-        a column named ``time`` or ``t`` when `fs` is not given.
-    delimiter : str
-        Field separator.
+        Name of the time column (unit ``s`` or ``ms`` in its header; default s). Default,
+        when `fs` is not given: a column named ``time`` / ``t`` or in a time unit, or the
+        first of a file without a header.
+    delimiter : str, optional
+        Field separator (``' '``: runs of blanks); None: detected.
     resample : bool
         Irregular time stamps: False (default) raises naming the first irregular line;
         True interpolates linearly onto a uniform grid at the median interval, with an
         `IrregularSamplingWarning` (holes become flagged missing samples).
+    unit_check : bool
+        Refuse a column whose first `UNIT_CHECK_ROWS` samples are no arterial pressure in
+        its unit but typical in another (`bcg_nodes.core.plausibility.likely_unit`: kPa
+        given as mmHg), naming that unit (default True).
     site, arteries
         As in `from_arrays`: the measurement site of one-site input and the tree.
         For one-site files.
     rules : ArtefactRules
         Flag thresholds.
+    chunk_rows : int
+        Rows parsed at a time (memory; the result does not depend on it).
 
     Returns
     -------
-    BPRecord
+    RecordStream
     """
     path = Path(path)
-    wanted = [columns] if isinstance(columns, str) else list(columns)
-    if len(wanted) not in (1, 3):
-        raise BPImportError(f'columns: give one name (P0) or three (P0, P1, P2), got {wanted}')
+    wanted = None if columns is None else [columns] if isinstance(columns, str) else list(columns)
     fh = regular_file(path, 'CSV file').open(
         newline='', encoding='utf-8-sig'
     )  # Excel's 'CSV UTF-8' starts with a BOM
     try:
-        numbered = _csv_rows(fh, delimiter)
-        header, header_line = None, 0
-        for line, row in numbered:
-            header, header_line = _parse_header(row, line), line
-            break
-        if header is None:
-            raise BPImportError(f'{path}: empty file (no header line)')
-        names = [name for name, _ in header]
-        idx = [_column(names, w, header_line, 'pressure') for w in wanted]
-        units = [_column_unit(header[i], unit, header_line) for i in idx]
-        if time_column is None and fs is None:
-            found = [n for n in _TIME_NAMES if n in names]
-            if not found:
-                raise BPImportError(
-                    f'{path}: no time column (named {" or ".join(_TIME_NAMES)}) '
-                    'and no sample rate: pass fs= or time_column='
-                )
-            time_column = found[0]
-        t_idx = _column(names, time_column, header_line, 'time') if time_column else None
-        t_scale = 1.0
-        if t_idx is not None:
-            t_unit = header[t_idx][1] or 's'
-            if t_unit not in _TIME_UNITS:
-                raise BPImportError(
-                    f'line {header_line}: time unit {t_unit!r} is not one of '
-                    f'{", ".join(_TIME_UNITS)}'
-                )
-            t_scale = _TIME_UNITS[t_unit]
-        parse = _RowParser(len(header), idx, t_idx, names, t_scale, chunk_rows)
+        try:
+            text = csv_layout.CsvText(fh, str(path), delimiter)
+            layout, numbered = csv_layout.read_layout(text)
+            idx, t_idx = csv_layout.choose_columns(layout, wanted, time_column, fs, str(path))
+            cols = [layout.columns[i] for i in idx]
+            units = [csv_layout.column_unit(c, unit, layout.header_line) for c in cols]
+            t_scale = 1.0
+            if t_idx is not None:
+                t_scale = csv_layout.time_scale(layout.columns[t_idx], layout.header_line)
+        except InputError as e:
+            raise BPImportError(str(e)) from None
+        names = layout.names
+        parse = _RowParser(len(names), idx, t_idx, names, t_scale, chunk_rows, text.decimal)
         blocks = parse.blocks(numbered)
+        if unit_check:
+            blocks = _unit_checked(blocks, cols, units, path)
         start_time = 0.0
         if t_idx is not None:
             timing = _Timing(path, fs, resample, blocks)  # reads the file once, spooled
@@ -982,13 +950,14 @@ def stream_csv(
             for b in blocks
         )
         described = ', '.join(f'{names[i]!r} ({u})' for i, u in zip(idx, units))
+        header = 'no header, ' if layout.headerless else ''
         return RecordStream(
             _closing(pieces, fh),
             len(idx),
             fs,
             common,
             start_time=start_time,
-            source=f'CSV {path}: {described} at {fs:g} Hz',
+            source=f'CSV {path} ({header}{text.described}): {described} at {fs:g} Hz',
             site=site,
             arteries=arteries,
             rules=rules,
@@ -996,6 +965,49 @@ def stream_csv(
     except BaseException:
         fh.close()
         raise
+
+
+def _unit_checked(
+    blocks: Iterator[np.ndarray], cols: list[csv_layout.Column], units: list[str], path: Path
+) -> Iterator[np.ndarray]:
+    """`blocks` (parsed, ``[line, time, pressures...]``), after the first `UNIT_CHECK_ROWS`
+    rows' pressures are found to fit their units (read ahead now, then given again).
+
+    Raises
+    ------
+    BPImportError
+        A column whose values are no arterial pressure in its unit but typical in another
+        (`likely_unit`); the message names that unit and the flag to pass.
+    """
+    taken, have = [], 0
+    for b in blocks:
+        taken.append(b)
+        have += b.shape[0]
+        if have >= UNIT_CHECK_ROWS:
+            break
+    if taken:
+        head = np.concatenate(taken)[:UNIT_CHECK_ROWS]
+        for k, (col, u) in enumerate(zip(cols, units)):
+            values = head[:, 2 + k]
+            other = likely_unit(values, u)
+            if other is None:
+                continue
+            finite = values[np.isfinite(values)]
+            med = float(np.median(finite))
+            fix = (
+                f'correct its header to "{col.name} [{other}]"'
+                if col.unit is not None
+                else f'pass --unit {other}'
+            )
+            raise BPImportError(
+                f'{path}: column {col.name!r} is in {u} by its '
+                f'{"header" if col.unit is not None else "--unit"}, but its values (median '
+                f'{med:.4g}, {finite.min():.4g} to {finite.max():.4g} in the first '
+                f'{values.size} rows) would be {pa_to_mmhg(to_pa(med, u)):.3g} mmHg: they '
+                f'look like {other} ({pa_to_mmhg(to_pa(med, other)):.0f} mmHg); {fix}, or '
+                f'pass --no-unit-check to import them as {u}'
+            )
+    return itertools.chain(taken, blocks)
 
 
 def read_csv(path: str | Path, **kw: Any) -> BPRecord:
@@ -1009,52 +1021,10 @@ def _closing(pieces: Iterator[list[np.ndarray]], fh: Any) -> Iterator[list[np.nd
         yield from pieces
 
 
-def _csv_rows(fh: Any, delimiter: str) -> Iterator[tuple[int, list[str]]]:
-    """(line number, fields) of the lines that are neither blank nor ``#`` comments; text
-    that is not UTF-8 or not CSV (a binary file) raises naming the line."""
-    reader = csv.reader(fh, delimiter=delimiter)
-    line = 0
-    while True:
-        try:
-            row = next(reader)
-        except StopIteration:
-            return
-        except (UnicodeDecodeError, csv.Error) as e:
-            what = 'not UTF-8 text' if isinstance(e, UnicodeDecodeError) else 'not CSV'
-            raise BPImportError(
-                f'{fh.name}: line {reader.line_num or line + 1}: {what} ({_said(e)}); is it '
-                'the right file?'
-            ) from None
-        line = reader.line_num
-        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith('#'):
-            continue
-        yield line, row
-
-
 def _said(e: BaseException) -> str:
     """An exception's message on one line, at most 200 characters."""
     text = ' '.join(str(e).split()) or type(e).__name__
     return text if len(text) <= 200 else text[:197] + '...'
-
-
-def _column_unit(field: tuple[str, str | None], unit: str | None, header_line: int) -> str:
-    """The pressure unit of a column: its header's or the caller's (which must agree)."""
-    name, head_unit = field
-    if head_unit is None and unit is None:
-        raise BPImportError(
-            f'line {header_line}: column {name!r} has no unit: pass unit= or write it in '
-            f'the header, e.g. "{name} [mmHg]"; allowed units: {", ".join(PRESSURE_UNITS)}'
-        )
-    try:
-        col_unit = pressure_unit(head_unit if head_unit is not None else unit)
-        if head_unit is not None and unit is not None and pressure_unit(unit) != col_unit:
-            raise BPImportError(
-                f'line {header_line}: column {name!r} is in {head_unit} '
-                f'by its header but unit={unit!r} was passed'
-            )
-    except UnknownUnitError as e:
-        raise BPImportError(f'line {header_line}: column {name!r}: {e}') from None
-    return col_unit
 
 
 class _RowParser:
@@ -1069,9 +1039,10 @@ class _RowParser:
         names: list[str],
         t_scale: float,
         rows: int,
+        decimal: str = '.',
     ) -> None:
         self.width, self.idx, self.t_idx, self.names = width, idx, t_idx, names
-        self.t_scale, self.rows = t_scale, max(1, int(rows))
+        self.t_scale, self.rows, self.decimal = t_scale, max(1, int(rows)), decimal
 
     def _block(self, rows: list[tuple[int, list[str]]]) -> np.ndarray:
         cols = ([self.t_idx] if self.t_idx is not None else [-1]) + self.idx
@@ -1085,17 +1056,21 @@ class _RowParser:
                 if c < 0:
                     continue
                 cell = row[c].strip()
-                if cell.lower() in _MISSING:
+                if cell.lower() in csv_layout.MISSING:
                     if c == self.t_idx:
                         raise BPImportError(f'line {line}: time is missing')
                     data[r, 1 + k] = np.nan
                     continue
                 try:
-                    data[r, 1 + k] = float(cell)
+                    data[r, 1 + k] = float(cell.replace(',', '.') if self.decimal == ',' else cell)
                 except ValueError:
-                    raise BPImportError(
-                        f'line {line}: column {self.names[c]!r}: {cell!r} is not a number'
-                    ) from None
+                    value = csv_layout.number(cell, self.decimal)  # quoted
+                    if value is None:
+                        raise BPImportError(
+                            f'line {line}: column {self.names[c]!r}: '
+                            f'{csv_layout.not_a_number(cell)}'
+                        ) from None
+                    data[r, 1 + k] = value
                 if c == self.t_idx and not np.isfinite(data[r, 1 + k]):
                     raise BPImportError(f'line {line}: time {cell!r} is not finite')
         data[:, 1] *= self.t_scale
@@ -1126,7 +1101,7 @@ class _Timing:
         self, path: Path, fs: float | None, resample: bool, blocks: Iterator[np.ndarray]
     ) -> None:
         self.path, self._spool = path, tempfile.TemporaryFile()
-        self.n, prev, dt_lo, dt_hi, t_sum, width = 0, None, math.inf, 0.0, 0.0, 0
+        self.n, prev, dt_lo, dt_hi, width = 0, None, math.inf, 0.0, 0
         for b in blocks:
             t, width = b[:, 1], b.shape[1]
             both = t if prev is None else np.concatenate([[prev[1]], t])
@@ -1135,7 +1110,6 @@ class _Timing:
             dt = np.diff(both)
             if dt.size:
                 dt_lo, dt_hi = min(dt_lo, float(dt.min())), max(dt_hi, float(dt.max()))
-            t_sum += float(t.sum())
             prev = (b[-1, 0], b[-1, 1])
             self.n += b.shape[0]
             self._spool.write(np.ascontiguousarray(b).tobytes())
@@ -1146,7 +1120,7 @@ class _Timing:
             self.fs, self.start_time, self._resampled = float(fs), 0.0, None
             return
         if dt_hi - dt_lo <= 0.45 * dt_lo:  # every interval within 50 % of the median
-            start, dt, irregular = self._fit(t_sum / self.n)
+            start, dt, irregular = self._fit()
         else:
             start, dt, irregular = _regular_grid(self._column(1))
         self._resampled = None
@@ -1156,7 +1130,7 @@ class _Timing:
             if not resample:
                 raise BPImportError(
                     f'{where}: irregular sampling. Fix the file, or pass '
-                    f'resample=True to interpolate onto a uniform '
+                    f'--resample to interpolate onto a uniform '
                     f'{1 / dt:g} Hz grid'
                 )
             warnings.warn(
@@ -1169,7 +1143,7 @@ class _Timing:
             start = float(grid[0])
             self._resampled = np.column_stack([np.zeros(grid.size), grid, *values])
         if fs is not None and abs(fs * dt - 1.0) > 1e-3:
-            raise BPImportError(f'fs={fs:g} Hz contradicts the time column ({1 / dt:g} Hz)')
+            raise BPImportError(f'--fs {fs:g} Hz contradicts the time column ({1 / dt:g} Hz)')
         self.fs, self.start_time = 1.0 / dt, start
 
     def _read(self, rows: int = 1 << 16) -> Iterator[np.ndarray]:
@@ -1185,9 +1159,11 @@ class _Timing:
         row = np.frombuffer(self._spool.read(self.width * 8))
         return float(row[1]), int(row[0])
 
-    def _fit(self, t_mean: float) -> tuple[float, float, int | None]:
-        """(intercept, slope, first sample off the line by > 0.25 slope or None)."""
+    def _fit(self) -> tuple[float, float, int | None]:
+        """(intercept, slope, first sample off the line by > 0.25 slope or None); the sums
+        over the spool's own blocks, so the fit does not depend on how the rows came."""
         n = self.n
+        t_mean = sum(float(b[:, 1].sum()) for b in self._read()) / n
         i_mean, sxy, i0 = (n - 1) / 2.0, 0.0, 0
         for b in self._read():
             i = np.arange(i0, i0 + b.shape[0]) - i_mean
@@ -1276,7 +1252,7 @@ def stream_wfdb(
     listing = ', '.join(f'{i} {n!r} ({u})' for i, (n, u) in enumerate(zip(names, units)))
     wanted = [channels] if isinstance(channels, (str, int)) else list(channels)
     if len(wanted) not in (1, 3):
-        raise BPImportError(f'channels: give one (P0) or three (P0, P1, P2), got {wanted}')
+        raise BPImportError(f'--channel: give one (P0) or three (P0, P1, P2), got {wanted}')
     idx = []
     for w in wanted:
         if isinstance(w, (int, np.integer)):
