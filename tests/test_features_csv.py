@@ -83,7 +83,7 @@ def test_csv_rows_are_the_json_beats(nan_bag, tmp_path):
     assert hr['n'] == summary['valid_beats'] and hr['q1'] <= hr['median'] <= hr['q3']
 
 
-def test_csv_to_stdout_and_the_output_rule(tmp_path):
+def test_csv_to_stdout_is_the_table_only():
     done = bcg('features', COHORT, '--namespace', 'subject_03', '--csv', '-')
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines()[0] == ','.join(columns(subject=True))  # the table only
@@ -95,6 +95,8 @@ def test_csv_to_stdout_and_the_output_rule(tmp_path):
     assert both.returncode == 2 and both.stdout == ''
     assert '--csv - and --json' in both.stderr
 
+
+def test_the_csv_file_follows_the_output_rule(tmp_path):
     out = tmp_path / 'beats.csv'
     out.write_text('keep me\n', encoding='utf-8')
     refused = bcg('features', COHORT, '--namespace', 'subject_03', '--csv', out)
@@ -102,7 +104,9 @@ def test_csv_to_stdout_and_the_output_rule(tmp_path):
     assert out.read_text(encoding='utf-8') == 'keep me\n'
     replaced = bcg('features', COHORT, '--namespace', 'subject_03', '--csv', out, '--overwrite')
     assert replaced.returncode == 0, replaced.stderr
-    assert out.read_text(encoding='utf-8') == done.stdout
+    rows = _rows(out.read_text(encoding='utf-8'))
+    assert rows and {r['subject'] for r in rows} == {'subject_03'}
+    assert f'wrote {out} ({len(rows)} beats)' in replaced.stdout
     assert not [p for p in tmp_path.iterdir() if p.name.startswith('.')]  # no staged leftovers
     inside = bcg('features', COHORT, '--csv', COHORT / 'beats.csv')
     assert inside.returncode == 1 and 'is inside the input' in inside.stderr
