@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections import OrderedDict, deque
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from bcg_nodes.core.continuity import StreamTracker
+from bcg_nodes.core.continuity import Event, StreamTracker
 
 __all__ = [
     'GraphMonitor',
@@ -37,6 +38,8 @@ __all__ = [
     'diagnostic_statuses',
     'format_table',
     'percentile',
+    'short_name',
+    'stale_after_s',
     'to_json_line',
 ]
 
@@ -63,9 +66,31 @@ def percentile(values: Sequence[float], q: float) -> float:
 
 class _Entry(NamedTuple):
     receive_ns: int
-    latency_ns: int | None
+    latency_ns: int | None  # publication to receipt
+    offset_ns: int | None  # header stamp to receipt
     samples: int
     nbytes: int
+
+
+STALE_PERIODS = 3
+"""A topic without a message, or a node without /diagnostics, for more than this many of its
+periods (and at least :data:`STALE_FLOOR_S`) is STALE: its source stopped, or cannot reach
+the monitor."""
+STALE_FLOOR_S = 2.0
+"""The shortest silence (s) called STALE, however fast the topic."""
+LIVE_STAMPS_S = 10.0
+"""Header stamps within this many seconds (median, either way) of the receive clock are
+*live*: their stamp-to-receipt latency is shown. Further off, they are on another time base
+(a bag's) and only the offset is reported."""
+PERIODS_KEPT = 16
+"""Inter-arrival times remembered per topic for its typical period (their median)."""
+
+
+def stale_after_s(period_s: float | None) -> float:
+    """The silence (s) after which a source of period ``period_s`` (s; None: unknown, 1 s) is
+    STALE: ``max(STALE_PERIODS * period_s, STALE_FLOOR_S)``; one rule for topics and nodes."""
+    period = 1.0 if period_s is None or not math.isfinite(period_s) else period_s
+    return max(STALE_PERIODS * period, STALE_FLOOR_S)
 
 
 class TopicStats:
@@ -89,19 +114,35 @@ class TopicStats:
 
     Notes
     -----
+    Times are integer nanoseconds of the receive clock: the middleware's receive timestamps
+    (the system clock), whatever the node clock is, so rates and latencies are right with or
+    without ``use_sim_time``.
+
+    Latency: *publication to receipt* (the publisher's source timestamp to the receive
+    timestamp, both from the middleware), for every message that has them; and *stamp to
+    receipt* (header stamp to receive timestamp) only while the stamps are live (median
+    within :data:`LIVE_STAMPS_S` of the receive clock); otherwise ``stamp_offset_s`` says
+    how far off their time base is.
+
     Rates: with ``n`` messages in the window, the oldest received at ``t0`` and the newest at
     ``t1``, ``rate = (n - 1) / max(t1 - t0, now - t0 - (t1 - t0) / (n - 1))``: exact for a
     periodic stream, and decaying towards 0 once a stream stops (instead of freezing at its
     last value). The sample and byte rates count the samples / bytes of the newest ``n - 1``
     messages over the same time. One message in the window gives no estimate (NaN), none 0.
 
+    STALE: no message for more than :func:`stale_after_s` of the typical period (the median
+    of the last :data:`PERIODS_KEPT` inter-arrival times).
+
     Continuity (chunk streams): the rules of :mod:`bcg_nodes.core.continuity`, with the
     last ``max_holes`` gaps remembered. A chunk beyond the next expected index is a *gap*
     (``missing_samples`` += the jump); a late chunk filling a remembered gap is *reordered*
     (its samples are no longer missing); a chunk carrying samples received before, whole or
-    in part, is a *duplicate* (a repeat or an overlap); a chunk at index 0 stamped later than
-    anything seen is a *restart* (the source began again: tracking starts over; the counters
-    keep their totals).
+    in part, is a *duplicate* (a repeat or an overlap).
+
+    Restarts: when the stream starts again (a continuity RESTART: index 0 with later stamps,
+    or any chunk behind an ended stream), or :meth:`publishers` sees a publisher replaced,
+    every statistic of the topic starts over (:meth:`reset`: window, periods, continuity
+    counters); ``restarts`` counts the times and ``restart_reason`` says the last why.
     """
 
     def __init__(
@@ -121,14 +162,23 @@ class TopicStats:
         self.chunks = chunks
         self.window_s = window_s
         self.qos = ''
+        self._max_holes = max_holes
         self.messages = 0
-        """Messages received since monitoring began."""
+        """Messages received since monitoring began, or since the last restart."""
         self.sample_rate: float = math.nan
         """The ``sample_rate`` of the last chunk (Hz)."""
         self.stream = StreamTracker(max_holes=max_holes)
         """The chunk stream's continuity (its ``counts`` are the continuity counters)."""
+        self.restarts = 0
+        """Times the stream started again (its statistics with it)."""
+        self.restart_reason = ''
+        """Why it last did."""
+        self._restart_ns: int | None = None
         self._window: deque[_Entry] = deque(maxlen=max_messages)
+        self._periods: deque[int] = deque(maxlen=PERIODS_KEPT)
         self._last_ns: int | None = None
+        self._publishers: frozenset[bytes] = frozenset()
+        self._gone: set[bytes] = set()
 
     @property
     def gaps(self) -> int:
@@ -151,11 +201,6 @@ class TopicStats:
         return self.stream.count('late_chunks')
 
     @property
-    def restarts(self) -> int:
-        """Times the source began again at index 0."""
-        return self.stream.count('restarts')
-
-    @property
     def rate_changes(self) -> int:
         """Changes of ``sample_rate``."""
         return self.stream.count('rate_changes')
@@ -171,10 +216,40 @@ class TopicStats:
             raise ValueError(f'window_s must be a finite number > 0, got {value!r}')
         self._window_ns = round(value * _NS)
 
+    def reset(self, now_ns: int, reason: str) -> None:
+        """Start every statistic over (the stream restarted at ``now_ns``, ns): window,
+        periods, message count and continuity; count the restart and remember ``reason``."""
+        self.restarts += 1
+        self.restart_reason = reason
+        self._restart_ns = now_ns
+        self.messages = 0
+        self.sample_rate = math.nan
+        self.stream = StreamTracker(max_holes=self._max_holes)
+        self._window.clear()
+        self._periods.clear()
+        self._gone.clear()
+
+    def publishers(self, now_ns: int, gids: Iterable[bytes]) -> bool:
+        """The topic's publishers now (their endpoint GIDs, as the graph lists them).
+
+        A publisher that appears after one went away (since the last restart) replaced it:
+        the stream restarts (:meth:`reset`). A publisher joining others, or the first ones,
+        change nothing. Returns whether it restarted.
+        """
+        now = frozenset(gids)
+        self._gone |= self._publishers - now
+        new = now - self._publishers
+        self._publishers = now
+        if new and self._gone:
+            self.reset(now_ns, 'publisher replaced')
+            return True
+        return False
+
     def add(
         self,
         receive_ns: int,
         *,
+        publish_ns: int | None = None,
         stamp_ns: int | None = None,
         nbytes: int = 0,
         first_sample_index: int | None = None,
@@ -186,47 +261,72 @@ class TopicStats:
         Parameters
         ----------
         receive_ns : int
-            Receive time (ns, node clock).
+            Receive time (ns, receive clock: the middleware's receive timestamp).
+        publish_ns : int, optional
+            Publication time (ns, the same clock: the publisher's source timestamp);
+            latency = ``receive_ns - publish_ns``. None: not known.
         stamp_ns : int, optional
-            Header stamp (ns); latency = ``receive_ns - stamp_ns``. None: no header.
+            Header stamp (ns, any time base); stamp latency = ``receive_ns - stamp_ns`` when
+            the stamps are live. None: no header.
         nbytes : int
             Serialized size (bytes).
         first_sample_index, samples, sample_rate
             Chunk streams: the chunk's first sample index, its number of samples and its
             sample rate (Hz). Ignored unless ``chunks``.
         """
-        self.messages += 1
-        if self._window and receive_ns < self._window[-1].receive_ns:
-            self._window.clear()  # the clock went back (simulated time restarted)
-        self._last_ns = receive_ns
-        latency = None if stamp_ns is None else receive_ns - stamp_ns
-        self._window.append(_Entry(receive_ns, latency, samples if self.chunks else 0, nbytes))
-        self._prune(receive_ns)
         if self.chunks and first_sample_index is not None:
-            if sample_rate is not None:
-                self.sample_rate = float(sample_rate)
-            self.stream.accept(
+            chunk = (
                 int(first_sample_index),
                 int(samples),
                 None if sample_rate is None else float(sample_rate),
                 stamp_ns,
             )
+            if self.stream.accept(*chunk).event is Event.RESTART:
+                self.reset(receive_ns, 'stream restarted')
+                self.stream.accept(*chunk)
+            if sample_rate is not None:
+                self.sample_rate = float(sample_rate)
+        self.messages += 1
+        if self._window and receive_ns < self._window[-1].receive_ns:
+            self._window.clear()  # the clock went back
+            self._periods.clear()
+        if self._last_ns is not None and receive_ns >= self._last_ns and self._window:
+            self._periods.append(receive_ns - self._last_ns)
+        self._last_ns = receive_ns
+        self._window.append(
+            _Entry(
+                receive_ns,
+                None if publish_ns is None else receive_ns - publish_ns,
+                None if stamp_ns is None else receive_ns - stamp_ns,
+                samples if self.chunks else 0,
+                nbytes,
+            )
+        )
+        self._prune(receive_ns)
 
     def _prune(self, now_ns: int) -> None:
         start = now_ns - self._window_ns
         while self._window and self._window[0].receive_ns <= start:
             self._window.popleft()
 
+    def period_s(self) -> float:
+        """The topic's typical period (s): the median of its last inter-arrival times; NaN
+        before two messages."""
+        return percentile(self._periods, 50) / _NS
+
     def snapshot(self, now_ns: int) -> dict[str, Any]:
-        """The topic's statistics at ``now_ns`` (ns, node clock) as plain data.
+        """The topic's statistics at ``now_ns`` (ns, receive clock) as plain data.
 
         Keys: ``type``, ``qos``, ``messages``, ``rate_hz``, ``samples_per_s``,
-        ``bytes_per_s``, ``sample_rate_hz``, ``latency_ms_p50``, ``latency_ms_p99``,
-        ``latency_ms_max``, ``age_s`` (since the last message; None before the first),
-        ``gaps``, ``missing_samples``, ``duplicates``, ``reordered``, ``restarts``,
-        ``rate_changes``. Values
-        that do not apply (sample counts of a non-chunk topic) are None; values without
-        data are NaN.
+        ``bytes_per_s``, ``sample_rate_hz``; ``latency_ms_p50``, ``latency_ms_p99``,
+        ``latency_ms_max`` (publication to receipt); ``stamps_live`` (None without stamps),
+        ``stamp_offset_s`` (median receipt - stamp, s), ``stamp_latency_ms_p50``,
+        ``stamp_latency_ms_p99`` (NaN unless the stamps are live); ``age_s`` (since the last
+        message; None before the first), ``period_s`` (typical), ``stale_after_s``,
+        ``stale``; ``restarts``, ``restart_reason``, ``restarted_s_ago`` (None if never);
+        ``gaps``, ``missing_samples``, ``duplicates``, ``reordered``, ``rate_changes``.
+        Values that do not apply (sample counts of a non-chunk topic) are None; values
+        without data are NaN.
         """
         self._prune(now_ns)
         w = self._window
@@ -246,6 +346,12 @@ class TopicStats:
                     nbytes += e.nbytes
                 rate, sample_rate, byte_rate = (n - 1) / denom, samples / denom, nbytes / denom
         latencies = [e.latency_ns / 1e6 for e in w if e.latency_ns is not None]
+        offsets = [e.offset_ns / 1e6 for e in w if e.offset_ns is not None]
+        offset_ms = percentile(offsets, 50)
+        live = None if not offsets else abs(offset_ms) <= LIVE_STAMPS_S * 1e3
+        age = None if self._last_ns is None else (now_ns - self._last_ns) / _NS
+        period = self.period_s()
+        stale_after = stale_after_s(period if math.isfinite(period) else None)
         chunk = self.chunks
         return {
             'type': self.msgtype,
@@ -258,22 +364,34 @@ class TopicStats:
             'latency_ms_p50': percentile(latencies, 50),
             'latency_ms_p99': percentile(latencies, 99),
             'latency_ms_max': max(latencies) if latencies else math.nan,
-            'age_s': None if self._last_ns is None else (now_ns - self._last_ns) / _NS,
+            'stamps_live': live,
+            'stamp_offset_s': offset_ms / 1e3,
+            'stamp_latency_ms_p50': offset_ms if live else math.nan,
+            'stamp_latency_ms_p99': percentile(offsets, 99) if live else math.nan,
+            'age_s': age,
+            'period_s': period,
+            'stale_after_s': stale_after,
+            'stale': age is not None and age > stale_after,
+            'restarts': self.restarts,
+            'restart_reason': self.restart_reason,
+            'restarted_s_ago': (
+                None if self._restart_ns is None else (now_ns - self._restart_ns) / _NS
+            ),
             'gaps': self.gaps if chunk else None,
             'missing_samples': self.missing_samples if chunk else None,
             'duplicates': self.duplicates if chunk else None,
             'reordered': self.reordered if chunk else None,
-            'restarts': self.restarts if chunk else None,
             'rate_changes': self.rate_changes if chunk else None,
         }
 
 
 # --- beats and diagnostics ---------------------------------------------------------------
 
-# (signal attribute, pairs to report, amplitude key suffix, unit the message must use, factor)
+# (signal attribute, waves, pairs to report, amplitude key suffix, unit the message must use,
+# factor to the display unit)
 _BEAT_SIGNALS = (
-    ('scale', ('IJ', 'JK'), 'um', 'm', 1e6),
-    ('wrist', ('JK', 'KL'), 'mm_s2', 'm/s^2', 1e3),
+    ('scale', 'IJK', ('IJ', 'JK'), 'um', 'm', 1e6),
+    ('wrist', 'JKL', ('JK', 'KL'), 'mm_s2', 'm/s^2', 1e3),
 )
 
 
@@ -281,25 +399,39 @@ def beat_summary(msg: Any) -> dict[str, Any]:
     """The display features of a ``bcg_msgs/BeatFeatures`` message (either flavour).
 
     Keys: ``beat_index``, ``onset_sample_index``, ``onset_time_s``, ``duration_s``,
-    ``valid``, ``invalid_reason``, ``missing_waves`` (e.g. ``['wrist L']``), ``frame_id``,
+    ``heart_rate_bpm`` (60 / duration), ``valid``, ``invalid_reason``, ``missing_waves``
+    (e.g. ``['wrist L']``), ``frame_id``; per wave its time after the onset in ms and its
+    value: ``scale_i_ms``, ``scale_i_um`` ... ``scale_k_um`` (scale displacement x5, µm),
+    ``wrist_j_ms``, ``wrist_j_mm_s2`` ... ``wrist_l_mm_s2`` (wrist acceleration ẍ2, mm/s²);
     and per pair the interval in ms and the wave-to-wave amplitude: ``scale_ij_ms``,
-    ``scale_jk_ms``, ``scale_ij_um``, ``scale_jk_um`` (scale displacement, µm),
-    ``wrist_jk_ms``, ``wrist_kl_ms``, ``wrist_jk_mm_s2``, ``wrist_kl_mm_s2`` (wrist
-    acceleration, mm/s²). A pair that is not valid, or a signal in an unexpected unit, gives NaN.
+    ``scale_jk_ms``, ``scale_ij_um``, ``scale_jk_um``, ``wrist_jk_ms``, ``wrist_kl_ms``,
+    ``wrist_jk_mm_s2``, ``wrist_kl_mm_s2``. A wave not found, a pair that is not valid, or a
+    signal in an unexpected unit, gives NaN.
     """
     out: dict[str, Any] = {
         'beat_index': int(msg.beat_index),
         'onset_sample_index': int(msg.onset_sample_index),
         'onset_time_s': float(msg.onset_time),
         'duration_s': float(msg.duration),
+        'heart_rate_bpm': 60.0 / msg.duration if msg.duration > 0 else math.nan,
         'valid': bool(msg.valid),
         'invalid_reason': str(msg.invalid_reason),
         'frame_id': str(msg.header.frame_id),
         'missing_waves': [],
     }
-    for attr, pairs, suffix, unit, factor in _BEAT_SIGNALS:
+    for attr, labels, pairs, suffix, unit, factor in _BEAT_SIGNALS:
         signal = getattr(msg, attr)
         out['missing_waves'] += [f'{attr} {w.label}' for w in signal.waves if not w.found]
+        waves = {w.label: w for w in signal.waves if w.found}
+        for label in labels:
+            wave = waves.get(label)
+            key = f'{attr}_{label.lower()}'
+            out[f'{key}_ms'] = math.nan if wave is None else float(wave.time_after_onset) * 1e3
+            out[f'{key}_{suffix}'] = (
+                float(wave.amplitude) * factor
+                if wave is not None and signal.unit == unit
+                else math.nan
+            )
         by_label = {f'{p.from_label}{p.to_label}': p for p in signal.pairs}
         for label in pairs:
             pair = by_label.get(label)
@@ -335,6 +467,46 @@ def diagnostic_statuses(msg: Any) -> list[dict[str, Any]]:
     ]
 
 
+RECENT_BEATS = 3
+"""The last beats of each BeatFeatures topic kept in the snapshot (and on the screen)."""
+HEART_RATE_BEATS = 8
+"""The heart rate is 60 / the mean duration of up to this many of the last valid beats."""
+
+
+class _BeatTrack:
+    """The recent beats of one BeatFeatures topic and its valid / invalid counts."""
+
+    def __init__(self, restarts: int) -> None:
+        self.restarts = restarts  # of the topic's TopicStats when this track began
+        self.recent: deque[dict[str, Any]] = deque(maxlen=HEART_RATE_BEATS)
+        self.valid = 0
+        self.invalid = 0
+        self.last_invalid: dict[str, Any] | None = None
+        self.at_ns = 0
+
+    def add(self, receive_ns: int, beat: dict[str, Any]) -> None:
+        self.recent.append(beat)
+        self.at_ns = receive_ns
+        if beat['valid']:
+            self.valid += 1
+        else:
+            self.invalid += 1
+            self.last_invalid = {'beat_index': beat['beat_index'], 'reason': beat['invalid_reason']}
+
+    def snapshot(self, now_ns: int) -> dict[str, Any]:
+        durations = [b['duration_s'] for b in self.recent if b['valid'] and b['duration_s'] > 0]
+        return {
+            **self.recent[-1],
+            'age_s': (now_ns - self.at_ns) / _NS,
+            'heart_rate_bpm': 60.0 * len(durations) / sum(durations) if durations else math.nan,
+            'heart_rate_beats': len(durations),
+            'valid_beats': self.valid,
+            'invalid_beats': self.invalid,
+            'last_invalid': self.last_invalid,
+            'recent': list(self.recent)[-RECENT_BEATS:],
+        }
+
+
 class GraphMonitor:
     """The statistics of every watched topic, the last beats and the node statuses.
 
@@ -346,6 +518,8 @@ class GraphMonitor:
         Per-topic window bound (see :class:`TopicStats`).
     max_statuses : int
         Diagnostic names remembered (the least recently updated are dropped first).
+
+    Times are integer nanoseconds of the receive clock (:class:`TopicStats`).
     """
 
     def __init__(
@@ -355,8 +529,9 @@ class GraphMonitor:
         self._max_messages = max_messages
         self._max_statuses = max_statuses
         self.topics: dict[str, TopicStats] = {}
-        self._beats: dict[str, tuple[int, dict[str, Any]]] = {}
+        self._beats: dict[str, _BeatTrack] = {}
         self._statuses: OrderedDict[str, tuple[int, dict[str, Any]]] = OrderedDict()
+        self._clock: tuple[int, int] | None = None  # (receive_ns, /clock time ns)
 
     @property
     def window_s(self) -> float:
@@ -387,9 +562,28 @@ class GraphMonitor:
         """Account one message of a watched topic (``fields`` as :meth:`TopicStats.add`)."""
         self.topics[topic].add(receive_ns, **fields)
 
+    def publishers(self, topic: str, now_ns: int, gids: Iterable[bytes]) -> None:
+        """The publishers of a watched topic now (:meth:`TopicStats.publishers`)."""
+        self.topics[topic].publishers(now_ns, gids)
+
     def add_beat(self, topic: str, receive_ns: int, msg: Any) -> None:
-        """Remember a BeatFeatures message as the topic's last beat."""
-        self._beats[topic] = (receive_ns, beat_summary(msg))
+        """Remember a BeatFeatures message among the topic's last beats.
+
+        Call it before :meth:`add` of the same message: a beat numbered below the last one
+        begins a new stream, which restarts the topic's statistics (the beat counts too).
+        """
+        beat = beat_summary(msg)
+        stats = self.topics[topic]
+        track = self._beats.get(topic)
+        if track is not None and beat['beat_index'] < track.recent[-1]['beat_index']:
+            stats.reset(receive_ns, 'beat numbers went back')
+        if track is None or track.restarts != stats.restarts:
+            track = self._beats[topic] = _BeatTrack(stats.restarts)
+        track.add(receive_ns, beat)
+
+    def add_clock(self, receive_ns: int, clock_ns: int) -> None:
+        """Remember the last ``/clock`` time (ns, simulated) and when it came (ns)."""
+        self._clock = (receive_ns, clock_ns)
 
     def add_diagnostics(self, receive_ns: int, msg: Any) -> None:
         """Remember the statuses of a DiagnosticArray, by status name."""
@@ -399,20 +593,55 @@ class GraphMonitor:
         while len(self._statuses) > self._max_statuses:
             self._statuses.popitem(last=False)
 
-    def snapshot(self, now_ns: int) -> dict[str, Any]:
-        """Everything at ``now_ns`` (ns, node clock) as plain data.
+    def warnings(self, topics: Mapping[str, Mapping[str, Any]]) -> list[str]:
+        """One line per time base of the topics whose header stamps are not live
+        (``topics``: :meth:`TopicStats.snapshot` by name), e.g. ``stamps are on the bag's
+        time base, 1.8e9 s behind the clock (6 topics)``: the bag's when the last ``/clock``
+        is on the same time base (within :data:`LIVE_STAMPS_S`), else 'another'."""
+        offsets = sorted(
+            (s['stamp_offset_s'], t) for t, s in topics.items() if s['stamps_live'] is False
+        )
+        groups: list[list[tuple[float, str]]] = []
+        for offset, topic in offsets:
+            if groups and offset - groups[-1][0][0] <= LIVE_STAMPS_S:
+                groups[-1].append((offset, topic))
+            else:
+                groups.append([(offset, topic)])
+        clock = None if self._clock is None else (self._clock[0] - self._clock[1]) / _NS
+        lines = []
+        for group in groups:
+            offset = percentile([o for o, _ in group], 50)
+            bag = clock is not None and abs(offset - clock) <= LIVE_STAMPS_S
+            where = "the bag's time base" if bag else 'another time base'
+            side = 'behind' if offset > 0 else 'ahead of'
+            names = group[0][1] if len(group) == 1 else f'{len(group)} topics'
+            lines.append(
+                f'stamps are on {where}, {_seconds(abs(offset))} {side} the clock ({names})'
+            )
+        return lines
 
-        ``{'time_s', 'window_s', 'topics': {topic: TopicStats.snapshot()},
-        'beats': {topic: beat_summary() + 'age_s'}, 'diagnostics': [status + 'age_s']}``;
-        topics and statuses sorted by name.
+    def snapshot(self, now_ns: int) -> dict[str, Any]:
+        """Everything at ``now_ns`` (ns, receive clock) as plain data.
+
+        ``{'time_s', 'window_s', 'latency', 'stamp_latency', 'warnings': [str],
+        'topics': {topic: TopicStats.snapshot()}, 'beats': {topic: the last beat's
+        beat_summary() + age_s, heart_rate_bpm (over the last valid beats),
+        heart_rate_beats, valid_beats, invalid_beats, last_invalid ({beat_index, reason} or
+        None), recent (the last beats' summaries, oldest first)}, 'diagnostics': [status +
+        age_s]}``; topics and statuses sorted by name.
         """
+        topics = {t: self.topics[t].snapshot(now_ns) for t in sorted(self.topics)}
         return {
             'time_s': now_ns / _NS,
             'window_s': self._window_s,
-            'topics': {t: self.topics[t].snapshot(now_ns) for t in sorted(self.topics)},
-            'beats': {
-                t: {**beat, 'age_s': (now_ns - at) / _NS}
-                for t, (at, beat) in sorted(self._beats.items())
+            'latency': LATENCY,
+            'stamp_latency': STAMP_LATENCY,
+            'warnings': self.warnings(topics),
+            'topics': topics,
+            'beats': {  # a track of a stream since restarted is not shown
+                t: track.snapshot(now_ns)
+                for t, track in sorted(self._beats.items())
+                if track.restarts == self.topics[t].restarts
             },
             'diagnostics': [
                 _staled(status, (now_ns - at) / _NS)
@@ -421,18 +650,28 @@ class GraphMonitor:
         }
 
 
-STALE_PERIODS = 3
-"""A node whose /diagnostics statuses stopped for more than this many of its periods (its
-status's ``period_s``, else 1 s) is STALE in the monitor: it stopped, or cannot reach it."""
+LATENCY = 'publication to receipt'
+"""What ``latency_ms_*`` measure (the snapshot's ``latency``)."""
+STAMP_LATENCY = f'header stamp to receipt, live stamps only (within {LIVE_STAMPS_S:g} s)'
+"""What ``stamp_latency_ms_*`` measure (the snapshot's ``stamp_latency``)."""
+
+
+def _seconds(value: float) -> str:
+    """A duration for a sentence: ``12 s``, ``3600 s``, ``1.8e9 s``."""
+    if value < 1e5:
+        return f'{value:.3g} s' if value < 100 else f'{value:.0f} s'
+    mantissa, exponent = f'{value:.1e}'.split('e')
+    return f'{mantissa}e{int(exponent)} s'
 
 
 def _staled(status: dict[str, Any], age_s: float) -> dict[str, Any]:
-    """A remembered status with its age; STALE, saying since when, once it is overdue."""
+    """A remembered status with its age; STALE, saying since when, once it is overdue
+    (:func:`stale_after_s` of its ``period_s`` value, else of 1 s)."""
     try:
-        period = float(status['values'].get('period_s', 1.0))
+        period: float | None = float(status['values'].get('period_s', 1.0))
     except ValueError:
-        period = 1.0
-    if age_s <= STALE_PERIODS * period:
+        period = None
+    if age_s <= stale_after_s(period):
         return {**status, 'age_s': age_s}
     last = f'{status["level"]}: {status["message"]}'
     return {
@@ -464,8 +703,7 @@ def to_json_line(snapshot: Mapping[str, Any]) -> str:
 
 
 def _num(value: Any, fmt: str) -> str:
-    """A table cell: '-' for None / NaN; magnitudes of 1e5 and more in 3-digit e-notation
-    (a latency against a clock from another epoch stays readable)."""
+    """A table cell: '-' for None / NaN; magnitudes of 1e5 and more in 3-digit e-notation."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return '-'
     if isinstance(value, float) and abs(value) >= 1e5:
@@ -473,106 +711,219 @@ def _num(value: Any, fmt: str) -> str:
     return format(value, fmt)
 
 
+WIDTH = 80
+"""Columns of the terminal view: every line of :func:`format_table` fits."""
+_BE = ' (BE)'
+
+
+def short_name(name: str, width: int) -> str:
+    """A topic (or node) name in at most ``width`` characters, readably.
+
+    Kept whole if it fits; else its first and last components with ``…`` for the middle
+    (``/subject_03/…/force/descending``: the namespace and what the topic is), as many
+    last components as fit; else ``…`` and the last components; else its tail.
+    """
+    if len(name) <= width:
+        return name
+    lead = '/' if name.startswith('/') else ''
+    parts = name.strip('/').split('/')
+    for k in range(len(parts) - 2, 0, -1):
+        cand = f'{lead}{parts[0]}/…/{"/".join(parts[-k:])}'
+        if len(cand) <= width:
+            return cand
+    for k in range(len(parts) - 1, 0, -1):
+        cand = f'…/{"/".join(parts[-k:])}'
+        if len(cand) <= width:
+            return cand
+    return '…' + name[len(name) - width + 1 :] if width > 1 else name[:width]
+
+
+def _short_topic(cell: str, width: int) -> str:
+    """:func:`short_name` of a topic cell, keeping its ``(BE)`` mark."""
+    if cell.endswith(_BE):
+        return short_name(cell[: -len(_BE)], width - len(_BE)) + _BE
+    return short_name(cell, width)
+
+
+def _short_node(cell: str, width: int) -> str:
+    """A diagnostic name (``limb_bcg: /ns/node``) shortened in its node name."""
+    head, sep, node = cell.rpartition(' ')
+    if not sep or len(head) + 1 >= width:
+        return _clip(cell, width)
+    return f'{head} {short_name(node, width - len(head) - 1)}'
+
+
+def _clip(text: str, width: int) -> str:
+    """``text`` in at most ``width`` characters, ``…`` marking a cut."""
+    return text if len(text) <= width else text[: max(width - 1, 0)] + '…'
+
+
+Shorten = Callable[[str, int], str]
+
+
 def _table(
-    header: Sequence[str] | None, rows: Iterable[Sequence[str]], left: int = 1, align: str = ''
+    header: Sequence[str] | None,
+    rows: Iterable[Sequence[str]],
+    left: int = 1,
+    align: str = '',
+    *,
+    indent: str = '',
+    fit: Sequence[tuple[int, Shorten, int]] = (),
 ) -> list[str]:
     """Columns sized to their content: the first ``left`` columns left-aligned, the others
-    right-aligned, unless ``align`` gives one ``l`` / ``r`` per column."""
+    right-aligned, unless ``align`` gives one ``l`` / ``r`` per column. Lines are
+    ``indent`` + the cells two spaces apart; when wider than :data:`WIDTH`, the columns of
+    ``fit`` (index, shortener, narrowest width), in turn, are narrowed to make them fit."""
     table = ([] if header is None else [list(header)]) + [list(r) for r in rows]
     if not table:
         return []
     ncol = len(table[0])
     align = align or 'l' * left + 'r' * (ncol - left)
-    widths = [max(len(r[i]) for r in table) for i in range(ncol)]
+
+    def widths() -> list[int]:
+        return [max(len(r[i]) for r in table) for i in range(ncol)]
+
+    for col, shorten, narrowest in fit:
+        w = widths()
+        excess = len(indent) + sum(w) + 2 * (ncol - 1) - WIDTH
+        if excess <= 0:
+            break
+        target = max(w[col] - excess, narrowest)
+        for r in table[1 if header is not None else 0 :]:
+            r[col] = shorten(r[col], target)
+    w = widths()
     return [
-        '  '.join(
-            c.ljust(w) if a == 'l' else c.rjust(w) for c, w, a in zip(r, widths, align)
-        ).rstrip()
+        indent
+        + '  '.join(c.ljust(n) if a == 'l' else c.rjust(n) for c, n, a in zip(r, w, align)).rstrip()
         for r in table
     ]
 
 
 _TOPIC_COLUMNS = (  # header, key, format
     ('msg/s', 'rate_hz', '.1f'),
-    ('samples/s', 'samples_per_s', '.0f'),
-    ('kB/s', 'bytes_per_s', '.1f'),
-    ('lat p50 ms', 'latency_ms_p50', '.1f'),
+    ('p50 ms', 'latency_ms_p50', '.1f'),
     ('p99 ms', 'latency_ms_p99', '.1f'),
+    ('stamp ms', 'stamp_latency_ms_p50', '.1f'),
+    ('age s', 'age_s', '.1f'),
+)
+_STREAM_COLUMNS = (
+    ('samples/s', 'samples_per_s', '.0f'),
+    ('fs Hz', 'sample_rate_hz', '.0f'),
     ('gaps', 'gaps', 'd'),
     ('missing', 'missing_samples', 'd'),
     ('dup', 'duplicates', 'd'),
     ('reord', 'reordered', 'd'),
-    ('age s', 'age_s', '.1f'),
+    ('restarts', 'restarts', 'd'),
+)
+# (signal, what, its waves, amplitude key suffix, display unit, amplitude format)
+_WAVE_TABLES = (
+    ('scale', 'scale x5', 'IJK', 'um', 'µm', '.2f'),
+    ('wrist', 'wrist ẍ2', 'JKL', 'mm_s2', 'mm/s²', '.1f'),
 )
 
 
+def _state(s: Mapping[str, Any]) -> str:
+    """The state cell of a topic: STALE (no message for too long), restarted N×."""
+    out = ['STALE'] if s['stale'] else []
+    if s['restarts']:
+        out.append(f'restarted {s["restarts"]}×')
+    return ' '.join(out)
+
+
+def _topic_cell(name: str, s: Mapping[str, Any]) -> str:
+    return name + (_BE if s['qos'] == 'best_effort' else '')
+
+
+def _topic_lines(topics: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    rows = [
+        [_topic_cell(name, s), *(_num(s[k], f) for _, k, f in _TOPIC_COLUMNS), _state(s)]
+        for name, s in topics.items()
+    ]
+    header = ['topic', *(c[0] for c in _TOPIC_COLUMNS), '']
+    lines = _table(header, rows, fit=[(0, _short_topic, 16)])
+    streams = [
+        [_topic_cell(name, s), *(_num(s[k], f) for _, k, f in _STREAM_COLUMNS)]
+        for name, s in topics.items()
+        if s['gaps'] is not None
+    ]
+    if streams:
+        header = ['stream', *(c[0] for c in _STREAM_COLUMNS)]
+        lines += ['', *_table(header, streams, fit=[(0, _short_topic, 16)])]
+    return lines
+
+
+def _beat_lines(topic: str, b: Mapping[str, Any]) -> list[str]:
+    """The heart rate, the counts and the last beats' waves of one BeatFeatures topic."""
+    hr = (
+        f'{b["heart_rate_bpm"]:.1f} bpm over {b["heart_rate_beats"]} beat'
+        + ('s' * (b['heart_rate_beats'] > 1))
+        if b['heart_rate_beats']
+        else 'no valid beat for a heart rate'
+    )
+    counts = f'valid {b["valid_beats"]}  invalid {b["invalid_beats"]}'
+    head = f'beats on {short_name(topic, 24)}: {hr}   {counts}'
+    lines = ['', head]
+    last = b['last_invalid']
+    if last is not None:
+        lines.append(_clip(f'  last invalid: #{last["beat_index"]} {last["reason"]}', WIDTH))
+    recent = b['recent']
+    for attr, what, waves, suffix, unit, fmt in _WAVE_TABLES:
+        header = [
+            what,
+            'bpm',
+            *(f'{w} ms' for w in waves),
+            *(f'{w} {unit}' for w in waves),
+        ]
+        rows = [
+            [
+                f'#{r["beat_index"]}' + ('' if r['valid'] else ' invalid'),
+                _num(r['heart_rate_bpm'], '.0f'),
+                *(_num(r[f'{attr}_{w.lower()}_ms'], '.1f') for w in waves),
+                *(_num(r[f'{attr}_{w.lower()}_{suffix}'], fmt) for w in waves),
+            ]
+            for r in recent
+        ]
+        lines += _table(header, rows, indent='  ')
+    missing = recent[-1]['missing_waves']
+    lines.append(
+        f'  last beat {b["age_s"]:.1f} s ago'
+        + (_clip(f', missing: {", ".join(missing)}', WIDTH - 30) if missing else '')
+    )
+    return lines
+
+
 def format_table(snapshot: Mapping[str, Any]) -> str:
-    """The terminal view of a snapshot (several lines, no trailing newline, no ANSI codes)."""
+    """The terminal view of a snapshot (several lines, no trailing newline, no ANSI codes),
+    every line at most :data:`WIDTH` characters.
+
+    The header says which latencies are shown (publication to receipt; header stamp to
+    receipt only where the stamps are live) and warns once per other time base of the
+    stamps; then per topic the rate, the latencies, the age and its state (STALE,
+    restarted); per chunk stream its sample rates and continuity; per BeatFeatures topic
+    the heart rate, the valid / invalid counts and the last beats' waves; the node statuses.
+    """
+    clock = time.strftime('%H:%M:%S', time.localtime(snapshot['time_s']))
     lines = [
-        f'limb-bcg monitor   t = {snapshot["time_s"]:.1f} s   window {snapshot["window_s"]:g} s',
+        f'limb-bcg monitor  {clock}  window {snapshot["window_s"]:g} s  '
+        f'latency: {snapshot["latency"]}',
+        f'stamp ms: {snapshot["stamp_latency"]}',
+        *(_clip(f'! {w}', WIDTH) for w in snapshot['warnings']),
         '',
     ]
     topics = snapshot['topics']
-    if topics:
-        rows = []
-        for name, s in topics.items():
-            row = [
-                name,
-                s['type'].rsplit('/', 1)[-1] + ('' if s['qos'] != 'best_effort' else ' (BE)'),
-            ]
-            for _, key, fmt in _TOPIC_COLUMNS:
-                value = s[key]
-                if key == 'bytes_per_s' and value is not None:
-                    value = value / 1e3
-                row.append(_num(value, fmt))
-            rows.append(row)
-        lines += _table(['topic', 'type', *(c[0] for c in _TOPIC_COLUMNS)], rows, left=2)
-    else:
-        lines.append('no topics yet')
+    lines += _topic_lines(topics) if topics else ['no topics yet']
     for topic, b in snapshot['beats'].items():
-        state = 'valid' if b['valid'] else f'INVALID: {b["invalid_reason"]}'
-        missing = f'   missing: {", ".join(b["missing_waves"])}' if b['missing_waves'] else ''
-        lines += [
-            '',
-            f'last beat on {topic}: #{b["beat_index"]}   onset '
-            f'{b["onset_time_s"]:.3f} s   duration {_num(b["duration_s"], ".3f")} s'
-            f'   {state}{missing}   ({b["age_s"]:.1f} s ago)',
-        ]
-        rows = []
-        for attr, (a, b2), unit, key in (
-            ('scale', ('I-J', 'J-K'), 'µm', 'um'),
-            ('wrist', ('J-K', 'K-L'), 'mm/s²', 'mm_s2'),
-        ):
-            ka, kb = (f'{attr}_{p.replace("-", "").lower()}' for p in (a, b2))
-            rows.append(
-                [
-                    attr,
-                    a,
-                    _num(b[f'{ka}_ms'], '.1f'),
-                    'ms',
-                    b2,
-                    _num(b[f'{kb}_ms'], '.1f'),
-                    'ms',
-                    a,
-                    _num(b[f'{ka}_{key}'], '.2f'),
-                    unit,
-                    b2,
-                    _num(b[f'{kb}_{key}'], '.2f'),
-                    unit,
-                ]
-            )
-        lines += ['  ' + r for r in _table(None, rows, left=2, align='llrllrllrllrl')]
+        lines += _beat_lines(topic, b)
     if snapshot['diagnostics']:
         lines += ['', 'nodes (/diagnostics)']
-        lines += [
-            '  ' + r
-            for r in _table(
-                ['level', 'name', 'message', 'age s'],
-                [
-                    [d['level'], d['name'], d['message'], _num(d['age_s'], '.1f')]
-                    for d in snapshot['diagnostics']
-                ],
-                left=3,
-            )
-        ]
-    return '\n'.join(lines)
+        lines += _table(
+            ['level', 'name', 'message', 'age s'],
+            [
+                [d['level'], d['name'], d['message'], _num(d['age_s'], '.1f')]
+                for d in snapshot['diagnostics']
+            ],
+            left=3,
+            indent='  ',
+            fit=[(2, _clip, 12), (1, _short_node, 16)],
+        )
+    return '\n'.join(_clip(line, WIDTH) for line in lines)

@@ -52,6 +52,7 @@ def chunk_stream(
         t = t0 + k * period_ms * MS
         stats.add(
             t,
+            publish_ns=t - round(latency_ms * MS),
             stamp_ns=t - round(latency_ms * MS),
             nbytes=1000,
             first_sample_index=first,
@@ -98,11 +99,13 @@ def test_rate_is_exact_for_a_periodic_stream_and_decays_once_it_stops():
 @pytest.mark.unit
 def test_latency_percentiles_over_the_window():
     stats = TopicStats('/bcg/beats', bm.BEAT_FEATURES, chunks=False, window_s=10.0)
-    for k in range(100):  # latencies 1..100 ms, at 10 Hz
+    for k in range(100):  # latencies 1..100 ms (stamps: 2..200 ms), at 10 Hz
         t = T0 + k * 100 * MS
-        stats.add(t, stamp_ns=t - (k + 1) * MS)
+        stats.add(t, publish_ns=t - (k + 1) * MS, stamp_ns=t - 2 * (k + 1) * MS)
     s = stats.snapshot(T0 + 99 * 100 * MS)
     assert s['latency_ms_p50'] == pytest.approx(50.5)
+    assert s['stamps_live'] is True and s['stamp_latency_ms_p50'] == pytest.approx(101.0)
+    assert s['stamp_latency_ms_p99'] == pytest.approx(2 * np.percentile(np.arange(1, 101), 99))
     assert s['latency_ms_p99'] == pytest.approx(np.percentile(np.arange(1, 101), 99))
     assert s['latency_ms_max'] == pytest.approx(100.0)
     assert s['rate_hz'] == pytest.approx(10.0)
@@ -130,13 +133,16 @@ def test_continuity_counts_gaps_duplicates_reordering_and_restarts():
     stats.add(T0 + 12 * 50 * MS, stamp_ns=T0, first_sample_index=525, samples=50)
     s = stats.snapshot(T0 + 12 * 50 * MS)
     assert (s['gaps'], s['missing_samples'], s['duplicates']) == (2, 100, 2)
-    # the source starts over at index 0 with new stamps: a restart, not 1000s of duplicates
+    # the source starts over at index 0 with new stamps: a restart, not 1000s of duplicates;
+    # the new stream's statistics start over (its counters, its window, its message count)
     chunk_stream(stats, range(0, 500, 50), t0=T0 + 10**9)
     s = stats.snapshot(T0 + 2 * 10**9)
-    assert (s['gaps'], s['missing_samples'], s['duplicates'], s['restarts']) == (2, 100, 2, 1)
+    assert (s['gaps'], s['missing_samples'], s['duplicates'], s['restarts']) == (0, 0, 0, 1)
+    assert (s['messages'], s['restart_reason']) == (10, 'stream restarted')
+    assert s['restarted_s_ago'] == pytest.approx(1.0)
     # ... but chunk 0 again with its own stamp is a duplicate
     stats.add(T0 + 3 * 10**9, stamp_ns=T0 + 10**9 - 2 * MS, first_sample_index=0, samples=50)
-    assert stats.snapshot(T0 + 3 * 10**9)['duplicates'] == 3
+    assert stats.snapshot(T0 + 3 * 10**9)['duplicates'] == 1
     assert stats.snapshot(T0 + 3 * 10**9)['restarts'] == 1
 
 
@@ -151,7 +157,14 @@ def test_memory_stays_bounded_over_100k_updates():
         nonlocal index
         for k in range(start, start + count):
             t = T0 + k * 10_000  # 100 kHz: 100k updates stay inside one 5 s window
-            stats.add(t, stamp_ns=t - MS, nbytes=100, first_sample_index=index, samples=10)
+            stats.add(
+                t,
+                publish_ns=t - MS,
+                stamp_ns=t - MS,
+                nbytes=100,
+                first_sample_index=index,
+                samples=10,
+            )
             index += 10 + (10 if k % 10 == 9 else 0)  # every 10th chunk followed by a gap
 
     tracemalloc.start()
@@ -168,6 +181,7 @@ def test_memory_stays_bounded_over_100k_updates():
     assert (s['gaps'], s['missing_samples']) == (9_999, 99_990)
     assert s['rate_hz'] == pytest.approx(100_000.0, rel=1e-6)  # over the 1000 kept
     assert s['latency_ms_p99'] == pytest.approx(1.0)
+    assert s['stamp_latency_ms_p99'] == pytest.approx(1.0)
 
 
 # --- beats, diagnostics, rendering -------------------------------------------------------
@@ -227,26 +241,24 @@ def test_table_shows_topics_beat_and_statuses(samples):
     text = format_table(_snapshot_with_everything(samples))
     assert '\x1b' not in text
     lines = text.splitlines()
-    header = next(line for line in lines if line.startswith('topic')).split()
-    assert header[:4] == ['topic', 'type', 'msg/s', 'samples/s']
-    row = next(line for line in lines if line.startswith(PRESSURE)).split()
-    # topic type msg/s samples/s kB/s latency-p50 p99 gaps missing dup reord age
-    assert row == [
-        PRESSURE,
-        'PressureChunk',
-        '20.0',
-        '1000',
-        '20.0',
-        '2.0',
-        '2.0',
-        '1',
-        '50',
-        '0',
-        '0',
-        '0.0',
+    header = next(line for line in lines if line.startswith('topic'))
+    assert header.split('  ')[0] == 'topic' and 'msg/s' in header
+    assert [c.strip() for c in header.split('  ') if c.strip()][1:] == [
+        'msg/s',
+        'p50 ms',
+        'p99 ms',
+        'stamp ms',
+        'age s',
     ]
-    assert 'BeatFeatures (BE)' in text
-    assert 'last beat on /bcg/beats: #42' in text and 'missing: wrist L' in text
+    row = next(line for line in lines if line.startswith(PRESSURE)).split()
+    # topic msg/s latency-p50 p99 stamp-latency age (the first table), then the stream's
+    assert row == [PRESSURE, '20.0', '2.0', '2.0', '2.0', '0.0']
+    stream = [line.split() for line in lines if line.startswith(PRESSURE)][1]
+    # topic samples/s fs gaps missing dup reord restarts
+    assert stream == [PRESSURE, '1000', '1000', '1', '50', '0', '0', '0']
+    assert 'latency: publication to receipt' in lines[0]
+    assert '/bcg/beats (BE)' in text
+    assert 'beats on /bcg/beats: 72.3 bpm over 1 beat ' in text and 'missing: wrist L' in text
     assert any('µm' in line and line.strip().startswith('scale') for line in lines)
     assert any(line.split()[:2] == ['WARN', 'limb_bcg:'] and 'late input' in line for line in lines)
 

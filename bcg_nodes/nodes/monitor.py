@@ -9,18 +9,20 @@ Run it::
     python -m bcg_nodes.nodes.monitor --ros-args -p json:=true -p window_s:=10.0 \\
         -p topics:="['/bp/aortic', '/bcg/limb', '/diagnostics']"
 
-Per topic it shows the message and sample rates and the latency (header stamp to receive
-time on the node clock, p50 / p99) over a sliding window, the gaps, missing samples,
-duplicates and reordered chunks found from ``first_sample_index``, the last beat of each
-``BeatFeatures`` topic, and the last ``/diagnostics`` status of every node. The statistics
-live in :mod:`bcg_nodes.monitoring`; this module only subscribes, decodes and prints.
+Per topic it shows the message and sample rates and the latency over a sliding window
+(p50 / p99), its age and whether it is STALE, the gaps, missing samples, duplicates and
+reordered chunks found from ``first_sample_index``, the restarts of each stream (its
+statistics then start over); per ``BeatFeatures`` topic the heart rate, the valid / invalid
+counts and the last beats' waves; the last ``/diagnostics`` status of every node (STALE
+once they stop). The statistics live in :mod:`bcg_nodes.monitoring`; this module only
+subscribes, decodes and prints, in at most 80 columns.
 
 Parameters (besides the common ``qos_*``, see :mod:`bcg_nodes.nodes.common`):
 
 ``topics`` (string array, read-only, default ``['*']``)
     The topics to watch. ``'*'`` stands for every topic of a ``bcg_msgs`` type found in the
-    graph (looked up every 0.5 s) and ``/diagnostics``. Other entries name topics, of any type
-    the project's typestore and rclpy both know; the bag-convention names
+    graph (looked up every 0.5 s), ``/diagnostics`` and ``/clock``. Other entries name
+    topics, of any type the project's typestore and rclpy both know; the bag-convention names
     (:mod:`bcg_nodes.bags`, also under a namespace) are subscribed at once, others when they
     appear in the graph.
 ``window_s`` (5.0 s)
@@ -35,9 +37,14 @@ processes), ``--domain N``, or with ``--run ID`` the DDS domain a run of the in-
 (``bcg replay``, a harness ``Graph``) took for itself (:mod:`bcg_nodes.domains`; the replay
 names it on stderr), and ends when that run ends.
 
-Times are on the node clock. With a bag player publishing ``/clock``, run the monitor (like the
-other nodes) with ``-p use_sim_time:=true``: the chunks carry the bag's stamps, so against
-wall time their latency would be the distance between the two epochs.
+Latency is *publication to receipt*: the middleware's source and receive timestamps of each
+message (rclpy's message info, both on the system clock), so it is right whatever time base
+the header stamps are on and whether or not ``use_sim_time`` is set (a simulated ``/clock``
+ticks at 10 Hz: stamps against it read 0 or 100 ms in steps). Header stamp to receipt is
+shown besides only while the stamps are live (within 10 s of the receive clock); stamps on a
+bag's time base get one warning line saying how far behind the clock they are (the bag's
+when ``/clock`` runs on the same time base). Rates, ages and STALE are on the receive clock
+too. The node clock is not used for any statistic.
 
 Decoding: subscriptions are ``raw=True`` and the CDR bytes are decoded with the rosbags
 typestore of :mod:`bcg_msgs_py`. That gives the serialized size for the byte rate, one decode
@@ -57,6 +64,7 @@ a publisher appears.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -81,10 +89,13 @@ from bcg_nodes.topics import CLOCK, DIAGNOSTICS, TOPIC_TYPES, message_class
 __all__ = ['MonitorNode', 'main', 'monitor_main']
 
 DIAGNOSTIC_ARRAY = TOPIC_TYPES[DIAGNOSTICS]
+CLOCK_TYPE = TOPIC_TYPES[CLOCK]
+_AUTO = {DIAGNOSTICS: DIAGNOSTIC_ARRAY, CLOCK: CLOCK_TYPE}
+"""Topics of other types that ``'*'`` watches too."""
 DISCOVERY_PERIOD_S = 0.5
+"""How often the graph is searched for new topics and publishers (s, steady time)."""
 RUN_CHECK_S = 0.5
 """With ``--run``: how often (s) the monitor checks that the run still lives."""
-"""How often the graph is searched for new topics and publishers (s, steady time)."""
 
 _CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
 
@@ -168,20 +179,21 @@ class MonitorNode(BcgNode):
     # -- subscriptions ---------------------------------------------------------------------
 
     def discover(self) -> None:
-        """Subscribe to new matching topics; move topics with best-effort publishers to BE."""
+        """Subscribe to new matching topics; move topics with best-effort publishers to BE;
+        tell the statistics each watched topic's publishers (a replaced one restarts it)."""
         for topic, types in self.get_topic_names_and_types():
             if self._auto and topic not in self._explicit:
-                wanted = [
-                    t
-                    for t in types
-                    if t in bm.MSG_TYPES or (topic == DIAGNOSTICS and t == DIAGNOSTIC_ARRAY)
-                ]
+                wanted = [t for t in types if t in bm.MSG_TYPES or _AUTO.get(topic) == t]
             elif topic in self._explicit:
                 wanted = [t for t in types if t in self._store.types]
             else:
                 continue
             if wanted:
                 self._watch(topic, wanted[0])
+        now = time.time_ns()
+        for topic in self._subs:
+            gids = [bytes(i.endpoint_gid) for i in self.get_publishers_info_by_topic(topic)]
+            self.monitor.publishers(topic, now, gids)
 
     def _reliability(self, topic: str) -> str:
         if self.param('qos_reliability') == 'best_effort':
@@ -217,20 +229,21 @@ class MonitorNode(BcgNode):
             profile.reliability = ReliabilityPolicy.BEST_EFFORT
         if current:
             self.destroy_subscription(current[0])
-        sub = self.create_subscription(
-            cls,
-            topic,
-            lambda data, t=topic, m=msgtype: self._on_message(t, m, data),
-            profile,
-            raw=True,
+        sub = self.create_subscription(  # a callback of 2 arguments: (message, message info)
+            cls, topic, functools.partial(self._on_message, topic, msgtype), profile, raw=True
         )
         self._subs[topic] = (sub, qos_name)
         self.monitor.watch(topic, msgtype, chunks=msgtype in bm.CHUNK_TYPES, qos=qos_name)
         self.counters['subscriptions'] += 1
         self.set_health(OK, f'watching {len(self._subs)} topics')
 
-    def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
-        now = self.get_clock().now().nanoseconds
+    def _on_message(
+        self, topic: str, msgtype: str, data: bytes, info: Mapping[str, int | None]
+    ) -> None:
+        """Account one message: ``info`` is rclpy's message info, its ``source_timestamp``
+        (publication) and ``received_timestamp`` in ns of the system clock (0: not known)."""
+        now = info.get('received_timestamp') or time.time_ns()
+        sent = info.get('source_timestamp') or None
         self.counters['messages'] += 1
         try:
             msg = self._store.deserialize_cdr(data, msgtype)
@@ -246,6 +259,7 @@ class MonitorNode(BcgNode):
             self.monitor.add(
                 topic,
                 now,
+                publish_ns=sent,
                 stamp_ns=stamp,
                 nbytes=len(data),
                 first_sample_index=msg.first_sample_index,
@@ -253,20 +267,22 @@ class MonitorNode(BcgNode):
                 sample_rate=msg.sample_rate,
             )
             return
-        self.monitor.add(topic, now, stamp_ns=stamp, nbytes=len(data))
         if msgtype == bm.BEAT_FEATURES:
-            self.monitor.add_beat(topic, now, msg)
-        elif msgtype == DIAGNOSTIC_ARRAY:
+            self.monitor.add_beat(topic, now, msg)  # first: it may restart the topic
+        self.monitor.add(topic, now, publish_ns=sent, stamp_ns=stamp, nbytes=len(data))
+        if msgtype == DIAGNOSTIC_ARRAY:
             self.monitor.add_diagnostics(now, msg)
+        elif msgtype == CLOCK_TYPE:
+            self.monitor.add_clock(now, bm.stamp_to_ns(msg.clock))
 
     # -- output ----------------------------------------------------------------------------
 
     def snapshot(self) -> dict[str, Any]:
         """The current statistics as plain data (see :meth:`GraphMonitor.snapshot`), now on
-        the node clock; ``node`` names this node."""
+        the receive clock (the system clock); ``node`` names this node."""
         return {
             'node': self.get_fully_qualified_name(),
-            **self.monitor.snapshot(self.get_clock().now().nanoseconds),
+            **self.monitor.snapshot(time.time_ns()),
         }
 
     def refresh(self) -> None:
