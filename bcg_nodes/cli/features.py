@@ -1,5 +1,11 @@
 """``bcg features``: the per-beat waves of a bag and their summary, and the summary tables
-(also printed by ``bcg replay``)."""
+(also printed by ``bcg replay``).
+
+``--csv FILE|-`` writes the per-beat table (:mod:`bcg_nodes.core.beat_table`: one row per
+beat, fixed columns); the text summary gives per signal and wave mean ± SD, the SE apart,
+median [q1, q3] (the quartiles) and n over the valid beats, and tallies the invalid beats'
+reasons; the cohort table (``--all-namespaces``) gives mean ± SE over the subjects' means.
+Signals in :data:`~bcg_nodes.core.beat_table.SIGNAL_FIELDS` order in all of them."""
 
 from __future__ import annotations
 
@@ -8,14 +14,24 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import bcg_msgs_py as bm
-from bcg_nodes.cli.common import EXIT_OK, Subparsers, command, model_params, param_option
+from bcg_nodes.cli.common import (
+    EXIT_OK,
+    EXIT_USAGE,
+    Subparsers,
+    command,
+    model_params,
+    param_option,
+)
+from bcg_nodes.core.beat_table import DISPLAY_UNITS
 from bcg_nodes.runtime import to_json
 
 __all__ = ['print_summary', 'register']
 
-_TABLE_UNITS = {'m': (1e6, 'µm'), 'm/s^2': (1e3, 'mm/s²'), 'N': (1.0, 'N')}
-"""SI unit of a signal -> (factor, unit) of the tables."""
+_DIGITS = {'ms': 1, 'bpm': 1, 'µm': 3, 'mm/s²': 2, 'N': 3}
+"""Decimals shown in the text tables, per display unit."""
 
 
 def register(sub: Subparsers) -> None:
@@ -35,17 +51,46 @@ def register(sub: Subparsers) -> None:
         help='every subject in the bag, and mean ± SE over subjects',
     )
     p.add_argument('--json', action='store_true', help='one JSON line per beat, then a summary')
-    p.add_argument('--png', help='draw the first valid beat with its waves marked')
+    p.add_argument(
+        '--csv',
+        metavar='FILE',
+        help="the per-beat table as CSV ('-': stdout, instead of the summary): one row per "
+        'beat, columns in the order of bcg_nodes.core.beat_table',
+    )
+    p.add_argument(
+        '--overwrite', action='store_true', help='replace an existing --csv or figure FILE'
+    )
+    p.add_argument(
+        '--png',
+        metavar='FILE',
+        help='the representative beat: mean ± SD of the valid beats, waves marked (with '
+        "--all-namespaces one file per subject, FILE's stem + _SUBJECT)",
+    )
+    p.add_argument(
+        '--recording-png',
+        metavar='FILE',
+        help='the whole recording: pressure, BCG, onsets, J waves, flagged spans, heart rate '
+        '(per subject as --png)',
+    )
     param_option(p)
 
 
 def _features(args: argparse.Namespace) -> int:
     from bcg_nodes.bags import bag_features, namespaces
+    from bcg_nodes.core.beat_table import beat_rows, table_csv
     from bcg_nodes.core.stats import summarise_beats, summarise_subjects
-    from bcg_nodes.plots import plot_beat
 
-    if args.png:
-        bm.check_file_output(args.png, [args.bag])
+    if args.csv == '-' and args.json:
+        print(
+            'bcg features: --csv - and --json both want stdout; give --csv a FILE', file=sys.stderr
+        )
+        return EXIT_USAGE
+    if args.csv and args.csv != '-':
+        bm.check_file_output(args.csv, [args.bag], overwrite=args.overwrite)
+    figure_subjects = namespaces(args.bag) if args.all_namespaces else [args.namespace]
+    for ns in figure_subjects:
+        for path in _figure_paths(args, ns).values():
+            bm.check_file_output(path, [args.bag], overwrite=args.overwrite)
     incomplete = bm.incomplete_reason(args.bag)
     if incomplete:
         print(
@@ -54,20 +99,27 @@ def _features(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.all_namespaces:
-        subjects = {}
-        for ns in namespaces(args.bag):
-            subjects[ns or '/'] = summarise_beats(
-                bag_features(args.bag, ns, model_params(args.param)).records
-            )
+        subjects, rows = {}, []
+        for ns in figure_subjects:
+            feats = bag_features(args.bag, ns, model_params(args.param))
+            _write_figures(args, ns, feats)
+            records = feats.records
+            subjects[ns or '/'] = summarise_beats(records)
+            rows += beat_rows(records, ns or '/')
             print(f'{ns or "/"}: {subjects[ns or "/"]["valid_beats"]} valid beats', file=sys.stderr)
         cohort = summarise_subjects(subjects)
+        if args.csv:
+            _write_csv(args, table_csv(rows, subject=True), len(rows))
         if args.json:
             print(to_json({'subjects': subjects, 'cohort': cohort}))
-        else:
+        elif args.csv != '-':
             _print_cohort(args.bag, cohort)
         return EXIT_OK
     feats = bag_features(args.bag, args.namespace, model_params(args.param))
     summary = summarise_beats(feats.records)
+    if args.csv:
+        rows = beat_rows(feats.records, args.namespace or None)
+        _write_csv(args, table_csv(rows, subject=bool(args.namespace)), len(rows))
     if args.json:
         for r in feats.records:
             print(to_json({'beat': bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, r))}))
@@ -94,76 +146,156 @@ def _features(args: argparse.Namespace) -> int:
                 }
             )
         )
-    else:
+    elif args.csv != '-':
         print_summary(args.bag, feats, summary)
-    if args.png:
-        beat = next((r for r in feats.records if r.valid), None)
-        if beat is None or not feats.segments:
-            print('no valid simulated beat to draw', file=sys.stderr)
-        else:
-            sim = feats.segments[0]
-            first = feats.stream.segments[0].first_sample_index
-            onset = beat.onset_time * feats.sample_rate - first
-            png = plot_beat(
-                sim,
-                onset,
-                onset + beat.duration * feats.sample_rate,
-                args.png,
-                record=beat,
-                title=f'{args.bag}: beat {beat.beat_index}',
-            )
-            print(f'wrote {png}', file=sys.stderr if args.json else sys.stdout)
+    _write_figures(args, args.namespace, feats)
     return EXIT_OK
 
 
-def _print_cohort(bag: Path, cohort: dict) -> None:
-    print(
-        f"bag: {bag}, {cohort['subjects']} subjects: mean ± SE over subjects of each subject's mean"
-    )
-    for name, sig in cohort['signals'].items():
-        scale, unit = _TABLE_UNITS[sig['unit']]
-        present = ', '.join(
-            f'{k} {v["present_in"]}/{cohort["subjects"]}' for k, v in sig['waves'].items()
+def _figure_paths(args: argparse.Namespace, namespace: str) -> dict[str, Path]:
+    """The figures asked for one subject, by kind ('beat', 'recording'): the paths as given,
+    or with ``--all-namespaces`` one file per subject (``STEM_SUBJECT.png``, the root
+    namespace ``root``) - a file each rather than a grid, so every subject's figure is as
+    legible as a single subject's and is drawn by the same function."""
+    out = {}
+    for kind, given in (('beat', args.png), ('recording', args.recording_png)):
+        if given:
+            path = Path(given)
+            if args.all_namespaces:
+                path = path.with_name(f'{path.stem}_{namespace.strip("/") or "root"}{path.suffix}')
+            out[kind] = path
+    return out
+
+
+def _write_figures(args: argparse.Namespace, namespace: str, feats: Any) -> None:
+    """Draw the figures asked for (:func:`_figure_paths`) of one subject's features: a
+    'wrote FILE' line for each (stderr when stdout has JSON or CSV), or a line saying why
+    not (stderr)."""
+    from bcg_nodes.core.errors import InputError
+    from bcg_nodes.plots import plot_beat, plot_recording, segments_from_streams
+    from bcg_nodes.topics import FORCE, LIMB, namespaced
+
+    paths = _figure_paths(args, namespace)
+    if not paths:
+        return
+    say = sys.stderr if args.json or getattr(args, 'csv', None) == '-' else sys.stdout
+    if feats.simulated:  # the model's run per pressure segment, matched to its stream indices
+        segments = [
+            (seg.first_sample_index, sim)
+            for seg in feats.stream.segments
+            for sim in feats.segments
+            if sim.n_samples == seg.n_samples
+            and np.array_equal(sim.p0, seg.signals['p0_inlet'], equal_nan=True)
+        ]
+    else:
+        segments = segments_from_streams(
+            feats.stream,
+            bm.read_stream(args.bag, bm.FORCE_CHUNK, namespaced(namespace, FORCE)),
+            bm.read_stream(args.bag, bm.LIMB_BCG_CHUNK, namespaced(namespace, LIMB)),
         )
+    who = namespace.strip('/')
+    for kind, path in paths.items():
+        try:
+            if kind == 'beat':
+                png = plot_beat(segments, feats.records, path, subject=who, bag=args.bag)
+            else:
+                png = plot_recording(
+                    segments, feats.records, path, feats.spans, subject=who, bag=args.bag
+                )
+        except InputError as e:  # nothing to draw: the features still stand
+            print(f'bcg features: {who or args.bag}: no {kind} figure: {e}', file=sys.stderr)
+        else:
+            print(f'wrote {png}', file=say)
+
+
+def _write_csv(args: argparse.Namespace, text: str, rows: int) -> None:
+    """The per-beat table to ``--csv`` (stdout for '-'), by the output rule for files."""
+    if args.csv == '-':
+        sys.stdout.write(text)
+        return
+    path = bm.write_file_output(args.csv, text, overwrite=args.overwrite, inputs=[args.bag])
+    print(f'wrote {path} ({rows} beats)', file=sys.stderr if args.json else sys.stdout)
+
+
+def _num(value: float | None, digits: int) -> str:
+    return '-' if value is None else f'{value:.{digits}f}'
+
+
+def _stat_row(label: str, d: dict, factor: float, unit: str) -> str:
+    """One line of the subject table: ``label (unit)``, mean ± SD, SE, median [q1, q3], n of a
+    :class:`~bcg_nodes.core.stats.Description` dict in SI units, shown times ``factor``."""
+    k = _DIGITS[unit]
+
+    def v(key: str) -> float | None:
+        return None if d[key] is None else d[key] * factor
+
+    spread = f'{_num(v("mean"), k):>9} ± {_num(v("sd"), k):<8}'
+    quartiles = f'{_num(v("median"), k):>9} [{_num(v("q1"), k)}, {_num(v("q3"), k)}]'
+    name = f'{label} ({unit})'
+    return f'  {name:<22} {spread} {_num(v("se"), k):>8}  {quartiles:<27} {d["n"]:>4}'
+
+
+def _print_reasons(tally: dict[str, int]) -> None:
+    if tally:
+        print('invalid beats, by reason (a beat with several reasons counts under each):')
+        for reason, count in tally.items():
+            print(f'  {count:>5}  {reason}')
+
+
+def _print_cohort(bag: Path, cohort: dict) -> None:
+    n = cohort['subjects']
+    print(f'bag: {bag}, {n} subjects; each value: mean ± SE over subjects of the subject means')
+    hr = cohort['heart_rate_bpm']
+    hr_text = f'{_num(hr["mean"], 1)} ± {_num(hr["se"], 1)} bpm'
+    print(f'heart rate: {hr_text} (mean ± SE, {hr["n"]} subjects)')
+    _print_reasons(cohort['invalid_reasons'])
+    for name, sig in cohort['signals'].items():
+        shown = DISPLAY_UNITS[sig['unit']]
+        present = ', '.join(f'{k} {v["present_in"]}/{n}' for k, v in sig['waves'].items())
         print(f'\n{name} (waves present in: {present})')
-        print(f'  {"pair":<5} {"interval (ms)":>16} {"|amplitude| (" + unit + ")":>22}  subjects')
+        amp = f'|amplitude| ({shown.label})'
+        print(f'  {"pair":<5} {"interval (ms)":>16} {amp:>22}  subjects')
+        print(f'  {"":<5} {"mean ± SE":>16} {"mean ± SE":>22}')
         for key, pair in sig['pairs'].items():
             iv, am = pair['interval_s'], pair['amplitude']
             if not iv['n']:
                 continue
             print(
                 f'  {key:<5} {iv["mean"] * 1e3:>9.1f} ± {(iv["se"] or 0) * 1e3:<4.1f}'
-                f' {abs(am["mean"]) * scale:>14.3f} ± {(am["se"] or 0) * scale:<5.3f}  {iv["n"]}'
+                f' {abs(am["mean"]) * shown.factor:>14.3f} ± {(am["se"] or 0) * shown.factor:<5.3f}'
+                f'  {iv["n"]}'
             )
 
 
 def print_summary(bag: Path, feats: Any, summary: dict, source: str = '') -> None:
     """The table of one subject's beats: ``feats`` has ``simulated``, ``sample_rate`` (Hz)
-    and the flagged ``spans``; ``summary`` is :func:`~bcg_nodes.core.stats.summarise_beats`'s."""
+    and the flagged ``spans``; ``summary`` is :func:`~bcg_nodes.core.stats.summarise_beats`'s.
+
+    Per signal (in ``summary``'s order, :data:`~bcg_nodes.core.beat_table.SIGNAL_FIELDS`):
+    each wave's time after the onset and amplitude, then each pair's interval and
+    amplitude (signed: to-wave minus from-wave), as mean ± SD, SE, median [q1, q3] and n
+    over the valid beats that have them; then the invalid beats' reasons, counted."""
     source = source or ('limb BCG simulated from BP' if feats.simulated else 'recorded BCG')
     print(f'bag: {bag}  ({source}, {feats.sample_rate:g} Hz)')
-    print(
-        f'beats: {summary["beats"]} ({summary["valid_beats"]} valid), heart rate '
-        f'{summary["heart_rate_bpm"]["mean"] or float("nan"):.1f} bpm'
-    )
+    print(f'beats: {summary["beats"]} ({summary["valid_beats"]} valid)')
+    _print_reasons(summary.get('invalid_reasons', {}))
     for span in feats.spans:
         print(
             f'flagged: {span.start / feats.sample_rate:8.2f}-{span.stop / feats.sample_rate:8.2f}'
             f' s  {span.reason}'
         )
+    print(f'\n  {"over the valid beats":<22} {"mean ± SD":^20} {"SE":>8}  ', end='')
+    print(f'{"median [q1, q3]":<27} {"n":>4}')
+    print(_stat_row('heart rate', summary['heart_rate_bpm'], 1.0, 'bpm'))
     for name, sig in summary['signals'].items():
-        scale, unit = _TABLE_UNITS[sig['unit']]
+        shown = DISPLAY_UNITS[sig['unit']]
         presence = ', '.join(f'{k} {v["presence"]:.0%}' for k, v in sig['waves'].items())
         print(f'\n{name} (waves present: {presence})')
-        print(f'  {"pair":<5} {"interval (ms)":>16} {"|amplitude| (" + unit + ")":>22}  beats')
+        for label, wave in sig['waves'].items():
+            print(_stat_row(f'{label} time', wave['time_s'], 1e3, 'ms'))
+        for label, wave in sig['waves'].items():
+            print(_stat_row(f'{label} amplitude', wave['amplitude'], shown.factor, shown.label))
         for key, pair in sig['pairs'].items():
-            iv, am = pair['interval_s'], pair['amplitude']
-            if not iv['n']:
-                print(f'  {key:<5} {"-":>16} {"-":>22}  0')
-                continue
-            se_iv = (iv['se'] or 0) * 1e3
-            se_am = (am['se'] or 0) * scale
-            print(
-                f'  {key:<5} {iv["mean"] * 1e3:>9.1f} ± {se_iv:<4.1f}'
-                f' {abs(am["mean"]) * scale:>14.3f} ± {se_am:<5.3f}  {iv["n"]}'
-            )
+            print(_stat_row(f'{key} interval', pair['interval_s'], 1e3, 'ms'))
+        for key, pair in sig['pairs'].items():
+            print(_stat_row(f'{key} amplitude', pair['amplitude'], shown.factor, shown.label))
