@@ -312,6 +312,8 @@ def test_demo_runs_on_the_shipped_bag(tmp_path):
     assert done.returncode == 0, done.stderr
     assert 'scale_displacement' in done.stdout and 'interval (ms)' in done.stdout
     assert (tmp_path / 'demo' / 'beat.png').exists()
+    assert (tmp_path / 'demo' / 'recording.png').stat().st_size > 50_000  # the whole recording
+    assert f'wrote {tmp_path / "demo" / "recording.png"}' in done.stdout
     assert bm.bag_info(tmp_path / 'demo' / 'simulated').message_count > 1000
 
 
