@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from functools import cache
@@ -277,3 +279,37 @@ def test_every_json_flag_is_run_above():
     with_json = {n for n, flags in commands().items() if '--json' in flags}
     run = {n for n in commands() for k in JSON_CASES if k == n or k.startswith(f'{n} ')}
     assert with_json == run, (sorted(with_json - run), sorted(run - with_json))
+
+
+# --- record: --topic (--topics its alias) and --timeout --------------------------------------
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    'selection',
+    [('--topic', '/bp/aortic', '--topic', '/bcg/limb'), ('--topics', '/bp/aortic', '/bcg/limb')],
+    ids=['--topic', '--topics'],
+)
+def test_record_topic_selection_and_timeout(live_run, tmp_path, selection):
+    """``bcg record --topic A --topic B`` records as ``--topics A B``; ``--timeout 5`` stops
+    it as Ctrl-C does (a complete bag), exit 4, one line on stderr, what it recorded on
+    stdout."""
+    import bcg_msgs_py as bm
+
+    env = {**os.environ, 'ROS_DOMAIN_ID': live_run}
+    done = subprocess.run(
+        [sys.executable, '-m', 'bcg_nodes.cli', 'record', '--out', tmp_path / 'bag', *selection]
+        + ['--timeout', '5'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert done.returncode == 4, done.stderr[-2000:]
+    lines = [x for x in done.stderr.splitlines() if x.strip() and not x.startswith('[')]
+    assert len(lines) == 1 and 'stopped by --timeout 5 s after' in lines[0], lines
+    info = bm.bag_info(tmp_path / 'bag')
+    assert info.incomplete == '' and {t.topic for t in info.topics} == {'/bp/aortic', '/bcg/limb'}
+    assert all(t.count > 0 for t in info.topics), info.topics
+    assert f'{info.message_count} messages on 2 topics' in done.stdout
