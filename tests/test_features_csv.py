@@ -96,6 +96,7 @@ def test_csv_to_stdout_is_the_table_only():
     assert '--csv - and --json' in both.stderr
 
 
+@pytest.mark.slow  # four runs of the command; the rule itself: tests/test_file_output.py
 def test_the_csv_file_follows_the_output_rule(tmp_path):
     out = tmp_path / 'beats.csv'
     out.write_text('keep me\n', encoding='utf-8')
