@@ -113,18 +113,24 @@ def test_invalid_beats_are_tallied_by_the_kind_of_their_reason():
     beats += [invalid(1, 'gap in the limb stream at samples 6000-6500')]
     beats += [invalid(2, 'gap in the limb stream at samples 9000-9120; non-finite force samples')]
     beats += [invalid(3, 'beat duration 0.21 s outside 0.3-2 s')]
+    settling = (
+        'limb BCG settling after its restart at sample 500 (the body filter restarts at rest; 3 s)'
+    )
+    beats += [invalid(4, f'{settling}; non-finite force samples')]
     assert reason_kind('beat duration 2.45 s outside 0.3-2 s') == 'beat duration # s outside #-# s'
+    assert reason_kind(settling).endswith('(the body filter restarts at rest; # s)')
     s = summarise_beats(beats)
     assert s['invalid_reasons'] == {
         'gap in the limb stream at samples #-#': 2,
+        'non-finite force samples': 2,
         'beat duration # s outside #-# s': 1,
-        'non-finite force samples': 1,
+        reason_kind(settling): 1,
     }
     assert list(s['invalid_reasons'])[0] == 'gap in the limb stream at samples #-#'
     assert reason_tally(beats[:1]) == {}
     cohort = summarise_subjects({'a': s, 'b': summarise_beats(beats[2:])})
     assert cohort['invalid_reasons']['gap in the limb stream at samples #-#'] == 3
-    assert cohort['invalid_reasons']['non-finite force samples'] == 2
+    assert cohort['invalid_reasons']['non-finite force samples'] == 4
 
 
 def test_summaries_keep_one_signal_order_and_describe_each_wave():

@@ -39,6 +39,7 @@ __all__ = [
     'mean_se',
     'reason_kind',
     'reason_tally',
+    'split_reasons',
     'summarise_beats',
     'summarise_subjects',
 ]
@@ -115,14 +116,27 @@ def reason_kind(reason: str) -> str:
 
 def reason_tally(records: Iterable[Any]) -> dict[str, int]:
     """Invalid beats per reason kind (:func:`reason_kind`), most frequent first (ties by
-    name). A beat with several ``'; '``-joined reasons counts once under each, so the counts
-    may add up to more than the invalid beats."""
+    name). A beat with several ``'; '``-joined reasons (:func:`split_reasons`) counts once
+    under each, so the counts may add up to more than the invalid beats."""
     counts: Counter[str] = Counter()
     for r in records:
         if not r.valid:
-            kinds = {reason_kind(part) for part in str(r.invalid_reason).split('; ')} - {''}
+            kinds = {reason_kind(part) for part in split_reasons(str(r.invalid_reason))} - {''}
             counts.update(kinds or {'(no reason given)'})
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def split_reasons(text: str) -> list[str]:
+    """A beat's ``invalid_reason`` into its reasons: split at the ``'; '`` that join them,
+    not at one inside parentheses (``'limb BCG settling after ... (the body filter restarts
+    at rest; 3 s)'`` is one reason)."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += {'(': 1, ')': -1}.get(ch, 0)
+        if depth == 0 and text.startswith('; ', i):
+            parts.append(text[start:i])
+            start = i + 2
+    return [*parts, text[start:]]
 
 
 def summarise_beats(records: Sequence[BeatRecord]) -> dict[str, Any]:
