@@ -4,20 +4,33 @@ The ``monitor`` node (:mod:`bcg_nodes.nodes.monitor`) is a thin adapter: it deco
 message it receives and hands the fields to a :class:`GraphMonitor`, which keeps
 
 * per topic a :class:`TopicStats`: message and sample rate over a sliding window, latency
-  (header stamp to receive time) percentiles over the same window, and the continuity of the
+  percentiles over the same window -- *publication to receipt* (the middleware's source and
+  receive timestamps), and *header stamp to receipt* only while the stamps are live (within
+  :data:`LIVE_STAMPS_S` of the receive clock) -- its age and STALE (silent for longer than
+  :func:`stale_after_s` of its typical period), and the continuity of the
   ``first_sample_index`` of chunk streams (gaps, missing samples, duplicates, reordered
-  chunks, restarts, rate changes: :mod:`bcg_nodes.core.continuity`) since monitoring began;
-* the features of the last beat of each ``BeatFeatures`` topic (:func:`beat_summary`);
-* the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`), STALE once
-  its statuses stopped for :data:`STALE_PERIODS` periods (the node stopped).
+  chunks, rate changes: :mod:`bcg_nodes.core.continuity`). When a stream restarts (a
+  continuity RESTART, a publisher replaced, beat numbers going back) its statistics start
+  over and the restart is counted;
+* the last beats of each ``BeatFeatures`` topic (:func:`beat_summary`): the heart rate over
+  the last valid beats, the valid / invalid counts and the last invalid reason;
+* the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`), STALE by the
+  same rule once its statuses stopped (the node stopped);
+* the last ``/clock`` time, to tell a bag's time base when the stamps are not live
+  (:meth:`GraphMonitor.warnings`: one line per time base, e.g. ``stamps are on the bag's
+  time base, 1.8e9 s behind the clock (6 topics)``).
 
 :meth:`GraphMonitor.snapshot` returns all of it as plain data whose keys carry their units
-(``rate_hz``, ``latency_ms_p50`` ...); :func:`format_table` renders it for a terminal and
-:func:`to_json_line` as one line of valid JSON (NaN and inf become ``null``).
+(``rate_hz``, ``latency_ms_p50`` ...); :func:`format_table` renders it for a terminal in at
+most :data:`WIDTH` (80) columns, long topic names shortened by :func:`short_name`, and
+:func:`to_json_line` as one line of valid JSON (NaN and inf become ``null``) that
+:func:`format_table` renders the same.
 
-Times are integer nanoseconds of one clock (the node clock: ROS time, or simulated time under
-``use_sim_time``). Memory is bounded: at most ``max_messages`` entries per topic window,
-``max_holes`` remembered gaps per stream and ``max_statuses`` diagnostic names.
+Times are integer nanoseconds of one clock, the receive clock: the middleware's receive
+timestamps (the system clock), not the node clock, so that nothing depends on
+``use_sim_time`` or on the header stamps' time base. Memory is bounded: at most
+``max_messages`` entries per topic window, ``max_holes`` remembered gaps per stream,
+:data:`HEART_RATE_BEATS` beats per beat topic and ``max_statuses`` diagnostic names.
 """
 
 from __future__ import annotations
@@ -131,7 +144,8 @@ class TopicStats:
     messages over the same time. One message in the window gives no estimate (NaN), none 0.
 
     STALE: no message for more than :func:`stale_after_s` of the typical period (the median
-    of the last :data:`PERIODS_KEPT` inter-arrival times).
+    of the last :data:`PERIODS_KEPT` inter-arrival times); a topic with one message so far
+    (a latched one, such as ``/bp/flagged_spans``) has no period and is never STALE.
 
     Continuity (chunk streams): the rules of :mod:`bcg_nodes.core.continuity`, with the
     last ``max_holes`` gaps remembered. A chunk beyond the next expected index is a *gap*
@@ -351,7 +365,8 @@ class TopicStats:
         live = None if not offsets else abs(offset_ms) <= LIVE_STAMPS_S * 1e3
         age = None if self._last_ns is None else (now_ns - self._last_ns) / _NS
         period = self.period_s()
-        stale_after = stale_after_s(period if math.isfinite(period) else None)
+        periodic = math.isfinite(period)  # one message (a latched topic) is never STALE
+        stale_after = stale_after_s(period if periodic else None)
         chunk = self.chunks
         return {
             'type': self.msgtype,
@@ -371,7 +386,7 @@ class TopicStats:
             'age_s': age,
             'period_s': period,
             'stale_after_s': stale_after,
-            'stale': age is not None and age > stale_after,
+            'stale': periodic and age is not None and age > stale_after,
             'restarts': self.restarts,
             'restart_reason': self.restart_reason,
             'restarted_s_ago': (
@@ -721,7 +736,8 @@ def short_name(name: str, width: int) -> str:
 
     Kept whole if it fits; else its first and last components with ``…`` for the middle
     (``/subject_03/…/force/descending``: the namespace and what the topic is), as many
-    last components as fit; else ``…`` and the last components; else its tail.
+    last components as fit, or the end of the last one (``/subject_03/…/…ed_spans``, at
+    least 6 characters of it); else ``…`` and the last components; else its tail.
     """
     if len(name) <= width:
         return name
@@ -731,6 +747,9 @@ def short_name(name: str, width: int) -> str:
         cand = f'{lead}{parts[0]}/…/{"/".join(parts[-k:])}'
         if len(cand) <= width:
             return cand
+    head = f'{lead}{parts[0]}/…/…'
+    if len(parts) > 2 and width - len(head) >= 6:
+        return head + parts[-1][len(head) - width :]
     for k in range(len(parts) - 1, 0, -1):
         cand = f'…/{"/".join(parts[-k:])}'
         if len(cand) <= width:
@@ -840,7 +859,8 @@ def _topic_lines(topics: Mapping[str, Mapping[str, Any]]) -> list[str]:
         for name, s in topics.items()
     ]
     header = ['topic', *(c[0] for c in _TOPIC_COLUMNS), '']
-    lines = _table(header, rows, fit=[(0, _short_topic, 16)])
+    align = 'l' + 'r' * len(_TOPIC_COLUMNS) + 'l'
+    lines = _table(header, rows, align=align, fit=[(0, _short_topic, 16)])
     streams = [
         [_topic_cell(name, s), *(_num(s[k], f) for _, k, f in _STREAM_COLUMNS)]
         for name, s in topics.items()
@@ -924,6 +944,6 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
             ],
             left=3,
             indent='  ',
-            fit=[(2, _clip, 12), (1, _short_node, 16)],
+            fit=[(1, _short_node, 24), (2, _clip, 24), (1, _short_node, 12)],
         )
     return '\n'.join(_clip(line, WIDTH) for line in lines)
