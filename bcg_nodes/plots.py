@@ -393,10 +393,14 @@ def recording_figure(
         label=f'beat onsets ({onsets.size})',
     )
     ok = np.array([bool(r.valid) for r in records], bool)
-    hr = 60.0 / np.array([r.duration for r in records]) if records else np.empty(0)
+    durations = np.array([r.duration for r in records], float)
+    hr = 60.0 / durations if records else np.empty(0)
+    # the line breaks where valid beats do not follow each other (invalid beats, gaps)
+    x, y, d = onsets[ok], hr[ok], durations[ok]
+    breaks = np.flatnonzero(x[1:] - (x[:-1] + d[:-1]) > 0.5 * d[:-1]) + 1
     ax_hr.plot(
-        onsets[ok],
-        hr[ok],
+        np.insert(x, breaks, np.nan),
+        np.insert(y, breaks, np.nan),
         'o-',
         ms=3,
         lw=0.9,

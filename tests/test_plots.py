@@ -214,7 +214,12 @@ def test_recording_shades_each_flagged_span_and_draws_heart_rate(run):
     assert 'flagged: flat line' in legend and 'flagged: non-finite samples' in legend
     (hr,) = _gid(fig.axes[3], 'hr')
     valid = [r for r in records if r.valid]
-    np.testing.assert_allclose(hr.get_ydata(), [60.0 / r.duration for r in valid])
+    y = np.asarray(hr.get_ydata(), float)
+    np.testing.assert_allclose(y[np.isfinite(y)], [60.0 / r.duration for r in valid])
+    # one break in the line per run of invalid beats between valid ones
+    flags = [r.valid for r in records]
+    runs = sum(1 for a, b in zip(flags, flags[1:]) if a and not b) - (not flags[-1])
+    assert np.isnan(y).sum() == runs
     (onsets,) = _gid(fig.axes[0], 'onsets')
     assert len(onsets.get_segments()) == len(records)
     (j,) = _gid(fig.axes[1], 'J')
@@ -222,6 +227,20 @@ def test_recording_shades_each_flagged_span_and_draws_heart_rate(run):
     np.testing.assert_allclose(
         j.get_xdata(), [r.onset_time + r.scale.wave('J').time_after_onset for r in found]
     )
+
+
+@pytest.mark.unit
+def test_heart_rate_line_breaks_at_invalid_beats(run):
+    sim, records = run
+    k = len(records) // 2
+    marked = [
+        dataclasses.replace(r, valid=False) if i in (k, k + 1) else r for i, r in enumerate(records)
+    ]
+    (hr,) = _gid(recording_figure(sim, marked).axes[3], 'hr')
+    y = np.asarray(hr.get_ydata(), float)
+    assert np.isnan(y).sum() == 1 and np.isfinite(y).sum() == sum(r.valid for r in marked)
+    (bad,) = _gid(recording_figure(sim, marked).axes[3], 'hr-invalid')
+    np.testing.assert_allclose(bad.get_xdata(), [records[k].onset_time, records[k + 1].onset_time])
 
 
 @pytest.mark.unit
