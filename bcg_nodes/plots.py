@@ -214,9 +214,9 @@ def _mark_mean_waves(ax: plt.Axes, records: Sequence[Any], field: str, scale: fl
             fontsize=9,
         )
     if notes:
-        ax.text(
-            0.01,
-            0.03,
+        ax.text(  # beside the panel, under its legend: outside the data
+            1.02,
+            0.02,
             '\n'.join(notes),
             transform=ax.transAxes,
             fontsize=8,
