@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from bcg_nodes.nodes.common import Param
 
 __all__ = [
+    'PARENT_ENV',
     'declared_params',
     'node_help',
     'node_summary',
@@ -38,6 +39,11 @@ __all__ = [
     'run_node',
 ]
 
+
+PARENT_ENV = 'LIMB_BCG_PARENT_PID'
+"""Set by a process that starts nodes (``bcg up``, :mod:`bcg_nodes.launch`) to its pid: the
+node stops, as on SIGINT, once its parent is no longer that process (killed, even by
+SIGKILL), so that no node outlives the graph it was started for."""
 
 _PARAM = ('-p', '--param')
 _RULES = {
@@ -254,10 +260,11 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
         return 1
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    parent = os.environ.get(PARENT_ENV, '')
     try:
         while not stop['now'] and context.ok():
             executor.spin_once(timeout_sec=0.1)
-            if getattr(node, 'done', False):
+            if getattr(node, 'done', False) or (parent and str(os.getppid()) != parent):
                 break
     except ExternalShutdownException:
         pass
