@@ -1,8 +1,9 @@
 """``bcg import csv`` on the CSV files researchers export (issue 15, item 5).
 
 Each file is written here the way its tool writes it (Excel's semicolons and decimal
-commas, a BOM, tabs, MATLAB's blank-aligned columns, pandas' quoted header, numpy's
-``# `` header, PhysioNet's quoted names over a row of units, no header, one column), then
+commas, a BOM, tabs, LabChart's ``Key=`` lines, MATLAB's blank-aligned columns, pandas'
+quoted header, numpy's ``# `` header, PhysioNet's quoted names over a row of units, no
+header, one column), then
 imported into a real bag through the ``bcg`` command (in-process for most, a subprocess
 for a few) and read back: every sample and the sample rate must be the source's to the
 digits written. Then the errors: several pressure columns, a header unit against
@@ -105,7 +106,24 @@ def no_header_time_and_pressure(path, t, p):
     return lines(rows, path), ['--unit', 'mmHg'], 'mmHg', 3
 
 
+def labchart(path, t, p):
+    keys = [
+        'Interval=\t0.004 s',
+        'ExcelDateTime=\t4.6e4\t18/12/2026 10:00:00',
+        'TimeFormat=\tStartOfBlock',
+        'DateFormat=\t',
+        'ChannelTitle=\tECG\tBP',
+        'Range=\t2.000 mV\t200.000 mmHg',
+        'UnitName=\tmV\tmmHg',
+        'TopValue=\t1\t200',
+        'BottomValue=\t-1\t-200',
+    ]
+    rows = keys + [f'{a:.3f}\t0.01\t{b:.3f}' for a, b in zip(t, p)]
+    return lines(rows, path), [], 'mmHg', 3
+
+
 WRITERS: dict[str, Writer] = {
+    'LabChart text export: Key= lines, an ECG channel': labchart,
     'excel semicolon, decimal comma, CRLF, BOM': excel_semicolon,
     'tab, BOM, kPa in the header': tab_kpa_bom,
     'MATLAB blank-aligned, no header, comments and blank lines': matlab_blanks,

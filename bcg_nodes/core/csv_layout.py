@@ -9,6 +9,7 @@ takes in, so that `bcg_nodes.core.bp_import.stream_csv` reads any of them the sa
   (``1,5;80,2``); a UTF-8 BOM (the caller opens the file as ``utf-8-sig``);
 * blank lines and ``#`` comment lines anywhere; a header written as the comment right
   before the first row (``savetxt``'s ``# time,p0``);
+* LabChart's ``Key=`` lines (``ChannelTitle=``, ``UnitName=``) before the data;
 * a header or none (the columns are then named by number, ``1``, ``2``, ...); quoted
   fields (``"time [s]"``, PhysioNet's ``'ABP'``); units in the header as ``name [unit]``,
   ``name (unit)`` or ``name_unit`` (``t_ms``, ``p0_kPa``: a known unit only), or in a row
@@ -79,6 +80,7 @@ _HEADER_FIELD = re.compile(
 _SUFFIX_UNIT = re.compile(r'(?P<name>.+?)_(?P<unit>[A-Za-z]+)')
 _BLANK_FIELD = re.compile(r'"([^"]*)"|([^\s\[\(]+(?:\s*[\[\(][^\]\)]*[\]\)])?)')
 _DECIMAL_COMMA = re.compile(r'[+-]?\d*,\d+(?:[eE][+-]?\d+)?')
+_KEY = re.compile(r'\s*[A-Za-z]+=(?:\s|$)')  # LabChart's 'Interval=\t0.001 s' lines
 _CLOCK = re.compile(r'\d+:\d\d(?::\d\d)?(?:[.,]\d*)?')
 
 
@@ -193,7 +195,7 @@ class CsvText:
             if not line:
                 break
             head.append(line)
-            if line.strip() and not line.lstrip().startswith('#'):
+            if line.strip() and not line.lstrip().startswith('#') and not _KEY.match(line):
                 content.append(line)
         self.delimiter = _sniff(content) if delimiter is None else delimiter
         self.decimal = '.'
@@ -356,6 +358,39 @@ def _header(row: list[str], line: int) -> list[Column]:
     return columns
 
 
+def _labchart(
+    first: tuple[int, list[str]], rows: Iterator[tuple[int, list[str]]]
+) -> tuple[Layout, Iterator[tuple[int, list[str]]]]:
+    """The layout of a LabChart text export: ``Key=`` lines (``ChannelTitle=``,
+    ``UnitName=``, ``Interval=``), then rows of time (s) and the channels."""
+    keys: dict[str, list[str]] = {}
+    line, row = first
+    item: tuple[int, list[str]] | None = first
+    while item is not None and _KEY.match(item[1][0] + ' '):
+        keys[item[1][0].strip()[:-1].lower()] = [c.strip() for c in item[1][1:]]
+        item = next(rows, None)
+    titles = keys.get('channeltitle', [])
+    units = keys.get('unitname', [])
+    columns = [
+        Column(
+            t.lower() or f'channel {k}', t or f'channel {k}', (units[k - 1 : k] or [''])[0] or None
+        )
+        for k, t in enumerate(titles, 1)
+    ]
+    if item is not None and len(item[1]) == len(columns) + 1:  # the time column first
+        columns.insert(0, Column('time', 'time', 's'))
+    if not columns:
+        raise InputError(
+            f'line {line}: "{row[0]}" lines but no ChannelTitle= line naming the channels'
+        )
+    names = [c.name for c in columns]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(f'line {line}: duplicate channel title(s) {dup}')
+    rest = itertools.chain([item], rows) if item is not None else rows
+    return Layout(tuple(columns), line), rest
+
+
 def read_layout(text: CsvText) -> tuple[Layout, Iterator[tuple[int, list[str]]]]:
     """The layout of `text` and its data rows (line number, fields), from the first.
 
@@ -363,13 +398,16 @@ def read_layout(text: CsvText) -> tuple[Layout, Iterator[tuple[int, list[str]]]]
     comment line right before it is the header if it has as many fields and none is a
     number (numpy ``savetxt``), else there is none. A row right under the header whose
     fields are none of them numbers, one at least a unit (``'seconds','mmHg'``), gives the
-    units of the columns whose header field has none.
+    units of the columns whose header field has none. A LabChart text export's ``Key=``
+    lines name the channels (``ChannelTitle=``) and their units (``UnitName=``).
     """
     rows = text.rows()
     first = next(rows, None)
     if first is None:
         raise InputError(f'{text.name}: empty file (no header line)')
     line, row = first
+    if _KEY.match(row[0] + ' '):
+        return _labchart(first, rows)
     if _numeric(row, text.decimal):
         comment = text.comment
         if (
