@@ -191,8 +191,7 @@ class TopicStats:
         self._window: deque[_Entry] = deque(maxlen=max_messages)
         self._periods: deque[int] = deque(maxlen=PERIODS_KEPT)
         self._last_ns: int | None = None
-        self._publishers: frozenset[bytes] = frozenset()
-        self._gone: set[bytes] = set()
+        self._seen: set[bytes] = set()  # publisher GIDs seen since the last restart
 
     @property
     def gaps(self) -> int:
@@ -241,21 +240,21 @@ class TopicStats:
         self.stream = StreamTracker(max_holes=self._max_holes)
         self._window.clear()
         self._periods.clear()
-        self._gone.clear()
 
     def publishers(self, now_ns: int, gids: Iterable[bytes]) -> bool:
         """The topic's publishers now (their endpoint GIDs, as the graph lists them).
 
-        A publisher that appears after one went away (since the last restart) replaced it:
-        the stream restarts (:meth:`reset`). A publisher joining others, or the first ones,
-        change nothing. Returns whether it restarted.
+        A publisher not seen before that appears while one seen before is gone replaced it:
+        the stream restarts (:meth:`reset`). A publisher joining others, the first ones, or
+        one missing from a listing and back in the next, change nothing. Returns whether it
+        restarted.
         """
         now = frozenset(gids)
-        self._gone |= self._publishers - now
-        new = now - self._publishers
-        self._publishers = now
-        if new and self._gone:
+        new, gone = now - self._seen, self._seen - now
+        self._seen |= now
+        if new and gone:
             self.reset(now_ns, 'publisher replaced')
+            self._seen = set(now)
             return True
         return False
 

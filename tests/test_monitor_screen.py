@@ -336,10 +336,14 @@ def test_a_restarted_stream_starts_its_statistics_over():
     assert row.endswith('restarted 1×')
     # a second monitor-like subscriber or publisher joining changes nothing ...
     assert not stats.publishers(restart, [b'player-1', b'recorder'])
+    # ... nor one missing from a listing and back in the next ...
+    assert not stats.publishers(restart, [b'recorder'])
+    assert not stats.publishers(restart, [b'player-1', b'recorder'])
     # ... a publisher replaced (the player process restarted) does
     assert not stats.publishers(restart, [b'recorder'])
     assert stats.publishers(restart + S, [b'recorder', b'player-2'])
     assert (stats.restarts, stats.restart_reason, stats.messages) == (2, 'publisher replaced', 0)
+    assert not stats.publishers(restart + 2 * S, [b'recorder', b'player-2'])  # once
 
 
 @pytest.mark.unit
