@@ -8,6 +8,7 @@ back what it printed and recorded; the playback's ``duration_s`` also on a real 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -166,3 +167,36 @@ def test_namespace_plays_that_subject_as_topic_does():
     assert both.returncode == 2 and 'not allowed with' in both.stderr
     missing = bcg('replay', COHORT, '--namespace', 'nobody', '--duration', 1)
     assert missing.returncode == 1 and '/nobody/bp/aortic' in missing.stderr
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+def test_loop_until_ctrl_c_prints_a_partial_summary(tmp_path):
+    """--loop until Ctrl-C: exit 130 and one line on stderr, as any Ctrl-C, and the summary of
+    the beats so far on stdout first, marked partial."""
+    import signal
+    import time
+
+    from tests.helpers import start_bcg, stop_processes
+
+    log = tmp_path / 'stderr'
+    with open(log, 'w') as err:
+        proc = start_bcg(
+            'replay', SAMPLE, '--loop', '--duration', 3, stdout=subprocess.PIPE, stderr=err
+        )
+    try:
+        deadline = time.monotonic() + 60
+        while not [n for n in re.findall(r'(\d+) beats, ', log.read_text()) if int(n)]:
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        stop_processes([proc])
+    done = subprocess.CompletedProcess(proc.args, proc.returncode, out, log.read_text())
+    assert done.returncode == 130, done.stderr[-2000:]
+    lines = _stderr_lines(done)
+    assert len(lines) == 1 and 'interrupted (Ctrl-C)' in lines[0], lines
+    assert 'partial: the replay was interrupted (Ctrl-C) after' in out
+    assert 'passes)' in out and 'interval (ms)' in out
+    assert int(out.split('\nbeats: ')[1].split(' ')[0]) > 0

@@ -83,7 +83,10 @@ def register(sub: Subparsers) -> None:
     )
     subject = p.add_mutually_exclusive_group()
     subject.add_argument(
-        '--namespace', default='', help='subject namespace: plays NS/bp/aortic, e.g. subject_03'
+        '--namespace',
+        default='',
+        metavar='NS',
+        help='subject namespace: plays NS/bp/aortic, e.g. subject_03',
     )
     subject.add_argument(
         '--topic', help='pressure topic in the bag, in full (default: the only one)'
