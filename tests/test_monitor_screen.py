@@ -378,7 +378,7 @@ def test_monitor_on_a_playing_graph_measures_latency_warns_of_bag_stamps_and_see
             'bag': str(BAG),
             'rate': 4.0,
             'start_offset_s': 134.0,  # the last 16 s of the bag: 4 s here
-            'wait_for_subscribers': 4,  # collector, aorta, wave_analysis, the monitor
+            'wait_for_subscribers': 5,  # collector, aorta, wave_analysis, the 2 monitors
         }
     }
     with Graph(nodes, params) as g:
@@ -387,7 +387,15 @@ def test_monitor_on_a_playing_graph_measures_latency_warns_of_bag_stamps_and_see
             output=out,
             parameter_overrides=[Parameter('json', value=True), Parameter('refresh_s', value=0.5)],
         )
+        # one more on simulated time (the playback's /clock): the same latencies
+        sim = MonitorNode(
+            context=g.context,
+            namespace='/sim',
+            publish_status=False,
+            parameter_overrides=[Parameter('use_sim_time', value=True)],
+        )
         g.executor.add_node(monitor)
+        g.executor.add_node(sim)
         try:
             playing = None
 
@@ -395,7 +403,7 @@ def test_monitor_on_a_playing_graph_measures_latency_warns_of_bag_stamps_and_see
                 nonlocal playing
                 snap = monitor.snapshot()
                 if snap['topics'].get(BEATS, {}).get('messages', 0) >= 3:
-                    playing = snap
+                    playing = snap, sim.snapshot()
                 return playing is not None
 
             assert g.spin_until(beats_flow, timeout=60.0), monitor.snapshot()['topics'].keys()
@@ -413,16 +421,24 @@ def test_monitor_on_a_playing_graph_measures_latency_warns_of_bag_stamps_and_see
             waited = time.monotonic() - t_end
             g.spin_until(lambda: False, timeout=0.8)  # one more refresh (every 0.5 s)
         finally:
-            g.executor.remove_node(monitor)
-            monitor.destroy_node()
+            for node in (monitor, sim):
+                g.executor.remove_node(node)
+                node.destroy_node()
 
-    for topic in (PRESSURE, '/bcg/force', '/bcg/limb', BEATS):
-        s = playing['topics'][topic]
-        assert math.isfinite(s['latency_ms_p50']), (topic, s)
-        assert 0 <= s['latency_ms_p50'] <= s['latency_ms_p99'] < 1000, (topic, s)
-        assert s['stamps_live'] is False and math.isnan(s['stamp_latency_ms_p50'])
-    bag_time = [w for w in playing['warnings'] if "the bag's time base" in w]
-    assert len(bag_time) == 1 and 'behind the clock' in bag_time[0], playing['warnings']
+    playing, on_sim_time = playing
+    assert on_sim_time['topics'][PRESSURE]['messages'] > 0
+    for snap in (playing, on_sim_time):
+        for topic in (PRESSURE, '/bcg/force', '/bcg/limb', BEATS):
+            s = snap['topics'][topic]
+            assert math.isfinite(s['latency_ms_p50']), (topic, s)
+            assert 0 <= s['latency_ms_p50'] <= s['latency_ms_p99'] < 1000, (topic, s)
+            assert s['stamps_live'] is False and math.isnan(s['stamp_latency_ms_p50'])
+        bag_time = [w for w in snap['warnings'] if "the bag's time base" in w]
+        assert len(bag_time) == 1 and 'behind the clock' in bag_time[0], snap['warnings']
+    # the same messages' latency, not the stamps against a 10 Hz /clock (0 or 8 ms before)
+    for topic in (PRESSURE, '/bcg/limb'):
+        wall, simulated = (x['topics'][topic]['latency_ms_p50'] for x in (playing, on_sim_time))
+        assert abs(wall - simulated) < 5.0, (topic, wall, simulated)
     assert playing['topics'][PRESSURE]['rate_hz'] == pytest.approx(40.0, rel=0.35)
     assert 40 < playing['beats'][BEATS]['heart_rate_bpm'] < 120
     # the playback ended: its topics turn STALE, after the floor (they ran at 40 Hz)
