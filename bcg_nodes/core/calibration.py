@@ -134,7 +134,7 @@ TERMS: dict[str, tuple[str, str | None, str]] = {
     'wrist_k': ('wrist', None, 'K'),
     'wrist_l': ('wrist', None, 'L'),
 }
-_UNITS = {'scale': 'um', 'wrist': 'mm/s^2'}
+_UNITS = {'scale': 'µm', 'wrist': 'mm/s²'}  # display spelling, as every table and figure
 
 
 # ============================================================================================

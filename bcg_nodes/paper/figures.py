@@ -19,6 +19,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bcg_nodes.paper.reference import feature_label  # noqa: E402
+
 __all__ = [
     'feature_label',
     'plot_decomposition',
@@ -28,17 +30,6 @@ __all__ = [
 ]
 
 _DPI = 100
-
-_NAME_UNITS = {'ms': 'ms', 'um': 'µm', 'mm/s2': 'mm/s²', 'N': 'N'}
-"""The unit word a feature name ends with (``'scale I-J um'``) -> its display spelling."""
-
-
-def feature_label(name: str) -> str:
-    """A feature name as figures show it: ``'scale I-J um'`` -> ``'scale I-J (µm)'``,
-    ``'wrist K-L mm/s2'`` -> ``'wrist K-L (mm/s²)'``, ``'scale J-K ms'`` -> ``'scale J-K
-    (ms)'``; a name without a unit word unchanged."""
-    head, _, unit = name.rpartition(' ')
-    return f'{head} ({_NAME_UNITS[unit]})' if head and unit in _NAME_UNITS else name
 
 
 def _save(fig: Any, path: Path) -> None:

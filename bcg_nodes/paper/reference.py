@@ -14,7 +14,7 @@ import math
 
 from bcg_nodes.core.analysis import BeatRecord
 
-__all__ = ['FEATURES', 'PAPER', 'feature']
+__all__ = ['FEATURES', 'PAPER', 'feature', 'feature_label']
 
 
 PAPER = {
@@ -108,3 +108,15 @@ def feature(record: BeatRecord, name: str, baseline: dict[str, float] | None = N
     s = getattr(record, sig)
     wa, wb = s.wave(a), s.wave(b)
     return (wb.time_after_onset - wa.time_after_onset) * 1e3 if wa.found and wb.found else math.nan
+
+
+_NAME_UNITS = {'ms': 'ms', 'um': 'µm', 'mm/s2': 'mm/s²', 'N': 'N'}
+"""The unit word a feature name ends with (``'scale I-J um'``) -> its display spelling."""
+
+
+def feature_label(name: str) -> str:
+    """A feature name as figures show it: ``'scale I-J um'`` -> ``'scale I-J (µm)'``,
+    ``'wrist K-L mm/s2'`` -> ``'wrist K-L (mm/s²)'``, ``'scale J-K ms'`` -> ``'scale J-K
+    (ms)'``; a name without a unit word unchanged."""
+    head, _, unit = name.rpartition(' ')
+    return f'{head} ({_NAME_UNITS[unit]})' if head and unit in _NAME_UNITS else name

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from bcg_nodes.paper.reference import FEATURES
+from bcg_nodes.paper.reference import FEATURES, feature_label
 
 __all__ = ['report']
 
@@ -191,14 +191,16 @@ def report(r: dict[str, Any]) -> str:
         b, a = t2['before_calibration'][n], t2['after_calibration'][n]
         cell = lambda x: f'{x[0]} ± {x[1]}' if x else ''  # noqa: E731
         lines.append(
-            f'| {n} | {cell(e)} | {cell(m)} | {_f(b["mean"], 2)} ± {_f(b["se"], 2)} | '
+            f'| {feature_label(n)} | {cell(e)} | {cell(m)} | '
+            f'{_f(b["mean"], 2)} ± {_f(b["se"], 2)} | '
             f'{_f(a["mean"], 2)} ± {_f(a["se"], 2)} |'
         )
     lines += [
         '',
         "Differences from the paper's model row (ours calibrated − paper): "
         + ', '.join(
-            f'{n} {t2["after_calibration"][n]["mean"] - t2["paper_model"][n][0]:+.2f}'
+            f'{feature_label(n)} '
+            f'{t2["after_calibration"][n]["mean"] - t2["paper_model"][n][0]:+.2f}'
             for n in FEATURES
             if n in t2['paper_model'] and t2['after_calibration'][n]['mean'] is not None
         )
