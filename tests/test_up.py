@@ -4,14 +4,23 @@ its help, the node list, and ROS arguments refused in one line. Everything throu
 
 from __future__ import annotations
 
+import dataclasses
+import re
+import signal
 import subprocess
+import time
+from pathlib import Path
 
+import numpy as np
 import pytest
-from helpers import bcg
+from helpers import ROOT, bcg, start_bcg, wait_until
 
+import bcg_msgs_py as bm
 from bcg_nodes.harness import NODES
+from bcg_nodes.topics import BEATS, PRESSURE
 
 CLI = pytest.mark.cli
+BAG = ROOT / 'bags' / 'representative'
 
 
 def _one_error_line(res: subprocess.CompletedProcess, code: int, *says: str) -> str:
@@ -107,3 +116,146 @@ def test_ros_options_walks_only_the_ros_args_sections() -> None:
         ('--params-file', 'f.yaml'),
         ('-p', None),
     ]
+
+
+# --- bcg up -----------------------------------------------------------------------------------
+
+
+def _beats(bag: Path) -> list[dict[str, object]]:
+    """Every beat of a recording as flat name -> value (the header left out)."""
+
+    def flat(prefix: str, value: object, out: dict[str, object]) -> None:
+        if dataclasses.is_dataclass(value):
+            for f in dataclasses.fields(value):
+                if f.name != 'header':
+                    flat(f'{prefix}.{f.name}', getattr(value, f.name), out)
+        elif isinstance(value, (list, tuple)):
+            for i, item in enumerate(value):
+                flat(f'{prefix}[{i}]', item, out)
+        else:
+            out[prefix] = value
+
+    beats = []
+    for m in bm.read_messages(bag, topics=[BEATS]):
+        out: dict[str, object] = {}
+        flat('', m.msg, out)
+        beats.append(out)
+    return beats
+
+
+def _pids(stderr: str) -> dict[str, int]:
+    """node -> pid from bcg up's "up: pid N  NODE" lines."""
+    return {m[2]: int(m[1]) for m in re.finditer(r'^up: pid (\d+)\s+(\w+)$', stderr, re.M)}
+
+
+def _gone(pid: int) -> bool:
+    """The process has ended (gone, or a zombie nobody reaped yet)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except FileNotFoundError:
+        return True
+    return state in ('Z', 'X')
+
+
+@CLI
+@pytest.mark.slow  # two runs of the 150 s bag: ~35 s, more on a loaded machine
+def test_up_records_the_same_beats_as_replay(tmp_path: Path) -> None:
+    """The graph as five processes gives the beats of the graph in one process."""
+    up = bcg('up', BAG, '--record', tmp_path / 'up', timeout=300)
+    assert up.returncode == 0, up.stderr
+    pids = _pids(up.stderr)
+    assert set(pids) == {'recorder', 'aorta', 'body', 'wave_analysis', 'bp_playback'}, up.stderr
+    assert all(_gone(pid) for pid in pids.values())
+    assert 'bcg monitor --run ' in up.stderr and up.stdout == ''
+    replay = bcg('replay', BAG, '--record', tmp_path / 'replay', timeout=300)
+    assert replay.returncode == 0, replay.stderr
+    ours, theirs = _beats(tmp_path / 'up' / 'bag'), _beats(tmp_path / 'replay' / 'bag')
+    assert len(ours) == len(theirs) > 100
+    for a, b in zip(ours, theirs):
+        assert a.keys() == b.keys()
+        for key in a:
+            if isinstance(a[key], float):
+                assert np.isclose(a[key], b[key], rtol=1e-9, atol=0.0, equal_nan=True), key
+            else:
+                assert a[key] == b[key], key
+    info = bm.bag_info(tmp_path / 'up' / 'bag')
+    assert not info.incomplete
+    played = {t.topic: t.count for t in bm.bag_info(BAG).topics}
+    assert {t.topic: t.count for t in info.topics}[PRESSURE] == played[PRESSURE] + 1  # + end
+
+
+@CLI
+@pytest.mark.slow  # the graph started, played a few s in real time, stopped: ~20 s
+def test_sigint_stops_every_node_and_leaves_a_readable_bag(tmp_path: Path) -> None:
+    log = tmp_path / 'up.log'
+    up = start_bcg('up', BAG, '--record', tmp_path / 'out', '--rate', '1.0', stderr=log.open('w'))
+    try:
+        wait_until(lambda: f'{PRESSURE}: starting' in log.read_text(), 120, log.read_text())
+        time.sleep(3.0)  # 3 s of the bag played in real time
+        up.send_signal(signal.SIGINT)
+        code = up.wait(timeout=120)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    text = log.read_text()
+    assert code == 130, text
+    assert 'before the end of' in text.splitlines()[-1], text
+    pids = _pids(text)
+    assert len(pids) == 5 and all(_gone(pid) for pid in pids.values()), pids
+    info = bm.bag_info(tmp_path / 'out' / 'bag')
+    counts = {t.topic: t.count for t in info.topics}
+    assert 0 < counts[PRESSURE] < {t.topic: t.count for t in bm.bag_info(BAG).topics}[PRESSURE]
+    ends = [m for m in bm.read_messages(tmp_path / 'out' / 'bag', topics=['/bcg/limb'])]
+    assert len(ends[-1].msg.scale_displacement) == 0  # the stream's end reached the recorder
+
+
+@CLI
+@pytest.mark.slow  # three nodes started, one refuses its parameter: ~11 s
+def test_a_node_that_dies_is_named_and_the_others_stopped(tmp_path: Path) -> None:
+    res = bcg('up', BAG, '--param', 'body.m1=-3', timeout=180)
+    assert res.returncode == 1, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert re.fullmatch(
+        r'bcg up: node body \(pid \d+\) exited with code 1; stopped the others', last
+    ), res.stderr
+    assert 'm1' in res.stderr  # the node's own line says why
+    assert all(_gone(pid) for pid in _pids(res.stderr).values())
+
+
+@CLI
+@pytest.mark.parametrize(
+    ('param', 'says'),
+    [
+        ('bdy.m1=3', 'no node bdy in this graph (did you mean body?)'),
+        ('m1=3', 'NODE.NAME=VALUE'),
+    ],
+)
+def test_up_refuses_a_param_for_no_node_in_one_line(param: str, says: str) -> None:
+    res = bcg('up', BAG, '--param', param, timeout=60)
+    _one_error_line(res, 1, says)
+
+
+@CLI
+@pytest.mark.slow  # three nodes started and stopped: ~12 s
+def test_up_timeout_is_exit_4_and_one_line(tmp_path: Path) -> None:
+    res = bcg('up', '--timeout', '3', timeout=180)
+    assert res.returncode == 4, res.stderr
+    assert res.stderr.strip().splitlines()[-1] == 'bcg up: stopped by --timeout 3 s'
+    pids = _pids(res.stderr)
+    assert set(pids) == {'aorta', 'body', 'wave_analysis'}
+    assert all(_gone(pid) for pid in pids.values())
+
+
+@CLI
+def test_the_nodes_stop_when_bcg_up_is_killed(tmp_path: Path) -> None:
+    """SIGKILL leaves no time to stop the children: each sees its parent gone and stops."""
+    log = tmp_path / 'up.log'
+    up = start_bcg('up', stderr=log.open('w'))
+    try:
+        wait_until(lambda: len(_pids(log.read_text())) == 3, 120, log.read_text())
+    finally:
+        up.kill()
+        up.wait(timeout=30)
+    pids = _pids(log.read_text())
+    assert len(pids) == 3
+    wait_until(lambda: all(_gone(pid) for pid in pids.values()), 30, f'left running: {pids}')
