@@ -68,7 +68,19 @@ import argparse
 import traceback
 from collections.abc import Callable, Sequence
 
-from bcg_nodes.cli import bags, bench, demo, features, graph, model, paper, records, simulate
+from bcg_nodes.cli import (
+    bags,
+    bench,
+    demo,
+    features,
+    graph,
+    model,
+    paper,
+    param,
+    records,
+    simulate,
+    up,
+)
 from bcg_nodes.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
 from bcg_nodes.core.errors import LimbBcgError
 from bcg_nodes.runtime import ensure_local_discovery
@@ -93,7 +105,7 @@ def parser() -> argparse.ArgumentParser:
         '(ROS 2 Jazzy). Units are SI throughout (Pa, N, m, m/s^2, s).',
     )
     sub = p.add_subparsers(dest='command', required=True, metavar='COMMAND')
-    for module in (demo, graph, paper, bags, bench, model, simulate, features, records):
+    for module in (demo, graph, paper, bags, bench, model, simulate, features, records, param, up):
         module.register(sub)
     return p
 
