@@ -79,6 +79,7 @@ from bcg_nodes.cli import (
     param,
     records,
     simulate,
+    topic,
     up,
 )
 from bcg_nodes.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK
@@ -105,7 +106,20 @@ def parser() -> argparse.ArgumentParser:
         '(ROS 2 Jazzy). Units are SI throughout (Pa, N, m, m/s^2, s).',
     )
     sub = p.add_subparsers(dest='command', required=True, metavar='COMMAND')
-    for module in (demo, graph, paper, bags, bench, model, simulate, features, records, param, up):
+    for module in (
+        demo,
+        graph,
+        paper,
+        bags,
+        bench,
+        model,
+        simulate,
+        features,
+        records,
+        topic,
+        param,
+        up,
+    ):
         module.register(sub)
     return p
 
