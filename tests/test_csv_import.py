@@ -386,3 +386,53 @@ def test_errors_name_flags_not_python_arguments(tmp_path: Path, capsys) -> None:
         err = capsys.readouterr().err
         assert err.count('\n') == 1 and flag in err and said in err, err
         assert not any(f'{name}=' in err for name in ('unit', 'fs', 'columns', 'time_column'))
+
+
+# --- --resample, streamed ----------------------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_resample_streams_the_same_grid_at_any_chunk_size(tmp_path: Path) -> None:
+    """An irregular file (jitter up to 40 % of the interval, holes of 3 and 40 intervals)
+    resampled at 7, 1000 and 65536 rows a time: the median interval is numpy's exactly, the
+    samples are linear interpolation (np.interp) with the holes missing, and equal bit for bit
+    whatever the chunking (the time column is not loaded whole)."""
+    rng = np.random.default_rng(11)
+    n, dt = 70_000, 1 / FS
+    t = 1.0 + np.arange(n) * dt + rng.uniform(-0.2, 0.2, n) * dt
+    keep = np.ones(n, bool)
+    keep[5000:5002] = keep[40000:40039] = False
+    t = t[keep]
+    p = 100.0 + 20.0 * np.sin(2 * np.pi * 1.1 * t)
+    path = lines(
+        ['t,p0 [mmHg]'] + [f'{a!r},{b!r}' for a, b in zip(t.tolist(), p.tolist())],
+        tmp_path / 'irregular.csv',
+    )
+    med = float(np.median(np.diff(t)))
+    records = []
+    for rows in (7, 1000, 1 << 16):
+        with pytest.warns(csv_layout_warning(), match='resampled linearly'):
+            records.append(read_csv(path, resample=True, chunk_rows=rows))
+    first = records[0]
+    assert first.fs == 1.0 / med and first.start_time == t[0]
+    grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) / med + 1e-9)) + 1) * med
+    assert first.n_samples == grid.size
+    expected = mmhg_to_pa(np.interp(grid, t, p))
+    j = np.searchsorted(t, grid, side='right') - 1
+    gap = np.zeros(grid.size, bool)  # inside the holes: missing samples, filled
+    inside = j < t.size - 1
+    gap[inside] = (t[j[inside] + 1] - t[j[inside]] > 1.5 * med) & (grid[inside] > t[j[inside]])
+    assert 39 <= gap.sum() <= 43  # 3 and 40 jittered intervals long: about 2 + 39 points
+    np.testing.assert_allclose(first.p0[~gap], expected[~gap], rtol=0, atol=1e-9)
+    missing = [f for f in first.flags if f.reason in ('nan_interpolated', 'nan_gap')]
+    assert len(missing) == 2
+    for rec in records[1:]:
+        np.testing.assert_array_equal(rec.p0, first.p0)
+        np.testing.assert_array_equal(rec.p2, first.p2)
+        assert rec.flags == first.flags and rec.fs == first.fs
+
+
+def csv_layout_warning() -> type[Warning]:
+    from bcg_nodes.core.bp_import import IrregularSamplingWarning
+
+    return IrregularSamplingWarning

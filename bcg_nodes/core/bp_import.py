@@ -822,25 +822,11 @@ def _check_times(t: np.ndarray, lines: np.ndarray) -> None:
         )
 
 
-def _regular_grid(t: np.ndarray) -> tuple[float, float, int | None]:
-    """(start, interval, index of the first irregular sample or None)."""
-    dt = np.diff(t)
-    med = float(np.median(dt))
-    off = np.flatnonzero(np.abs(dt - med) > 0.5 * med)
-    if off.size:
-        return float(t[0]), med, int(off[0]) + 1
-    i = np.arange(t.size)
-    slope, icpt = np.polyfit(i, t, 1)
-    resid = np.abs(t - (icpt + slope * i))
-    far = np.flatnonzero(resid > 0.25 * slope)
-    return float(icpt), float(slope), (int(far[0]) if far.size else None)
-
-
-def _resample(
-    t: np.ndarray, values: list[np.ndarray], dt: float
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Linear interpolation onto ``t[0] + k dt``; points inside holes > 1.5 dt -> NaN."""
-    grid = t[0] + np.arange(int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1) * dt
+def _interpolate(
+    t: np.ndarray, values: list[np.ndarray], grid: np.ndarray, dt: float
+) -> list[np.ndarray]:
+    """`values` (each shape (n,), at times `t`) linearly interpolated at `grid` (inside or at
+    the end of ``t[0]..t[-1]``); grid points inside holes longer than 1.5 `dt` -> NaN."""
     j = np.clip(np.searchsorted(t, grid, side='right') - 1, 0, t.size - 2)
     hole = (t[j + 1] - t[j] > 1.5 * dt) & (grid > t[j] + 1e-9 * dt)
     out = []
@@ -849,7 +835,7 @@ def _resample(
         r = v[j] + w * (v[j + 1] - v[j])  # NaN neighbours give NaN
         r[hole] = np.nan
         out.append(r)
-    return grid, out
+    return out
 
 
 def stream_csv(
@@ -940,7 +926,7 @@ def stream_csv(
             blocks = _unit_checked(blocks, cols, units, path)
         start_time = 0.0
         if t_idx is not None:
-            timing = _Timing(path, fs, resample, blocks)  # reads the file once, spooled
+            timing = _Timing(path, fs, resample, blocks, chunk_rows)  # the file once, spooled
             fs, start_time, blocks = timing.fs, timing.start_time, timing.blocks()
         elif fs is None:
             raise BPImportError(f'{path}: too few rows (0) to read a sample rate')
@@ -1090,17 +1076,25 @@ class _RowParser:
 class _Timing:
     """A CSV's sample rate and start from its time column, in bounded memory.
 
-    Reads the parsed blocks once into a temporary file (8 bytes a value); the checks and
-    the least-squares grid are then made on it block by block, as `_check_times` and
-    `_regular_grid` make them on the whole column (a fit to rounding of ``np.polyfit``).
-    Only an irregular file (``resample=True``, or sampling jittered by more than 45 % of
-    its interval, which needs the exact median) loads the time column whole.
+    Reads the parsed blocks once into a temporary file (8 bytes a value); the checks, the
+    grid and any resampling are then made on it block by block. The grid is a least-squares
+    line through the times (to rounding of ``np.polyfit``; the sums over fixed blocks of the
+    spool, so it does not depend on how the rows were parsed). When some interval is more
+    than 45 % off the shortest, the median interval is found exactly (``np.median``'s, by
+    narrowing bins in passes over the spool) and an interval more than 50 % off it makes the
+    file irregular: an error, or with ``resample=True`` a linear resampling at that interval,
+    made `rows` at a time (equal, bit for bit, for any `rows`).
     """
 
     def __init__(
-        self, path: Path, fs: float | None, resample: bool, blocks: Iterator[np.ndarray]
+        self,
+        path: Path,
+        fs: float | None,
+        resample: bool,
+        blocks: Iterator[np.ndarray],
+        rows: int = 1 << 16,
     ) -> None:
-        self.path, self._spool = path, tempfile.TemporaryFile()
+        self.path, self._spool, self.rows = path, tempfile.TemporaryFile(), max(1, int(rows))
         self.n, prev, dt_lo, dt_hi, width = 0, None, math.inf, 0.0, 0
         for b in blocks:
             t, width = b[:, 1], b.shape[1]
@@ -1114,16 +1108,18 @@ class _Timing:
             self.n += b.shape[0]
             self._spool.write(np.ascontiguousarray(b).tobytes())
         self.width = width
+        self._resample_dt: float | None = None
         if self.n < 2:
             if fs is None:
                 raise BPImportError(f'{path}: too few rows ({self.n}) to read a sample rate')
-            self.fs, self.start_time, self._resampled = float(fs), 0.0, None
+            self.fs, self.start_time = float(fs), 0.0
             return
-        if dt_hi - dt_lo <= 0.45 * dt_lo:  # every interval within 50 % of the median
+        irregular = None
+        if dt_hi - dt_lo > 0.45 * dt_lo:  # some interval may be 50 % off the median
+            med = self._median_interval(dt_lo, dt_hi)
+            start, dt, irregular = self._row(0)[0], med, self._first_off(med)
+        if irregular is None:
             start, dt, irregular = self._fit()
-        else:
-            start, dt, irregular = _regular_grid(self._column(1))
-        self._resampled = None
         if irregular is not None:
             t, line = self._row(irregular)
             where = f'line {line}: time {t:g} s breaks the {dt:g} s sampling interval (median)'
@@ -1138,10 +1134,7 @@ class _Timing:
                 IrregularSamplingWarning,
                 stacklevel=4,
             )
-            values = [self._column(c) for c in range(2, self.width)]
-            grid, values = _resample(self._column(1), values, dt)
-            start = float(grid[0])
-            self._resampled = np.column_stack([np.zeros(grid.size), grid, *values])
+            start, self._resample_dt = self._row(0)[0], dt
         if fs is not None and abs(fs * dt - 1.0) > 1e-3:
             raise BPImportError(f'--fs {fs:g} Hz contradicts the time column ({1 / dt:g} Hz)')
         self.fs, self.start_time = 1.0 / dt, start
@@ -1151,13 +1144,65 @@ class _Timing:
         while data := self._spool.read(rows * self.width * 8):
             yield np.frombuffer(data).reshape(-1, self.width)
 
-    def _column(self, c: int) -> np.ndarray:
-        return np.concatenate([b[:, c] for b in self._read()])
-
     def _row(self, i: int) -> tuple[float, int]:
         self._spool.seek(i * self.width * 8)
         row = np.frombuffer(self._spool.read(self.width * 8))
         return float(row[1]), int(row[0])
+
+    def _intervals(self) -> Iterator[np.ndarray]:
+        """The time column's intervals (s), block by block."""
+        prev = None
+        for b in self._read():
+            t = b[:, 1] if prev is None else np.concatenate([[prev], b[:, 1]])
+            prev = b[-1, 1]
+            yield np.diff(t)
+
+    def _median_interval(self, lo: float, hi: float) -> float:
+        """``np.median`` of the intervals (all within ``[lo, hi]``), exactly."""
+        m = self.n - 1
+        middle = [self._order_statistic(r, lo, hi) for r in sorted({(m - 1) // 2, m // 2})]
+        return float(np.mean(np.array(middle)))  # np.median's mean of the middle two
+
+    def _order_statistic(self, rank: int, lo: float, hi: float, bins: int = 1024) -> float:
+        """The `rank`-th smallest interval (0-based), by narrowing ``[lo, hi]`` to the bin
+        that holds it, a pass over the spool each, until at most 65536 are left (sorted) or
+        they are all one value."""
+        below, closed = 0, True
+        while True:
+            edges = np.linspace(lo, hi, bins + 1)
+            counts = np.zeros(bins, dtype=np.int64)
+            n_below, held, n_in, v_lo, v_hi = 0, [], 0, math.inf, -math.inf
+            for d in self._intervals():
+                n_below += int(np.count_nonzero(d < lo))
+                x = d[(d >= lo) & ((d <= hi) if closed else (d < hi))]
+                if not x.size:
+                    continue
+                n_in += x.size
+                v_lo, v_hi = min(v_lo, float(x.min())), max(v_hi, float(x.max()))
+                idx = np.clip(np.searchsorted(edges, x, side='right') - 1, 0, bins - 1)
+                counts += np.bincount(idx, minlength=bins)
+                if n_in <= 1 << 16:
+                    held.append(x)
+            below = n_below
+            k = rank - below
+            if v_lo == v_hi:
+                return v_lo
+            if n_in <= 1 << 16:
+                return float(np.sort(np.concatenate(held))[k])
+            b = int(np.searchsorted(np.cumsum(counts), k, side='right'))
+            lo, hi, closed = float(edges[b]), float(edges[b + 1]), closed and b == bins - 1
+            if hi <= lo:
+                hi, closed = lo, True
+
+    def _first_off(self, med: float) -> int | None:
+        """Index of the first sample whose interval is more than 50 % off `med`, or None."""
+        i0 = 1
+        for d in self._intervals():
+            off = np.flatnonzero(np.abs(d - med) > 0.5 * med)
+            if off.size:
+                return i0 + int(off[0])
+            i0 += d.size
+        return None
 
     def _fit(self) -> tuple[float, float, int | None]:
         """(intercept, slope, first sample off the line by > 0.25 slope or None); the sums
@@ -1180,14 +1225,49 @@ class _Timing:
             i0 += b.shape[0]
         return icpt, slope, None
 
+    def _resampled(self, dt: float) -> Iterator[np.ndarray]:
+        """The rows linearly interpolated onto ``t[0] + k dt``, `rows` rows of the spool at a
+        time (with the row before each block)."""
+        t0, t_end = self._row(0)[0], self._row(self.n - 1)[0]
+        total = int(math.floor((t_end - t0) / dt + 1e-9)) + 1
+        k, carry, seen = 0, np.empty((0, self.width)), 0
+        for b in self._read(self.rows):
+            block = np.concatenate([carry, b])
+            seen += b.shape[0]
+            if block.shape[0] < 2:
+                carry = block
+                continue
+            t = block[:, 1]
+            stop = total if seen == self.n else min(total, int((t[-1] - t0) / dt) + 2)
+            grid = t0 + np.arange(k, stop) * dt
+            if seen < self.n:  # the points from the block's last time on: the next block's
+                grid = grid[: int(np.searchsorted(grid, t[-1], side='left'))]
+            values = _interpolate(t, [block[:, c] for c in range(2, self.width)], grid, dt)
+            yield np.column_stack([np.zeros(grid.size), grid, *values])
+            k, carry = k + grid.size, block[-1:]
+
     def blocks(self) -> Iterator[np.ndarray]:
         """The parsed (or resampled) rows again, block by block; the spool closed after."""
         with self._spool:
-            if self._resampled is not None:
-                for i in range(0, self._resampled.shape[0], 1 << 16):
-                    yield self._resampled[i : i + (1 << 16)]
+            if self._resample_dt is not None:  # handed on as the rows: 65536 at a time
+                yield from _reblocked(self._resampled(self._resample_dt), 1 << 16)
             else:
                 yield from self._read()
+
+
+def _reblocked(blocks: Iterator[np.ndarray], rows: int) -> Iterator[np.ndarray]:
+    """2-D `blocks` re-cut into blocks of `rows` rows (the last one shorter)."""
+    held: list[np.ndarray] = []
+    have = 0
+    for b in blocks:
+        held.append(b)
+        have += b.shape[0]
+        while have >= rows:
+            joined = np.concatenate(held)
+            yield joined[:rows]
+            held, have = [joined[rows:]], have - rows
+    if have:
+        yield np.concatenate(held)
 
 
 # --- WFDB -------------------------------------------------------------------------------------
