@@ -259,3 +259,15 @@ def test_info_of_an_incomplete_and_a_foreign_bag(tmp_path):
     d = _info(foreign)
     assert {t['topic']: t['count'] for t in d['topics']} == {'/chatter': 1, '/image': 1, '/blob': 1}
     assert d['flagged_spans']['count'] == 0
+
+
+@pytest.mark.cli
+def test_echo_namespace_selects_a_subject():
+    cohort = ROOT / 'bags' / 'cohort'
+    held = {t.topic: t.count for t in bm.bag_info(cohort).topics}
+    lines = _json_lines(bcg('echo', cohort, '--namespace', 'subject_03', '--json'))
+    assert {r['topic'] for r in lines} == {'/subject_03/bp/aortic'}
+    assert len(lines) == held['/subject_03/bp/aortic']
+    done = bcg('echo', cohort, '--namespace', 'nobody')
+    assert done.returncode == 1 and len(done.stderr.strip().splitlines()) == 1
+    assert 'no topic under /nobody/' in done.stderr

@@ -8,9 +8,11 @@ from pathlib import Path
 import bcg_msgs_py as bm
 from bcg_msgs_py.bag_report import BagReport, bag_report
 from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
+from bcg_nodes.core.errors import InputError
 from bcg_nodes.echo import echo_record, echo_text
 from bcg_nodes.monitoring import _table as table
 from bcg_nodes.runtime import to_json
+from bcg_nodes.topics import namespaced
 
 __all__ = ['register', 'repair']
 
@@ -29,7 +31,12 @@ def register(sub: Subparsers) -> None:
 
     p = command(sub, 'echo', _echo, 'print the messages of a bag, in log-time order')
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
-    p.add_argument('--topic', action='append', help='only this topic (repeatable)')
+    p.add_argument('--topic', action='append', help='only this topic, in full (repeatable)')
+    p.add_argument(
+        '--namespace',
+        metavar='NS',
+        help="only the topics of subject NS (e.g. subject_03: '/NS/...')",
+    )
     p.add_argument('--json', action='store_true', help='one JSON line per message')
     p.add_argument('--full', action='store_true', help='print whole arrays, not summaries')
 
@@ -119,7 +126,18 @@ def _seconds(ns: int) -> str:
 
 
 def _echo(args: argparse.Namespace) -> int:
-    for item in bm.read_messages(args.bag, topics=args.topic or None):
+    topics = args.topic or None
+    if args.namespace:
+        prefix = namespaced(args.namespace, '/')
+        held = [t.topic for t in bm.bag_info(args.bag).topics]
+        topics = [t for t in topics or held if t.startswith(prefix)]
+        if not topics:
+            raise InputError(
+                f'{args.bag} has no topic under {prefix}'
+                + (f' among {", ".join(args.topic)}' if args.topic else '')
+                + f'; it holds: {", ".join(held) or "no topics"}'
+            )
+    for item in bm.read_messages(args.bag, topics=topics):
         record = echo_record(item.topic, item.msgtype, item.log_time_ns, item.msg, full=args.full)
         print(echo_text(record, as_json=args.json))
     return EXIT_OK

@@ -205,7 +205,7 @@ def _ending(what: str, args: argparse.Namespace, end: str, received: int, unit: 
     if end == 'timeout':
         got = f'no message on {args.topic}' if not received else f'{received} {unit}'
         print(
-            f'bcg topic {what}: stopped by --timeout after {args.timeout:g} s: {got}',
+            f'bcg topic {what}: stopped by --timeout {args.timeout:g} s after {got}',
             file=sys.stderr,
         )
         return EXIT_INCOMPLETE
