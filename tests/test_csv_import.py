@@ -282,7 +282,7 @@ def test_values_in_another_unit_are_refused_naming_it(
     with pytest.raises(BPImportError) as e:
         read_csv(path, unit=unit)
     msg = str(e.value)
-    assert f"column 'p0' is in {declared} by its {where}" in msg
+    assert f"column 'p0' is in {declared} by {'its header' if unit is None else '--unit'}" in msg
     assert f'they look like {true} (' in msg and fix in msg and '--no-unit-check' in msg
     assert '\n' not in msg
     # the escape hatch imports them as declared: possible pressures, or none at all
@@ -372,6 +372,7 @@ def test_errors_name_flags_not_python_arguments(tmp_path: Path, capsys) -> None:
     clock = lines(
         ['time,p0 [mmHg]'] + [f'0:{a:06.3f},{b:.3f}' for a, b in zip(t, p)], tmp_path / 'c.csv'
     )
+    in_ms = lines([f'{a * 1e3:.0f} {b:.3f}' for a, b in zip(t, p)], tmp_path / 'd.csv')
     cases = [
         ([plain], '--unit', "column 'p0' has no unit: pass --unit"),
         ([untimed], '--fs', 'no time column (named time or t, or in s or ms) and no sample rate'),
@@ -379,6 +380,7 @@ def test_errors_name_flags_not_python_arguments(tmp_path: Path, capsys) -> None:
         ([plain, '--unit', 'mmHg', '--fs', '100', '--time-column', 't'], '--fs 100', 'contradicts'),
         ([plain, '--unit', 'mmHg', '--time-column', 'x'], '--time-column', "no column 'x'"),
         ([clock], '--fs', "'0:02.000' is not a number but a clock time"),
+        ([in_ms, '--unit', 'mmHg'], '--fs', "the time column '1' in s gives 0.25 Hz, too slow"),
     ]
     for args, flag, said in cases:
         argv = ['import', 'csv', *map(str, args), '--out', str(tmp_path / 'bag')]

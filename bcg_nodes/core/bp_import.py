@@ -928,6 +928,13 @@ def stream_csv(
         if t_idx is not None:
             timing = _Timing(path, fs, resample, blocks, chunk_rows)  # the file once, spooled
             fs, start_time, blocks = timing.fs, timing.start_time, timing.blocks()
+            if t_scale == 1.0 and fs < MIN_FS <= fs * 1e3:  # ms read as s
+                time = layout.columns[t_idx]
+                raise BPImportError(
+                    f'{path}: the time column {time.label!r} in s gives {fs:g} Hz, too slow (the '
+                    f'minimum is {MIN_FS:g} Hz): if it is in ms, write "{time.name} [ms]" in the '
+                    'header, or pass --fs'
+                )
         elif fs is None:
             raise BPImportError(f'{path}: too few rows (0) to read a sample rate')
         common = units[0] if len(set(units)) == 1 else 'Pa'
@@ -986,8 +993,8 @@ def _unit_checked(
                 else f'pass --unit {other}'
             )
             raise BPImportError(
-                f'{path}: column {col.name!r} is in {u} by its '
-                f'{"header" if col.unit is not None else "--unit"}, but its values (median '
+                f'{path}: column {col.name!r} is in {u} by '
+                f'{"its header" if col.unit is not None else "--unit"}, but its values (median '
                 f'{med:.4g}, {finite.min():.4g} to {finite.max():.4g} in the first '
                 f'{values.size} rows) would be {pa_to_mmhg(to_pa(med, u)):.3g} mmHg: they '
                 f'look like {other} ({pa_to_mmhg(to_pa(med, other)):.0f} mmHg); {fix}, or '
