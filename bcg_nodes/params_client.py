@@ -36,6 +36,9 @@ __all__ = ['ParamClient', 'ParamInfo', 'dump_yaml', 'qualified_name']
 
 DISCOVERY_STEP_S = 0.05
 """How often (s) the graph is looked at while waiting for a node or its services."""
+SETTLED_S = 2.0
+"""A node not in the graph once the other nodes found have stayed the same this long (s) is
+taken as absent (before the timeout; with no node found, the timeout is waited)."""
 
 _TYPE_NAMES = {
     ParameterType.PARAMETER_BOOL: 'bool',
@@ -121,16 +124,20 @@ class ParamClient:
         return sorted(found)
 
     def resolve(self, node: str, namespace: str | None = None) -> str:
-        """The fully qualified name of ``node`` once it is in the graph (waiting up to the
-        timeout for discovery).
+        """The fully qualified name of ``node`` once it is in the graph (waiting for discovery
+        up to the timeout, or :data:`SETTLED_S` once the nodes found stop changing).
 
         Raises:
             InputError: it did not appear; the message names the nodes that are there.
         """
         want = qualified_name(node, namespace)
-        deadline = time.monotonic() + self.timeout
+        now = time.monotonic
+        deadline = now() + self.timeout
+        seen, since = [], now()
         while want not in (there := self.nodes()):
-            if time.monotonic() >= deadline:
+            if there != seen:
+                seen, since = there, now()
+            if now() >= deadline or (there and now() - since >= SETTLED_S):
                 base = want.rsplit('/', 1)[-1]  # the same node under another namespace
                 same = [n for n in there if n.rsplit('/', 1)[-1] == base]
                 close = same or difflib.get_close_matches(want, there, n=1)

@@ -57,6 +57,7 @@ def body(tmp_path: Path) -> Iterator[subprocess.Popen]:
 
 
 @CLI
+@pytest.mark.slow  # a node process and five commands: ~13 s
 def test_set_takes_effect_and_a_refused_value_keeps_the_old_one(body, tmp_path: Path) -> None:
     got = _param('get', 'body', 'm1')
     assert got.returncode == 0 and float(got.stdout) == DEFAULT_M1, got.stderr
@@ -97,7 +98,7 @@ def test_refusals_are_one_line_naming_the_reason(body, args: tuple, says: tuple)
 
 @CLI
 def test_an_absent_node_names_the_nodes_there(body) -> None:
-    res = bcg('param', 'get', 'bdy', 'm1', '--timeout', '2', timeout=TIMEOUT)
+    res = bcg('param', 'get', 'bdy', 'm1', '--timeout', '20', timeout=TIMEOUT)
     _one_error_line(res, 1, 'no node /bdy', '(did you mean /body?)', 'the nodes there: ', '/body')
 
 
@@ -123,6 +124,7 @@ def test_list_json_is_one_object_with_every_parameter(body) -> None:
 
 
 @CLI
+@pytest.mark.slow  # two node processes and seven commands: ~20 s
 def test_dump_loads_back_with_params_file(tmp_path: Path) -> None:
     """dump writes the ros2 param dump layout; a new node started from it has the values."""
     proc = _start_body(tmp_path)
@@ -153,6 +155,7 @@ def test_dump_loads_back_with_params_file(tmp_path: Path) -> None:
 
 
 @CLI
+@pytest.mark.slow  # a node process and four commands: ~10 s
 def test_a_namespaced_node(tmp_path: Path) -> None:
     proc = _start_body(tmp_path, '-r', '__ns:=/subj01')
     try:
@@ -160,7 +163,7 @@ def test_a_namespaced_node(tmp_path: Path) -> None:
         assert _param('set', 'body', 'm1', f'{new}', '--namespace', 'subj01').returncode == 0
         got = _param('get', '/subj01/body', 'm1', '--json')
         assert json.loads(got.stdout) == {'node': '/subj01/body', 'name': 'm1', 'value': new}
-        res = bcg('param', 'get', 'body', 'm1', '--timeout', '2', timeout=TIMEOUT)
+        res = bcg('param', 'get', 'body', 'm1', '--timeout', '20', timeout=TIMEOUT)
         _one_error_line(res, 1, 'no node /body', '(did you mean /subj01/body?)')
     finally:
         stop_processes([proc])
@@ -183,3 +186,21 @@ def test_a_node_without_parameter_services_is_timeout_exit_4(context) -> None:
 def test_no_such_run_is_one_line() -> None:
     res = bcg('param', 'list', 'body', '--run', '9999', timeout=TIMEOUT)
     _one_error_line(res, 1, "no live run '9999'")
+
+
+@pytest.mark.ros
+def test_the_node_counts_the_update_it_took_and_the_one_it_refused(body) -> None:
+    """The node's own /diagnostics (read by bcg up's listen-only watch): the accepted value
+    reached its on_parameters (``parameter_updates``), the refused one its check."""
+    import os
+
+    from bcg_nodes.launch import GraphWatch
+
+    with GraphWatch(int(os.environ['ROS_DOMAIN_ID'])) as watch:
+        assert watch.spin(TIMEOUT, lambda: '/body' in watch.values)
+        assert watch.counter('/body', 'parameter_updates') == 0
+        assert _param('set', 'body', 'm1', f'{DEFAULT_M1 * 2}').returncode == 0
+        assert watch.spin(TIMEOUT, lambda: watch.counter('/body', 'parameter_updates') == 1)
+        assert _param('set', 'body', 'm1', '0').returncode == 1
+        assert watch.spin(TIMEOUT, lambda: watch.counter('/body', 'parameter_updates_refused') == 1)
+        assert watch.counter('/body', 'parameter_updates') == 1
