@@ -139,7 +139,8 @@ def register(sub: Subparsers) -> None:
     p.add_argument(
         'args',
         nargs=argparse.REMAINDER,
-        help='[--json] [--run ID|latest | --runs | --domain N] [--ros-args -p window_s:=5.0 ...]',
+        help='[--json] [--timeout S] [--run ID|latest | --runs | --domain N] '
+        '[--ros-args -p window_s:=5.0 ...]',
     )
 
     p = command(
@@ -168,10 +169,11 @@ def register(sub: Subparsers) -> None:
 
 
 def monitor(argv: list[str]) -> int:
-    """``bcg monitor [--json] [--run ID|latest | --runs | --domain N] [--ros-args ...]``."""
+    """``bcg monitor [--json] [--timeout S] [--run ID|latest | --runs | --domain N]
+    [--ros-args ...]``."""
     from bcg_nodes.nodes.monitor import monitor_main
 
-    return monitor_main(argv)
+    return monitor_main(argv, prog='bcg monitor')
 
 
 def record(argv: list[str]) -> int:

@@ -6,6 +6,7 @@ Run it::
     python -m bcg_nodes.nodes.monitor --json               # one JSON line per refresh
     bcg monitor --runs                                     # the runs with a domain of their own
     bcg monitor --run latest                               # watch one of them (or --run 117)
+    bcg monitor --json --timeout 10                        # stop after 10 s: exit 4
     python -m bcg_nodes.nodes.monitor --ros-args -p json:=true -p window_s:=10.0 \\
         -p topics:="['/bp/aortic', '/bcg/limb', '/diagnostics']"
 
@@ -36,6 +37,10 @@ Which graph: the monitor joins ``$ROS_DOMAIN_ID`` (a multi-process graph of ``bc
 processes), ``--domain N``, or with ``--run ID`` the DDS domain a run of the in-process graph
 (``bcg replay``, a harness ``Graph``) took for itself (:mod:`bcg_nodes.domains`; the replay
 names it on stderr), and ends when that run ends.
+
+``--timeout S``: after S s of wall time the monitor prints one last refresh (the final state:
+the table, or one JSON line with ``--json``), one line on stderr (``monitor: stopped by
+--timeout S s``) and exits 4, as the other commands that wait on a live graph do.
 
 Latency is *publication to receipt*: the middleware's source and receive timestamps of each
 message (rclpy's message info, both on the system clock), so it is right whatever time base
@@ -96,6 +101,9 @@ DISCOVERY_PERIOD_S = 0.5
 """How often the graph is searched for new topics and publishers (s, steady time)."""
 RUN_CHECK_S = 0.5
 """With ``--run``: how often (s) the monitor checks that the run still lives."""
+EXIT_INCOMPLETE = 4
+"""``--timeout`` ended the monitor (the value of :data:`bcg_nodes.cli.common.EXIT_INCOMPLETE`,
+which a node module does not import)."""
 
 _CLEAR, _HOME, _EOL, _EOS = '\x1b[2J', '\x1b[H', '\x1b[K', '\x1b[J'
 
@@ -329,17 +337,23 @@ class MonitorNode(BcgNode):
         return {**super().diagnostic_values(), 'topics': str(len(self._subs))}
 
 
-def monitor_main(argv: Sequence[str] | None = None) -> int:
-    """Run the monitor until Ctrl-C, printing to stdout; returns the exit code.
+def monitor_main(
+    argv: Sequence[str] | None = None, prog: str = 'python -m bcg_nodes.nodes.monitor'
+) -> int:
+    """Run the monitor until Ctrl-C (or ``--timeout``), printing to stdout; returns the exit
+    code.
 
     ``argv`` are the arguments after the program name (``sys.argv[1:]`` when None): the
-    monitor's own (``--json``) and ROS arguments after ``--ros-args``. Exit codes: 0 after
-    Ctrl-C (or SIGTERM, or a closed stdout); 2 for wrong usage or a bad parameter value.
+    monitor's own (``--json``, ``--timeout S`` ...) and ROS arguments after ``--ros-args``;
+    ``prog`` names the program in usage and errors (``bcg monitor`` from the bcg CLI). Exit
+    codes: 0 after Ctrl-C (or SIGTERM, a closed stdout, the end of the ``--run``); 1 no such
+    run; 2 for wrong usage or a bad parameter value; 4 stopped by ``--timeout`` (after one
+    last refresh and one line on stderr).
     """
     ensure_local_discovery()
     args = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
-        prog='python -m bcg_nodes.nodes.monitor',
+        prog=prog,
         description='Live view of the limb-bcg topics: rates, latency, gaps, last beat, '
         'node statuses.',
         epilog='ROS arguments follow --ros-args, e.g. -p window_s:=10.0 '
@@ -347,6 +361,13 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument(
         '--json', action='store_true', help='one JSON line per refresh (same as -p json:=true)'
+    )
+    parser.add_argument(
+        '--timeout',
+        type=_positive_seconds,
+        metavar='S',
+        help='stop after S s of wall time: print the last refresh, one line on stderr, '
+        'exit 4 (default: until Ctrl-C or the end of the --run)',
     )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
@@ -383,6 +404,7 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=args, domain_id=domain_id)
     node = None
     executor = SingleThreadedExecutor()
+    deadline = None if opts.timeout is None else time.monotonic() + opts.timeout
     try:
         node = MonitorNode(
             output=sys.stdout,
@@ -390,11 +412,14 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
             parameter_overrides=[Parameter('json', value=True)] if opts.json else None,
         )
         executor.add_node(node)
-        if watched is None:
-            executor.spin()
-        else:
-            while rclpy.ok() and _still_running(watched):
-                executor.spin_once(timeout_sec=RUN_CHECK_S)
+        while rclpy.ok() and (watched is None or _still_running(watched)):
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                node.refresh()  # the final state
+                print(f'monitor: stopped by --timeout {opts.timeout:g} s', file=sys.stderr)
+                return EXIT_INCOMPLETE
+            executor.spin_once(timeout_sec=RUN_CHECK_S if left is None else min(RUN_CHECK_S, left))
+        if watched is not None:
             print(f'monitor: run {watched.domain_id} ended', file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -406,6 +431,17 @@ def monitor_main(argv: Sequence[str] | None = None) -> int:
     finally:
         shutdown(rclpy.utilities.get_default_context(), [node], executor)
     return 0
+
+
+def _positive_seconds(text: str) -> float:
+    """``--timeout S``: a finite number of seconds > 0 (else a usage error, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not 0 < value < float('inf'):
+        raise argparse.ArgumentTypeError(f'must be a number of seconds > 0, got {text!r}')
+    return value
 
 
 def _list_runs(as_json: bool) -> int:
