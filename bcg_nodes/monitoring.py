@@ -22,7 +22,8 @@ message it receives and hands the fields to a :class:`GraphMonitor`, which keeps
 
 :meth:`GraphMonitor.snapshot` returns all of it as plain data whose keys carry their units
 (``rate_hz``, ``latency_ms_p50`` ...); :func:`format_table` renders it for a terminal in at
-most :data:`WIDTH` (80) columns, long topic names shortened by :func:`short_name`, and
+most :data:`~bcg_nodes.text_table.WIDTH` (80) columns, long topic names shortened by
+:func:`~bcg_nodes.text_table.short_name`, and
 :func:`to_json_line` as one line of valid JSON (NaN and inf become ``null``) that
 :func:`format_table` renders the same.
 
@@ -39,10 +40,11 @@ import json
 import math
 import time
 from collections import OrderedDict, deque
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 from bcg_nodes.core.continuity import Event, StreamTracker
+from bcg_nodes.text_table import WIDTH, clip, short_name, text_table
 
 __all__ = [
     'GraphMonitor',
@@ -51,7 +53,6 @@ __all__ = [
     'diagnostic_statuses',
     'format_table',
     'percentile',
-    'short_name',
     'stale_after_s',
     'to_json_line',
 ]
@@ -725,35 +726,7 @@ def _num(value: Any, fmt: str) -> str:
     return format(value, fmt)
 
 
-WIDTH = 80
-"""Columns of the terminal view: every line of :func:`format_table` fits."""
 _BE = ' (BE)'
-
-
-def short_name(name: str, width: int) -> str:
-    """A topic (or node) name in at most ``width`` characters, readably.
-
-    Kept whole if it fits; else its first and last components with ``…`` for the middle
-    (``/subject_03/…/force/descending``: the namespace and what the topic is), as many
-    last components as fit, or the end of the last one (``/subject_03/…/…ed_spans``, at
-    least 6 characters of it); else ``…`` and the last components; else its tail.
-    """
-    if len(name) <= width:
-        return name
-    lead = '/' if name.startswith('/') else ''
-    parts = name.strip('/').split('/')
-    for k in range(len(parts) - 2, 0, -1):
-        cand = f'{lead}{parts[0]}/…/{"/".join(parts[-k:])}'
-        if len(cand) <= width:
-            return cand
-    head = f'{lead}{parts[0]}/…/…'
-    if len(parts) > 2 and width - len(head) >= 6:
-        return head + parts[-1][len(head) - width :]
-    for k in range(len(parts) - 1, 0, -1):
-        cand = f'…/{"/".join(parts[-k:])}'
-        if len(cand) <= width:
-            return cand
-    return '…' + name[len(name) - width + 1 :] if width > 1 else name[:width]
 
 
 def _short_topic(cell: str, width: int) -> str:
@@ -767,54 +740,8 @@ def _short_node(cell: str, width: int) -> str:
     """A diagnostic name (``limb_bcg: /ns/node``) shortened in its node name."""
     head, sep, node = cell.rpartition(' ')
     if not sep or len(head) + 1 >= width:
-        return _clip(cell, width)
+        return clip(cell, width)
     return f'{head} {short_name(node, width - len(head) - 1)}'
-
-
-def _clip(text: str, width: int) -> str:
-    """``text`` in at most ``width`` characters, ``…`` marking a cut."""
-    return text if len(text) <= width else text[: max(width - 1, 0)] + '…'
-
-
-Shorten = Callable[[str, int], str]
-
-
-def _table(
-    header: Sequence[str] | None,
-    rows: Iterable[Sequence[str]],
-    left: int = 1,
-    align: str = '',
-    *,
-    indent: str = '',
-    fit: Sequence[tuple[int, Shorten, int]] = (),
-) -> list[str]:
-    """Columns sized to their content: the first ``left`` columns left-aligned, the others
-    right-aligned, unless ``align`` gives one ``l`` / ``r`` per column. Lines are
-    ``indent`` + the cells two spaces apart; when wider than :data:`WIDTH`, the columns of
-    ``fit`` (index, shortener, narrowest width), in turn, are narrowed to make them fit."""
-    table = ([] if header is None else [list(header)]) + [list(r) for r in rows]
-    if not table:
-        return []
-    ncol = len(table[0])
-    align = align or 'l' * left + 'r' * (ncol - left)
-
-    def widths() -> list[int]:
-        return [max(len(r[i]) for r in table) for i in range(ncol)]
-
-    for col, shorten, narrowest in fit:
-        w = widths()
-        excess = len(indent) + sum(w) + 2 * (ncol - 1) - WIDTH
-        if excess <= 0:
-            break
-        target = max(w[col] - excess, narrowest)
-        for r in table[1 if header is not None else 0 :]:
-            r[col] = shorten(r[col], target)
-    w = widths()
-    return [
-        indent
-        + '  '.join(c.ljust(n) if a == 'l' else c.rjust(n) for c, n, a in zip(r, w, align)).rstrip()
-        for r in table
-    ]
 
 
 _TOPIC_COLUMNS = (  # header, key, format
@@ -859,7 +786,7 @@ def _topic_lines(topics: Mapping[str, Mapping[str, Any]]) -> list[str]:
     ]
     header = ['topic', *(c[0] for c in _TOPIC_COLUMNS), '']
     align = 'l' + 'r' * len(_TOPIC_COLUMNS) + 'l'
-    lines = _table(header, rows, align=align, fit=[(0, _short_topic, 16)])
+    lines = text_table(header, rows, align=align, fit=[(0, _short_topic, 16)])
     streams = [
         [_topic_cell(name, s), *(_num(s[k], f) for _, k, f in _STREAM_COLUMNS)]
         for name, s in topics.items()
@@ -867,7 +794,7 @@ def _topic_lines(topics: Mapping[str, Mapping[str, Any]]) -> list[str]:
     ]
     if streams:
         header = ['stream', *(c[0] for c in _STREAM_COLUMNS)]
-        lines += ['', *_table(header, streams, fit=[(0, _short_topic, 16)])]
+        lines += ['', *text_table(header, streams, fit=[(0, _short_topic, 16)])]
     return lines
 
 
@@ -884,7 +811,7 @@ def _beat_lines(topic: str, b: Mapping[str, Any]) -> list[str]:
     lines = ['', head]
     last = b['last_invalid']
     if last is not None:
-        lines.append(_clip(f'  last invalid: #{last["beat_index"]} {last["reason"]}', WIDTH))
+        lines.append(clip(f'  last invalid: #{last["beat_index"]} {last["reason"]}', WIDTH))
     recent = b['recent']
     for attr, what, waves, suffix, unit, fmt in _WAVE_TABLES:
         header = [
@@ -902,11 +829,11 @@ def _beat_lines(topic: str, b: Mapping[str, Any]) -> list[str]:
             ]
             for r in recent
         ]
-        lines += _table(header, rows, indent='  ')
+        lines += text_table(header, rows, indent='  ')
     missing = recent[-1]['missing_waves']
     lines.append(
         f'  last beat {b["age_s"]:.1f} s ago'
-        + (_clip(f', missing: {", ".join(missing)}', WIDTH - 30) if missing else '')
+        + (clip(f', missing: {", ".join(missing)}', WIDTH - 30) if missing else '')
     )
     return lines
 
@@ -926,7 +853,7 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
         f'limb-bcg monitor  {clock}  window {snapshot["window_s"]:g} s  '
         f'latency: {snapshot["latency"]}',
         f'stamp ms: {snapshot["stamp_latency"]}',
-        *(_clip(f'! {w}', WIDTH) for w in snapshot['warnings']),
+        *(clip(f'! {w}', WIDTH) for w in snapshot['warnings']),
         '',
     ]
     topics = snapshot['topics']
@@ -935,7 +862,7 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
         lines += _beat_lines(topic, b)
     if snapshot['diagnostics']:
         lines += ['', 'nodes (/diagnostics)']
-        lines += _table(
+        lines += text_table(
             ['level', 'name', 'message', 'age s'],
             [
                 [d['level'], d['name'], d['message'], _num(d['age_s'], '.1f')]
@@ -943,6 +870,6 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
             ],
             left=3,
             indent='  ',
-            fit=[(1, _short_node, 24), (2, _clip, 24), (1, _short_node, 12)],
+            fit=[(1, _short_node, 24), (2, clip, 24), (1, _short_node, 12)],
         )
-    return '\n'.join(_clip(line, WIDTH) for line in lines)
+    return '\n'.join(clip(line, WIDTH) for line in lines)

@@ -22,14 +22,13 @@ from bcg_nodes.monitoring import (
     RECENT_BEATS,
     STALE_FLOOR_S,
     STALE_PERIODS,
-    WIDTH,
     GraphMonitor,
     TopicStats,
     format_table,
-    short_name,
     stale_after_s,
     to_json_line,
 )
+from bcg_nodes.text_table import WIDTH, short_name
 from bcg_nodes.topics import BEATS, CLOCK, DIAGNOSTICS, PRESSURE, TOPIC_TYPES, namespaced
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,8 +10,8 @@ from bcg_msgs_py.bag_report import BagReport, bag_report
 from bcg_nodes.cli.common import EXIT_OK, Subparsers, command
 from bcg_nodes.core.errors import InputError
 from bcg_nodes.echo import echo_record, echo_text
-from bcg_nodes.monitoring import _table as table
 from bcg_nodes.runtime import to_json
+from bcg_nodes.text_table import text_table as table
 from bcg_nodes.topics import namespaced
 
 __all__ = ['register', 'repair']
