@@ -152,9 +152,9 @@ def _up(args: argparse.Namespace) -> int:
     )
     lease, domain_id, announcement = _run_domain(where)
     try:
-        watch_line = (
-            f'bcg monitor --run {domain_id}' if lease else f'bcg monitor --domain {domain_id}'
-        )
+        join = f'--run {domain_id}' if lease else f'--domain {domain_id}'
+        body = under(args.namespace or '', '/body')
+        watch_line = f'bcg monitor {join}; its parameters: bcg param list {body} {join}'
         print(announcement.replace('replay:', 'up:', 1), file=sys.stderr, flush=True)
         return _run(args, nodes, params, recording, topic, domain_id, watch_line)
     finally:
@@ -225,7 +225,7 @@ def _run(
                     node_command('bp_playback', rules + play + params.get('bp_playback', [])),
                 )
             )
-        print(f'up: watch it: {watch_line}', file=sys.stderr, flush=True)
+        print(f'up: running; watch it: {watch_line}', file=sys.stderr, flush=True)
         while True:
             watch.spin(0.2)
             for child in procs.exited():
