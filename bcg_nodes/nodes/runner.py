@@ -2,10 +2,16 @@
 
 DDS discovery stays on loopback unless the user set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` or
 ``ROS_STATIC_PEERS``. SIGINT and SIGTERM stop the node cleanly: a node with a ``finish()``
-method (the recorder closes its bag, the body filter flushes) gets it called first.
-Exit codes: 0 clean stop, 1 the node could not start (one line says why: a bad parameter
-value or type, an unknown parameter, a params file that is not YAML or has no section for
-the node), 2 ``--ros-args`` rcl cannot parse.
+method (the recorder closes its bag, the body filter flushes) gets it called first, and a
+node started with :data:`PARENT_ENV` (by ``bcg up``) stops once that parent is gone.
+``--ros-args`` is walked once (:func:`ros_options`): its params files are read and checked,
+``-p`` / ``-r`` rules and options without their value refused before rcl sees them (rcl
+would log its own error line with its source paths first); what rcl still refuses is one
+line too. :func:`node_help` is ``bcg node NAME --help``: the parameters a node declares
+(:func:`declared_params`), with type, default and description. Exit codes: 0 clean stop,
+1 the node could not start (one line says why: a bad parameter value or type, an unknown
+parameter, a params file that is missing, not YAML or has no section for the node), 2
+``--ros-args`` that cannot be parsed.
 """
 
 from __future__ import annotations
