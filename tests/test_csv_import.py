@@ -90,6 +90,11 @@ def pandas_quoted(path, t, p):
     return lines(rows, path), [], 'mmHg', 12
 
 
+def pandas_with_index(path, t, p):
+    rows = [',time [s],ABP [mmHg]'] + [f'{k},{a:.5f},{b:.4f}' for k, (a, b) in enumerate(zip(t, p))]
+    return lines(rows, path), [], 'mmHg', 4
+
+
 def numpy_savetxt(path, t, p):
     np.savetxt(path, np.column_stack([t, p]), delimiter=',', header='time [s],p0 [mmHg]')
     return path, [], 'mmHg', 12
@@ -131,6 +136,7 @@ WRITERS: dict[str, Writer] = {
     'one named column, --fs': one_named_column,
     "PhysioNet: 'quoted' names over a row of units": physionet,
     'pandas: quoted header': pandas_quoted,
+    'pandas: its index, an unnamed column': pandas_with_index,
     'numpy savetxt: # header': numpy_savetxt,
     'name_unit headers: t_ms, bp_Pa': suffix_units,
     'no header: time; pressure with decimal comma': no_header_time_and_pressure,

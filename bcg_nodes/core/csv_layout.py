@@ -294,8 +294,8 @@ class Column:
 
     @property
     def may_be_pressure(self) -> bool:
-        """Not time, and in a pressure unit or none."""
-        return not self.is_time and (self.unit is None or _is_unit(self.unit))
+        """Not time, named (not pandas' index), and in a pressure unit or none."""
+        return bool(self.label) and not self.is_time and (self.unit is None or _is_unit(self.unit))
 
 
 @dataclass(frozen=True)
@@ -332,8 +332,12 @@ class Layout:
         )
 
 
-def _header_column(field: str, line: int) -> Column:
+def _header_column(field: str, line: int, k: int) -> Column:
+    """The `k`-th column (1-based) by its header `field`; an empty one (pandas' index) is
+    named by its number."""
     label = _unquote(field)
+    if not label:
+        return Column(str(k), '')
     m = _HEADER_FIELD.match(label)
     if m is None or not m['name']:
         raise InputError(f'line {line}: header field {field!r} is not "name" or "name [unit]"')
@@ -350,7 +354,7 @@ def _numeric(row: list[str], decimal: str) -> bool:
 
 
 def _header(row: list[str], line: int) -> list[Column]:
-    columns = [_header_column(f, line) for f in row]
+    columns = [_header_column(f, line, k) for k, f in enumerate(row, 1)]
     names = [c.name for c in columns]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
