@@ -719,7 +719,9 @@ def _metadata_matches(bag_dir: Path, info: Mapping[str, Any]) -> bool:
         return False
 
 
-def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairReport:
+def repair_bag(
+    path: str | Path, output: str | Path | None = None, *, overwrite: bool = False
+) -> RepairReport:
     """Make a complete bag of one whose writer was killed (truncated MCAP, stale metadata).
 
     Every complete record is recovered, up to the first incomplete or corrupt one (a chunk
@@ -732,19 +734,23 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
     path : str or Path
         A bag directory (one ``.mcap`` inside) or a bare ``.mcap`` file.
     output : str or Path, optional
-        Write the repaired bag to this new directory and leave ``path`` untouched. Without
-        it the bag is repaired in place: the new MCAP is written to a temporary file and
-        renamed over the old one, which is kept as ``<name>.mcap.orig``; a bag that is
-        already complete keeps its MCAP and only gets its ``metadata.yaml`` rewritten if
-        that disagrees with the MCAP.
+        Write the repaired bag to this directory and leave ``path`` untouched (by the
+        output rule of :mod:`bcg_msgs_py.output`: never the input nor inside it; written at
+        a hidden sibling and put in place when complete). Without it the bag is repaired in
+        place: the new MCAP is written to a temporary file and renamed over the old one,
+        which is kept as ``<name>.mcap.orig``; a bag that is already complete keeps its MCAP
+        and only gets its ``metadata.yaml`` rewritten if that disagrees with the MCAP.
+    overwrite : bool
+        With ``output``: replace an existing bag there (``--overwrite``); else it is refused.
 
     Never run it on a bag that is still being recorded.
 
     Raises
     ------
     BagError
-        ``path`` is not an MCAP bag, ``output`` exists, or a previous in-place repair left
-        a ``.mcap.orig`` (move it away to repair again).
+        ``path`` is not an MCAP bag, ``output`` is refused by the output rule (it exists and
+        ``overwrite`` is false, it is or is inside the input, it is not a bag), or a previous
+        in-place repair left a ``.mcap.orig`` (move it away to repair again).
     """
     store = typestore()
     source, bag_dir = _locate(Path(path))
@@ -752,10 +758,7 @@ def repair_bag(path: str | Path, output: str | Path | None = None) -> RepairRepo
     stage = None
     if output is not None:
         out_dir = Path(output)
-        if out_dir.exists() and not out_dir.is_symlink() and out_dir.is_dir():
-            if any(out_dir.iterdir()):
-                raise BagError(f'{out_dir} already exists; give --out a new directory')
-        stage = StagedOutput(out_dir, inputs=[path])
+        stage = StagedOutput(out_dir, overwrite=overwrite, inputs=[path])
         stage.path.mkdir()
         target = stage.path / f'{out_dir.name}.mcap'
         tmp = target
@@ -854,10 +857,11 @@ def _finish_complete(
 
 
 def repair_main(argv: Sequence[str] | None = None) -> int:
-    """``bcg bag repair BAG [--out OUT]``: repair a bag and print what was recovered.
+    """``bcg bag repair BAG [--out OUT [--overwrite]]``: repair a bag and print what was
+    recovered.
 
-    Exit codes: 0 repaired (or already complete); 1 not a repairable bag (one line on
-    stderr says why); 2 wrong usage.
+    Exit codes: 0 repaired (or already complete); 1 not a repairable bag, or ``--out``
+    refused by the output rule (one line on stderr says why); 2 wrong usage.
     """
     parser = argparse.ArgumentParser(
         prog='bcg bag repair',
@@ -867,11 +871,19 @@ def repair_main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument('bag', help='bag directory or .mcap file')
     parser.add_argument(
-        '--out', help='write the repaired bag to this new directory instead of repairing in place'
+        '--out', help='write the repaired bag to this directory instead of repairing in place'
+    )
+    parser.add_argument(
+        '--overwrite',
+        action='store_true',
+        help='replace an existing bag at --out (never the input; the new one is swapped in '
+        'only once complete)',
     )
     args = parser.parse_args(argv)
+    if args.overwrite and args.out is None:
+        parser.error('--overwrite goes with --out (an in-place repair keeps the original)')
     try:
-        report = repair_bag(args.bag, args.out)
+        report = repair_bag(args.bag, args.out, overwrite=args.overwrite)
     except (BagError, OSError) as exc:
         print(f'bcg bag repair: {exc}', file=sys.stderr)
         return 1

@@ -30,6 +30,7 @@ pytestmark = pytest.mark.cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / 'bags' / 'representative'
+COHORT = ROOT / 'bags' / 'cohort'
 
 
 def one_line(done: subprocess.CompletedProcess, code: int, *needles: str) -> str:
@@ -304,3 +305,57 @@ def test_ctrl_c_while_the_command_starts_is_one_line_exit_130():
     )
     done = helpers.python('-c', hook, timeout=60)
     one_line(done, 130, 'interrupted')
+
+
+def _killed_bag(small: Path, where: Path) -> Path:
+    """A copy of ``small`` whose MCAP lost its last byte, as a killed writer leaves it (no
+    complete footer: readers refuse it, ``bcg bag repair`` recovers it)."""
+    bag = old_bag(small, where)
+    mcap = next(bag.glob('*.mcap'))
+    with mcap.open('r+b') as f:
+        f.truncate(mcap.stat().st_size - 1)
+    with pytest.raises(bm.BagError, match='repair'):
+        bm.bag_info(bag)
+    return bag
+
+
+def test_repair_out_follows_the_output_rule(tmp_path, small):
+    """`bag repair --out`: an existing bag there is refused without --overwrite (one line
+    naming it, the bag byte for byte as it was) and replaced whole with it; the input itself
+    is refused as --out even with --overwrite; --overwrite without --out is a usage error."""
+    killed = _killed_bag(small, tmp_path / 'killed')
+    killed_before = snapshot(killed)
+    out = old_bag(small, tmp_path / 'out')
+    before = snapshot(out)
+    one_line(bcg('bag', 'repair', killed, '--out', out), 1, 'already exists', '--overwrite')
+    assert snapshot(out) == before and leftovers(tmp_path) == []
+    done = bcg('bag', 'repair', killed, '--out', out, '--overwrite')
+    assert done.returncode == 0, done.stderr
+    assert snapshot(out) != before
+    assert sorted(p.name for p in out.iterdir()) == ['metadata.yaml', 'out.mcap']
+    info = bm.bag_info(out)
+    assert info.incomplete and info.message_count == bm.bag_info(small).message_count > 0
+    assert sum(1 for _ in bm.read_messages(out)) == info.message_count
+    assert leftovers(tmp_path) == []
+    for same in (killed, tmp_path / 'out' / '..' / 'killed'):
+        one_line(bcg('bag', 'repair', killed, '--out', same, '--overwrite'), 1, 'is the input')
+    assert snapshot(killed) == killed_before and leftovers(tmp_path) == []
+    done = bcg('bag', 'repair', killed, '--overwrite')
+    assert done.returncode == 2 and '--overwrite goes with --out' in done.stderr, done.stderr
+    assert snapshot(killed) == killed_before
+
+
+@pytest.mark.parametrize('flag', ['--png', '--recording-png'])
+def test_features_figure_refused_without_overwrite_replaced_with_it(tmp_path, flag):
+    """`features --png / --recording-png FILE`: an existing FILE is refused without
+    --overwrite (one line, exit 1, the file as it was) and replaced by the figure with it."""
+    png = tmp_path / 'figure.png'
+    png.write_bytes(b'an old figure')
+    args = ('features', COHORT, '--namespace', 'subject_01', flag, png)
+    one_line(bcg(*args), 1, 'already exists', '--overwrite')
+    assert png.read_bytes() == b'an old figure'
+    done = bcg(*args, '--overwrite')
+    assert done.returncode == 0, done.stderr
+    assert f'wrote {png}' in done.stdout
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert leftovers(tmp_path) == []
