@@ -96,12 +96,7 @@ LIVE = ('replay', 'record', 'monitor', 'up')
 """Subcommands that wait on a live graph (or run until stopped): ``--timeout S`` (those
 present)."""
 
-KNOWN = {
-    ('bag repair', 'overwrite'): 'bag repair --out refuses an existing directory and has no '
-    '--overwrite (bcg_nodes.recording.repair_main)',
-    ('monitor', 'timeout'): 'bcg monitor has no --timeout: it runs until Ctrl-C or its run '
-    'ends (bcg_nodes.nodes.monitor.monitor_main)',
-}
+KNOWN: dict[tuple[str, str], str] = {}
 """(subcommand, rule) broken today, each a strict xfail below (it fails once fixed: then
 remove it here)."""
 
@@ -196,6 +191,7 @@ JSON_CASES = {
     'echo': JsonCase(('echo', COHORT, '--topic', SUBJECT, '--json')),
     'monitor --runs': JsonCase(('monitor', '--runs', '--json')),
     'monitor': JsonCase(('monitor', '--json', '--run', RUN), sigint_after=6.0),
+    'monitor --timeout': JsonCase(('monitor', '--json', '--run', RUN, '--timeout', 3), (4,)),
     'bench': JsonCase(('bench', '--quick', '--json', '--sections', 'core')),
     'topic list': JsonCase(('topic', 'list', '--json', '--run', RUN)),
     'topic echo': JsonCase(
