@@ -8,7 +8,8 @@ them and the graph, stop them in order.
   (killed, even by SIGKILL) stops itself (:func:`bcg_nodes.nodes.runner.run_node`).
   :meth:`Processes.stop` ends children with SIGINT, a deadline, then SIGKILL
   (:func:`bcg_nodes.runtime.stop_processes`).
-- :class:`GraphWatch` is a hidden, listen-only node on the graph's domain: the subscriber
+- :class:`GraphWatch` is a hidden, listen-only node on the graph's domain
+  (:class:`~bcg_nodes.participant.HiddenParticipant`): the subscriber
   counts of topics (to start the playback once the graph is connected) and the last
   ``/diagnostics`` counters of every node (to see the end of the stream reach
   ``wave_analysis``). It publishes nothing, so nothing of it reaches a recording.
@@ -19,13 +20,13 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from bcg_nodes.nodes.runner import PARENT_ENV
-from bcg_nodes.runtime import ensure_local_discovery, shutdown, stop_processes
+from bcg_nodes.participant import HiddenParticipant
+from bcg_nodes.runtime import stop_processes
 from bcg_nodes.topics import DIAGNOSTICS, TOPIC_TYPES, message_class
 
 __all__ = ['PARENT_ENV', 'Child', 'GraphWatch', 'Processes', 'node_command']
@@ -81,51 +82,23 @@ class Processes:
         return {c.name: code for c, code in zip(chosen, codes)}
 
 
-class GraphWatch:
+class GraphWatch(HiddenParticipant):
     """A hidden, listen-only node on DDS domain ``domain_id``: topic subscriber counts and
     each node's last ``/diagnostics`` values (by fully qualified name). Close it (or use it
     as a context manager) to leave the graph."""
 
     def __init__(self, domain_id: int) -> None:
-        ensure_local_discovery()
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from rclpy.qos import QoSProfile
 
-        self._context = rclpy.Context()
-        rclpy.init(
-            args=[],
-            context=self._context,
-            domain_id=domain_id,
-            signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
-        )
-        self._node = Node(
-            f'_bcg_up_{os.getpid()}',
-            context=self._context,
-            enable_rosout=False,
-            start_parameter_services=False,
-        )
+        super().__init__('up', domain_id, enable_rosout=False, start_parameter_services=False)
         self.values: dict[str, dict[str, str]] = {}
         """The last ``/diagnostics`` values of each node, by its fully qualified name."""
-        self._node.create_subscription(
+        self.node.create_subscription(
             message_class(TOPIC_TYPES[DIAGNOSTICS]),
             DIAGNOSTICS,
             self._on_status,
             QoSProfile(depth=100),
         )
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
-
-    def __enter__(self) -> GraphWatch:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Leave the graph (safe to call twice)."""
-        shutdown(self._context, [self._node], self._executor)
 
     def _on_status(self, msg: Any) -> None:
         for status in msg.status:
@@ -138,14 +111,4 @@ class GraphWatch:
 
     def subscribers(self, topic: str) -> int:
         """The subscribers of ``topic`` in the graph now (this node has none)."""
-        return self._node.count_subscribers(topic)
-
-    def spin(self, seconds: float, until: Callable[[], bool] = lambda: False) -> bool:
-        """Take messages for up to ``seconds`` (wall), or until ``until()`` holds; returns it."""
-        deadline = time.monotonic() + seconds
-        while not until():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            self._executor.spin_once(timeout_sec=min(left, 0.05))
-        return True
+        return self.node.count_subscribers(topic)

@@ -1,8 +1,9 @@
 """Another process's node parameters, through rclpy's parameter services (``bcg param``).
 
 :class:`ParamClient` joins a DDS domain as a hidden node (``_bcg_param_<pid>``, left out of
-node lists), finds a node by name (:meth:`ParamClient.resolve`: ``/body``, ``body``, or
-``body`` under a namespace: ``/subj01/body``) and lists, describes, gets and sets its
+node lists; :class:`~bcg_nodes.participant.HiddenParticipant`), finds a node by name
+(:meth:`ParamClient.resolve`: ``/body``, ``body``, or ``body`` under a namespace:
+``/subj01/body``) and lists, describes, gets and sets its
 parameters with :class:`rclpy.parameter_client.AsyncParameterClient`. A value given as text
 is read as YAML, as ``--ros-args -p`` reads it; an integer for a double parameter is taken as
 that double (``m1 10`` means 10 kg, as the nodes take ``-p m1:=10``). A refused update raises
@@ -15,22 +16,18 @@ nodes there. :func:`dump_yaml` writes parameters in the ``ros2 param dump`` layo
 from __future__ import annotations
 
 import difflib
-import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import get_parameter_value, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from bcg_nodes.core.errors import InputError, ParameterError
-from bcg_nodes.runtime import ensure_local_discovery, shutdown
+from bcg_nodes.participant import HiddenParticipant
 
 __all__ = ['ParamClient', 'ParamInfo', 'dump_yaml', 'qualified_name']
 
@@ -83,42 +80,22 @@ def qualified_name(node: str, namespace: str | None = None) -> str:
     return f'{ns}/{node}'
 
 
-class ParamClient:
+class ParamClient(HiddenParticipant):
     """A hidden node on DDS domain ``domain_id`` (None: ``$ROS_DOMAIN_ID``) that talks to
     other nodes' parameter services; each call waits at most ``timeout`` s (TimeoutError).
     Use as a context manager (it leaves the graph at the end)."""
 
     def __init__(self, domain_id: int | None = None, *, timeout: float = 5.0) -> None:
-        ensure_local_discovery()
+        super().__init__('param', domain_id)
         self.timeout = timeout
-        self._context = rclpy.Context()
-        rclpy.init(
-            args=[],
-            context=self._context,
-            domain_id=domain_id,
-            signal_handler_options=rclpy.signals.SignalHandlerOptions.NO,
-        )
-        self._node = Node(f'_bcg_param_{os.getpid()}', context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
         self._clients: dict[str, AsyncParameterClient] = {}
-
-    def __enter__(self) -> ParamClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Leave the graph (safe to call twice)."""
-        shutdown(self._context, [self._node], self._executor)
 
     # -- the graph --------------------------------------------------------------------------
 
     def nodes(self) -> list[str]:
         """The nodes visible now (fully qualified names, hidden ones left out), sorted."""
         found = set()
-        for name, ns in self._node.get_node_names_and_namespaces():
+        for name, ns in self.node.get_node_names_and_namespaces():
             if not name.startswith('_'):
                 found.add(f'{ns.rstrip("/")}/{name}')
         return sorted(found)
@@ -144,7 +121,7 @@ class ParamClient:
                 hint = f' (did you mean {close[0]}?)' if close else ''
                 listed = ', '.join(there) if there else 'none'
                 raise InputError(
-                    f'no node {want} on DDS domain {self._context.get_domain_id()}{hint}; '
+                    f'no node {want} on DDS domain {self.context.get_domain_id()}{hint}; '
                     f'the nodes there: {listed}'
                 )
             time.sleep(DISCOVERY_STEP_S)
@@ -223,14 +200,14 @@ class ParamClient:
         timeout: the node is there but does not answer)."""
         client = self._clients.get(node)
         if client is None:
-            client = self._clients[node] = AsyncParameterClient(self._node, node)
+            client = self._clients[node] = AsyncParameterClient(self.node, node)
         deadline = time.monotonic() + self.timeout
         while not client.services_are_ready():
             if time.monotonic() >= deadline:
                 raise TimeoutError(f'{node} offers no parameter services within {self.timeout:g} s')
-            self._executor.spin_once(timeout_sec=DISCOVERY_STEP_S)
+            self.executor.spin_once(timeout_sec=DISCOVERY_STEP_S)
         future = request(client)
-        self._executor.spin_until_future_complete(
+        self.executor.spin_until_future_complete(
             future, timeout_sec=max(deadline - time.monotonic(), DISCOVERY_STEP_S)
         )
         if not future.done():

@@ -97,3 +97,14 @@ def wait_until(
             assert p.poll() is None, p.communicate()[1]
         assert time.monotonic() < deadline, message
         time.sleep(interval)
+
+
+def one_error_line(res: subprocess.CompletedProcess, code: int, *says: str) -> str:
+    """The one stderr line of a refused command: exit ``code``, no traceback, no other line
+    (no rcl log either), and every text of ``says`` in it."""
+    lines = [line for line in res.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'Traceback' not in res.stderr, res.stderr
+    assert res.returncode == code, (res.returncode, res.stderr)
+    for s in says:
+        assert s in lines[0], lines[0]
+    return lines[0]

@@ -12,22 +12,13 @@ from pathlib import Path
 
 import pytest
 import yaml
-from helpers import bcg, start_bcg, stop_processes, wait_until
+from helpers import bcg, one_error_line, start_bcg, stop_processes, wait_until
 
 from bcg_nodes.core.body import BodyParams
 
 CLI = pytest.mark.cli
 DEFAULT_M1 = BodyParams().m1
 TIMEOUT = 60
-
-
-def _one_error_line(res: subprocess.CompletedProcess, code: int, *says: str) -> str:
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and 'Traceback' not in res.stderr, res.stderr
-    assert res.returncode == code, (res.returncode, res.stderr)
-    for s in says:
-        assert s in lines[0], lines[0]
-    return lines[0]
 
 
 def _param(*args: object) -> subprocess.CompletedProcess:
@@ -67,7 +58,7 @@ def test_set_takes_effect_and_a_refused_value_keeps_the_old_one(body, tmp_path: 
     assert done.stdout.strip() == f'/body m1: {DEFAULT_M1!r} -> {new!r}'
     assert float(_param('get', 'body', 'm1').stdout) == new
     refused = _param('set', 'body', 'm1', '-3')
-    _one_error_line(refused, 1, '/body refused m1 = -3', '> 0 (kg)', f'm1 stays {new!r}')
+    one_error_line(refused, 1, '/body refused m1 = -3', '> 0 (kg)', f'm1 stays {new!r}')
     assert float(_param('get', 'body', 'm1').stdout) == new
     log = (tmp_path / 'body.log').read_text()
     assert 'refused m1 = -3.0' in log, log  # the node itself judged it
@@ -93,13 +84,13 @@ def test_an_integer_for_a_float_parameter_is_that_float(body) -> None:
     ],
 )
 def test_refusals_are_one_line_naming_the_reason(body, args: tuple, says: tuple) -> None:
-    _one_error_line(_param(*args), 1, *says)
+    one_error_line(_param(*args), 1, *says)
 
 
 @CLI
 def test_an_absent_node_names_the_nodes_there(body) -> None:
     res = bcg('param', 'get', 'bdy', 'm1', '--timeout', '20', timeout=TIMEOUT)
-    _one_error_line(res, 1, 'no node /bdy', '(did you mean /body?)', 'the nodes there: ', '/body')
+    one_error_line(res, 1, 'no node /bdy', '(did you mean /body?)', 'the nodes there: ', '/body')
 
 
 @CLI
@@ -139,7 +130,7 @@ def test_dump_loads_back_with_params_file(tmp_path: Path) -> None:
         res = _param('dump', 'body', '--out', out)
         assert res.returncode == 0 and res.stdout == '', res.stderr
         again = _param('dump', 'body', '--out', out)
-        _one_error_line(again, 1, 'already exists', '--overwrite')
+        one_error_line(again, 1, 'already exists', '--overwrite')
         printed = _param('dump', 'body')
         assert printed.stdout == out.read_text()
     finally:
@@ -164,7 +155,7 @@ def test_a_namespaced_node(tmp_path: Path) -> None:
         got = _param('get', '/subj01/body', 'm1', '--json')
         assert json.loads(got.stdout) == {'node': '/subj01/body', 'name': 'm1', 'value': new}
         res = bcg('param', 'get', 'body', 'm1', '--timeout', '20', timeout=TIMEOUT)
-        _one_error_line(res, 1, 'no node /body', '(did you mean /subj01/body?)')
+        one_error_line(res, 1, 'no node /body', '(did you mean /subj01/body?)')
     finally:
         stop_processes([proc])
 
@@ -179,13 +170,13 @@ def test_a_node_without_parameter_services_is_timeout_exit_4(context) -> None:
         res = bcg('param', 'get', 'mute', 'x', '--timeout', '3', timeout=TIMEOUT)
     finally:
         node.destroy_node()
-    _one_error_line(res, 4, 'stopped by --timeout', '/mute offers no parameter services')
+    one_error_line(res, 4, 'stopped by --timeout', '/mute offers no parameter services')
 
 
 @CLI
 def test_no_such_run_is_one_line() -> None:
     res = bcg('param', 'list', 'body', '--run', '9999', timeout=TIMEOUT)
-    _one_error_line(res, 1, "no live run '9999'")
+    one_error_line(res, 1, "no live run '9999'")
 
 
 @pytest.mark.ros

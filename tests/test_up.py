@@ -7,13 +7,12 @@ from __future__ import annotations
 import dataclasses
 import re
 import signal
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import ROOT, bcg, start_bcg, wait_until
+from helpers import ROOT, bcg, one_error_line, start_bcg, wait_until
 
 import bcg_msgs_py as bm
 from bcg_nodes.harness import NODES
@@ -21,16 +20,6 @@ from bcg_nodes.topics import BEATS, PRESSURE
 
 CLI = pytest.mark.cli
 BAG = ROOT / 'bags' / 'representative'
-
-
-def _one_error_line(res: subprocess.CompletedProcess, code: int, *says: str) -> str:
-    """The one stderr line of a refused command (exit ``code``, no traceback, no rcl log)."""
-    lines = [line for line in res.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and 'Traceback' not in res.stderr, res.stderr
-    assert res.returncode == code, (res.returncode, res.stderr)
-    for s in says:
-        assert s in lines[0], lines[0]
-    return lines[0]
 
 
 # --- bcg node ---------------------------------------------------------------------------------
@@ -71,7 +60,7 @@ def test_node_without_a_name_lists_the_nodes() -> None:
 @CLI
 def test_an_unknown_node_is_a_usage_error_naming_the_closest() -> None:
     res = bcg('node', 'bdy', timeout=60)
-    _one_error_line(res, 2, "unknown node 'bdy' (did you mean body?)", 'wave_analysis')
+    one_error_line(res, 2, "unknown node 'bdy' (did you mean body?)", 'wave_analysis')
 
 
 ROS_ARG_ERRORS = {
@@ -92,14 +81,14 @@ def test_bad_ros_args_are_one_line_without_rcl_log(ros_args: str) -> None:
     the one line; a malformed remap rule or log level is now one line, exit 2."""
     code, says = ROS_ARG_ERRORS[ros_args]
     res = bcg('node', 'body', '--ros-args', *ros_args.split(), timeout=60)
-    line = _one_error_line(res, code, says)
+    line = one_error_line(res, code, says)
     assert '/src/rcl' not in line and '[rcl]' not in res.stderr, res.stderr
 
 
 @CLI
 def test_arguments_before_ros_args_are_refused() -> None:
     res = bcg('node', 'body', 'm1:=3', timeout=60)
-    _one_error_line(res, 2, 'unrecognized arguments m1:=3', '--ros-args')
+    one_error_line(res, 2, 'unrecognized arguments m1:=3', '--ros-args')
 
 
 @pytest.mark.unit
@@ -232,7 +221,7 @@ def test_a_node_that_dies_is_named_and_the_others_stopped(tmp_path: Path) -> Non
 )
 def test_up_refuses_a_param_for_no_node_in_one_line(param: str, says: str) -> None:
     res = bcg('up', BAG, '--param', param, timeout=60)
-    _one_error_line(res, 1, says)
+    one_error_line(res, 1, says)
 
 
 @CLI
