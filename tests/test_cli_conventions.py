@@ -65,6 +65,7 @@ def _help_flags(words: tuple[str, ...]) -> dict[str, Flag]:
     assert done.returncode == 0, done.stderr
     text = done.stdout.split('options:', 1)[-1]
     names = re.findall(r'(?<![\w-])(--[a-z][a-z0-9-]*)', text)
+    text = ' '.join(text.split())  # help wrapped at any width reads the same
     return {n: Flag(None, text) for n in names if n != '--help' and n != '--ros-args'}
 
 
@@ -95,10 +96,6 @@ SYNONYMS = ('--output', '--output-dir', '--outdir', '--ns', '--subject', '--topi
 LIVE = ('replay', 'record', 'monitor', 'up')
 """Subcommands that wait on a live graph (or run until stopped): ``--timeout S`` (those
 present)."""
-
-KNOWN: dict[tuple[str, str], str] = {}
-"""(subcommand, rule) broken today, each a strict xfail below (it fails once fixed: then
-remove it here)."""
 
 
 def _breaks(rule: str) -> dict[str, str]:
@@ -135,17 +132,8 @@ RULES = ('overwrite', 'topics', 'namespace', 'synonyms', 'timeout')
 @pytest.mark.cli
 @pytest.mark.parametrize('rule', RULES)
 def test_every_subcommand_follows(rule):
-    broken = {n: w for n, w in _breaks(rule).items() if (n, rule) not in KNOWN}
+    broken = _breaks(rule)
     assert not broken, broken
-
-
-@pytest.mark.cli
-@pytest.mark.parametrize(
-    'name, rule',
-    [pytest.param(*k, marks=pytest.mark.xfail(reason=v, strict=True)) for k, v in KNOWN.items()],
-)
-def test_known_break_is_fixed(name, rule):
-    assert name not in _breaks(rule), _breaks(rule)[name]
 
 
 @pytest.mark.unit
