@@ -5,7 +5,10 @@ Subcommands::
     bcg demo [--out DIR]                      main job: the sample bag through the model
     bcg replay BAG [--record OUT_DIR] [--rate R]
                                               the whole graph in one process on a BP bag
-    bcg node NAME [--ros-args ...]            run one node as its own process
+    bcg node NAME [--ros-args ...]            run one node as its own process (--help: its
+                                              parameters; bcg node: the nodes)
+    bcg up [BAG] [--record OUT_DIR] [--rate R] the graph as one process per node
+    bcg param list|get|set|dump NODE ...      a live node's parameters (as ros2 param)
     bcg monitor [--json] [--ros-args ...]     live view of the graph's topics
     bcg model [--param NAME=VALUE ...] [--json]
                                               modal frequencies, damping, DC gains
@@ -27,7 +30,8 @@ One module per group of subcommands: :mod:`~bcg_nodes.cli.demo` (demo, sample-ba
 :mod:`~bcg_nodes.cli.graph` (replay, node, monitor, record), :mod:`~bcg_nodes.cli.model`,
 :mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`,
 :mod:`~bcg_nodes.cli.records` (import csv, import wfdb), :mod:`~bcg_nodes.cli.paper`,
-:mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair); what
+:mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair),
+:mod:`~bcg_nodes.cli.up`, :mod:`~bcg_nodes.cli.param`; what
 they share is in :mod:`~bcg_nodes.cli.common`.
 
 Units: SI in bags and JSON (Pa, N, m, m/s^2, s); tables label their units (ms, µm, mm/s²,
