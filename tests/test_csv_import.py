@@ -393,6 +393,7 @@ def test_errors_name_flags_not_python_arguments(tmp_path: Path, capsys) -> None:
         assert bcg_nodes.cli.main(argv) == 1, args
         err = capsys.readouterr().err
         assert err.count('\n') == 1 and flag in err and said in err, err
+        assert f'{args[0]}: ' in err  # the file named
         assert not any(f'{name}=' in err for name in ('unit', 'fs', 'columns', 'time_column'))
 
 

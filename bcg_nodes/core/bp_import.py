@@ -945,7 +945,7 @@ def stream_csv(
         described = ', '.join(f'{names[i]!r} ({u})' for i, u in zip(idx, units))
         header = 'no header, ' if layout.headerless else ''
         return RecordStream(
-            _closing(pieces, fh),
+            _closing(pieces, fh, path),
             len(idx),
             fs,
             common,
@@ -955,9 +955,17 @@ def stream_csv(
             arteries=arteries,
             rules=rules,
         )
+    except BPImportError as e:
+        fh.close()
+        raise _in_file(e, path) from None
     except BaseException:
         fh.close()
         raise
+
+
+def _in_file(e: BPImportError, path: Path) -> BPImportError:
+    """`e` with its message starting with the file's name."""
+    return e if str(e).startswith(str(path)) else BPImportError(f'{path}: {e}')
 
 
 def _unit_checked(
@@ -1008,10 +1016,13 @@ def read_csv(path: str | Path, **kw: Any) -> BPRecord:
     return stream_csv(path, **kw).record()
 
 
-def _closing(pieces: Iterator[list[np.ndarray]], fh: Any) -> Iterator[list[np.ndarray]]:
-    """`pieces`, closing `fh` at their end (or when dropped)."""
+def _closing(pieces: Iterator[list[np.ndarray]], fh: Any, path: Path) -> Iterator[list[np.ndarray]]:
+    """`pieces`, closing `fh` at their end (or when dropped); their errors name `path`."""
     with fh:
-        yield from pieces
+        try:
+            yield from pieces
+        except BPImportError as e:
+            raise _in_file(e, path) from None
 
 
 def _said(e: BaseException) -> str:
