@@ -5,6 +5,7 @@ its help, the node list, and ROS arguments refused in one line. Everything throu
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import signal
 import time
@@ -248,3 +249,27 @@ def test_the_nodes_stop_when_bcg_up_is_killed(tmp_path: Path) -> None:
     pids = _pids(log.read_text())
     assert len(pids) == 3
     wait_until(lambda: all(_gone(pid) for pid in pids.values()), 30, f'left running: {pids}')
+
+
+@CLI
+@pytest.mark.slow  # four processes started, 20 s for them to end: ~25 s
+@pytest.mark.xfail(
+    strict=True,
+    reason='bcg up runs its recorder as bcg record (recorder.record_main), which does not '
+    'watch LIMB_BCG_PARENT_PID as bcg node does: a SIGKILLed bcg up leaves the recorder running',
+)
+def test_the_recorder_stops_when_bcg_up_is_killed(tmp_path: Path) -> None:
+    log = tmp_path / 'up.log'
+    up = start_bcg('up', '--record', tmp_path / 'out', stderr=log.open('w'))
+    try:
+        wait_until(lambda: len(_pids(log.read_text())) == 4, 120, log.read_text())
+    finally:
+        up.kill()
+        up.wait(timeout=30)
+    pids = _pids(log.read_text())
+    try:
+        wait_until(lambda: all(_gone(pid) for pid in pids.values()), 20, f'left: {pids}')
+    finally:
+        for pid in pids.values():  # what is left of this test's own processes
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)
