@@ -24,7 +24,7 @@ from bcg_nodes.harness import NODES
 from bcg_nodes.runtime import to_json
 from bcg_nodes.topics import BEATS, CHUNK_TOPICS, PRESSURE, namespaced
 
-__all__ = ['DEFAULT_CLOCK_HZ', 'monitor', 'record', 'register']
+__all__ = ['DEFAULT_CLOCK_HZ', 'monitor', 'record', 'register', 'run_domain']
 
 DEFAULT_CLOCK_HZ = 40.0
 """``bcg replay --clock`` without a rate: /clock at 40 Hz, as ``ros2 bag play --clock``."""
@@ -257,7 +257,7 @@ def _replay(args: argparse.Namespace) -> int:
         bm.check_output(recording, overwrite=args.overwrite, inputs=[args.bag])
         nodes.append('recorder')
         params['recorder'] = {'output': str(recording), 'overwrite': args.overwrite}
-    lease, domain_id, announcement = _run_domain(args)
+    lease, domain_id, announcement = run_domain(args, 'replay')
     try:
         return _replay_on(args, nodes, params, recording, total, domain_id, announcement)
     finally:
@@ -300,11 +300,12 @@ def node_params(pairs: list[str]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _run_domain(args: argparse.Namespace) -> tuple[Any, int, str]:
-    """The replay's DDS domain, its lease (None with ``--shared-domain``) and the line that
-    names it: ``--domain N``, else ``$ROS_DOMAIN_ID`` with ``--shared-domain``, else a free one
-    of its own. The line goes to stderr once the graph is built (an unusable bag stays one
-    line of error)."""
+def run_domain(args: argparse.Namespace, name: str) -> tuple[Any, int, str]:
+    """The DDS domain of command ``name``'s run (``replay``, ``up``), its lease (None with
+    ``--shared-domain``) and the line that names it (``NAME: DDS domain ...``): ``--domain
+    N``, else ``$ROS_DOMAIN_ID`` with ``--shared-domain``, else a free one of its own (its
+    lease holds ``args.bag`` and ``args.record``). The line goes to stderr once the graph is
+    built (an unusable bag stays one line of error)."""
     from bcg_nodes import domains
     from bcg_nodes.core.errors import ParameterError
 
@@ -315,7 +316,7 @@ def _run_domain(args: argparse.Namespace) -> tuple[Any, int, str]:
         return (
             None,
             int(value),
-            f'replay: DDS domain {value} (--shared-domain), shared with every process on it; '
+            f'{name}: DDS domain {value} (--shared-domain), shared with every process on it; '
             'another graph there mixes its messages into this run',
         )
     details = {'bag': str(args.bag), **({'record': str(args.record)} if args.record else {})}
@@ -326,7 +327,7 @@ def _run_domain(args: argparse.Namespace) -> tuple[Any, int, str]:
     return (
         lease,
         lease.domain_id,
-        f"replay: DDS domain {lease.domain_id}, this run's own; watch this run: "
+        f"{name}: DDS domain {lease.domain_id}, this run's own; watch this run: "
         f'bcg monitor --run {lease.domain_id}',
     )
 

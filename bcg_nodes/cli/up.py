@@ -23,9 +23,12 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import functools
+import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +56,8 @@ END_WAIT_S = 15.0
 """Stopping: at most this long (s) for the end of the stream to reach ``wave_analysis``."""
 STOP_S = 20.0
 """Stopping: each child's deadline (s) after its SIGINT, before SIGKILL."""
+MARK_S = 10.0
+"""Stopping before the end: at most this long (s) to tell the recorder (its parameter)."""
 
 
 def register(sub: Subparsers) -> None:
@@ -128,7 +133,7 @@ def _ros_params(pairs: list[str], nodes: list[str]) -> dict[str, list[str]]:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from bcg_nodes.cli.graph import _run_domain
+    from bcg_nodes.cli.graph import run_domain
 
     recording = Path(args.record) / 'bag' if args.record else None
     nodes = [*PROCESS_NODES, *(['bp_playback'] if args.bag else [])]
@@ -150,12 +155,12 @@ def _up(args: argparse.Namespace) -> int:
         bag=args.bag or 'none (bcg up without a bag)',
         record=args.record,
     )
-    lease, domain_id, announcement = _run_domain(where)
+    lease, domain_id, announcement = run_domain(where, 'up')
     try:
         join = f'--run {domain_id}' if lease else f'--domain {domain_id}'
         body = under(args.namespace or '', '/body')
         watch_line = f'bcg monitor {join}; its parameters: bcg param list {body} {join}'
-        print(announcement.replace('replay:', 'up:', 1), file=sys.stderr, flush=True)
+        print(announcement, file=sys.stderr, flush=True)
         return _run(args, nodes, params, recording, topic, domain_id, watch_line)
     finally:
         if lease is not None:
@@ -189,6 +194,16 @@ def _run(
     watch: GraphWatch | None = None
     t0 = time.monotonic()
     rec = recording is not None
+    replacing = rec and recording.exists()
+
+    def stop(code: int, why: str = '') -> int:
+        """:func:`_stop`; with ``why`` (the run ends before its end) the recording is
+        marked incomplete first."""
+        mark = None
+        if why and recording is not None:
+            mark = functools.partial(_mark_incomplete, procs, domain_id, recording, why, replacing)
+        return _stop(procs, watch, ns, code, mark)
+
     try:
         if recording is not None:
             argv = ['record', '--out', str(recording), '--discovery-period', '0.2']
@@ -210,7 +225,9 @@ def _run(
                 f'bcg up: the nodes did not connect within {STARTUP_S:g} s; stopping',
                 file=sys.stderr,
             )
-            return _stop(procs, watch, ns, EXIT_BAD_INPUT)
+            return stop(
+                EXIT_BAD_INPUT, f'bcg up stopped: the nodes did not connect within {STARTUP_S:g} s'
+            )
         if args.bag is not None and not procs.exited():
             play = [
                 *('-p', f'bag:={args.bag}', '-p', f'rate:={float(args.rate)!r}'),
@@ -231,20 +248,20 @@ def _run(
             for child in procs.exited():
                 if child.name == 'bp_playback' and child.proc.returncode == 0:
                     print(f'up: {args.bag} played; stopping the graph', file=sys.stderr)
-                    return _stop(procs, watch, ns, EXIT_OK)
-                print(
-                    f'bcg up: node {child.name} (pid {child.pid}) exited with code '
-                    f'{child.proc.returncode}; stopped the others',
-                    file=sys.stderr,
-                )
-                return _stop(procs, watch, ns, EXIT_BAD_INPUT)
+                    return stop(EXIT_OK)
+                died = f'node {child.name} (pid {child.pid}) exited with code '
+                died += str(child.proc.returncode)
+                code = stop(EXIT_BAD_INPUT, f'bcg up stopped: {died}')
+                print(f'bcg up: {died}; stopped the others', file=sys.stderr)
+                return code
             if args.timeout is not None and time.monotonic() - t0 >= args.timeout:
-                code = _stop(procs, watch, ns, EXIT_INCOMPLETE)
+                code = stop(EXIT_INCOMPLETE, f'bcg up stopped by --timeout {args.timeout:g} s')
                 print(f'bcg up: stopped by --timeout {args.timeout:g} s', file=sys.stderr)
                 return code
     except KeyboardInterrupt:
         ran_to_end = args.bag is None or args.loop
-        code = _stop(procs, watch, ns, EXIT_OK if ran_to_end else EXIT_INTERRUPTED)
+        why = f'bcg up interrupted (Ctrl-C/SIGTERM) before the end of {args.bag}'
+        code = stop(EXIT_OK, '') if ran_to_end else stop(EXIT_INTERRUPTED, why)
         print(
             'bcg up: stopped (Ctrl-C/SIGTERM); every node ended'
             + ('' if ran_to_end else f' before the end of {args.bag}'),
@@ -262,9 +279,12 @@ def _started(child: Any) -> None:
     print(f'up: pid {child.pid:<7d} {child.name}', file=sys.stderr, flush=True)
 
 
-def _stop(procs: Any, watch: Any, ns: str, code: int) -> int:
-    """Stop the children in order (see the module docstring); returns ``code``. A second
-    Ctrl-C meanwhile still ends every child (``finally`` in :func:`_run`)."""
+def _stop(
+    procs: Any, watch: Any, ns: str, code: int, mark: Callable[[], None] | None = None
+) -> int:
+    """Stop the children in order (see the module docstring), calling ``mark`` before the
+    recorder is stopped; returns ``code``. A second Ctrl-C meanwhile still ends every child
+    (``finally`` in :func:`_run`)."""
     running = {c.name for c in procs.running()}
     played = any(c.name == 'bp_playback' for c in procs.children)
     if 'bp_playback' in running:
@@ -272,6 +292,39 @@ def _stop(procs: Any, watch: Any, ns: str, code: int) -> int:
     if played and watch is not None and 'wave_analysis' in running:
         wave = under(ns, '/wave_analysis')
         watch.spin(END_WAIT_S, until=lambda: watch.counter(wave, 'ends_of_stream') >= 1)
+    if mark is not None:
+        mark()
     procs.stop(['recorder'], timeout=STOP_S)
     procs.stop(timeout=STOP_S)
     return code
+
+
+def _mark_incomplete(
+    procs: Any, domain_id: int, recording: Path, why: str, replacing: bool
+) -> None:
+    """The run ends before its end: set the recorder's ``incomplete_reason`` to ``why`` (its
+    parameter service; at most :data:`MARK_S`), so that it closes the bag marked incomplete
+    (the end markers cannot tell: a playback stopped early ends its stream too); one line
+    says so."""
+    from bcg_nodes.core.errors import LimbBcgError
+    from bcg_nodes.params_client import ParamClient
+
+    if not any(c.name == 'recorder' for c in procs.running()):
+        return  # it died: its bag is left unclosed (bcg bag repair)
+    try:
+        with ParamClient(domain_id, timeout=MARK_S) as client:
+            client.set('/recorder', 'incomplete_reason', json.dumps(why))
+    except (LimbBcgError, TimeoutError) as exc:
+        print(
+            f'bcg up: warning: could not mark {recording} incomplete ({exc}); it will read '
+            'as complete',
+            file=sys.stderr,
+        )
+        return
+    if replacing:
+        print(
+            f'up: the new recording is incomplete ({why}): dropped, the old {recording} kept',
+            file=sys.stderr,
+        )
+    else:
+        print(f'up: the recording {recording} closes marked incomplete: {why}', file=sys.stderr)

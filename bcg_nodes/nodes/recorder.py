@@ -33,6 +33,13 @@ a second signal stops the wait) until each chunk topic it recorded samples on ha
 its end-of-stream marker (or nothing came on them for 1 s), so that stopping the recorder
 right after the playback ends loses neither the last chunks nor the markers; a stream still
 open then is logged. It subscribes to no new topic once stopping.
+
+The bag is closed marked incomplete (``bcg info`` says ``complete: false`` and why) when
+``incomplete_reason`` is not empty then (``bcg up`` sets it through the parameter service
+when its run stopped before its end: the end markers cannot tell, a playback stopped early
+ends its stream too), and when ``bcg record`` was started by a ``bcg up`` that is gone
+(:func:`bcg_nodes.nodes.runner.parent_gone`, checked as it records): it stops as on
+SIGINT, the reason ``its parent bcg up (pid N) ended``.
 """
 
 from __future__ import annotations
@@ -68,6 +75,7 @@ from bcg_msgs_py.bag import BagError
 from bcg_msgs_py.typestore import typestore
 from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.nodes.common import ERROR, OK, BcgNode, Param, finite_positive
+from bcg_nodes.nodes.runner import parent_gone
 from bcg_nodes.recording import RecordingWriter
 from bcg_nodes.runtime import ensure_local_discovery, shutdown
 from bcg_nodes.topics import message_class
@@ -150,6 +158,12 @@ PARAMS = (
         'on SIGINT/SIGTERM, wait at most this long (s) for the end-of-stream markers of the '
         'chunk streams in progress before closing',
         lambda v: None if v >= 0 else f'must be >= 0, got {v}',
+    ),
+    Param(
+        'incomplete_reason',
+        '',
+        'if not empty when the bag closes, it is marked incomplete with this reason (bcg up '
+        'sets it when its run stops before its end; a bag replacing an old one is dropped)',
     ),
 )
 
@@ -340,6 +354,8 @@ class RecorderNode(BcgNode):
         """Stop recording and complete the bag (summary, footer, metadata.yaml). Idempotent."""
         if self._writer.closed:
             return
+        if self.param('incomplete_reason').strip():
+            self._writer.mark_incomplete(self.param('incomplete_reason'))
         for sub in self._subs.values():
             self.destroy_subscription(sub)
         self._subs.clear()
@@ -490,11 +506,16 @@ def _run(
             return 1
         executor.add_node(node)
         deadline = float('inf') if timeout_s is None else time.monotonic() + timeout_s
-        while not stop and context.ok() and time.monotonic() < deadline:
+        parent = ''
+        while not (stop or parent) and context.ok() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
+            parent = parent_gone()
+        if parent:
+            node.get_logger().warning(f'its parent bcg up (pid {parent}) ended; stopping')
+            node.mark_incomplete(f'its parent bcg up (pid {parent}) ended')
         _wait_for_ends(executor, node, stop)
         _drain(executor, node)
-        if stop or time.monotonic() < deadline:
+        if stop or parent or time.monotonic() < deadline:
             return 0
         node.close()
         n = sum(node.counts.values())

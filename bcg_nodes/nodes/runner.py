@@ -41,6 +41,7 @@ __all__ = [
     'node_help',
     'node_summary',
     'params_files',
+    'parent_gone',
     'ros_options',
     'run_node',
 ]
@@ -49,7 +50,16 @@ __all__ = [
 PARENT_ENV = 'LIMB_BCG_PARENT_PID'
 """Set by a process that starts nodes (``bcg up``, :mod:`bcg_nodes.launch`) to its pid: the
 node stops, as on SIGINT, once its parent is no longer that process (killed, even by
-SIGKILL), so that no node outlives the graph it was started for."""
+SIGKILL), so that no node outlives the graph it was started for (:func:`parent_gone`)."""
+
+
+def parent_gone() -> str:
+    """The pid :data:`PARENT_ENV` names when that process is no longer this one's parent (it
+    ended, even by SIGKILL: this process was handed to another), else ``''`` (also without
+    :data:`PARENT_ENV`). A node started by ``bcg up`` checks it as it spins and stops."""
+    parent = os.environ.get(PARENT_ENV, '')
+    return parent if parent and str(os.getppid()) != parent else ''
+
 
 _PARAM = ('-p', '--param')
 _RULES = {
@@ -266,11 +276,10 @@ def run_node(make: Callable[..., Any], argv: Sequence[str] | None = None) -> int
         return 1
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    parent = os.environ.get(PARENT_ENV, '')
     try:
         while not stop['now'] and context.ok():
             executor.spin_once(timeout_sec=0.1)
-            if getattr(node, 'done', False) or (parent and str(os.getppid()) != parent):
+            if getattr(node, 'done', False) or parent_gone():
                 break
     except ExternalShutdownException:
         pass
