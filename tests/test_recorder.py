@@ -299,6 +299,25 @@ def test_bad_start_parameters_say_what_to_do(context, tmp_path):
         _recorder(context, tmp_path / 'taken', overwrite=True)
 
 
+@pytest.mark.ros
+def test_incomplete_reason_marks_the_bag_when_it_closes(context, tmp_path):
+    """``incomplete_reason`` (at start or set later, as ``bcg up`` sets it) is read when the
+    bag closes: not empty, the bag says it is incomplete and why; cleared again, complete."""
+    marked = _recorder(context, tmp_path / 'marked')
+    cleared = _recorder(context, tmp_path / 'cleared', incomplete_reason='stopped early')
+    try:
+        reason = 'bcg up stopped by --timeout 3 s'
+        assert marked.set_parameters([Parameter('incomplete_reason', value=reason)])[0].successful
+        assert cleared.set_parameters([Parameter('incomplete_reason', value='')])[0].successful
+        marked.close()
+        cleared.close()
+    finally:
+        marked.destroy_node()
+        cleared.destroy_node()
+    assert bm.bag_info(tmp_path / 'marked').incomplete == reason
+    assert bm.bag_info(tmp_path / 'cleared').incomplete == ''
+
+
 # -- separate processes: SIGINT / SIGTERM, SIGKILL + repair --------------------------------
 
 
@@ -428,6 +447,7 @@ def test_signal_closes_a_complete_bag(context, samples, tmp_path, sig, entry):
     sent = len(talker.sent_at)
     assert sent >= 0.9 * 3.0 * RATE_HZ
     info = bm.bag_info(bag)  # complete: the normal reader opens it
+    assert info.incomplete == ''  # no incomplete_reason, no bcg up parent: marked complete
     counts = {t.topic: t.count for t in info.topics}
     assert counts.pop(topic) == sent
     # the params file lists /diagnostics too; bcg record --regex records the regex's only

@@ -5,8 +5,10 @@ its help, the node list, and ROS arguments refused in one line. Everything throu
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
+import shutil
 import signal
 import time
 from pathlib import Path
@@ -170,6 +172,9 @@ def test_up_records_the_same_beats_as_replay(tmp_path: Path) -> None:
                 assert a[key] == b[key], key
     info = bm.bag_info(tmp_path / 'up' / 'bag')
     assert not info.incomplete
+    res = bcg('info', tmp_path / 'up' / 'bag', '--json', timeout=60)
+    assert json.loads(res.stdout)['complete'] is True, res.stdout
+    assert 'marked incomplete' not in up.stderr
     played = {t.topic: t.count for t in bm.bag_info(BAG).topics}
     assert {t.topic: t.count for t in info.topics}[PRESSURE] == played[PRESSURE] + 1  # + end
 
@@ -197,6 +202,13 @@ def test_sigint_stops_every_node_and_leaves_a_readable_bag(tmp_path: Path) -> No
     assert 0 < counts[PRESSURE] < {t.topic: t.count for t in bm.bag_info(BAG).topics}[PRESSURE]
     ends = [m for m in bm.read_messages(tmp_path / 'out' / 'bag', topics=['/bcg/limb'])]
     assert len(ends[-1].msg.scale_displacement) == 0  # the stream's end reached the recorder
+    # the end markers came, yet the run stopped early: the recording says so
+    res = bcg('info', tmp_path / 'out' / 'bag', '--json', timeout=60)
+    assert res.returncode == 0, res.stderr
+    reason = f'bcg up interrupted (Ctrl-C/SIGTERM) before the end of {BAG}'
+    assert json.loads(res.stdout)['complete'] is False, res.stdout
+    assert json.loads(res.stdout)['incomplete_reason'] == reason
+    assert f'up: the recording {tmp_path / "out" / "bag"} closes marked incomplete: ' in text
 
 
 @CLI
@@ -237,6 +249,26 @@ def test_up_timeout_is_exit_4_and_one_line(tmp_path: Path) -> None:
 
 
 @CLI
+@pytest.mark.slow  # the graph started, played a few s in real time, stopped: ~20 s
+def test_a_timeout_keeps_the_old_recording_it_was_to_replace(tmp_path: Path) -> None:
+    """``--timeout`` before the bag's end: the new recording is incomplete, so with
+    ``--overwrite`` it is dropped and the old bag stays as it was (as ``bcg replay`` does)."""
+    old = tmp_path / 'out' / 'bag'
+    shutil.copytree(BAG, old)
+    before = sorted((p.name, p.read_bytes()) for p in old.iterdir())
+    args = ('--record', tmp_path / 'out', '--overwrite', '--rate', '1.0', '--timeout', '8')
+    res = bcg('up', BAG, *args, timeout=180)
+    assert res.returncode == 4, res.stderr
+    assert res.stderr.strip().splitlines()[-1] == 'bcg up: stopped by --timeout 8 s'
+    assert (
+        f'up: the new recording is incomplete (bcg up stopped by --timeout 8 s): dropped, '
+        f'the old {old} kept' in res.stderr
+    ), res.stderr
+    assert sorted((p.name, p.read_bytes()) for p in old.iterdir()) == before
+    assert not bm.bag_info(old).incomplete
+
+
+@CLI
 def test_the_nodes_stop_when_bcg_up_is_killed(tmp_path: Path) -> None:
     """SIGKILL leaves no time to stop the children: each sees its parent gone and stops."""
     log = tmp_path / 'up.log'
@@ -253,12 +285,9 @@ def test_the_nodes_stop_when_bcg_up_is_killed(tmp_path: Path) -> None:
 
 @CLI
 @pytest.mark.slow  # four processes started, 20 s for them to end: ~25 s
-@pytest.mark.xfail(
-    strict=True,
-    reason='bcg up runs its recorder as bcg record (recorder.record_main), which does not '
-    'watch LIMB_BCG_PARENT_PID as bcg node does: a SIGKILLed bcg up leaves the recorder running',
-)
 def test_the_recorder_stops_when_bcg_up_is_killed(tmp_path: Path) -> None:
+    """``bcg record`` checks its parent as ``bcg node`` does: it closes its bag, marked
+    incomplete with the reason, and ends."""
     log = tmp_path / 'up.log'
     up = start_bcg('up', '--record', tmp_path / 'out', stderr=log.open('w'))
     try:
@@ -273,3 +302,5 @@ def test_the_recorder_stops_when_bcg_up_is_killed(tmp_path: Path) -> None:
         for pid in pids.values():  # what is left of this test's own processes
             if not _gone(pid):
                 os.kill(pid, signal.SIGKILL)
+    info = bm.bag_info(tmp_path / 'out' / 'bag')  # closed: the normal reader opens it
+    assert info.incomplete == f'its parent bcg up (pid {up.pid}) ended'
