@@ -13,7 +13,11 @@ one it runs until stopped.
 Stopping (the end, Ctrl-C, SIGTERM, ``--timeout``, a child that died) is in order: the
 playback (it ends the stream), the end of the stream through the graph (at most
 :data:`END_WAIT_S`), the recorder (it takes the streams' end markers and closes a complete,
-readable bag), then the rest; each child gets SIGINT, a deadline, then SIGKILL. Exit codes:
+readable bag), then the rest; each child gets SIGINT, a deadline, then SIGKILL. A run that
+ends before its end (any exit code but 0) first sets the recorder's ``incomplete_reason``
+(its parameter service): the bag closes marked incomplete, saying why (``bcg info``), or,
+with ``--overwrite``, is dropped and the old one kept. A ``bcg up`` killed outright leaves
+each child to stop by itself (``bcg record`` too, its bag marked so). Exit codes:
 0 the bag played (or, without a BAG or with ``--loop``, stopped by Ctrl-C/SIGTERM); 1 a node
 died (the line names it and its exit code) or an input is unusable; 4 ``--timeout``; 130
 Ctrl-C before the bag's end.
