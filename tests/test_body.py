@@ -164,3 +164,18 @@ def test_invalid_output_names() -> None:
         frequency_response(P, 1.0, ['acc2'])
     with pytest.raises(ValueError, match='empty'):
         dc_gain(P, [])
+
+
+@pytest.mark.unit
+def test_describe_param_names_every_field_with_its_si_unit() -> None:
+    from bcg_nodes.core.body import describe_param
+
+    units = {'m': '(kg;', 'c': '(N·s/m;', 'k': '(N/m;'}
+    lines = {name: describe_param(name) for name in BodyParams().as_dict()}
+    assert len(lines) == 17 and len(set(lines.values())) == 17
+    for name, line in lines.items():
+        assert units[name[0]] in line, line
+    assert describe_param('m1') == 'mass of head + upper torso (kg; paper Table 1)'
+    assert describe_param('k5') == 'stiffness of scale platform-ground (N/m; paper Table 1)'
+    with pytest.raises(KeyError):
+        describe_param('q1')

@@ -50,6 +50,7 @@ __all__ = [
     'frequency_response',
     'modes',
     'dc_gain',
+    'describe_param',
 ]
 
 #: The paper's outputs: scale displacement x5 (H_s), wrist displacement x2, wrist
@@ -69,6 +70,33 @@ PAIRS: tuple[tuple[str, int, int | None], ...] = (
 
 _N_MASS = 5
 _N_STATE = 2 * _N_MASS
+
+#: The masses, as :class:`BodyParams` documents them (m1..m5).
+MASS_NAMES: tuple[str, ...] = (
+    'head + upper torso',
+    'arms',
+    'internal organs',
+    'legs',
+    'scale platform',
+)
+_KIND = {'m': ('mass', 'kg'), 'c': ('damping', 'N·s/m'), 'k': ('stiffness', 'N/m')}
+
+
+def describe_param(name: str) -> str:
+    """One line on a :class:`BodyParams` field for help texts: what it is and its SI unit,
+    e.g. ``'m1'`` -> ``'mass of head + upper torso (kg; paper Table 1)'``, ``'c5'`` ->
+    ``'damping of scale platform-ground (N·s/m; paper Table 1)'``.
+
+    Raises:
+        KeyError: ``name`` is not a field of :class:`BodyParams`.
+    """
+    kind, unit = _KIND[name[:1]]
+    if name[0] == 'm':
+        what = MASS_NAMES[int(name[1:]) - 1]
+    else:
+        _, i, j = next(p for p in PAIRS if p[0] == name[1:])
+        what = f'{MASS_NAMES[i]}-{"ground" if j is None else MASS_NAMES[j]}'
+    return f'{kind} of {what} ({unit}; paper Table 1)'
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,7 +28,10 @@ __all__ = ['AortaNode', 'main']
 
 
 class AortaNode(BcgNode):
-    """Thin adapter: parameters -> :class:`AortaParams`; chunks -> :class:`AortaStage`."""
+    """Aortic pressures P0, P1, P2 -> the force BCG of the aorta (eq. 1).
+
+    Thin adapter: parameters -> :class:`AortaParams`; chunks -> :class:`AortaStage`.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(

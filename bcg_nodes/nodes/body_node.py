@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import bcg_msgs_py as bm
-from bcg_nodes.core.body import BodyParams
+from bcg_nodes.core.body import BodyParams, describe_param
 from bcg_nodes.core.continuity import SampleChunk
 from bcg_nodes.core.stages import BodyStage
 from bcg_nodes.nodes.common import BcgNode, Param, sample_chunk_bytes
@@ -41,7 +41,10 @@ def _body_check(name: str):
 
 
 class BodyNode(BcgNode):
-    """Thin adapter: parameters -> :class:`BodyParams`; chunks -> :class:`BodyStage`."""
+    """Force BCG -> scale and wrist BCG through the 5-DOF body + scale model (eq. 2).
+
+    Thin adapter: parameters -> :class:`BodyParams`; chunks -> :class:`BodyStage`.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         defaults = BodyParams().as_dict()
@@ -54,7 +57,7 @@ class BodyNode(BcgNode):
                     Param(
                         name,
                         float(value),
-                        f'body model parameter {name} (SI: kg, N*s/m, N/m; paper Table 1)',
+                        describe_param(name),
                         _body_check(name),
                     )
                     for name, value in defaults.items()

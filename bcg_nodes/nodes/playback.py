@@ -91,7 +91,10 @@ def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
 
 
 class PlaybackNode(BcgNode):
-    """Thin adapter: bag -> re-chunked, timed PressureChunk messages (+ /clock)."""
+    """Plays a BP bag: re-chunked, timed PressureChunk messages (+ /clock, flagged spans).
+
+    Thin adapter: bag -> re-chunked, timed PressureChunk messages (+ /clock).
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(

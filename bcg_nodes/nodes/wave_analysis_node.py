@@ -34,7 +34,10 @@ __all__ = ['WaveAnalysisNode', 'main']
 
 
 class WaveAnalysisNode(BcgNode):
-    """Thin adapter: three chunk streams -> :class:`StreamAnalysis` -> BeatFeatures."""
+    """Per-beat I/J/K (scale) and J/K/L (wrist) waves from the pressure, force and limb BCG.
+
+    Thin adapter: three chunk streams -> :class:`StreamAnalysis` -> BeatFeatures.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(
