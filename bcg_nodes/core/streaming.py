@@ -8,7 +8,7 @@ the one-shot response to a whole record.
 
 The recursion and the output map are linear, so they run as matrix products (``_Modal``):
 a chunk of up to 64 outputs is one matrix applied to the modal state and the inputs; longer
-runs go in blocks of 16 outputs (one product over all blocks), with the state carried across
+runs go in blocks of 16 outputs (products over the blocks), with the state carried across
 blocks by a matrix of powers of ``lambda^16`` (up to 32 blocks) or in groups of 16 blocks,
 sequentially from group to group (:func:`bcg_nodes.core.kernels.lfilter`). The physical
 state ``z(t_n) = [x1..x5, v1..v5]`` (m, m/s) of the continuous model at the last emitted
@@ -130,9 +130,13 @@ class _Modal:
       compute the same blocks as one long run.
 
     All of it is BLAS work over the stable modal recursion; any cut of a signal into runs
-    gives the one-shot outputs to rounding (~1e-15 relative; bit for bit where the BLAS
-    kernels' rows do not depend on the matrix sizes). States are complex, one per mode; the
-    matrices take them as interleaved (Re, Im) pairs.
+    gives the one-shot outputs to rounding (~1e-15 relative). Runs of more than 32 blocks
+    work group by group: every product is one BLAS call per group (the same shapes for
+    any run length: a BLAS row can round differently with the number of rows, e.g. the
+    last of an odd count) and a group's first block starts from the sequential recursion,
+    so the outputs of a group are the same bit for bit in any run that holds it from the
+    same anchor grid. States are complex, one per mode; the matrices take them as
+    interleaved (Re, Im) pairs.
     """
 
     def __init__(self, disc: Discretisation) -> None:
@@ -200,7 +204,7 @@ class _Modal:
         self.scan = np.where(lag[None] >= 0, mu_pow, 0.0)  # (nm, K, K)
         self.scan_first = np.exp(np.arange(1, _SCAN_BLOCKS + 1)[None, :] * b * a[:, None])
         g_ = _GROUP
-        self.group_first = np.ascontiguousarray(self.scan_first[:, None, :g_])  # mu^(r+1)
+        self.group_first = np.ascontiguousarray(self.scan_first[:, :g_])  # mu^(r+1), (nm, G)
         # local (Re, Im interleaved, blocks of a group) @ group_scan_real = the states after
         # each block of the group from a zero start: T[r, j] = mu^(r - j), r >= j
         t = self.scan[:, :g_, :g_]  # (nm, r, j)
@@ -214,6 +218,7 @@ class _Modal:
         self._stacked: dict[int, NDArray[np.float64]] = {}
         self._lf_b = np.array([1.0 + 0.0j])
         self._lf_a = [np.array([1.0 + 0.0j, -m]) for m in self.group_step]
+        self._lf_zi = np.zeros(1, dtype=complex)
 
     def stacked(self, n: int) -> NDArray[np.float64] | None:
         """``[direct2[:n p]; advance[n - 1]]``: outputs 0 .. n-1 after the anchor and the state
@@ -270,27 +275,34 @@ class _Modal:
         span = b + WINDOW - 1
         nb = -(-n // b)  # blocks, the last maybe partial
         full = n // b
+        g_ = _GROUP
+        grouped = full > _SCAN_BLOCKS
+        # Grouped, every product runs per group of G blocks (rows padded to whole groups),
+        # so each BLAS call has one shape and a block's numbers depend on its group alone,
+        # not on the run's length: a BLAS product's row can round differently with the
+        # row count (OpenBLAS on an AMD EPYC: the last row of an odd count).
+        nr = -(-nb // g_) * g_ if grouped else nb
         # per block: [its B + 9 inputs, its starting state (filled in below)]; the blocks
-        # whose inputs are all there straight from buf, the last one or two zero-padded
-        rows = np.empty((nb, span + 2 * nm))
+        # whose inputs are all there straight from buf, the last ones zero-padded
+        rows = np.empty((nr, span + 2 * nm))
         whole_rows = min(nb, (buf.size - span) // b + 1)
         rows[:whole_rows, :span] = np.lib.stride_tricks.as_strided(
             buf, (whole_rows, span), (b * buf.strides[0], buf.strides[0]), writeable=False
         )
-        if whole_rows < nb:
-            rest = np.zeros((nb - whole_rows) * b + WINDOW - 1)
+        if whole_rows < nr:
+            rest = np.zeros((nr - whole_rows) * b + WINDOW - 1)
             tail_in = buf[whole_rows * b :]
             rest[: tail_in.size] = tail_in
             rows[whole_rows:, :span] = np.lib.stride_tricks.as_strided(
                 rest,
-                (nb - whole_rows, span),
+                (nr - whole_rows, span),
                 (b * rest.strides[0], rest.strides[0]),
                 writeable=False,
             )
-        e = (rows[:, :span] @ self.block_drive).view(complex)  # (nb, nm) end drives
         starts = rows[:, span:].view(complex)  # q before each block
         starts[0] = q
-        if full <= _SCAN_BLOCKS:  # q after blocks 0 .. full-1
+        if not grouped:  # q after blocks 0 .. full-1
+            e = (rows[:, :span] @ self.block_drive).view(complex)  # (nb, nm) end drives
             ends = (self.scan[:, :full, :full] @ e[:full].T[:, :, None])[:, :, 0]
             ends = (ends + self.scan_first[:, :full] * q[:, None]).T
             starts[1:] = ends[: nb - 1]
@@ -299,39 +311,42 @@ class _Modal:
             # groups of G blocks on the grid from the anchor: a matrix within a group from
             # a zero start, the sequential recursion from group to group (exact on the
             # grid), then each block's state = within-group part + lambda^(B (r+1)) start
-            g_ = _GROUP
-            ng = -(-nb // g_)
+            ng = nr // g_
             whole = full // g_  # complete groups
-            local = np.zeros((nm, ng * g_), dtype=complex)
-            local[:, :full] = e[:full].T
-            # (mode, group, block in group): the within-group states, one real matrix
-            # product per mode with the groups as rows (so a group's result does not
-            # depend on how many groups the run holds)
-            local = (local.view(np.float64).reshape(nm, ng, 2 * g_) @ self.group_scan_real).view(
-                complex
-            )
-            group_start = np.empty((nm, ng), dtype=complex)
-            group_end = np.empty((nm, ng), dtype=complex)
+            tiles = rows.reshape(ng, g_, span + 2 * nm)
+            e = (tiles[:, :, :span] @ self.block_drive).view(complex)  # (ng, G, nm)
+            # (the drives of the partial and padded blocks reach only the padded blocks'
+            # states and the end of the last, partial group: neither is used)
+            drives = np.ascontiguousarray(e.transpose(0, 2, 1)).view(np.float64)
+            # the within-group states: one (1 x 2G) @ (2G x 2G) real product per group
+            # and mode
+            local = (drives[:, :, None, :] @ self.group_scan_real)[:, :, 0]
+            local = local.view(complex)  # (ng, nm, G)
+            # from group to group: the sequential recursion (lfilter's loop) on
+            # [q, group 0's end drive, group 1's, ...], so that a run starting from a saved
+            # anchor repeats the very steps of a run going through it
+            chain = np.empty((nm, ng + 1), dtype=complex)
+            chain[:, 0] = q
+            chain[:, 1:] = local[:, :, g_ - 1].T
             for i in range(nm):
-                group_end[i], _ = lfilter(
-                    self._lf_b,
-                    self._lf_a[i],
-                    local[i, :, g_ - 1],
-                    np.array([self.group_step[i] * q[i]]),
-                )
-            group_start[:, 0] = q
-            group_start[:, 1:] = group_end[:, : ng - 1]
-            block_end = local + self.group_first * group_start[:, :, None]  # (nm, ng, G)
-            block_end = block_end.reshape(nm, ng * g_).T
-            starts[1:] = block_end[: nb - 1]
-            anchor, shift = group_end[:, whole - 1].copy(), whole * g_ * b
-        if out is not None and since == 0 and n == nb * b:
-            y = out.reshape(p, nb, b)  # written in place
+                chain[i], _ = lfilter(self._lf_b, self._lf_a[i], chain[i], self._lf_zi)
+            group_start = chain[:, :ng].T  # (ng, nm)
+            block_end = local + self.group_first[None] * group_start[:, :, None]
+            starts[1:] = block_end.transpose(0, 2, 1).reshape(nr, nm)[: nr - 1]
+            # a group's first block starts from the recursion's value, as it does when the
+            # run starts there (the anchor)
+            starts.reshape(ng, g_, nm)[:, 0] = group_start
+            anchor, shift = chain[:, whole].copy(), whole * g_ * b
+        if out is not None and since == 0 and n == nr * b:
+            y = out.reshape(p, nr, b)  # written in place
         else:
-            y = np.empty((p, nb, b))  # each output: (blocks, B)
+            y = np.empty((p, nr, b))  # each output: (blocks, B)
         for c in range(p):
-            np.matmul(rows, self.block_out[c], out=y[c])
-        return y.reshape(p, nb * b)[:, since:n], anchor, shift
+            if grouped:  # one product per group
+                np.matmul(tiles, self.block_out[c], out=y[c].reshape(ng, g_, b))
+            else:
+                np.matmul(rows, self.block_out[c], out=y[c])
+        return y.reshape(p, nr * b)[:, since:n], anchor, shift
 
 
 @functools.lru_cache(maxsize=32)
