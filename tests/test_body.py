@@ -57,7 +57,7 @@ def test_replace_and_from_mapping_validate_and_list_valid_names() -> None:
     assert P.replace(c14=1200).c14 == 1200.0
     assert BodyParams.from_mapping({'k5': 1e6}).k5 == 1e6
     assert BodyParams.from_mapping({}, base=P.replace(m2=7.0)).m2 == 7.0
-    with pytest.raises(ValueError, match="unknown BodyParams parameter.*'k6'.*valid names.*k5"):
+    with pytest.raises(ValueError, match="unknown body model parameter.*'k6'.*valid names.*k5"):
         P.replace(k6=1.0)
     with pytest.raises(ValueError, match="'mass'"):
         BodyParams.from_mapping({'mass': 3.0})

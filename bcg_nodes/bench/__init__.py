@@ -53,10 +53,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     from bcg_nodes.bench.driver import SECTIONS, run_all
     from bcg_nodes.bench.report import format_report
 
-    parser = argparse.ArgumentParser(prog='bcg bench', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog='bcg bench',
+        description='speed and memory of the model core and the node graph, each figure '
+        'against a floor measured in the same run',
+    )
     parser.add_argument('--quick', action='store_true', help='short durations (< 60 s)')
     parser.add_argument('--json', action='store_true', help='print the report as JSON')
-    parser.add_argument('--sections', nargs='+', choices=list(SECTIONS), default=list(SECTIONS))
+    parser.add_argument(
+        '--sections',
+        nargs='+',
+        choices=list(SECTIONS),
+        default=list(SECTIONS),
+        metavar='SECTION',
+        help=f'run only these sections ({", ".join(SECTIONS)}; default: all)',
+    )
     parser.add_argument(
         '--chunks',
         nargs='+',

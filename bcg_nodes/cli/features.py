@@ -44,7 +44,12 @@ def register(sub: Subparsers) -> None:
         'of a bag, and their summary (the limb BCG is simulated when the bag has BP only)',
     )
     p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
-    p.add_argument('--namespace', default='', help='subject namespace, e.g. subject_03')
+    p.add_argument(
+        '--namespace',
+        default='',
+        metavar='NS',
+        help='subject namespace: its topics under /NS, e.g. subject_03',
+    )
     p.add_argument(
         '--all-namespaces',
         action='store_true',
@@ -55,7 +60,8 @@ def register(sub: Subparsers) -> None:
         '--csv',
         metavar='FILE',
         help="the per-beat table as CSV ('-': stdout, instead of the summary): one row per "
-        'beat, columns in the order of bcg_nodes.core.beat_table',
+        'beat, each column named with its unit (e.g. heart_rate_bpm, scale_J_time_ms, '
+        'wrist_J_amplitude_mm_s2)',
     )
     p.add_argument(
         '--overwrite', action='store_true', help='replace an existing --csv or figure FILE'
@@ -255,7 +261,8 @@ def _print_cohort(bag: Path, cohort: dict) -> None:
         print(f'\n{name} (waves present in: {present})')
         amp = f'|amplitude| ({shown.label})'
         print(f'  {"pair":<5} {"interval (ms)":>16} {amp:>22}  subjects')
-        print(f'  {"":<5} {"mean ± SE":>16} {"mean ± SE":>22}')
+        # the "±" of each header over the "±" of its column's values
+        print(f'  {"":<5} {"mean":>9} ± {"SE":<4} {"mean":>14} ± SE')
         for key, pair in sig['pairs'].items():
             iv, am = pair['interval_s'], pair['amplitude']
             if not iv['n']:

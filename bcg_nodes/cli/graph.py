@@ -378,7 +378,8 @@ def _replay_on(
             elif stopped:
                 kept = f'; the recording {recording} is marked incomplete'
         played = {k: int(playback.counters[k]) for k in ('samples', 'chunks')}
-    print(file=sys.stderr)  # ends the progress line
+    if sys.stderr.isatty():
+        print(file=sys.stderr)  # ends the progress line
     if stopped and not interrupted:
         print(f'bcg replay: {stopped}{kept}', file=sys.stderr)
     _report(args, result, played, recording, png, stopped)
@@ -388,20 +389,24 @@ def _replay_on(
 
 
 def _progress_line(graph: Any, playback: Any, total: int, loop: bool, t0: float) -> Any:
-    """A callable that rewrites the progress line on stderr once a second (returns False)."""
-    last = [0.0]
+    """A callable that rewrites the progress line on stderr once a second (returns False);
+    in a pipe or a log, where carriage returns would run into one line with the nodes' log
+    lines, one whole line a second instead, the first after a second."""
+    tty = sys.stderr.isatty()
+    last = [0.0 if tty else t0]
 
     def progress() -> bool:
         now = time.monotonic()
         if now - last[0] >= 1.0:
             last[0] = now
-            print(
-                f'\rreplay: {_played(playback.counters["chunks"], total, loop)} played, '
-                f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s',
-                end='',
-                file=sys.stderr,
-                flush=True,
+            line = (
+                f'replay: {_played(playback.counters["chunks"], total, loop)} played, '
+                f'{len(graph.messages.get(BEATS, []))} beats, {now - t0:.0f} s'
             )
+            if tty:
+                print(f'\r{line}', end='', file=sys.stderr, flush=True)
+            else:
+                print(line, file=sys.stderr, flush=True)
         return False
 
     return progress

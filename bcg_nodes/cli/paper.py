@@ -18,22 +18,23 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--out', default='out/paper', help='directory (default: %(default)s)')
     overwrite_option(p, 'results directory')
     p.add_argument('--subjects', type=int, default=20, help='cohort size (default: 20)')
-    p.add_argument('--duration', type=float, default=30.0, help='s of BP per subject')
-    p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz')
+    p.add_argument(
+        '--duration', type=float, default=30.0, help='s of BP per subject (default: %(default)g)'
+    )
+    p.add_argument('--fs', type=float, default=500.0, help='sample rate, Hz (default: %(default)g)')
     p.add_argument('--seed', type=int, default=2019, help='cohort seed')
     p.add_argument(
         '--target-map-mmhg',
         type=float,
         default=None,
-        help='BP standardisation: group-average mean pressure, mmHg (default: '
-        "young healthy adults like the paper's Data 2, paper.study.TARGET_MEAN_MMHG)",
+        help='BP standardisation: group-average mean pressure, mmHg (default: 88, '
+        "young healthy adults like the paper's Data 2)",
     )
     p.add_argument(
         '--target-dbp-mmhg',
         type=float,
         default=None,
-        help='BP standardisation: group-average diastolic pressure, mmHg '
-        '(default: paper.study.TARGET_DIASTOLIC_MMHG)',
+        help='BP standardisation: group-average diastolic pressure, mmHg (default: 70)',
     )
 
 

@@ -38,7 +38,10 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--bp', type=Path, help='BP bag to use (default: generate BP)')
     subject = p.add_mutually_exclusive_group()
     subject.add_argument(
-        '--namespace', default='', help='subject namespace in --bp: NS/bp/aortic, e.g. subject_03'
+        '--namespace',
+        default='',
+        metavar='NS',
+        help='subject namespace in --bp: NS/bp/aortic, e.g. subject_03',
     )
     subject.add_argument('--topic', help='pressure topic in --bp, in full (default: the only one)')
     p.add_argument('--hr', type=float, default=72.0, help='heart rate, bpm (generated BP)')
@@ -74,6 +77,24 @@ def register(sub: Subparsers) -> None:
     )
 
 
+def _check_generator_flags(args: argparse.Namespace) -> None:
+    """The generator's flags, checked before any work so that a refusal names the flag in the
+    flag's unit (the model checks the same ranges again, by field name in SI units)."""
+    from bcg_nodes.core.checks import in_range
+    from bcg_nodes.core.schedule import FS_RANGE, MIN_PULSE
+    from bcg_nodes.core.units import pa_to_mmhg
+
+    in_range('--hr', args.hr, 30.0, 200.0, 'bpm')
+    in_range('--fs', args.fs, *FS_RANGE, 'Hz')
+    in_range('--pwv', args.pwv, 3.0, 25.0, 'm/s')
+    in_range('--sv-ml', args.sv_ml, 10.0, 200.0, 'ml')
+    if not args.sbp_mmhg - args.dbp_mmhg >= pa_to_mmhg(MIN_PULSE):
+        raise ParameterError(
+            f'--sbp-mmhg {args.sbp_mmhg:g} must exceed --dbp-mmhg {args.dbp_mmhg:g} by at '
+            f'least {pa_to_mmhg(MIN_PULSE):.0f} mmHg'
+        )
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from bcg_nodes.bags import bag_features, write_features, write_simulation
     from bcg_nodes.core.arteries import ArterialParams
@@ -85,6 +106,10 @@ def _simulate(args: argparse.Namespace) -> int:
     from bcg_nodes.plots import plot_beat
 
     params = model_params(args.param)
+    if args.chunk < 1:
+        raise ParameterError(f'--chunk {args.chunk}: give at least 1 sample per message')
+    if not args.bp:
+        _check_generator_flags(args)
     out = Path(args.out)
     inputs = [args.bp] if args.bp else []
     bm.check_output(out, overwrite=args.overwrite, inputs=inputs)

@@ -180,7 +180,7 @@ class BodyParams:
         unknown = sorted(set(changes) - set(self.names()))
         if unknown:
             raise ParameterError(
-                f'unknown BodyParams parameter(s) {", ".join(map(repr, unknown))}; '
+                f'unknown body model parameter(s) {", ".join(map(repr, unknown))}; '
                 f'valid names are: {", ".join(self.names())}'
             )
         return dataclasses.replace(self, **changes)
