@@ -295,16 +295,56 @@ def test_import_wfdb_radial_record_says_what_was_estimated(tmp_path):
     assert done.returncode == 2 and 'radial' in done.stderr
 
 
+SAMPLE_BAGS = {'representative': write_representative_bag, 'cohort': write_cohort_bag}
+SAMPLE_PRESSURES = ('p0_inlet', 'p1_arch', 'p2_outlet')
+
+
+@pytest.fixture(scope='module')
+def regenerated_sample_bags(tmp_path_factory):
+    """The shipped sample bags as the command makes them on this machine (written once)."""
+    out = tmp_path_factory.mktemp('sample_bags')
+    for name, write in SAMPLE_BAGS.items():
+        write(out / name)
+    return out
+
+
 @pytest.mark.slow
-def test_shipped_sample_bags_are_what_the_command_makes(tmp_path):
-    total = sum(f.stat().st_size for f in (ROOT / 'bags').rglob('*') if f.is_file())
-    assert total < 5e6
-    for name, write in (('representative', write_representative_bag), ('cohort', write_cohort_bag)):
-        write(tmp_path / name)
-        ours = list(bm.read_messages(tmp_path / name))
+@pytest.mark.xfail(
+    strict=True,
+    reason='known problem (README): the sample bags are reproduced bit for bit only on a CPU '
+    'like the one that made them; elsewhere the steady-beat fit (subject.fit_subject, '
+    "scipy's least_squares) amplifies numpy's CPU-dependent complex-multiply rounding to "
+    'about 1e-6 of the pressure (9.1e-7 measured on the cohort)',
+)
+def test_shipped_sample_bags_are_what_the_command_makes(regenerated_sample_bags):
+    for name in SAMPLE_BAGS:
+        ours = list(bm.read_messages(regenerated_sample_bags / name))
         shipped = list(bm.read_messages(ROOT / 'bags' / name))
         assert len(ours) == len(shipped)
         assert all(cdr(a.msg) == cdr(b.msg) and a.topic == b.topic for a, b in zip(ours, shipped))
+
+
+@pytest.mark.slow
+def test_shipped_sample_bags_are_what_the_command_makes_to_rounding(regenerated_sample_bags):
+    """On any CPU: the same messages, stamps, indices and rates; the pressures within 1e-5
+    of each array's largest value (the cross-CPU spread above, with a margin of 10)."""
+    total = sum(f.stat().st_size for f in (ROOT / 'bags').rglob('*') if f.is_file())
+    assert total < 5e6
+    for name in SAMPLE_BAGS:
+        ours = list(bm.read_messages(regenerated_sample_bags / name))
+        shipped = list(bm.read_messages(ROOT / 'bags' / name))
+        assert len(ours) == len(shipped)
+        for a, b in zip(ours, shipped):
+            assert (a.topic, a.msgtype, a.log_time_ns) == (b.topic, b.msgtype, b.log_time_ns)
+            mine, theirs = bm.as_mapping(a.msg), bm.as_mapping(b.msg)
+            assert mine.keys() == theirs.keys()
+            for key, value in mine.items():
+                if key in SAMPLE_PRESSURES:
+                    x, y = np.asarray(value), np.asarray(theirs[key])
+                    assert x.shape == y.shape and np.isfinite(x).all()
+                    assert np.max(np.abs(x - y)) <= 1e-5 * np.max(np.abs(y)), (name, key)
+                else:
+                    assert value == theirs[key], (name, key)
 
 
 def test_demo_runs_on_the_shipped_bag(tmp_path):
