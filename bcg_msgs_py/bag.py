@@ -409,6 +409,45 @@ def _storage_files(path: Path) -> tuple[tuple[Path, int], ...]:
     return tuple((f, f.stat().st_size) for f in files if f.is_file())
 
 
+def _split_namespace(topic: str) -> tuple[str, str]:
+    """``'/subject_01/bp/aortic'`` -> ``('/subject_01', '/bp/aortic')``; a topic of one or two
+    components has no namespace (``('', '/bp/aortic')``)."""
+    parts = topic.strip('/').split('/')
+    if len(parts) < 3:
+        return '', topic
+    return '/' + parts[0], '/' + '/'.join(parts[1:])
+
+
+def held_listing(held: Iterable[tuple[str, str]]) -> str:
+    """What a bag holds, for a one-line message: ``topic (type)``, ``, ``-separated; a topic
+    held under three or more namespaces is one entry (``/bp/aortic
+    (bcg_msgs/msg/PressureChunk) under 20 namespaces /subject_01 … /subject_20``), so a
+    cohort bag's listing stays short."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for topic, msgtype in held:
+        namespace, rest = _split_namespace(topic)
+        groups.setdefault((rest, msgtype), []).append(namespace)
+    out = []
+    for (rest, kind), spaces in groups.items():
+        if len(spaces) >= 3 and all(spaces):
+            out.append(f'{rest} ({kind}) under {len(spaces)} namespaces {spaces[0]} … {spaces[-1]}')
+        else:
+            out.extend(f'{ns}{rest} ({kind})' for ns in spaces)
+    return ', '.join(out) or 'no topics'
+
+
+def _under_namespaces(missing: Sequence[str], held: Sequence[tuple[str, str]]) -> str:
+    """`` (it is under namespaces /a, /b: choose one)`` when a missing topic is held only
+    under namespaces; else ``''``."""
+    spaces = sorted(
+        {ns for t, _ in held for ns, rest in [_split_namespace(t)] if ns and rest in missing}
+    )
+    if not spaces:
+        return ''
+    shown = ', '.join(spaces) if len(spaces) <= 3 else f'{spaces[0]} … {spaces[-1]}'
+    return f' (it is under {len(spaces)} namespaces, {shown}: choose one)'
+
+
 def read_messages(
     path: str | Path, topics: Sequence[str] | None = None, *, msgtypes: Iterable[str] | None = None
 ) -> Iterator[BagMessage]:
@@ -432,12 +471,15 @@ def read_messages(
     reader = _open(path)
     try:
         held = sorted({(c.topic, c.msgtype) for c in reader.connections})
-        listing = ', '.join(f'{t} ({m})' for t, m in held) or 'no topics'
+        listing = held_listing(held)
         conns = list(reader.connections)
         if topics is not None:
             missing = sorted(set(topics) - {t for t, _ in held})
             if missing:
-                raise BagError(f'{path} has no topic {", ".join(missing)}; it holds: {listing}')
+                raise BagError(
+                    f'{path} has no topic {", ".join(missing)}{_under_namespaces(missing, held)}'
+                    f'; it holds: {listing}'
+                )
             conns = [c for c in conns if c.topic in set(topics)]
         if msgtypes is not None:
             wanted = set(msgtypes)

@@ -192,3 +192,18 @@ def test_type_mismatch_on_a_topic(tmp_path, samples):
         writer.write('/x', samples[bm.WAVE], 1)
         with pytest.raises(bm.BagError, match='holds bcg_msgs/msg/Wave'):
             writer.write('/x', samples[bm.WAVE_PAIR], 2)
+
+
+@pytest.mark.unit
+def test_a_topic_held_only_under_namespaces_is_named_short() -> None:
+    """A cohort bag's error stays one short line: the namespaced copies are one entry."""
+    cohort = Path(__file__).resolve().parents[1] / 'bags' / 'cohort'
+    with pytest.raises(bm.BagError) as err:
+        list(bm.read_messages(cohort, topics=['/bp/aortic']))
+    text = str(err.value)
+    assert 'it is under 20 namespaces, /subject_01 … /subject_20: choose one' in text
+    assert 'it holds: /bp/aortic (bcg_msgs/msg/PressureChunk) under 20 namespaces' in text
+    assert len(text) < 300, text
+    from bcg_msgs_py.bag import held_listing
+
+    assert held_listing([('/a/x/y', 'T'), ('/b/x/y', 'T')]) == '/a/x/y (T), /b/x/y (T)'
