@@ -67,6 +67,53 @@ def param_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def node_param_option(p: argparse.ArgumentParser) -> None:
+    """``--param NODE.NAME=VALUE`` (repeatable): a graph node's parameter, read by
+    :func:`bcg_nodes.cli.graph.node_params` (``bcg replay``, ``bcg up``)."""
+    p.add_argument(
+        '--param',
+        action='append',
+        default=[],
+        metavar='NODE.NAME=VALUE',
+        help='a node parameter, e.g. body.m1=12.5 (repeatable; the value as YAML, as -p takes '
+        'it; an unknown node or parameter is refused, naming the closest)',
+    )
+
+
+def run_domain_options(p: argparse.ArgumentParser) -> None:
+    """``--domain N | --shared-domain``: where a command that starts a graph runs it
+    (default: a DDS domain of the run's own, :mod:`bcg_nodes.domains`)."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        '--domain',
+        type=int,
+        metavar='N',
+        help='run on DDS domain N, refused if another run holds it (default: a free domain '
+        "of the run's own, 101-232; stderr names it: bcg monitor --run ID watches it)",
+    )
+    where.add_argument(
+        '--shared-domain',
+        action='store_true',
+        help='run on $ROS_DOMAIN_ID (0 if unset) unchecked, beside whatever else is on it: '
+        "another graph there mixes its messages into this run's",
+    )
+
+
+def join_options(p: argparse.ArgumentParser) -> None:
+    """``--run ID|latest | --domain N``: which live graph a tool joins (``args.run_id``,
+    ``args.domain``; resolved by :func:`bcg_nodes.topic_tools.join`), as ``bcg monitor``."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        '--run',
+        dest='run_id',
+        metavar='ID',
+        help="join the run ID's own DDS domain (or 'latest'; bcg monitor --runs lists them)",
+    )
+    where.add_argument(
+        '--domain', type=int, metavar='N', help='join DDS domain N (default: $ROS_DOMAIN_ID)'
+    )
+
+
 def out_options(p: argparse.ArgumentParser, default: str | None) -> None:
     """``--out BAG`` (required when there is no ``default``), ``--overwrite``, ``--chunk N``."""
     p.add_argument(

@@ -17,7 +17,9 @@ from bcg_nodes.cli.common import (
     EXIT_USAGE,
     Subparsers,
     command,
+    node_param_option,
     overwrite_option,
+    run_domain_options,
 )
 from bcg_nodes.cli.features import print_summary
 from bcg_nodes.harness import NODES
@@ -97,14 +99,7 @@ def register(sub: Subparsers) -> None:
         help='one JSON object on stdout: summary, what was played and recorded, complete',
     )
     p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
-    p.add_argument(
-        '--param',
-        action='append',
-        default=[],
-        metavar='NODE.NAME=VALUE',
-        help='a node parameter, e.g. body.m1=12.5 (repeatable; the value as YAML, as -p takes '
-        'it; an unknown node or parameter is refused, naming the closest)',
-    )
+    node_param_option(p)
     p.add_argument(
         '--timeout',
         type=float,
@@ -113,20 +108,7 @@ def register(sub: Subparsers) -> None:
         help='stop after S s of wall time: exit 4, the summary of what was played (partial), '
         'the recording marked incomplete (default: %(default)g)',
     )
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        '--domain',
-        type=int,
-        metavar='N',
-        help='run on DDS domain N, refused if another run holds it (default: a free domain '
-        "of the run's own, 101-232; stderr names it: bcg monitor --run ID watches it)",
-    )
-    where.add_argument(
-        '--shared-domain',
-        action='store_true',
-        help='run on $ROS_DOMAIN_ID (0 if unset) unchecked, beside whatever else is on it: '
-        "another graph there mixes its messages into this run's",
-    )
+    run_domain_options(p)
 
     p = command(
         sub,

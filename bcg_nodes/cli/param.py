@@ -16,8 +16,7 @@ import argparse
 import sys
 from typing import Any
 
-from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command
-from bcg_nodes.core.errors import InputError
+from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command, join_options
 from bcg_nodes.runtime import to_json
 
 __all__ = ['register']
@@ -58,36 +57,15 @@ def register(sub: Subparsers) -> None:
             help='wait at most S s for the node and each answer (default %(default)s): '
             'a node that is not there is exit 1, one that does not answer exit 4',
         )
-        where = p.add_mutually_exclusive_group()
-        where.add_argument(
-            '--domain', type=int, metavar='N', help='DDS domain N (default: $ROS_DOMAIN_ID)'
-        )
-        where.add_argument(
-            '--run',
-            dest='run_id',
-            metavar='ID',
-            help="the run ID's own domain (bcg monitor --runs lists them) or 'latest'",
-        )
-
-
-def _domain(args: argparse.Namespace) -> int | None:
-    """The DDS domain to join: ``--run``'s (found as ``bcg monitor --run`` finds it),
-    ``--domain``, else None (``$ROS_DOMAIN_ID``)."""
-    from bcg_nodes.nodes.monitor import _find_run
-
-    if args.run_id is None:
-        return args.domain
-    run = _find_run(args.run_id)
-    if run is None:
-        raise InputError(f'no live run {args.run_id!r} (bcg monitor --runs lists them)')
-    return run.domain_id
+        join_options(p)
 
 
 def _joined(args: argparse.Namespace, job: Any) -> int:
     """``job(client, node, args)`` on the graph; ``--timeout``: one line and exit 4."""
     from bcg_nodes.params_client import ParamClient
+    from bcg_nodes.topic_tools import join
 
-    with ParamClient(_domain(args), timeout=args.timeout) as client:
+    with ParamClient(join(args.domain, args.run_id)[0], timeout=args.timeout) as client:
         try:
             node = client.resolve(args.node, args.namespace)
             return job(client, node, args)

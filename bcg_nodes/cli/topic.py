@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command
+from bcg_nodes.cli.common import EXIT_INCOMPLETE, EXIT_OK, Subparsers, command, join_options
 from bcg_nodes.runtime import to_json
 
 __all__ = ['register']
@@ -36,7 +36,7 @@ def register(sub: Subparsers) -> None:
     p = command(tools, 'list', _list, 'list the topics of the live graph')
     p.add_argument('-t', '--show-types', action='store_true', help='show each topic type')
     p.add_argument('--json', action='store_true', help='one JSON object instead of lines')
-    _where(p)
+    join_options(p)
 
     p = command(tools, 'echo', _echo, 'print the messages of a live topic (as bcg echo does)')
     p.add_argument('topic', help='full topic name, e.g. /bp/aortic')
@@ -44,7 +44,7 @@ def register(sub: Subparsers) -> None:
     p.add_argument('--full', action='store_true', help='print whole arrays, not summaries')
     p.add_argument('--count', type=_positive_int, metavar='N', help='stop after N messages')
     _timeout(p)
-    _where(p)
+    join_options(p)
 
     p = command(tools, 'hz', _hz, 'report the rate of a live topic (messages/s, samples/s)')
     p.add_argument('topic', help='full topic name, e.g. /bp/aortic')
@@ -57,7 +57,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument('--json', action='store_true', help='one JSON line per report')
     _timeout(p)
-    _where(p)
+    join_options(p)
 
 
 def _positive_int(text: str) -> int:
@@ -80,19 +80,6 @@ def _timeout(p: argparse.ArgumentParser) -> None:
         type=_positive_float,
         metavar='S',
         help='stop after S seconds (exit 4, one line on stderr)',
-    )
-
-
-def _where(p: argparse.ArgumentParser) -> None:
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        '--run',
-        dest='run_id',
-        metavar='ID',
-        help="join the run ID's own DDS domain (or 'latest'), as bcg monitor",
-    )
-    where.add_argument(
-        '--domain', type=int, metavar='N', help='join DDS domain N (default: $ROS_DOMAIN_ID)'
     )
 
 

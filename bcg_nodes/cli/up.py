@@ -44,7 +44,9 @@ from bcg_nodes.cli.common import (
     EXIT_OK,
     Subparsers,
     command,
+    node_param_option,
     overwrite_option,
+    run_domain_options,
 )
 from bcg_nodes.core.errors import ParameterError
 from bcg_nodes.topics import BEATS, FORCE, FORCE_ASCENDING, FORCE_DESCENDING, LIMB, PRESSURE
@@ -89,28 +91,14 @@ def register(sub: Subparsers) -> None:
         help="a subject's graph: nodes and topics under /NS (the bag's /NS/bp/aortic if it "
         'has one)',
     )
-    p.add_argument(
-        '--param',
-        action='append',
-        default=[],
-        metavar='NODE.NAME=VALUE',
-        help='a node parameter, e.g. body.m1=12.5 (repeatable; VALUE as YAML, as -p takes it)',
-    )
+    node_param_option(p)
     p.add_argument(
         '--timeout',
         type=float,
         metavar='S',
         help='stop every node after S s: exit 4 (default: no limit)',
     )
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        '--domain', type=int, metavar='N', help='run on DDS domain N, refused if a run holds it'
-    )
-    where.add_argument(
-        '--shared-domain',
-        action='store_true',
-        help='run on $ROS_DOMAIN_ID (0 if unset) beside whatever else is on it',
-    )
+    run_domain_options(p)
 
 
 def _ros_params(pairs: list[str], nodes: list[str]) -> dict[str, list[str]]:
