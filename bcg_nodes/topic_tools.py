@@ -121,8 +121,10 @@ class TopicProbe(Node):
     def topics(
         self, settle_s: float = SETTLE_S, timeout: float = 5.0
     ) -> list[tuple[str, list[str]]]:
-        """``(topic, types)`` of the graph, sorted, once the list stayed the same ``settle_s``
-        (at most ``timeout`` s of discovery)."""
+        """``(topic, types)`` of the graph, sorted, once the list is not empty and stayed the
+        same ``settle_s`` (at most ``timeout`` s of discovery: an empty list is only believed
+        at the deadline, since on a loaded machine finding the other participants can take
+        longer than ``settle_s``)."""
         deadline = time.monotonic() + timeout
         last, since = None, time.monotonic()
         while True:
@@ -130,7 +132,7 @@ class TopicProbe(Node):
             now = time.monotonic()
             if now_list != last:
                 last, since = now_list, now
-            if now - since >= settle_s or now >= deadline:
+            if (last and now - since >= settle_s) or now >= deadline:
                 return last
             rclpy.spin_once(self, timeout_sec=0.05)
 

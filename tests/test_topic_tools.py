@@ -69,7 +69,8 @@ def test_hz_is_the_true_rate(replay):
     """The bag: 50-sample chunks at 500 Hz, played in real time: 10 msg/s, 500 samples/s."""
     chunk = next(iter(_bag_chunks().values()))
     n = len(chunk.p0_inlet)
-    done = bcg('topic', 'hz', '/bp/aortic', '--json', '--timeout', '4', '--domain', replay)
+    # 8 s: room for discovery on a loaded machine before the 20 messages of the window
+    done = bcg('topic', 'hz', '/bp/aortic', '--json', '--timeout', '8', '--domain', replay)
     assert done.returncode == 4, done.stderr
     assert done.stderr.strip().count('\n') == 0 and '--timeout' in done.stderr
     last = json.loads(done.stdout.splitlines()[-1])
