@@ -36,7 +36,7 @@ from bcg_nodes.topics import message_class
 
 __all__ = ['PeriodStats', 'TopicProbe', 'join', 'still_running']
 
-SETTLE_S = 1.0
+SETTLE_S = 2.0
 """Discovery is taken as settled once the topic list stayed the same this long (s)."""
 
 
