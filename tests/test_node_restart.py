@@ -52,6 +52,7 @@ import math
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -337,14 +338,23 @@ class Rig:
         return mine[-1] if mine else {}
 
     def restart_mid_stream(
-        self, name: str, *, pace_before: str, pace_after: str, confirm: str
+        self,
+        name: str,
+        *,
+        pace_before: str,
+        pace_after: str,
+        confirm: str,
+        ready: Callable[[], bool] = lambda: True,
     ) -> dict[str, Any]:
         """Start ``name`` as a process, play to KILL_AT, SIGKILL it with chunks in flight,
-        keep the pressure coming at real time, start a new one, play the rest."""
+        keep the pressure coming at real time, start a new one, play the rest. ``ready``:
+        what must also hold before the kill (the first process' own output, which on a
+        loaded machine can lag behind ``confirm``)."""
         first = self.start(name)
         t_up = self.wait_connected(first, live=False)
         self.play(KILL_AT, pace=pace_before)
         assert self.g.spin_until(lambda: self.end_of(confirm) >= KILL_AT - 4, TIMEOUT)
+        assert self.g.spin_until(ready, TIMEOUT)
         self.play(KILL_AT + IN_FLIGHT)  # no waiting: in flight at the kill
         self.kill(first)
         killed_at = self.next
@@ -611,7 +621,15 @@ def test_wave_analysis_process_killed_and_restarted(rig_for, waves, offline):
     sim, records = offline
     n = waves.n_samples
     rig = rig_for(('aorta', 'body'), (LIMB, BEATS))
-    ctx = rig.restart_mid_stream('wave_analysis', pace_before=LIMB, pace_after=LIMB, confirm=LIMB)
+    # before the kill, the first process' beats up to KILL_AT (it lagged 6 beats behind the
+    # limb stream once, in a CI run on a loaded machine)
+    ctx = rig.restart_mid_stream(
+        'wave_analysis',
+        pace_before=LIMB,
+        pace_after=LIMB,
+        confirm=LIMB,
+        ready=lambda: len(rig.g.messages.get(BEATS, [])) >= 10,
+    )
     second = ctx['second']
     k = ctx['beats_at_restart']
 
