@@ -121,18 +121,20 @@ class TopicProbe(Node):
     def topics(
         self, settle_s: float = SETTLE_S, timeout: float = 5.0
     ) -> list[tuple[str, list[str]]]:
-        """``(topic, types)`` of the graph, sorted, once the list is not empty and stayed the
-        same ``settle_s`` (at most ``timeout`` s of discovery: an empty list is only believed
-        at the deadline, since on a loaded machine finding the other participants can take
-        longer than ``settle_s``)."""
+        """``(topic, types)`` of the graph, sorted, once the list holds a topic beyond the
+        probe's own (``/parameter_events``) and stayed the same ``settle_s``; at most
+        ``timeout`` s of discovery (a graph with nothing else is only believed at the
+        deadline: on a loaded machine finding the other participants can take longer)."""
         deadline = time.monotonic() + timeout
+        own = {t for t, _ in self.get_topic_names_and_types()}  # the probe's own endpoints
         last, since = None, time.monotonic()
         while True:
             now_list = sorted((t, list(types)) for t, types in self.get_topic_names_and_types())
             now = time.monotonic()
             if now_list != last:
                 last, since = now_list, now
-            if (last and now - since >= settle_s) or now >= deadline:
+            others = any(t not in own for t, _ in last)
+            if (others and now - since >= settle_s) or now >= deadline:
                 return last
             rclpy.spin_once(self, timeout_sec=0.05)
 
