@@ -25,6 +25,8 @@ FORCE_CHUNK = 'bcg_msgs/msg/ForceChunk'
 """Force-BCG chunk (N)."""
 LIMB_BCG_CHUNK = 'bcg_msgs/msg/LimbBcgChunk'
 """Limb-BCG chunk: scale displacement (m), wrist displacement (m), wrist acceleration (m/s^2)."""
+SIGNAL_CHUNK = 'bcg_msgs/msg/SignalChunk'
+"""One measured signal's chunk (``samples``, in the SI unit its topic names: m, N, m/s^2, V)."""
 WAVE = 'bcg_msgs/msg/Wave'
 """One labelled wave of one beat."""
 WAVE_PAIR = 'bcg_msgs/msg/WavePair'
@@ -34,12 +36,13 @@ SIGNAL_WAVES = 'bcg_msgs/msg/SignalWaves'
 BEAT_FEATURES = 'bcg_msgs/msg/BeatFeatures'
 """Per-beat features of the scale, wrist and force BCG."""
 
-CHUNK_TYPES = (PRESSURE_CHUNK, FORCE_CHUNK, LIMB_BCG_CHUNK)
+CHUNK_TYPES = (PRESSURE_CHUNK, FORCE_CHUNK, LIMB_BCG_CHUNK, SIGNAL_CHUNK)
 """The sampled-signal chunk types: header, sample_rate, first_sample_index, float64 arrays."""
 MSG_TYPES = (
     PRESSURE_CHUNK,
     FORCE_CHUNK,
     LIMB_BCG_CHUNK,
+    SIGNAL_CHUNK,
     WAVE,
     WAVE_PAIR,
     SIGNAL_WAVES,

@@ -23,6 +23,13 @@ __all__ = [
     'FORCE_DESCENDING',
     'GRAPH_TOPICS',
     'LIMB',
+    'MEASURED_BEATS',
+    'MEASURED_ECG',
+    'MEASURED_ENSEMBLE',
+    'MEASURED_SCALE',
+    'MEASURED_SCALE_FORCE',
+    'MEASURED_STREAMS',
+    'MEASURED_WRIST',
     'PRESSURE',
     'TOPIC_TYPES',
     'message_class',
@@ -48,6 +55,26 @@ CLOCK = '/clock'
 FLAGGED_SPANS = '/bp/flagged_spans'
 """The played record's flagged spans (the import's) as JSON (``std_msgs/msg/String``,
 transient local; :mod:`bcg_msgs_py.spans`)."""
+MEASURED_SCALE = '/measured/scale_displacement'
+"""Measured scale displacement BCG, m (``bcg_msgs/msg/SignalChunk``; ``bcg import --signal``)."""
+MEASURED_SCALE_FORCE = '/measured/scale_force'
+"""Measured scale force BCG, N (``bcg_msgs/msg/SignalChunk``)."""
+MEASURED_WRIST = '/measured/wrist_acceleration'
+"""Measured wrist acceleration along the head-to-foot axis, m/s^2 (``bcg_msgs/msg/SignalChunk``;
+the axis and its sign in the bag metadata, :mod:`bcg_msgs_py.measured`)."""
+MEASURED_ECG = '/measured/ecg'
+"""ECG recorded with a measured BCG, V (``bcg_msgs/msg/SignalChunk``)."""
+MEASURED_BEATS = '/measured/beats'
+"""Per-beat waves of the measured BCG (``bcg_msgs/msg/BeatFeatures``)."""
+MEASURED_ENSEMBLE = '/measured/ensemble'
+"""N-beat ensemble averages of the measured BCG's waves (``bcg_msgs/msg/BeatFeatures``)."""
+MEASURED_STREAMS: dict[str, str] = {
+    MEASURED_SCALE: 'm',
+    MEASURED_SCALE_FORCE: 'N',
+    MEASURED_WRIST: 'm/s^2',
+    MEASURED_ECG: 'V',
+}
+"""The measured sample topics -> the SI unit of their samples on the wire."""
 
 TOPIC_TYPES: dict[str, str] = {
     PRESSURE: 'bcg_msgs/msg/PressureChunk',
@@ -59,6 +86,12 @@ TOPIC_TYPES: dict[str, str] = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     FLAGGED_SPANS: 'std_msgs/msg/String',
+    MEASURED_SCALE: 'bcg_msgs/msg/SignalChunk',
+    MEASURED_SCALE_FORCE: 'bcg_msgs/msg/SignalChunk',
+    MEASURED_WRIST: 'bcg_msgs/msg/SignalChunk',
+    MEASURED_ECG: 'bcg_msgs/msg/SignalChunk',
+    MEASURED_BEATS: 'bcg_msgs/msg/BeatFeatures',
+    MEASURED_ENSEMBLE: 'bcg_msgs/msg/BeatFeatures',
 }
 """Topic (without namespace) -> ROS message type name (``package/msg/Type``)."""
 

@@ -70,6 +70,7 @@ def make_samples(seed: int = 7, n: int = 50) -> dict[str, object]:
         wrist_displacement=rng.normal(0, 1e-5, n),
         wrist_acceleration=rng.normal(0, 0.07, n),
     )
+    signal = bm.make_chunk(bm.SIGNAL_CHUNK, **common, samples=rng.normal(0, 0.07, n))
     V, P = -1, 1
     scale = _signal_waves(store, 'scale_displacement', 'm', 'IJK', (V, P, V), rng)
     wrist = _signal_waves(store, 'wrist_acceleration', 'm/s^2', 'JKL', (P, V, P), rng, missing='L')
@@ -90,6 +91,7 @@ def make_samples(seed: int = 7, n: int = 50) -> dict[str, object]:
         bm.PRESSURE_CHUNK: pressure,
         bm.FORCE_CHUNK: force,
         bm.LIMB_BCG_CHUNK: limb,
+        bm.SIGNAL_CHUNK: signal,
         bm.WAVE: scale.waves[0],
         bm.WAVE_PAIR: scale.pairs[0],
         bm.SIGNAL_WAVES: wrist,

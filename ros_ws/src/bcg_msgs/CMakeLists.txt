@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PressureChunk.msg"
   "msg/ForceChunk.msg"
   "msg/LimbBcgChunk.msg"
+  "msg/SignalChunk.msg"
   "msg/Wave.msg"
   "msg/WavePair.msg"
   "msg/SignalWaves.msg"
