@@ -107,6 +107,7 @@ __all__ = [
     'HistoryEntry',
     'Targets',
     'calibrate',
+    'check_free',
     'model_amplitudes',
     'objective',
     'penalty',
@@ -594,6 +595,29 @@ def _resolve_bounds(
     return out
 
 
+def check_free(free: Sequence[str]) -> tuple[str, ...]:
+    """The free parameter names as a tuple, checked: >= 1, known BodyParams names, no repeat.
+
+    Raises
+    ------
+    ParameterError
+        Naming the empty, unknown or repeated names (and the valid ones).
+    """
+    if isinstance(free, str):
+        free = (free,)
+    free = tuple(free)
+    if not free:
+        raise ParameterError('free is empty: name at least one BodyParams parameter')
+    unknown = sorted(set(free) - set(BodyParams.names()))
+    if unknown:
+        raise ParameterError(
+            f'unknown free parameter(s) {unknown}; valid names: {", ".join(BodyParams.names())}'
+        )
+    if len(set(free)) != len(free):
+        raise ParameterError(f'free names a parameter twice: {list(free)}')
+    return free
+
+
 #: Methods :func:`calibrate` accepts.
 METHODS: tuple[str, ...] = ('differential_evolution', 'Nelder-Mead', 'Powell', 'L-BFGS-B')
 
@@ -674,16 +698,7 @@ def calibrate(
         On an unknown or repeated free parameter, invalid bounds, an unsupported method or
         an invalid beat.
     """
-    free = tuple(free)
-    if not free:
-        raise ParameterError('free is empty: name at least one BodyParams parameter')
-    unknown = sorted(set(free) - set(BodyParams.names()))
-    if unknown:
-        raise ParameterError(
-            f'unknown free parameter(s) {unknown}; valid names: {", ".join(BodyParams.names())}'
-        )
-    if len(set(free)) != len(free):
-        raise ParameterError(f'free names a parameter twice: {list(free)}')
+    free = check_free(free)
     if method not in METHODS:
         raise ParameterError(f'method {method!r} is not supported; use one of {METHODS}')
     if not isinstance(targets, Targets):
