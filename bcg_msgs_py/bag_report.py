@@ -11,7 +11,8 @@ time span, message counts, per topic type and serialization format, complete or 
 * the flagged spans the bag holds (:mod:`bcg_msgs_py.spans`): those the import stored in
   its ``custom_data``, else the last message of a ``/bp/flagged_spans`` topic (a recording
   of a replay); their number and the seconds they cover (their union, at the rate of the
-  bag's first pressure stream, whose sample indices they count).
+  bag's first pressure stream, whose sample indices they count, or of its first measured
+  stream when it has none: a measured import's grid).
 
 :meth:`BagReport.to_dict` is the JSON form: SI units (s, Hz, bytes), times as integer ns,
 seconds and ISO 8601 date-times (UTC).
@@ -27,7 +28,7 @@ from typing import Any
 from bcg_msgs_py.bag import BagInfo, bag_info, read_messages, read_raw
 from bcg_msgs_py.convert import chunk_from_cdr
 from bcg_msgs_py.spans import FLAGGED_SPANS_KEY, spans_from_json
-from bcg_msgs_py.typestore import CHUNK_TYPES, PRESSURE_CHUNK
+from bcg_msgs_py.typestore import CHUNK_TYPES, PRESSURE_CHUNK, SIGNAL_CHUNK
 from bcg_nodes.core.continuity import StreamTracker
 from bcg_nodes.core.spans import FlaggedSpan
 
@@ -201,6 +202,7 @@ def bag_report(path: str | Path) -> BagReport:
         if t.msgtype in CHUNK_TYPES and t.count
     }
     pressure = next((s for s in streams.values() if s.msgtype == PRESSURE_CHUNK), None)
+    pressure = pressure or next((s for s in streams.values() if s.msgtype == SIGNAL_CHUNK), None)
     rate = pressure.sample_rates_hz[0] if pressure and pressure.sample_rates_hz else None
     return BagReport(info, streams, _spans(path, info, rate))
 
