@@ -37,6 +37,7 @@ __all__ = [
     'Segment',
     'beat_figure',
     'plot_beat',
+    'plot_compare',
     'plot_convergence',
     'plot_limb_bcg',
     'plot_pressures_and_force',
@@ -768,3 +769,98 @@ def plot_convergence(result: calibration.CalibrationResult, path: str | Path) ->
     ax_p.legend(fontsize='small')
     fig.savefig(path, dpi=100)
     return path
+
+
+_COMPARE_PANELS = {
+    'scale': ('scale BCG (µm)', 1e6),
+    'wrist': ('wrist BCG (mm/s²)', 1e3),
+}
+"""The compared signals' axis labels and the scale from SI to the plotted unit."""
+
+
+def plot_compare(
+    comparison: Any, path: str | Path, *, subject: str = '', bag: str | Path | None = None
+) -> Path:
+    """Model against measurement (:class:`bcg_nodes.core.compare.Comparison`): per compared
+    signal the ensemble mean ± SD of the measured and of the modelled BCG on the same beats,
+    each one's waves marked on its own mean (scale I/J/K, wrist J/K/L), r and the best lag
+    in the panel's title; then the per-beat wave-timing differences (measured - model, ms)
+    against the beat's onset time, invalid beats left out.
+
+    Raises:
+        InputError: no beat is valid in both (nothing to average).
+    """
+    ens = comparison.ensemble
+    if ens is None:
+        raise InputError('no beat is valid in both the model and the measurement')
+    names = list(comparison.signals)
+    fig, axes = plt.subplots(
+        len(names) + 1, 1, figsize=(9.5, 2.9 * (len(names) + 1)), squeeze=False
+    )
+    t_ms = ens.times * 1e3
+    for ax, name in zip(axes[:, 0], names):
+        label, scale = _COMPARE_PANELS[name]
+        for who, (mean, sd), record, colour in (
+            ('measured', ens.measured[name], ens.measured_record, 'tab:orange'),
+            ('model', ens.model[name], ens.model_record, 'tab:blue'),
+        ):
+            offset = float(np.mean(mean[t_ms >= 0]))  # displacement offset removed
+            _band(ax, t_ms, mean - offset, sd, scale, color=colour, label=f'{who} mean ± SD')
+            for w in getattr(record, name).waves:
+                if not w.found:
+                    continue
+                ax.plot(
+                    [w.time_after_onset * 1e3],
+                    [(w.amplitude - offset) * scale],
+                    'v' if w.polarity < 0 else '^',
+                    color=colour,
+                    mec='black',
+                    ms=7,
+                    zorder=5,
+                    gid=f'{who}:{w.label}',
+                )
+                ax.annotate(
+                    w.label,
+                    (w.time_after_onset * 1e3, (w.amplitude - offset) * scale),
+                    textcoords='offset points',
+                    xytext=(0, 8 if w.polarity > 0 else -14),
+                    ha='center',
+                    color=colour,
+                    fontweight='bold',
+                    fontsize=9,
+                )
+        s = ens.signals[name]
+        ratios = ', '.join(f'{p.key} ×{p.amplitude_ratio:.2f}' for p in s.pairs)
+        ax.set_title(
+            f'{name}: r = {s.correlation:.3f}, best lag {s.lag_s * 1e3:+.1f} ms '
+            f'(r {s.lag_correlation:.3f}); measured/model {ratios}',
+            fontsize=9,
+        )
+        ax.axvline(0, color='0.5', lw=0.8, ls=':')
+        ax.set_ylabel(label + ', mean removed')
+        ax.set_xlabel('time after the aortic foot (ms)')
+        ax.grid(alpha=0.3)
+        ax.legend(**_LEGEND)
+    ax = axes[-1, 0]
+    markers = {'scale': 'o', 'wrist': 's'}
+    valid = comparison.valid_beats
+    for name in names:
+        labels = [w.label for w in valid[0].signals[name].waves] if valid else []
+        for i, label in enumerate(labels):
+            t = np.array([b.onset_time for b in valid])
+            d = np.array([b.signals[name].waves[i].difference_s for b in valid]) * 1e3
+            ax.plot(t, d, markers[name], ms=4, ls='-', lw=0.6, label=f'{name} {label}')
+    ax.axhline(0, color='0.3', lw=0.8)
+    ax.set_xlabel('beat onset (s)')
+    ax.set_ylabel('measured - model (ms)')
+    ax.set_title(
+        f'wave timing per beat ({len(valid)} valid of {len(comparison.beats)})', fontsize=9
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(ncols=2, **_LEGEND)
+    fig.suptitle(
+        _headline(subject, bag, f'model against measurement: ensemble of {ens.n_beats} beats'),
+        fontsize=10,
+    )
+    fig.tight_layout()
+    return _save(fig, path)

@@ -16,6 +16,9 @@ Subcommands::
                                               BP -> force -> limb BCG, bag + Fig. 3 PNG
     bcg features BAG [--namespace NS | --all-namespaces] [--json] [--png FILE]
                                               per-beat I/J/K and J/K/L waves, summary
+    bcg compare BAG [--param NAME=VALUE ...] [--json] [--csv FILE] [--png FILE]
+                                              the model on a bag's BP against its measured
+                                              BCG: correlation, timing, amplitude ratios
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
     bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
@@ -28,7 +31,7 @@ Subcommands::
 
 One module per group of subcommands: :mod:`~bcg_nodes.cli.demo` (demo, sample-bags),
 :mod:`~bcg_nodes.cli.graph` (replay, node, monitor, record), :mod:`~bcg_nodes.cli.model`,
-:mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`,
+:mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`, :mod:`~bcg_nodes.cli.compare`,
 :mod:`~bcg_nodes.cli.records` (import csv, import wfdb), :mod:`~bcg_nodes.cli.paper`,
 :mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair),
 :mod:`~bcg_nodes.cli.up`, :mod:`~bcg_nodes.cli.param`; what
@@ -75,6 +78,7 @@ from collections.abc import Callable, Sequence
 from bcg_nodes.cli import (
     bags,
     bench,
+    compare,
     demo,
     features,
     graph,
@@ -119,6 +123,7 @@ def parser() -> argparse.ArgumentParser:
         model,
         simulate,
         features,
+        compare,
         records,
         topic,
         param,
