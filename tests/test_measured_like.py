@@ -5,6 +5,7 @@ the body asked for, a three-axis signal that projects back, counts that convert 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -280,6 +281,10 @@ def test_csv_columns_and_file(tmp_path, moderate):
     back = np.loadtxt(path, delimiter=',', skiprows=2)
     np.testing.assert_array_equal(back[:, 1], rec.counts['scale'])
     np.testing.assert_allclose(back[:, 0], rec.time, atol=1e-6)
+    described = json.loads(json.dumps(rec.describe()))
+    assert described['sensors']['scale']['snr_db'] == MODERATE.snr_db
+    assert described['sensors']['wrist']['gain_per_count'] == rec.gains['wrist']
+    assert described['beats'] == rec.onsets.size and described['body']['k5'] == rec.body.k5
     with pytest.raises(ParameterError, match='use one of'):
         to_csv_columns(rec, scale='inch')
     with pytest.raises(ParameterError, match='no counts'):

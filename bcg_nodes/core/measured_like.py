@@ -34,8 +34,9 @@ Smith, "A dynamical model for generating synthetic electrocardiogram signals", I
 Biomed Eng 50(3):289-294, 2003, integrated at the beat's angular speed (their Table 1
 angles, widths and weights, the widths and P/Q/S/T angles scaled with the mean heart rate
 as they do); each R peak precedes its beat onset (the foot of P0, ejection onset) by a
-pre-ejection period drawn in 60-110 ms that varies slightly from beat to beat (resting PEP,
-e.g. Lewis et al., "Pre-ejection period...", Circulation 56:146, 1977: about 100 ms). A
+pre-ejection period drawn in 60-110 ms that varies slightly from beat to beat (the resting
+PEP of adults; Lewis, Rittgers, Forester and Boudoulas, "A critical review of the systolic
+time intervals", Circulation 56(2):146-158, 1977). A
 wrist accelerometer's three axes are given too: the head-to-foot signal along a known unit
 vector, gravity (default orthogonal to it) and cross-axis noise, so that projecting on the
 axis gives back the one-axis signal exactly.
