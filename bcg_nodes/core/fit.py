@@ -48,10 +48,12 @@ start * 4``; a parameter within 1e-3 (in ``ln theta``) of a bound is listed in `
 The paper's form (``form='paper'``)
 ------------------------------------
 The wave-to-wave amplitudes (scale I-J, J-K; wrist J-K, K-L, µm and mm/s²) are measured on the
-ensemble with the project's detector (:func:`bcg_nodes.core.waves.detect_waves`, default
-windows, onset at sample ``n_before``) and :func:`~bcg_nodes.core.calibration.calibrate`
-minimises eq. 4 to them (differential evolution + Nelder-Mead polish). The result also reports
-the waveform residual of the paper-calibrated parameters.
+ensemble, low-passed at ``lowpass`` (30 Hz, zero-phase: a noise wiggle on a slope is a local
+extremum the detector would take), with the project's detector
+(:func:`bcg_nodes.core.waves.detect_waves`, default windows, onset at sample ``n_before``),
+and :func:`~bcg_nodes.core.calibration.calibrate` minimises eq. 4 to them (differential
+evolution + Nelder-Mead polish). The result also reports the waveform residual of the
+paper-calibrated parameters.
 
 Identifiability
 ---------------
@@ -98,6 +100,7 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+import scipy.signal
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
@@ -638,14 +641,28 @@ class _WaveformProblem(_Problem):
 
 
 def _measured_amplitudes(
-    measured: MeasuredEnsemble, signals: tuple[str, ...], specs: Mapping[str, SignalSpec] | None
+    measured: MeasuredEnsemble,
+    signals: tuple[str, ...],
+    specs: Mapping[str, SignalSpec] | None,
+    lowpass: float | None,
 ) -> tuple[dict[str, float], list[str]]:
-    """The Table 2 pair amplitudes of the measured ensemble (µm, mm/s²), and notes."""
+    """The Table 2 pair amplitudes of the measured ensemble (µm, mm/s²), and notes.
+
+    The ensemble is low-passed first (zero-phase Butterworth, order 2 each way, ``lowpass``
+    Hz; None = not): a noise wiggle on a slope is a local extremum the detector may take.
+    """
     spec = {'scale': SCALE, 'wrist': WRIST}
     spec.update(specs or {})
+    sos = (
+        None
+        if lowpass is None
+        else scipy.signal.butter(2, lowpass, fs=measured.sample_rate, output='sos')
+    )
     out, notes = {}, []
     for s in signals:
         x = getattr(measured, s) * _UNIT[s]
+        if sos is not None:
+            x = scipy.signal.sosfiltfilt(sos, x)
         found = detect_waves(x, measured.sample_rate, float(measured.n_before), spec[s])
         for term, (sig, first, second) in TERMS.items():
             if sig != s or first is None:
@@ -901,6 +918,7 @@ def fit_body(
     max_shift: float = 0.005,
     starts: int = 4,
     specs: Mapping[str, SignalSpec] | None = None,
+    lowpass: float | None = 30.0,
     confidence: float = 0.95,
     max_ci_factor: float = 1.5,
     n_bootstrap: int = 100,
@@ -941,6 +959,10 @@ def fit_body(
         points of a Sobol sample of the box. >= 1.
     specs : mapping, optional
         Wave windows for the paper form (``{'scale': SignalSpec, 'wrist': SignalSpec}``).
+    lowpass : float or None
+        Paper form: Hz of the zero-phase low-pass applied to the ensemble before its waves
+        are measured (default 30; None = none). Its bias on a noise-free ensemble of the
+        test suite's subject: -1.7 % (scale I-J), -1.1 % (wrist J-K), < 0.3 % (the others).
     confidence : float
         Of the intervals, in (0, 1); default 0.95.
     max_ci_factor : float
@@ -985,6 +1007,13 @@ def fit_body(
         raise ParameterError(f'max_shift = {max_shift!r} s must be in [0, 0.05]')
     if not (isinstance(starts, (int, np.integer)) and starts >= 1):
         raise ParameterError(f'starts = {starts!r} must be an integer >= 1')
+    if lowpass is not None and not (
+        math.isfinite(lowpass) and 0 < lowpass < 0.5 * measured.sample_rate
+    ):
+        raise ParameterError(
+            f'lowpass = {lowpass!r} Hz must lie in (0, {0.5 * measured.sample_rate:g}) '
+            f'(the Nyquist frequency), or be None'
+        )
     if not (0.0 < confidence < 1.0):
         raise ParameterError(f'confidence = {confidence!r} must lie in (0, 1)')
     if not (math.isfinite(max_ci_factor) and max_ci_factor > 1.0):
@@ -1032,7 +1061,7 @@ def fit_body(
         assert best is not None
         x_hat, cost_hat, success, message = best
     else:
-        measured_amps, amp_notes = _measured_amplitudes(measured, sigs, specs)
+        measured_amps, amp_notes = _measured_amplitudes(measured, sigs, specs, lowpass)
         notes += amp_notes
         if not measured_amps:
             raise InputError('no wave-to-wave amplitude could be measured on the ensemble')
@@ -1130,6 +1159,7 @@ def fit_body(
             n_bootstrap,
             rng,
             waveform.max_shift,
+            lowpass,
         )
     return FitResult(
         params=fitted_params,
@@ -1190,6 +1220,7 @@ def _bootstrap(
     n_bootstrap: int,
     rng: RngLike,
     max_shift: float,
+    lowpass: float | None,
 ) -> dict[str, dict[str, Any]]:
     """Percentile intervals over beat-resampled refits (module notes)."""
     gen = generator(rng)
@@ -1201,7 +1232,7 @@ def _bootstrap(
         if form == 'waveform':
             rep = _WaveformProblem(beat, params, free, box, replicate, sigs, max_shift)
         else:
-            amps, _ = _measured_amplitudes(replicate, sigs, specs)
+            amps, _ = _measured_amplitudes(replicate, sigs, specs, lowpass)
             keep = {t: a for t, a in amps.items() if t in problem.targets.terms()}  # type: ignore[attr-defined]
             if not keep:
                 continue
