@@ -37,6 +37,7 @@ from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.measured_analysis import (
     MEASURED,
     beat_record,
+    check_signals,
     default_specs,
     search_offsets,
     signal_waves,
@@ -221,15 +222,7 @@ class EnsembleAverager:
         self.n_beats = int(n_beats)
         default_specs(reference)  # checks the kind
         self.reference = reference
-        self.signals = tuple(signals)
-        if (
-            not self.signals
-            or set(self.signals) - set(MEASURED)
-            or len(set(self.signals)) != len(self.signals)
-        ):
-            raise ParameterError(
-                f'signals = {self.signals!r}: give one or both of {", ".join(MEASURED)}, each once'
-            )
+        self.signals = check_signals(signals)
         self._pre, self._post = _window_samples(self.sample_rate, pre_s, post_s)
         _check_pre(self._pre, self.sample_rate, {**search_offsets(reference), **(offsets or {})})
         self._specs, self._offsets = specs, offsets

@@ -91,6 +91,7 @@ __all__ = [
     'MeasuredAnalyzer',
     'analyse_measured',
     'beat_record',
+    'check_signals',
     'default_specs',
     'not_measured',
     'search_offsets',
@@ -285,7 +286,7 @@ class MeasuredAnalyzer:
         self.sample_rate = positive('MeasuredAnalyzer', 'sample_rate', sample_rate, 'Hz')
         _check_reference(reference)
         self.reference = reference
-        self.signals = _signals(signals)
+        self.signals = check_signals(signals)
         self.specs = {**default_specs(reference), **_known(specs or {}, 'specs')}
         offs = {**search_offsets(reference), **_known(offsets or {}, 'offsets')}
         for name, off in offs.items():
@@ -447,7 +448,8 @@ class MeasuredAnalyzer:
         return x, lo, why
 
 
-def _signals(signals: Sequence[str]) -> tuple[str, ...]:
+def check_signals(signals: Sequence[str]) -> tuple[str, ...]:
+    """``signals`` as a tuple when it names one or both of :data:`MEASURED`, each once."""
     names = tuple(signals)
     bad = [s for s in names if s not in MEASURED]
     if bad or not names or len(set(names)) != len(names):
