@@ -24,6 +24,7 @@ from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.averaging import aligned_beats, representative_waves
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.cohort import generate_cohort
+from bcg_nodes.core.ensemble import whole_ensemble
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.fit import FitResult, MeasuredEnsemble, fit_body
 from bcg_nodes.core.pipeline import ModelParams, run_model
@@ -310,3 +311,26 @@ def test_bad_ensembles_are_refused(recording, typical, clean):
         fit_body(typical, only_scale, identifiability='bootstrap')
     with pytest.raises(InputError, match='constant'):
         fit_body(typical, MeasuredEnsemble(500.0, scale=np.ones(n)))
+
+
+def test_from_a_whole_ensemble_on_the_bp_onset(recording, typical):
+    """core.ensemble.whole_ensemble (reference = the BP onset) -> MeasuredEnsemble -> fit."""
+    truth = TRUTHS['c14x1.2,k5x0.85']
+    sim = run_model(recording.p0, recording.p1, recording.p2, recording.fs, ModelParams(body=truth))
+    fs = recording.fs
+    on = np.round((recording.onset_times - recording.start_time) * fs).astype(int)
+    rng = np.random.default_rng(11)
+    signals = {
+        'scale': sim.scale_displacement
+        + 0.05e-6 * rng.standard_normal(sim.scale_displacement.size),
+        'wrist': sim.wrist_acceleration + 2e-3 * rng.standard_normal(sim.wrist_acceleration.size),
+    }
+    ens = whole_ensemble(fs, on[on > 10 * fs], signals, 0.1, 0.7, 'bp_onset')
+    measured = MeasuredEnsemble.from_ensemble(ens)
+    assert measured.sample_rate == pytest.approx(fs, rel=1e-9)
+    assert measured.time[measured.n_before] == pytest.approx(0.0, abs=1e-9)
+    assert measured.n_beats == ens.n_beats and measured.sd_wrist is not None
+    result = fit_body(typical, measured, identifiability='none')
+    err = errors(result, truth)
+    print(f'whole_ensemble: {ens.n_beats} beats; errors {err}; residual {result.residual}')
+    assert abs(err['c14']) < 0.10 and abs(err['k5']) < 0.10, err

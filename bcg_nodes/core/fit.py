@@ -305,6 +305,31 @@ class MeasuredEnsemble:
         n_beats = next(iter(given.values())).shape[0]
         return cls(sample_rate, n_beats=n_beats, n_before=n_before, **fields)
 
+    @classmethod
+    def from_ensemble(cls, ensemble: Any, sample_rate: float | None = None) -> MeasuredEnsemble:
+        """From a :class:`bcg_nodes.core.ensemble.Ensemble` referenced on the BP onset.
+
+        The ensemble's reference must be the aortic-pressure foot (``reference='bp_onset'``
+        of :func:`~bcg_nodes.core.ensemble.whole_ensemble`), the model's onset. Its ``times``
+        (s after the reference) give ``n_before`` and, unless given, the sample rate. The
+        beats themselves are not kept (no bootstrap).
+        """
+        times = np.asarray(ensemble.times, dtype=float)
+        if times.ndim != 1 or times.size < 2:
+            raise InputError(f'the ensemble has {times.size} sample time(s): too few')
+        step = np.diff(times)
+        fs = 1.0 / float(np.mean(step)) if sample_rate is None else float(sample_rate)
+        if not np.allclose(step, 1.0 / fs, rtol=1e-6, atol=0.0):
+            raise InputError(f'the ensemble times are not spaced 1/{fs:g} s')
+        n_before = int(np.count_nonzero(times < -0.5 / fs))
+        fields: dict[str, Any] = {}
+        for s in SIGNALS:
+            if s in ensemble.mean:
+                fields[s] = ensemble.mean[s]
+                if ensemble.n_beats > 1 and s in ensemble.sd:
+                    fields[f'sd_{s}'] = ensemble.sd[s]
+        return cls(fs, n_beats=int(ensemble.n_beats), n_before=n_before, **fields)
+
     @property
     def n_samples(self) -> int:
         """Samples per signal."""
