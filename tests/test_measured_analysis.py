@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 
 from bcg_nodes.core.analysis import BeatRecord
+from bcg_nodes.core.arteries import ArterialParams
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.measured_analysis import (
+    PEP_RANGE_S,
     REFERENCES,
     BeatReference,
     MeasuredAnalyzer,
@@ -259,3 +261,39 @@ def test_default_windows_per_reference():
     # scale I is sought before the reference only
     assert off['scale'] + j['scale'].waves[0].end_s < 0
     assert math.isclose(off['scale'], -0.12)
+
+
+@pytest.mark.parametrize(('hr', 'pwv'), [(50, 6.0), (120, 11.0)])
+def test_default_windows_hold_across_heart_rate_pwv_and_pep(hr, pwv):
+    waves = simulate(
+        Subject(heart_rate_bpm=hr, arteries=ArterialParams(aortic_pwv=pwv)),
+        FS,
+        20.0,
+        variability=Variability.typical(),
+        rng=2,
+    )
+    sim = run_model(waves.p0, waves.p1, waves.p2, FS)
+    model = sim.features()[0]
+    feet = np.round(
+        FS * np.array([m.onset_time for m in model] + [model[-1].onset_time + model[-1].duration])
+    )
+    cases = [('bp_onset', feet)] + [('ecg_r', feet - round(pep * FS)) for pep in PEP_RANGE_S]
+    cases += [
+        (
+            'bcg_j',
+            [round(FS * (m.onset_time + getattr(m, s).wave('J').time_after_onset)) for m in model],
+        )
+        for s in LABELS
+    ]
+    for reference, refs in cases:
+        ours = analyse_measured(
+            FS,
+            [int(i) for i in refs],
+            scale=sim.scale_displacement,
+            wrist=sim.wrist_acceleration,
+            reference=reference,
+        )
+        for o, m in zip(ours[1:], model[1:]):  # every wave at the model's instant
+            for s in LABELS:
+                at = wave_times(o, s) + shift_from_model(o, m)
+                np.testing.assert_allclose(at, wave_times(m, s), atol=1e-9, err_msg=reference)
