@@ -1274,12 +1274,14 @@ def _bootstrap(
         at_bound = np.mean(
             (u[:, i] - problem.lows[i] < _BOUND_TOL) | (problem.highs[i] - u[:, i] < _BOUND_TOL)
         )
-        closed = (
-            lo_u - problem.lows[i] >= _BOUND_TOL and at_bound < 0.05,
-            problem.highs[i] - hi_u >= _BOUND_TOL and at_bound < 0.05,
-        )
+        closed = (lo_u - problem.lows[i] >= _BOUND_TOL, problem.highs[i] - hi_u >= _BOUND_TOL)
         est, low, high = (theta0 * math.exp(v) for v in (x_hat[i], lo_u, hi_u))
         ok, reason = _verdict(est, low, high, closed, factor, f'bootstrap ({len(u)} replicates)')
+        if at_bound >= 0.05:
+            ok, reason = (
+                False,
+                f'{100 * at_bound:.0f} % of the replicates end on a bound; ' + reason,
+            )
         out[name] = {
             'estimate': est,
             'ci_low': low,
