@@ -329,6 +329,7 @@ def test_wrist_three_axes_in_g_projected_on_the_head_to_foot_axis(tmp_path, give
 
 
 @pytest.mark.cli
+@pytest.mark.slow
 def test_g_declared_for_values_in_m_s2_is_refused_unless_told(tmp_path):
     n = int(20 * FS)
     one = _wrist(n, _unit_vector([0, 1, 0]))[:, 1]  # m/s^2, ~9.5
@@ -347,6 +348,7 @@ def test_g_declared_for_values_in_m_s2_is_refused_unless_told(tmp_path):
 
 
 @pytest.mark.cli
+@pytest.mark.slow
 def test_scale_force_in_counts_with_a_gain(tmp_path):
     n = int(20 * FS)
     counts = np.round(5e5 + 5e3 * _bcg_wave(n, FS, amp=1.0))  # 2e-4 N a count: 100 N
@@ -464,6 +466,7 @@ def test_ecg_and_bp_from_a_second_file_on_the_same_clock(tmp_path):
 
 
 @pytest.mark.cli
+@pytest.mark.slow
 def test_errors_name_the_line_column_and_channel(tmp_path):
     n = 2000
     x = 4e-6 * _bcg_wave(n, FS, amp=1.0) * 1e6

@@ -760,8 +760,9 @@ def read_csv(
         As in `bcg_nodes.core.bp_import.from_arrays`.
     """
     first = _CsvFile(path)
-    other = _CsvFile(second) if second is not None else None
+    other = None
     try:
+        other = _CsvFile(second) if second is not None else None
         t_idx = first.time_index(time_column, fs)
         roles: dict[str, tuple[_CsvFile, int]] = {}
         for role, name, flag in (
