@@ -175,6 +175,7 @@ JSON_CASES = {
     'replay --timeout': JsonCase(('replay', SAMPLE, '--json', '--loop', '--timeout', 3), (4,)),
     'model': JsonCase(('model', '--param', 'k5=900e3', '--json')),
     'features': JsonCase(('features', COHORT, '--namespace', 'subject_01', '--json')),
+    'compare': JsonCase(('compare', ROOT / 'tests/data/compare/measured_like', '--json')),
     'info': JsonCase(('info', COHORT, '--json')),
     'echo': JsonCase(('echo', COHORT, '--topic', SUBJECT, '--json')),
     'monitor --runs': JsonCase(('monitor', '--runs', '--json')),

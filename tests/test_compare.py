@@ -66,7 +66,8 @@ def test_model_against_itself_matches_exactly(recording):
         wrist=sim.wrist_acceleration,
     )
     valid = c.valid_beats
-    assert len(valid) >= len(c.beats) - 5 and len(valid) >= 15
+    early = [b for b in c.beats if b.onset_time < 3.0]
+    assert len(valid) == len(c.beats) - len(early) >= 15  # the last beat too
     for b in valid:
         for s in b.signals.values():
             assert s.correlation == pytest.approx(1.0, abs=1e-12)
@@ -82,7 +83,6 @@ def test_model_against_itself_matches_exactly(recording):
         assert all(abs(w.difference_s) < 1e-9 for w in s.waves)
         assert all(p.amplitude_ratio == pytest.approx(1.0, abs=1e-9) for p in s.pairs)
     # the beats in the model's first 3 s are left out: it starts at rest
-    early = [b for b in c.beats if b.onset_time < 3.0]
     assert early and all(not b.valid and 'settling' in b.invalid_reason for b in early)
 
 
@@ -295,6 +295,7 @@ def test_cli_json_is_the_core_comparison(noisy_bag, tmp_path):
 
 
 @pytest.mark.cli
+@pytest.mark.slow
 def test_cli_table_png_and_csv(noisy_bag, tmp_path):
     path, rec = noisy_bag
     png, table = tmp_path / 'compare.png', tmp_path / 'beats.csv'
@@ -315,6 +316,7 @@ def test_cli_table_png_and_csv(noisy_bag, tmp_path):
 
 
 @pytest.mark.cli
+@pytest.mark.slow
 def test_cli_errors_name_what_the_bag_holds(tmp_path):
     bp_only = bcg('compare', ROOT / 'bags' / 'representative', cwd=tmp_path)
     assert bp_only.returncode == 1

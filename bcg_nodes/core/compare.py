@@ -433,13 +433,20 @@ def compare(
     model_records, model_spans = sim.features()
     if not model_records:
         raise InputError(f'no beat found in the pressure ({n} samples at {fs:g} Hz)')
-    references = [  # the model's feet, rounded to a sample: the measured beats' onsets
-        BeatReference(r.onset_sample_index, 'bp_onset', math.nan, r.valid, r.invalid_reason)
+    references = {  # the model's feet, rounded to a sample: the measured beats' onsets
+        r.onset_sample_index: BeatReference(
+            r.onset_sample_index, 'bp_onset', math.nan, r.valid, r.invalid_reason
+        )
         for r in model_records
-    ]
+    }
+    for r in model_records:  # each beat's end, where no beat follows (the last one)
+        end = round((r.onset_time + r.duration) * fs)
+        references.setdefault(
+            end, BeatReference(end, 'bp_onset', math.nan, False, 'the end of a model beat')
+        )
     measured_records = analyse_measured(
         fs,
-        references,
+        [references[k] for k in sorted(references)],
         scale=measured.get('scale'),
         wrist=measured.get('wrist'),
         spans=tuple(spans),
