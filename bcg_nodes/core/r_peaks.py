@@ -15,18 +15,19 @@ it, as :mod:`bcg_nodes.core.bp_import` does, so importing this module costs noth
 
 On top of XQRS, per run of finite samples:
 
-0. XQRS is run at about 250 Hz (:data:`XQRS_FS_HZ`; the ECG decimated by an integer,
+1. XQRS is run at about 250 Hz (:data:`XQRS_FS_HZ`; the ECG decimated by an integer,
    anti-aliased): its Ricker wavelet is 4 samples wide whatever the rate, so at 1 kHz it is
    far narrower than a QRS and learning fails (wfdb-python issues 136 and 389);
-1. the *polarity* of the lead: XQRS is run, the median QRS of its detections (the ECG
+2. the *polarity* of the lead: XQRS is run, the median QRS of its detections (the ECG
    band-passed 0.5-40 Hz, +-``search_s`` about each) is formed, and the lead is negative
    when that median beat's largest excursion is negative; XQRS is then run again on the
    negated ECG, because its learning phase looks for upright complexes (wfdb-python
    issue 130);
-2. each detection is *refined* to the R wave: the extremum of the band-passed ECG, in the
+3. each detection is *refined* to the R wave: the extremum of the band-passed ECG, in the
    lead's sign, within ``search_s`` of it; two refined peaks closer than the refractory
-   period are one beat (the larger is kept);
-3. artefacts are *flagged*, not searched (:class:`~bcg_nodes.core.spans.FlaggedSpan`,
+   period are one beat (the larger is kept). On a lead whose QRS is mostly negative (a QS
+   complex) the peak is that deflection's extremum: one fiducial point per beat all the same;
+4. artefacts are *flagged*, not searched (:class:`~bcg_nodes.core.spans.FlaggedSpan`,
    channel ``'ecg'``): non-finite samples, flat lines (a lead off: ``flat_s`` with a range
    under ``flat_tolerance_v``), saturation (``clip_s`` or more of samples repeating the
    run's largest or smallest value, entered and left steeply: a clipped wave at a rail),
@@ -102,8 +103,8 @@ class RPeakConfig:
     flat_tolerance_v : float
         Range under which a window is flat (V).
     clip_s : float
-        A run this long of samples repeating the finite run's largest or smallest value,
-        entered and left steeply, is saturation (s).
+        A run this long (and of 3 samples or more) of samples repeating the finite run's
+        largest or smallest value, entered and left steeply, is saturation (s).
     block_s, context_s : float
         Streaming: samples per block and of context on each side (s).
     """
@@ -119,7 +120,7 @@ class RPeakConfig:
     min_run_s: float = 2.0
     flat_s: float = 1.0
     flat_tolerance_v: float = 20e-6
-    clip_s: float = 0.04
+    clip_s: float = 0.02
     block_s: float = 10.0
     context_s: float = 3.0
 
@@ -286,12 +287,12 @@ def _detect(
     sample 0 is index ``first_index``; in those indices."""
     x = np.asarray(window, dtype=np.float64)
     bad: list[tuple[int, int, str, str]] = []
-    finite = possible_runs(x, low=-math.inf, high=math.inf)
+    finite = _true_runs(np.isfinite(x))
     edges = [0, *(e for run in finite for e in run), x.size]
     for a, b in zip(edges[::2], edges[1::2]):
         if b > a:
             bad.append((a, b, 'non-finite samples', 'NaN or inf ECG samples'))
-    flat_n, clip_n = _samples(config.flat_s, fs), _samples(config.clip_s, fs)
+    flat_n, clip_n = _samples(config.flat_s, fs), max(3, _samples(config.clip_s, fs))
     peaks: list[tuple[int, float]] = []
     for a, b in finite:
         if b - a < _samples(config.min_run_s, fs):
