@@ -46,6 +46,19 @@ def _run(rec, params: ModelParams = ModelParams()):
     return run_model(rec.p0, rec.p1, rec.p2, FS, params)
 
 
+def _against(rec, sim, **options):
+    """The model (default parameters unless given) on ``rec``'s BP against ``sim``'s BCG."""
+    return compare(
+        FS,
+        rec.p0,
+        rec.p1,
+        rec.p2,
+        scale=sim.scale_displacement,
+        wrist=sim.wrist_acceleration,
+        **options,
+    )
+
+
 def _medians(c, name: str) -> dict[str, float]:
     s = c.summary[name]
     out = {'r': s['correlation'].median}
@@ -57,14 +70,7 @@ def _medians(c, name: str) -> dict[str, float]:
 @pytest.mark.unit
 def test_model_against_itself_matches_exactly(recording):
     sim = _run(recording)
-    c = compare(
-        FS,
-        recording.p0,
-        recording.p1,
-        recording.p2,
-        scale=sim.scale_displacement,
-        wrist=sim.wrist_acceleration,
-    )
+    c = _against(recording, sim)
     valid = c.valid_beats
     early = [b for b in c.beats if b.onset_time < 3.0]
     assert len(valid) == len(c.beats) - len(early) >= 15  # the last beat too
@@ -91,14 +97,7 @@ def test_doubled_aortic_areas_double_every_amplitude(recording):
     a = AortaParams()
     twice = AortaParams(area_ascending=2 * a.area_ascending, area_descending=2 * a.area_descending)
     sim = _run(recording, ModelParams(aorta=twice))
-    c = compare(
-        FS,
-        recording.p0,
-        recording.p1,
-        recording.p2,
-        scale=sim.scale_displacement,
-        wrist=sim.wrist_acceleration,
-    )
+    c = _against(recording, sim)
     for name in ('scale', 'wrist'):
         m = _medians(c, name)
         assert m['r'] == pytest.approx(1.0, abs=1e-12)
@@ -115,14 +114,7 @@ def test_doubled_aortic_areas_double_every_amplitude(recording):
 def test_stiffer_scale_spring_shrinks_the_scale_not_the_wrist(recording):
     stiff = dataclasses.replace(TABLE1, k5=2 * TABLE1.k5)
     sim = _run(recording, ModelParams(body=stiff))
-    c = compare(
-        FS,
-        recording.p0,
-        recording.p1,
-        recording.p2,
-        scale=sim.scale_displacement,
-        wrist=sim.wrist_acceleration,
-    )
+    c = _against(recording, sim)
     scale, wrist = _medians(c, 'scale'), _medians(c, 'wrist')
     for key in ('I-J ratio', 'J-K ratio'):  # about the static deflection's 1/2
         assert 0.4 < scale[key] < 0.6, scale
