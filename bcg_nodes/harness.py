@@ -41,6 +41,7 @@ NODES = {
     'aorta': 'bcg_nodes.nodes.aorta_node:AortaNode',
     'body': 'bcg_nodes.nodes.body_node:BodyNode',
     'wave_analysis': 'bcg_nodes.nodes.wave_analysis_node:WaveAnalysisNode',
+    'measured_analysis': 'bcg_nodes.nodes.measured_analysis_node:MeasuredAnalysisNode',
     'recorder': 'bcg_nodes.nodes.recorder:RecorderNode',
     'monitor': 'bcg_nodes.nodes.monitor:MonitorNode',
 }

@@ -34,6 +34,7 @@ setup(
             'aorta = bcg_nodes.nodes.aorta_node:main',
             'body = bcg_nodes.nodes.body_node:main',
             'wave_analysis = bcg_nodes.nodes.wave_analysis_node:main',
+            'measured_analysis = bcg_nodes.nodes.measured_analysis_node:main',
             'recorder = bcg_nodes.nodes.recorder:main',
             'monitor = bcg_nodes.nodes.monitor:main',
         ],
