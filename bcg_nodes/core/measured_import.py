@@ -594,6 +594,11 @@ def _check_pressure_unit(values: np.ndarray, bp: Channels, where: str) -> None:
 # --- CSV --------------------------------------------------------------------------------------
 
 
+def _prefixed(e: InputError, where: Path) -> InputError:
+    """`e` (of its own type) with its message starting with the file or record `where`."""
+    return e if str(e).startswith(str(where)) else type(e)(f'{where}: {e}')
+
+
 class _CsvFile:
     """One CSV file's layout (`bcg_nodes.core.csv_layout`) and its rows, read once."""
 
@@ -624,8 +629,7 @@ class _CsvFile:
         try:
             return csv_layout.choose_columns(self.layout, first, time_column, fs, str(self.path))[1]
         except InputError as e:
-            said = str(e) if str(e).startswith(str(self.path)) else f'{self.path}: {e}'
-            raise InputError(said) from None
+            raise _prefixed(e, self.path) from None
 
     def unit(self, i: int, given: str | None, flag: str, canon: Any) -> tuple[str, str]:
         """(unit of column `i` by `canon`, where it was said): the header's or `given`;
@@ -869,9 +873,7 @@ def read_csv(
             where='column',
         )
     except InputError as e:
-        raise type(e)(
-            str(e) if str(e).startswith(str(first.path)) else f'{first.path}: {e}'
-        ) from None
+        raise _prefixed(e, first.path) from None
 
 
 def _pressure_unit(text: str) -> str:
@@ -1038,4 +1040,4 @@ def read_wfdb(
             where='channel',
         )
     except InputError as e:
-        raise type(e)(str(e) if str(e).startswith(str(record)) else f'{record}: {e}') from None
+        raise _prefixed(e, record) from None
