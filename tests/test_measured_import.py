@@ -217,6 +217,34 @@ def test_write_measured_reads_back_bit_for_bit_and_blocks_equal_arrays(tmp_path)
 
 
 @pytest.mark.unit
+def test_write_measured_memory_is_flat_for_streams_given_in_blocks(tmp_path):
+    """2 x 2 million samples (32 MB) in blocks of 10 000: a few MB traced at the peak."""
+    import tracemalloc
+
+    n = 2_000_000
+
+    def blocks(seed: int):
+        rng = np.random.default_rng(seed)
+        for _ in range(0, n, 10_000):
+            yield rng.standard_normal(10_000)
+
+    info = {MEASURED_WRIST: _info('wrist_acceleration', 'm/s^2'), MEASURED_ECG: _info('ecg', 'V')}
+    tracemalloc.start()
+    try:
+        with bm.BagWriter(tmp_path / 'bag') as w:
+            counts = write_measured(
+                w, {MEASURED_WRIST: blocks(1), MEASURED_ECG: blocks(2)}, 1000.0,
+                chunk_size=500, info=info,
+            )  # fmt: skip
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    print(f'write_measured: 32 MB of samples in blocks, peak traced {peak / 1e6:.1f} MB')
+    assert counts == {MEASURED_WRIST: n // 500, MEASURED_ECG: n // 500}
+    assert peak < 8e6, peak
+
+
+@pytest.mark.unit
 def test_read_measured_gaps_are_flagged_rate_changes_refused(tmp_path):
     x = np.arange(1000, dtype=float)
     with bm.BagWriter(tmp_path / 'gap') as w:
