@@ -39,6 +39,7 @@ __all__ = [
     'plot_beat',
     'plot_compare',
     'plot_convergence',
+    'plot_fit',
     'plot_limb_bcg',
     'plot_pressures_and_force',
     'plot_recording',
@@ -862,5 +863,58 @@ def plot_compare(
         _headline(subject, bag, f'model against measurement: ensemble of {ens.n_beats} beats'),
         fontsize=10,
     )
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_fit(
+    result: Any,
+    measured: Any,
+    table1: dict[str, np.ndarray],
+    path: str | Path,
+    *,
+    subject: str = '',
+    bag: str | Path | None = None,
+) -> Path:
+    """A fit to one person (:class:`bcg_nodes.core.fit.FitResult`) over its measured ensemble
+    (:class:`bcg_nodes.core.fit.MeasuredEnsemble`): per fitted signal the measured mean ± SD,
+    the fitted model (its offset and time shift in) and the Table 1 model (``table1``, SI,
+    on the ensemble's samples; moved by its mean difference from the measured mean), in µm
+    and mm/s² against ms after the aortic foot; the fitted values and the residual in the
+    title."""
+    names = list(result.signals)
+    fig, axes = plt.subplots(len(names), 1, figsize=(9.5, 3.0 * len(names)), squeeze=False)
+    t_ms = measured.time * 1e3
+    for ax, name in zip(axes[:, 0], names):
+        label, scale = _COMPARE_PANELS[name]
+        mean = getattr(measured, name)
+        sd = getattr(measured, f'sd_{name}')
+        _band(
+            ax,
+            t_ms,
+            mean,
+            np.zeros_like(mean) if sd is None else sd,
+            scale,
+            color='tab:orange',
+            label=f'measured mean ± SD ({measured.n_beats} beats)',
+        )
+        ax.plot(t_ms, result.fitted[name] * scale, color='tab:blue', lw=1.3, label='fitted model')
+        if name in table1:
+            ref = np.asarray(table1[name], dtype=float)
+            ref = ref + float(np.mean(mean - ref))
+            ax.plot(t_ms, ref * scale, color='0.35', lw=1.0, ls='--', label='Table 1 model')
+        ax.axvline(0, color='0.5', lw=0.8, ls=':')
+        ax.set_title(f'{name}: residual {100 * result.residual[name]:.1f} % RMS', fontsize=9)
+        ax.set_ylabel(label)
+        ax.set_xlabel('time after the aortic foot (ms)')
+        ax.grid(alpha=0.3)
+        ax.legend(**_LEGEND)
+    table = BodyParams()
+    fitted = ', '.join(
+        f'{n} {getattr(result.params, n):.4g} '
+        f'(×{getattr(result.params, n) / getattr(table, n):.2f} Table 1)'
+        for n in result.free
+    )
+    fig.suptitle(_headline(subject, bag, f'fit ({result.form}): {fitted}'), fontsize=10)
     fig.tight_layout()
     return _save(fig, path)

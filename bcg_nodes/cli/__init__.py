@@ -19,6 +19,11 @@ Subcommands::
     bcg compare BAG [--param NAME=VALUE ...] [--json] [--csv FILE] [--png FILE]
                                               the model on a bag's BP against its measured
                                               BCG: correlation, timing, amplitude ratios
+    bcg fit BAG [--free c14,c5,k5] [--form waveform|paper] [--identifiability profile|
+            bootstrap|none] [--json] [--png FILE]
+                                              body parameters fitted to a person's measured
+                                              ensemble BCG (model on the bag's BP), which
+                                              the data identify, the residual
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
     bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
@@ -32,6 +37,7 @@ Subcommands::
 One module per group of subcommands: :mod:`~bcg_nodes.cli.demo` (demo, sample-bags),
 :mod:`~bcg_nodes.cli.graph` (replay, node, monitor, record), :mod:`~bcg_nodes.cli.model`,
 :mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`, :mod:`~bcg_nodes.cli.compare`,
+:mod:`~bcg_nodes.cli.fit`,
 :mod:`~bcg_nodes.cli.records` (import csv, import wfdb), :mod:`~bcg_nodes.cli.paper`,
 :mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair),
 :mod:`~bcg_nodes.cli.up`, :mod:`~bcg_nodes.cli.param`; what
@@ -81,6 +87,7 @@ from bcg_nodes.cli import (
     compare,
     demo,
     features,
+    fit,
     graph,
     model,
     paper,
@@ -124,6 +131,7 @@ def parser() -> argparse.ArgumentParser:
         simulate,
         features,
         compare,
+        fit,
         records,
         topic,
         param,
