@@ -78,6 +78,26 @@ def register(sub: Subparsers) -> None:
         help='the whole recording: pressure, BCG, onsets, J waves, flagged spans, heart rate '
         '(per subject as --png)',
     )
+    p.add_argument(
+        '--measured',
+        action='store_true',
+        help='the measured BCG of the bag (/measured/*: an import or a measured-like '
+        'recording): beats from ECG R peaks, BP feet or BCG J peaks, waves timed from them, '
+        'and N-beat ensembles',
+    )
+    p.add_argument(
+        '--reference',
+        default='auto',
+        choices=['auto', 'ecg_r', 'bp_onset', 'bcg_j'],
+        help='--measured: the beat reference (default auto: ECG, else BP, else the BCG)',
+    )
+    p.add_argument(
+        '--ensemble-beats',
+        type=int,
+        default=10,
+        metavar='N',
+        help='--measured: valid beats per gated ensemble average (default: %(default)s)',
+    )
     param_option(p)
 
 
@@ -93,6 +113,8 @@ def _features(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.csv and args.csv != '-':
         bm.check_file_output(args.csv, [args.bag], overwrite=args.overwrite)
+    if args.measured:
+        return _measured(args)
     figure_subjects = namespaces(args.bag) if args.all_namespaces else [args.namespace]
     for ns in figure_subjects:
         for path in _figure_paths(args, ns).values():
@@ -156,6 +178,124 @@ def _features(args: argparse.Namespace) -> int:
         print_summary(args.bag, feats, summary)
     _write_figures(args, args.namespace, feats)
     return EXIT_OK
+
+
+def _measured(args: argparse.Namespace) -> int:
+    """``bcg features BAG --measured``: the measured recording's beats, ensembles, summary."""
+    from bcg_nodes.core.beat_table import beat_rows, table_csv
+    from bcg_nodes.core.errors import ParameterError
+    from bcg_nodes.core.stats import summarise_beats
+    from bcg_nodes.measured_features import measured_features
+
+    if args.all_namespaces or args.recording_png:
+        flag = '--all-namespaces' if args.all_namespaces else '--recording-png'
+        print(
+            f'bcg features: {flag} is not for --measured (use --namespace, --png)', file=sys.stderr
+        )
+        return EXIT_USAGE
+    if args.ensemble_beats < 1:
+        raise ParameterError(f'--ensemble-beats {args.ensemble_beats}: give N >= 1')
+    if args.png:
+        bm.check_file_output(args.png, [args.bag], overwrite=args.overwrite)
+    feats = measured_features(
+        args.bag,
+        args.namespace,
+        reference=args.reference,
+        ensemble_beats=args.ensemble_beats,
+        body=model_params(args.param).body,
+    )
+    measured = [s for s in ('scale', 'wrist') if s in feats.streams]
+    summary = summarise_beats(feats.beats)
+    names = {'scale': 'scale_displacement', 'wrist': 'wrist_acceleration'}
+    summary['signals'] = {
+        k: v for k, v in summary['signals'].items() if k in {names[m] for m in measured}
+    }
+    say = sys.stderr if args.json or args.csv == '-' else sys.stdout
+    for note in feats.notes:
+        print(f'note: {note}', file=sys.stderr)
+    if args.csv:
+        rows = beat_rows(feats.beats, args.namespace or None)
+        _write_csv(args, table_csv(rows, subject=bool(args.namespace)), len(rows))
+    if args.json:
+        for r in feats.beats:
+            print(to_json({'beat': bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, r))}))
+        for e in feats.ensembles:
+            print(to_json({'ensemble': bm.as_mapping(bm.to_message(bm.BEAT_FEATURES, e.record))}))
+        print(
+            to_json(
+                {
+                    'summary': summary,
+                    'reference': feats.reference,
+                    'reference_stream': feats.reference_stream,
+                    'streams': sorted(feats.streams),
+                    'ensembles': len(feats.ensembles),
+                    'ensemble_beats': args.ensemble_beats,
+                    'sample_rate_hz': feats.sample_rate,
+                    'notes': feats.notes,
+                    'flagged_spans': [
+                        {
+                            'start_s': s.start / feats.sample_rate,
+                            'end_s': s.stop / feats.sample_rate,
+                            'reason': s.reason,
+                        }
+                        for s in feats.spans
+                    ],
+                }
+            )
+        )
+    elif args.csv != '-':
+        source = (
+            f'measured {", ".join(measured)}; beats on {feats.reference} '
+            f'({feats.reference_stream}); {len(feats.ensembles)} ensembles of '
+            f'{args.ensemble_beats} beats'
+        )
+        print_summary(args.bag, feats, summary, source)
+        _print_ensembles(feats.ensembles, measured)
+    if args.png:
+        from bcg_nodes.core.errors import InputError
+        from bcg_nodes.measured_plots import plot_measured
+
+        try:
+            png = plot_measured(
+                feats.sample_rate,
+                {k: feats.streams[k] for k in measured},
+                feats.beats,
+                args.png,
+                spans=feats.spans,
+                reference=feats.reference,
+                title=f'{args.bag}: measured BCG, beats on {feats.reference}',
+            )
+        except InputError as e:
+            print(f'bcg features: no figure: {e}', file=sys.stderr)
+        else:
+            print(f'wrote {png}', file=say)
+    return EXIT_OK
+
+
+def _print_ensembles(ensembles: list, signals: list[str]) -> None:
+    """One line per ensemble: its beats and the waves of its mean (ms after the reference,
+    display units)."""
+    if not ensembles:
+        return
+    print('\nensembles (waves of the gated mean; time after the reference)')
+    for e in ensembles:
+        r = e.record
+        parts = []
+        for name in signals:
+            sig = getattr(r, name)
+            shown = DISPLAY_UNITS[sig.unit]
+            waves = ' '.join(
+                f'{w.label} {w.time_after_onset * 1e3:.1f} ms' if w.found else f'{w.label} -'
+                for w in sig.waves
+            )
+            pairs = ' '.join(
+                f'{p.from_label}-{p.to_label} {abs(p.amplitude) * shown.factor:.3g} {shown.label}'
+                for p in sig.pairs
+                if p.valid
+            )
+            parts.append(f'{name}: {waves}; {pairs}')
+        state = '' if r.valid else f'  ({r.invalid_reason})'
+        print(f'  #{r.beat_index:<3} {e.n_beats:>3} beats  ' + ' | '.join(parts) + state)
 
 
 def _figure_paths(args: argparse.Namespace, namespace: str) -> dict[str, Path]:

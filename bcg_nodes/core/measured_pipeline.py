@@ -22,7 +22,9 @@ Beat reference (``reference``), the first that applies with ``'auto'``:
    heart-rate consistent, with a per-beat SQI), on ``reference_signal`` (the scale
    displacement when there is one, else the wrist acceleration).
 
-The references and the BCG go to one :class:`~bcg_nodes.core.measured_analysis.MeasuredAnalyzer`
+The BCG is band-passed first (:mod:`bcg_nodes.core.bcg_filter`: linear phase, its delay
+taken off, so no wave moves; respiration, drift and offsets removed), then the references and
+the band-passed BCG go to one :class:`~bcg_nodes.core.measured_analysis.MeasuredAnalyzer`
 (I/J/K of the scale, J/K/L of the wrist, waves timed from the reference), its beats to an
 :class:`~bcg_nodes.core.ensemble.EnsembleAverager` (every ``ensemble_beats`` valid beats one
 gated average). The detector's flagged spans (non-finite samples, lead-off, movement) and the
@@ -44,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bcg_nodes.core.analysis import BeatRecord
+from bcg_nodes.core.bcg_filter import BandPass, LinearPhaseFilter
 from bcg_nodes.core.ensemble import Ensemble, EnsembleAverager
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.j_peaks import JPeakConfig, JPeakDetector
@@ -66,6 +69,7 @@ STREAMS = ('ecg', 'bp', 'scale', 'wrist')
 BCG_STREAMS = ('scale', 'wrist')
 REFERENCE_CHOICES = ('auto', 'ecg_r', 'bp_onset', 'bcg_j')
 _NEEDS = {'ecg_r': 'ecg', 'bp_onset': 'bp'}
+DEFAULT_BAND = BandPass()
 
 
 def choose_reference(
@@ -136,6 +140,8 @@ class MeasuredPipeline:
         For ``'bcg_j'``: ``'scale'`` or ``'wrist'`` (default: scale when there is one).
     ensemble_beats : int
         Valid beats per gated ensemble average (>= 1; default 10).
+    band : BandPass
+        The band-pass of the BCG before its waves are read (default 0.5-30 Hz).
     r_config, j_config : optional
         Detector settings.
     specs : mapping, optional
@@ -155,6 +161,7 @@ class MeasuredPipeline:
         r_config: RPeakConfig | None = None,
         j_config: JPeakConfig | None = None,
         specs: Mapping[str, object] | None = None,
+        band: BandPass = DEFAULT_BAND,
         counts: Counter[str] | None = None,
     ) -> None:
         if not (isinstance(sample_rate, (int, float)) and math.isfinite(sample_rate)):
@@ -180,6 +187,9 @@ class MeasuredPipeline:
             signals=self.signals,
             specs=specs,  # type: ignore[arg-type]
         )
+        self._filters = {name: LinearPhaseFilter(self.sample_rate, band) for name in self.signals}
+        self._filter_origin = dict.fromkeys(self.signals, 0)
+        self._filter_spans: set[tuple[int, int, str]] = set()
         self._position = dict.fromkeys(self.streams, 0)
         self._started: set[str] = set()
         self._detector = self._new_detector()
@@ -224,22 +234,50 @@ class MeasuredPipeline:
                 out.extend(self._references(*self._detector_flush()))
                 self._detector = self._new_detector()
                 self._origin = first
-        elif stream not in self._started and stream == self.reference_stream:
-            self._origin = first
+            if stream in self.signals:
+                out.extend(self._filtered(stream, *self._filters[stream].flush()))
+                self._filter_origin[stream] = first
+        elif stream not in self._started:
+            if stream == self.reference_stream:
+                self._origin = first
+            if stream in self.signals:
+                self._filter_origin[stream] = first
         self._started.add(stream)
         self._position[stream] = first + x.size
         if stream == self.reference_stream:
             out.extend(self._references(*self._detector.process(x)))
         if stream in self.signals:
-            out.extend(self._beats(self._analyzer.add_signal(stream, first, x)))
-            done = self._ensembles.add_signal(stream, first, x)
+            out.extend(self._filtered(stream, *self._filters[stream].process(x)))
+        return out
+
+    def _filtered(
+        self, stream: str, first: int, y: np.ndarray, spans: list[FlaggedSpan]
+    ) -> MeasuredOutput:
+        """Band-passed samples of a BCG stream (filter indices) into the analysis."""
+        o = self._filter_origin[stream]
+        new = [
+            FlaggedSpan(s.start + o, s.stop + o, s.reason, stream, s.detail)
+            for s in spans
+            if (s.start + o, s.stop + o, s.reason) not in self._filter_spans
+        ]  # the same edge of the other BCG stream is flagged once
+        if new:
+            self._filter_spans.update((s.start, s.stop, s.reason) for s in new)
+            self.add_spans(new)
+        out = MeasuredOutput()
+        if y.size:
+            out.extend(self._beats(self._analyzer.add_signal(stream, first + o, y)))
+            done = self._ensembles.add_signal(stream, first + o, y)
             self.counts['ensembles'] += len(done)
             out.ensembles += done
         return out
 
     def finish(self) -> MeasuredOutput:
         """End of the streams: the beats and ensembles still pending."""
-        out = self._references(*self._detector_flush())
+        out = MeasuredOutput()
+        for name in self.signals:
+            if name in self._started:
+                out.extend(self._filtered(name, *self._filters[name].flush()))
+        out.extend(self._references(*self._detector_flush()))
         out.extend(self._beats(self._analyzer.flush()))
         self._ensembles_flush(out)
         return out
