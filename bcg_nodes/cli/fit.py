@@ -211,7 +211,7 @@ def fit_inputs(
         why = [f'{invalid} invalid by the pressure rules'] if invalid else []
         why += [f'{k} {v}' for k, v in excluded.items()]
         return InputError(
-            f'too few valid beats for a fit: {used} of {len(beats)} usable '
+            f'too few valid beats for a fit: {used} usable of {len(beats)} found '
             f'({"; ".join(why) or "none left out"}); the fit needs at least {MIN_BEATS}'
         )
 
