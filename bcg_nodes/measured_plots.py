@@ -1,14 +1,15 @@
 """The figure of a measured recording: its BCG with the beats and waves marked, the beat
 intervals, and the ensemble average of its beats.
 
-Panels, top to bottom: each BCG signal over the recording (raw, grey; band-passed for the
-eye, black), the beat references (J peaks, R peaks or BP feet: a tick per beat, red when the
-beat is invalid), each beat's J wave (dot) and flagged spans (shaded, named); the intervals
-between consecutive references (ms) with the median and the half / double-rate lines (a
-detector locked on a harmonic or on every other beat shows up there); and per signal the
-ensemble average ± SD of the valid beats around the reference with its waves (I/J/K, J/K/L)
-marked. Units: µm (scale), mm/s² (wrist), or the raw unit given (e.g. counts), time in s and
-ms after the reference.
+Panels, top to bottom: each BCG signal over the recording (raw less its median, grey; the
+band-pass the waves are read on, :mod:`bcg_nodes.core.bcg_filter`, black), the beat
+references (J peaks, R peaks or BP feet: a tick per beat, red when the beat is invalid), each
+beat's J wave (dot) and flagged spans (shaded); the intervals between consecutive references
+(ms) with the median and the half / double-rate lines (a detector locked on a harmonic or on
+every other beat shows up there); and per signal the ensemble average ± SD of the valid beats
+around the reference, band-passed, with the median time and value of each wave (I/J/K,
+J/K/L) over those beats marked. Units: µm (scale), mm/s² (wrist), or the raw unit given (e.g.
+counts), time in s and ms after the reference.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from scipy import signal as sp_signal
 
 from bcg_nodes.core.analysis import BeatRecord
 from bcg_nodes.core.averaging import aligned_beats, ensemble_mean_sd
+from bcg_nodes.core.bcg_filter import BandPass, band_pass
 from bcg_nodes.core.errors import InputError
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.plots import _LEGEND, _mark, _save, plt
@@ -33,17 +34,8 @@ DISPLAY: Mapping[str, tuple[str, float, str]] = {
 }
 """Signal -> (name, factor from SI, display unit)."""
 
+_BAND = BandPass()
 _REFERENCE_NAMES = {'bcg_j': 'J peak', 'ecg_r': 'ECG R peak', 'bp_onset': 'BP foot'}
-
-
-def _band(x: np.ndarray, fs: float) -> np.ndarray:
-    """0.7-20 Hz zero-phase band-pass over the finite samples (for the eye only)."""
-    y = np.full_like(x, np.nan)
-    ok = np.isfinite(x)
-    if ok.sum() > 3 * fs:
-        sos = sp_signal.butter(2, [0.7, min(20.0, 0.45 * fs)], 'bandpass', fs=fs, output='sos')
-        y[ok] = sp_signal.sosfiltfilt(sos, x[ok] - np.nanmedian(x[ok]))
-    return y
 
 
 def plot_measured(
@@ -58,6 +50,7 @@ def plot_measured(
     pre_s: float = 0.25,
     post_s: float = 0.6,
     title: str = '',
+    band: BandPass = _BAND,
 ) -> Path:
     """Draw the figure (module docstring) and write it as a PNG; return its path.
 
@@ -80,6 +73,8 @@ def plot_measured(
     pre_s, post_s : float
         The ensemble window around the reference (s).
     title : str
+    band : BandPass
+        The band-pass the analysis read the waves on (the black trace, the ensembles).
 
     Raises
     ------
@@ -100,6 +95,7 @@ def plot_measured(
     idx = np.array([b.onset_sample_index for b in beats])
     valid = np.array([b.valid for b in beats])
     first = None
+    filtered: dict[str, np.ndarray] = {}
     for row, name in enumerate(shown):
         ax = fig.add_subplot(grid[row, :], sharex=first)
         first = first or ax
@@ -107,8 +103,9 @@ def plot_measured(
         x = np.asarray(signals[name], dtype=float)
         t = np.arange(x.size) / fs
         ax.plot(t, (x - np.nanmedian(x)) * factor, color='0.75', lw=0.6, label='raw − median')
-        y = _band(x, fs) * factor
-        ax.plot(t, y, color='k', lw=0.8, label='0.7-20 Hz (display)')
+        filtered[name] = band_pass(x, fs, band)
+        y = filtered[name] * factor
+        ax.plot(t, y, color='k', lw=0.8, label=f'{band.low_hz:g}-{band.high_hz:g} Hz band-pass')
         inside = (idx >= 0) & (idx < x.size)
         for ok, colour, what in ((True, 'tab:blue', 'valid'), (False, 'tab:red', 'invalid')):
             k = idx[inside & (valid == ok)]
@@ -123,8 +120,7 @@ def plot_measured(
                 j_t.append(b.onset_time + w.time_after_onset)
                 j_y.append(w.amplitude)
         if j_t:
-            jy = (np.array(j_y) - np.nanmedian(x)) * factor
-            ax.plot(j_t, jy, '.', color='tab:orange', ms=5, label='J wave (raw)')
+            ax.plot(j_t, np.array(j_y) * factor, '.', color='tab:orange', ms=5, label='J wave')
         for s in spans:
             ax.axvspan(s.start / fs, s.stop / fs, color='tab:red', alpha=0.12)
         if spans:
@@ -152,19 +148,19 @@ def plot_measured(
     for col, name in enumerate(shown):
         ax = fig.add_subplot(grid[n_rows, col])
         factor, unit = units[name]
-        windows, used = aligned_beats(signals[name], good.astype(float), n_before, n_after)
+        windows, used = aligned_beats(filtered[name], good.astype(float), n_before, n_after)
         if windows.shape[1]:
             mean, sd = ensemble_mean_sd(windows[0])
-            base = np.median(mean)
             tt = np.arange(-n_before, n_after) / fs * 1e3
-            ax.fill_between(
-                tt, (mean - sd - base) * factor, (mean + sd - base) * factor, color='0.85'
-            )
-            ax.plot(tt, (mean - base) * factor, color='k', lw=1.2)
-            waves = _mean_waves([b for b, u in zip(np.array(beats)[valid], used) if u], name)
-            _mark(ax, [w._replace_amp(w.amplitude - base) for w in waves], factor)
+            ax.fill_between(tt, (mean - sd) * factor, (mean + sd) * factor, color='0.85')
+            ax.plot(tt, mean * factor, color='k', lw=1.2)
+            chosen = [b for b, u in zip((b for b in beats if b.valid), used) if u]
+            _mark(ax, _mean_waves(chosen, name), factor)
         ax.axvline(0, color='0.5', lw=0.8, ls='--')
-        ax.set_title(f'{DISPLAY[name][0]}: mean ± SD of {int(used.sum())} valid beats', fontsize=9)
+        ax.set_title(
+            f'{DISPLAY[name][0]}: mean ± SD of {int(used.sum())} valid beats (dots: median wave)',
+            fontsize=9,
+        )
         ax.set_xlabel(f'time after the {ref_name} (ms)')
         ax.set_ylabel(f'{unit}')
     fig.tight_layout()
@@ -177,9 +173,6 @@ class _Wave:
     def __init__(self, label: str, polarity: int, t: float, amp: float) -> None:
         self.label, self.polarity, self.time_after_onset, self.amplitude = label, polarity, t, amp
         self.found = bool(np.isfinite(t))
-
-    def _replace_amp(self, amp: float) -> _Wave:
-        return _Wave(self.label, self.polarity, self.time_after_onset, amp)
 
 
 def _mean_waves(beats: Sequence[BeatRecord], name: str) -> list[_Wave]:
