@@ -107,6 +107,7 @@ from numpy.typing import ArrayLike, NDArray
 from bcg_nodes.core.aorta import AortaParams
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.averaging import ensemble_mean_sd
+from bcg_nodes.core.bcg_filter import BandPass, LinearPhaseFilter
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.calibration import (
     _SCALE_UNIT,
@@ -194,6 +195,11 @@ class MeasuredEnsemble:
         Samples before the onset (0 <= n_before < n).
     beats_scale, beats_wrist : ndarray or None, shape (n_beats, n)
         The beats themselves (for the bootstrap), optional; see :meth:`from_beats`.
+    band : BandPass or None
+        The band-pass the measured signals went through before they were averaged
+        (:mod:`bcg_nodes.core.bcg_filter`, zero phase), or None. The model waveform is
+        filtered the same way: its Fourier coefficients times the filter's gain at their
+        frequencies (exact for the periodic steady state, the filter being linear).
 
     Raises
     ------
@@ -212,6 +218,7 @@ class MeasuredEnsemble:
     n_before: int = 0
     beats_scale: NDArray[np.float64] | None = None
     beats_wrist: NDArray[np.float64] | None = None
+    band: BandPass | None = None
 
     def __post_init__(self) -> None:
         fs = self.sample_rate
@@ -273,6 +280,7 @@ class MeasuredEnsemble:
         scale: ArrayLike | None = None,
         wrist: ArrayLike | None = None,
         n_before: int = 0,
+        band: BandPass | None = None,
     ) -> MeasuredEnsemble:
         """The ensemble of onset-aligned beats: mean and SD per sample, the beats kept.
 
@@ -285,6 +293,8 @@ class MeasuredEnsemble:
             :func:`bcg_nodes.core.averaging.aligned_beats`; both must hold the same beats.
         n_before : int
             Samples of each window before the onset.
+        band : BandPass, optional
+            The band-pass the beats went through (class docstring).
         """
         pairs = (('scale', scale), ('wrist', wrist))
         given = {s: np.asarray(b, dtype=float) for s, b in pairs if b is not None}
@@ -303,10 +313,12 @@ class MeasuredEnsemble:
             if b.shape[0] > 1:
                 fields[f'sd_{s}'] = sd
         n_beats = next(iter(given.values())).shape[0]
-        return cls(sample_rate, n_beats=n_beats, n_before=n_before, **fields)
+        return cls(sample_rate, n_beats=n_beats, n_before=n_before, band=band, **fields)
 
     @classmethod
-    def from_ensemble(cls, ensemble: Any, sample_rate: float | None = None) -> MeasuredEnsemble:
+    def from_ensemble(
+        cls, ensemble: Any, sample_rate: float | None = None, band: BandPass | None = None
+    ) -> MeasuredEnsemble:
         """From a :class:`bcg_nodes.core.ensemble.Ensemble` referenced on the BP onset.
 
         The ensemble's reference must be the aortic-pressure foot (``reference='bp_onset'``
@@ -328,7 +340,7 @@ class MeasuredEnsemble:
                 fields[s] = ensemble.mean[s]
                 if ensemble.n_beats > 1 and s in ensemble.sd:
                     fields[f'sd_{s}'] = ensemble.sd[s]
-        return cls(fs, n_beats=int(ensemble.n_beats), n_before=n_before, **fields)
+        return cls(fs, n_beats=int(ensemble.n_beats), n_before=n_before, band=band, **fields)
 
     @property
     def n_samples(self) -> int:
@@ -357,7 +369,9 @@ class MeasuredEnsemble:
         if not self.has_beats:
             raise ParameterError('this ensemble keeps no beats: build it with from_beats')
         picked = {s: getattr(self, f'beats_{s}')[rows] for s in self.signals}
-        return MeasuredEnsemble.from_beats(self.sample_rate, n_before=self.n_before, **picked)
+        return MeasuredEnsemble.from_beats(
+            self.sample_rate, n_before=self.n_before, band=self.band, **picked
+        )
 
 
 # ============================================================================================
@@ -601,6 +615,13 @@ class _WaveformProblem(_Problem):
         t = measured.time
         arg = np.outer(t, beat.omega)  # (n, K); Re(e^{j arg} c) = cos arg Re c - sin arg Im c
         self.basis = 2.0 * np.hstack([np.cos(arg), -np.sin(arg)])  # real: ~20x a complex matmul
+        self.gain = (
+            np.ones(beat.omega.size)
+            if measured.band is None
+            else LinearPhaseFilter(measured.sample_rate, measured.band).gain(
+                beat.omega / (2 * np.pi)
+            )
+        )  # the measured band-pass, applied to the model's coefficients
         self.data = {s: getattr(measured, s) * _UNIT[s] for s in signals}
         self.n_data = len(signals) * t.size
         sds = [getattr(measured, f'sd_{s}') for s in signals]
@@ -633,7 +654,7 @@ class _WaveformProblem(_Problem):
         """Model waveforms at the measured times (µm, mm/s²), offsets not yet added."""
         self.n_evaluations += 1
         coefs = self.beat.response(self.params(x))
-        phase = np.exp(-1j * self.beat.omega * self.shift_of(x))
+        phase = np.exp(-1j * self.beat.omega * self.shift_of(x)) * self.gain
         names = [s for s in SIGNALS if s in self.data]
         c = np.stack([coefs[SIGNALS.index(s)] * phase for s in names], axis=1)  # (K, n_sig)
         c[0] = 0.0  # the mean: an offset, fitted separately
