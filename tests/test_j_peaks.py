@@ -119,7 +119,6 @@ def _run(hr: float, fs: float, name: str, condition: dict, seed: int = 1):
 
 
 @pytest.mark.unit
-@pytest.mark.slow
 @pytest.mark.parametrize('fs', [1000.0, 500.0])
 @pytest.mark.parametrize('name', SIGNALS)
 @pytest.mark.parametrize('condition', list(CONDITIONS))
@@ -139,7 +138,6 @@ def test_beats_and_timing_clean_to_moderate_noise(condition, name, fs):
 
 
 @pytest.mark.unit
-@pytest.mark.slow
 @pytest.mark.parametrize('fs', [1000.0, 500.0])
 @pytest.mark.parametrize('name', SIGNALS)
 def test_movement_bursts_flagged_and_beats_outside_found(name, fs):
@@ -161,7 +159,6 @@ def test_movement_bursts_flagged_and_beats_outside_found(name, fs):
 
 
 @pytest.mark.unit
-@pytest.mark.slow
 @pytest.mark.parametrize('hr', [45.0, 60.0, 100.0, 120.0, 140.0])
 @pytest.mark.parametrize('name', SIGNALS)
 def test_no_half_or_double_rate(hr, name):
@@ -177,6 +174,21 @@ def test_no_half_or_double_rate(hr, name):
     assert iv.size >= 0.9 * true_iv.size
     assert iv.min() > 0.75 * true_iv.min() and iv.max() < 1.25 * true_iv.max()
     assert abs(np.median(iv) / np.median(true_iv) - 1.0) < 0.02
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize('hr', [45.0, 70.0])
+@pytest.mark.parametrize('name', SIGNALS)
+def test_secondary_wave_at_half_period_is_not_a_beat(hr, name):
+    """A copy of the beat at 60 % half-way between beats (the secondary waves of a bed BCG,
+    made strong): the beats are counted once, not at double rate."""
+    fs = 500.0
+    x, truth = model(hr, fs)[name]
+    y = x + 0.6 * np.roll(x, round(0.5 * np.median(np.diff(truth)) * fs))
+    peaks, spans = detect_j_peaks(y, fs)
+    s = score(truth, peaks, spans, fs, y.size)
+    assert s['sensitivity'] >= 0.99 and s['ppv'] >= 0.99, s
+    assert abs(len(peaks) - truth.size) <= 2
 
 
 @pytest.mark.unit

@@ -13,8 +13,11 @@ naive 1-20 Hz peak picker finds 0.4 s intervals among the 0.8 s ones). This dete
   (2015): beats placed by their correlation with a template of the recording's own beats,
   under a heart-rate consistency constraint, the template correlation as the beat's quality;
 * Sadek I, Biswas J, Abdulrazak B, "Ballistocardiogram signal processing: a review",
-  Health Inf. Sci. Syst. 7:10 (2019), and Rosales L et al. (IEEE EMBC 2012) for the J peak
-  (the largest, headward peak of the I-J-K complex) as the beat's fiducial point.
+  Health Inf. Sci. Syst. 7:10 (2019): the J peak (the largest, headward peak of the I-J-K
+  complex) as the beat's fiducial point.
+
+The harmonic check on the period (step 3) and the peak sequence by dynamic programming
+(step 5) are this module's own forms of those ideas.
 
 The method, on each window of the stream (:class:`~bcg_nodes.core.blockwise.BlockRunner`:
 blocks of ``block_s``, ``context_s`` of signal on each side):
@@ -25,9 +28,10 @@ blocks of ``block_s``, ``context_s`` of signal on each side):
    signal exceeds ``movement_factor`` times its median over the window (a robust level) are
    flagged ``'movement'``; both widened by ``movement_margin_s``. No beat is placed in a
    flagged span. Where the 0.1 Hz-to-``band_hz[0]`` content (respiration, drift) has more
-   than ``respiration_factor`` times the RMS of the BCG band, the span is flagged
-   ``'respiration'`` (the band-pass removes it; beats there are still detected).
-2. **Band-pass** ``band_hz`` (Butterworth, order 2, zero phase: ``sosfiltfilt``).
+   than ``respiration_factor`` times the RMS of the BCG band (moving RMS over 4 s), the span
+   is flagged ``'respiration'`` (the band-pass removes it; beats there are still detected).
+2. **Band-pass** ``band_hz``, zero phase (``sosfiltfilt``): a Butterworth high-pass of order
+   4 (respiration at 0.25 Hz, 500 times the J, is removed) and a low-pass of order 2.
 3. **Local period** T from the autocorrelation of the beat energy envelope (the squared
    band-passed signal, smoothed over ``envelope_s``): one burst per beat, so the J complex
    dominates the secondary waves. Each local maximum tau of the autocorrelation within the
@@ -35,9 +39,16 @@ blocks of ``block_s``, ``context_s`` of signal on each side):
    multiple 3 tau is what tells a true period from half of one: at half the period, 1.5 T
    falls between beats); the shortest tau scoring at least ``harmonic_ratio`` times the best
    is T (twice the period scores as well as the period itself, and is never preferred).
+   When heart-rate variability smears the autocorrelation at 2 T and 3 T, a strong secondary
+   wave half-way between beats can still win; so the beats of the step 5 sequence at T are
+   tested for alternation (every other one, in median, smaller than ``alternation_ratio``
+   times the others, and at least 90 % of them lower than both neighbours): if they
+   alternate and 2 T is in the heart-rate range, the period is 2 T.
 4. **Candidates**: local maxima of the band-passed signal with a prominence of at least
-   ``min_prominence`` times the typical beat height (the median of the largest peak per
-   period).
+   ``min_prominence`` times the typical beat height. A peak's height is its fall to the
+   lowest sample within ``jk_s`` after it (J to K: at high heart rates a wrist BCG's
+   after-wave rises above J, but J-K stays the largest fall); the typical height is the
+   median over the largest peak of every 0.7 T.
 5. **Peak sequence by dynamic programming** (Viterbi): maximise the sum of the beats' rewards
    (height relative to the typical beat, capped at 2, plus, in a second pass, the beat's
    correlation with the template of the first pass' beats) minus interval penalties. An
@@ -47,14 +58,18 @@ blocks of ``block_s``, ``context_s`` of signal on each side):
    (max_interval_change kT))^2 + (k - 1)`` (a skipped beat costs about a beat's reward, so
    skipping beats -- half rate -- never pays); any other longer interval breaks the chain at
    a cost of 2.
-6. **Timing**: the J peak is the maximum of the signal in the wider band ``band_hz[0]`` to
-   ``timing_cutoff_hz`` within ``timing_search_s`` of the chosen peak (parabolic sub-sample
-   refinement, rounded to a sample index): the 20 Hz detection band alone moves a scale
-   BCG's J by about 3 ms.
+6. **Timing** in the wider band ``band_hz[0]`` to ``timing_cutoff_hz`` (high-pass order 2:
+   the 20 Hz detection band alone moves a scale BCG's J by about 3 ms): each beat's maximum
+   within ``timing_search_s`` of the chosen peak, then two rounds of aligning every beat
+   (``jk_s`` either side) with the median template of the good beats by normalised
+   cross-correlation within ``timing_search_s``; the J is the template's maximum placed by
+   the beat's lag (parabolic sub-sample refinement, rounded to a sample index). Alignment
+   on the whole complex keeps noise from moving J the way a single sample's maximum would.
 7. **SQI**: the Pearson correlation (in [-1, 1]) of the beat (``template_s`` before and after
-   J, band-passed) with the median template of the window's good beats (those correlating
-   >= ``sqi_threshold`` with the median of all); a beat below ``sqi_threshold``, touching a
-   flagged span, or in a window of fewer than 3 beats is ``valid = False`` with the reason.
+   J, band-passed, its unflagged samples) with the median template of the window's good beats
+   (those correlating >= ``sqi_threshold`` with the median of all); a beat below
+   ``sqi_threshold``, with its J within ``timing_search_s`` of a flagged sample, or in a
+   window of fewer than 3 beats is ``valid = False`` with the reason.
 
 Every threshold is a ratio or a correlation, so the input unit does not matter (raw counts,
 m, m/s^2 give the same beats). Streaming: :class:`JPeakDetector` is chunk-invariant (the
@@ -107,6 +122,9 @@ class JPeakConfig:
         Smoothing of the energy envelope for the period estimate, s.
     harmonic_ratio : float
         The shortest period scoring at least this fraction of the best is taken.
+    alternation_ratio : float
+        Beats at T whose heights alternate, the smaller class's median below this fraction
+        of the larger's, are beats and secondary waves: the period is 2 T.
     min_prominence : float
         Candidate peaks' least prominence, fraction of the typical beat height.
     jk_s : float
@@ -138,6 +156,7 @@ class JPeakConfig:
     max_interval_change: float = 0.3
     envelope_s: float = 0.1
     harmonic_ratio: float = 0.85
+    alternation_ratio: float = 0.9
     min_prominence: float = 0.15
     jk_s: float = 0.15
     template_s: tuple[float, float] = (0.2, 0.4)
@@ -162,6 +181,7 @@ class JPeakConfig:
         in_range(f'{own}.heart_rate_bpm[1]', hr_hi, hr_lo * 1.2, 250.0, 'bpm')
         in_range(f'{own}.max_interval_change', self.max_interval_change, 0.05, 0.45)
         in_range(f'{own}.harmonic_ratio', self.harmonic_ratio, 0.5, 1.0)
+        in_range(f'{own}.alternation_ratio', self.alternation_ratio, 0.0, 1.0)
         in_range(f'{own}.min_prominence', self.min_prominence, 0.0, 1.0)
         in_range(f'{own}.sqi_threshold', self.sqi_threshold, -1.0, 1.0)
         for name in ('timing_search_s', 'envelope_s', 'jk_s', 'movement_window_s', 'clip_run_s'):
@@ -216,8 +236,8 @@ class JPeakDetector:
     Parameters
     ----------
     fs : float
-        Sample rate, Hz (at least 4 times ``config.timing_cutoff_hz`` is not required: the
-        timing band is clipped below Nyquist).
+        Sample rate, Hz, above ``band_hz[1] / 0.45`` (the timing band's upper edge is clipped
+        to 0.45 fs).
     config : JPeakConfig
     """
 
@@ -360,6 +380,11 @@ class JPeakDetector:
         pre, post = (round(s * fs) for s in c.template_s)
         segs, inside = _segments(np.where(good, y, np.nan), cand, pre, post)
         chain, breaks = self._chain(cand, height, period)
+        if 2.0 * period <= c.period_range_s[1] * fs and _alternates(
+            height[chain], breaks, c.alternation_ratio
+        ):
+            period *= 2.0  # every other beat is a secondary wave: the period is twice T
+            chain, breaks = self._chain(cand, height, period)
         template = _median_template(segs[chain[inside[chain]]])
         rho = _correlate(segs, template)
         chain, breaks = self._chain(cand, height + np.nan_to_num(rho, nan=0.0), period)
@@ -468,6 +493,24 @@ def _widen(mask: np.ndarray, margin: int) -> np.ndarray:
     if margin <= 0 or not mask.any():
         return mask.copy()
     return ndimage.maximum_filter1d(mask.astype(np.uint8), 2 * margin + 1) > 0
+
+
+def _alternates(h: np.ndarray, breaks: np.ndarray, ratio: float) -> bool:
+    """Whether the longest unbroken run of beat heights ``h`` (at least 8) alternates: the
+    median of every other beat below ``ratio`` times the median of the others, and at least
+    90 % of those beats lower than both their neighbours (1/3 of them would be by chance)."""
+    starts = np.flatnonzero(breaks).tolist() + [h.size]
+    a, b = max(zip(starts, starts[1:]), key=lambda r: r[1] - r[0], default=(0, 0))
+    run = h[a:b]
+    if run.size < 8:
+        return False
+    even, odd = float(np.median(run[0::2])), float(np.median(run[1::2]))
+    first = 0 if even < odd else 1
+    if not min(even, odd) < ratio * max(even, odd):
+        return False
+    k = np.arange(first or 2, run.size - 1, 2)  # the smaller class, inner beats
+    lower = (run[k] < run[k - 1]) & (run[k] < run[k + 1])
+    return bool(k.size) and float(np.mean(lower)) >= 0.9
 
 
 def _drop(y: np.ndarray, at: np.ndarray, n: int) -> np.ndarray:
