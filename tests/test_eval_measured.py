@@ -77,6 +77,8 @@ def test_json_has_every_section_and_finite_figures(run) -> None:
     bio = result['biosppy']
     assert bio['beats'] >= 15 and finite(bio['intervals']['median_s'])
     assert 0.6 < bio['intervals']['median_s'] < 1.2
+    assert bio['per_beat_waves']['valid'] > 0 and bio['ensemble']['beats'] > 0
+    assert finite(*bio['ensemble']['waves'].values())
     # targets: every one present with a finite figure and a verdict
     names = [t['target'] for t in result['targets']]
     for needed in ('SE CLEAN scale', 'PPV MOVEMENT wrist', 'J timing', 'fitted c14', 'fitted k5'):

@@ -18,11 +18,12 @@ flagged spans.
 2. **Beats from the ECG** (:func:`bcg_nodes.core.r_peaks.detect_r_peaks`): Se, PPV and timing
    against the truth's R peaks.
 3. **Waves on measured beats** (:func:`bcg_nodes.core.measured_pipeline.analyse_streams`,
-   references ``ecg_r`` and ``bcg_j`` on the scale): the absolute time of each I/J/K (scale)
-   and J/K/L (wrist) wave of each valid beat against the noise-free BCG analysed on the
-   true references of the same kind (:func:`bcg_nodes.core.measured_analysis.analyse_measured`);
-   and the waves of each 10-beat ensemble (times after the reference) against the
-   noise-free ensemble of the same beats on their true references
+   references ``ecg_r`` and ``bcg_j`` on the scale): the time after the beat's reference
+   of each I/J/K (scale) and J/K/L (wrist) wave of each valid beat against the noise-free
+   BCG analysed on the true references of the same kind
+   (:func:`bcg_nodes.core.measured_analysis.analyse_measured`), so the reference's own
+   error is included; and the waves of each 10-beat ensemble against the noise-free
+   ensemble of the same beats on their true references
    (:func:`bcg_nodes.core.ensemble.whole_ensemble`). 70 bpm, 500 Hz.
 4. **Fit**: a MODERATE recording of a body with c14 x1.2 and k5 x0.85 of Table 1; the beats
    gated on the feet of its BP (:func:`bcg_nodes.core.onsets.detect_onsets`), their
@@ -31,9 +32,13 @@ flagged spans.
    residual.
 5. **The real BioSPPy BCG** (``tests/data/biosppy/bcg.txt``: 15 s at 1 kHz, raw 12-bit
    counts, the example record of Carreiras et al., *BioSPPy: Biosignal Processing in
-   Python*, 2015-): its J peaks, their intervals (half / double rate: an interval below 0.7
-   or above 1.4 times the median), the per-beat I/J/K (reference ``bcg_j``) and the
-   ensemble; ``--png DIR`` draws them (``DIR/biosppy_bcg.png``).
+   Python*, 2015-): its J peaks over the whole record and their intervals (half / double
+   rate: an interval below 0.7 or above 1.4 times the median); the per-beat I/J/K through
+   the measured pipeline (reference ``bcg_j``; the BCG band-passed first, so the filter's
+   edges, 3.3 s at each end, are flagged and their beats invalid) and the ensemble of the
+   valid beats; ``--png DIR`` draws them with :func:`bcg_nodes.measured_plots.plot_measured`
+   (``DIR/biosppy_bcg.png``: raw and band-passed signal, J references and waves, intervals,
+   ensemble mean +- SD with the median waves).
 
 Targets (issue 16): BCG-only Se and PPV >= 99 % on CLEAN and MODERATE, >= 95 % with
 movement (pooled over heart rates and rates, each sensor); the J timing error's 95th
@@ -59,11 +64,12 @@ import numpy as np
 from bcg_nodes.bench.eval_onsets import match
 from bcg_nodes.core.aortic_waves import AorticWaves
 from bcg_nodes.core.averaging import aligned_beats, representative_waves
+from bcg_nodes.core.bcg_filter import band_pass
 from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.ensemble import whole_ensemble
 from bcg_nodes.core.fit import MeasuredEnsemble, fit_body
-from bcg_nodes.core.j_peaks import JPeakConfig, detect_j_peaks
-from bcg_nodes.core.measured_analysis import BeatReference, analyse_measured
+from bcg_nodes.core.j_peaks import detect_j_peaks
+from bcg_nodes.core.measured_analysis import analyse_measured
 from bcg_nodes.core.measured_like import (
     CLEAN,
     MODERATE,
@@ -298,8 +304,10 @@ def ecg_beats(case: Mapping[str, Any], rec: MeasuredLike) -> dict[str, Any]:
 def _wave_errors(
     measured: Sequence[Any], truth: Sequence[Any], fs: float, keep: Any
 ) -> dict[str, list[float]]:
-    """Absolute wave-time errors (s) of valid measured beats matched to truth beats by
-    their references (within TOL); ``keep(index)`` says whether a reference counts."""
+    """Wave-time errors (s after each beat's own reference: what a beat record reports) of
+    valid measured beats matched to truth beats by their references (within TOL), so a
+    reference's own timing error is in them; ``keep(index)`` says whether a reference
+    counts."""
     tref = np.array([b.onset_sample_index for b in truth])
     errs: dict[str, list[float]] = {f'{s} {w}': [] for s, ws in WAVES.items() for w in ws}
     for b in measured:
@@ -312,9 +320,7 @@ def _wave_errors(
             for label in labels:
                 w, wt = getattr(b, sig).wave(label), getattr(truth[k], sig).wave(label)
                 if w.found and wt.found:
-                    t_m = b.onset_sample_index / fs + w.time_after_onset
-                    t_t = truth[k].onset_sample_index / fs + wt.time_after_onset
-                    errs[f'{sig} {label}'].append(t_m - t_t)
+                    errs[f'{sig} {label}'].append(w.time_after_onset - wt.time_after_onset)
     return errs
 
 
@@ -456,7 +462,9 @@ def _wave_stats(records: Sequence[Any]) -> dict[str, Any]:
 
 
 def biosppy_section(png: Path | None, progress) -> dict[str, Any] | None:
-    """Section 5: J peaks, intervals, I/J/K per beat and on the ensemble of the real BCG."""
+    """Section 5: J peaks and intervals (the detector on the whole record), the per-beat
+    I/J/K and their ensemble through the measured pipeline (reference ``bcg_j``: the BCG
+    band-passed first, its filter edges flagged), of the real BCG."""
     if not BIOSPPY.is_file():
         return None
     x, fs = read_biosppy()
@@ -465,10 +473,16 @@ def biosppy_section(png: Path | None, progress) -> dict[str, Any] | None:
     valid = [p for p in peaks if p.valid]
     iv = np.array([p.interval_s for p in valid if math.isfinite(p.interval_s)])
     med = float(np.median(iv)) if iv.size else math.nan
-    refs = [BeatReference(p.index, 'bcg_j', p.sqi, p.valid, p.invalid_reason) for p in peaks]
-    beats = analyse_measured(fs, refs, scale=x, spans=spans, reference='bcg_j')
+    beats = analyse_streams(fs, {'scale': x}, reference='bcg_j').beats
     good = [b for b in beats if b.valid]
-    ens = whole_ensemble(fs, [p.index for p in valid], {'scale': x}, reference='bcg_j')
+    ens = whole_ensemble(
+        fs, [b.onset_sample_index for b in good], {'scale': band_pass(x, fs)}, reference='bcg_j'
+    )
+    reasons: dict[str, int] = {}
+    for b in beats:
+        if not b.valid:
+            why = b.invalid_reason.split(' at ')[0]
+            reasons[why] = reasons.get(why, 0) + 1
     out = {
         'file': 'tests/data/biosppy/bcg.txt',
         'fs_hz': fs,
@@ -488,7 +502,12 @@ def biosppy_section(png: Path | None, progress) -> dict[str, Any] | None:
             'above_1.4_median': int(np.sum(iv > BIOSPPY_BOUNDS[1] * med)),
         },
         'heart_rate_bpm': 60.0 / med if iv.size else None,
-        'per_beat_waves': {'beats': len(good), **_wave_stats(good)},
+        'per_beat_waves': {
+            'beats': len(beats),
+            'valid': len(good),
+            'invalid_reasons': reasons,
+            **_wave_stats(good),
+        },
         'ensemble': {
             'beats': ens.n_beats,
             'waves': {
@@ -500,91 +519,22 @@ def biosppy_section(png: Path | None, progress) -> dict[str, Any] | None:
         },
     }
     if png is not None:
-        out['figure'] = str(biosppy_figure(png, x, fs, valid, good, ens))
+        from bcg_nodes.measured_plots import plot_measured
+
+        out['figure'] = str(
+            plot_measured(
+                fs,
+                {'scale': x},
+                beats,
+                png,
+                spans=spans,
+                reference='bcg_j',
+                units={'scale': (1.0, 'counts')},
+                title=f'BioSPPy example BCG ({x.size / fs:g} s at {fs:g} Hz, raw counts): '
+                f'{len(beats)} beats on J peaks, {len(good)} valid',
+            )
+        )
     return out
-
-
-def biosppy_figure(path: Path, x, fs, peaks, beats, ens) -> Path:
-    """The BioSPPy BCG: raw and band-passed with J peaks and the per-beat I/J/K, the
-    interval series, and the ensemble mean +- SD with its waves. Returns the path."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from scipy import signal
-
-    band = JPeakConfig().band_hz
-    sos = signal.butter(2, band, btype='bandpass', fs=fs, output='sos')
-    bp = signal.sosfiltfilt(sos, x - np.median(x))
-    t = np.arange(x.size) / fs
-    j = np.array([p.index for p in peaks])
-    fig, axes = plt.subplots(4, 1, figsize=(11, 11), height_ratios=(1.2, 1.2, 0.8, 1.2))
-    ax_raw, ax_bp, ax_iv, ax_ens = axes
-    ax_raw.plot(t, x, lw=0.7, color='0.3', label='raw')
-    colours = {'I': 'tab:blue', 'J': 'tab:red', 'K': 'tab:green'}
-    for label, c in colours.items():
-        pts = [
-            (b.onset_time + b.scale.wave(label).time_after_onset, b.scale.wave(label).amplitude)
-            for b in beats
-            if b.scale.wave(label).found
-        ]
-        if pts:
-            a = np.array(pts)
-            ax_raw.plot(
-                a[:, 0], a[:, 1], 'o', ms=4, mfc='none', color=c, label=f'{label} (per beat)'
-            )
-    ax_raw.set_ylabel('BCG (counts)')
-    ax_raw.set_title('BioSPPy example BCG, 1 kHz: raw, with the per-beat waves (reference: J)')
-    ax_raw.legend(loc='upper right', ncol=4, fontsize=8)
-    ax_raw.set_xlabel('time (s)')
-    ax_bp.plot(t, bp, lw=0.7, color='0.3', label=f'band-passed {band[0]:g}-{band[1]:g} Hz')
-    ax_bp.plot(j / fs, bp[j], 'v', color='tab:red', label='J peak (detector)')
-    ax_bp.set_ylabel('BCG (counts)')
-    ax_bp.set_xlabel('time (s)')
-    ax_bp.legend(loc='upper right', ncol=2, fontsize=8)
-    for ax in (ax_raw, ax_bp):  # room for the legends above the traces
-        lo, hi = ax.get_ylim()
-        ax.set_ylim(lo, hi + 0.3 * (hi - lo))
-    ax_bp.sharex(ax_raw)
-    iv = np.array([p.interval_s for p in peaks]) * 1e3
-    ok = np.isfinite(iv)
-    ax_iv.plot(j[ok] / fs, iv[ok], 'o-', color='tab:purple', ms=4)
-    med = float(np.median(iv[ok])) if ok.any() else math.nan
-    for f, style in ((1.0, '-'), (BIOSPPY_BOUNDS[0], ':'), (BIOSPPY_BOUNDS[1], ':')):
-        ax_iv.axhline(f * med, color='0.5', ls=style, lw=0.8)
-    ax_iv.set_ylabel('J-J interval (ms)')
-    ax_iv.set_xlabel('time (s)')
-    ax_iv.set_title(f'intervals: median {med:.0f} ms; dotted 0.7x and 1.4x (half / double rate)')
-    ax_iv.sharex(ax_raw)
-    tm = ens.times * 1e3
-    mean, sd = ens.mean['scale'], ens.sd['scale']
-    ax_ens.plot(tm, mean, color='0.2', lw=1.3, label=f'mean of {ens.n_beats} beats')
-    ax_ens.fill_between(tm, mean - sd, mean + sd, color='0.6', alpha=0.35, lw=0, label='± SD')
-    for label, c in colours.items():
-        w = ens.record.scale.wave(label)
-        if w.found:
-            ax_ens.plot(w.time_after_onset * 1e3, w.amplitude, 'o', color=c, ms=7)
-            ax_ens.annotate(
-                label,
-                (w.time_after_onset * 1e3, w.amplitude),
-                xytext=(4, 4),
-                textcoords='offset points',
-                color=c,
-            )
-    ax_ens.axvline(0.0, color='0.5', lw=0.8, ls='--')
-    ax_ens.set_xlabel('time after the J peak (ms)')
-    ax_ens.set_ylabel('BCG (counts)')
-    ax_ens.set_title('ensemble average ± SD (raw counts), with its I/J/K')
-    ax_ens.legend(loc='upper right', fontsize=8)
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f'.{path.name}.partial')
-    fig.savefig(partial, dpi=100, format='png')
-    plt.close(fig)
-    partial.replace(path)
-    return path
 
 
 # -- the whole evaluation --------------------------------------------------------------------
@@ -755,7 +705,7 @@ def render(results: Mapping[str, Any]) -> str:
             f'bias {_ms(t["bias_s"], 0, 2)} ms ({t["n"]} beats)'
         )
     add('')
-    add('2. Beats from the ECG (R peaks, wfdb XQRS) vs the true R peaks; timing |error| in ms')
+    add('2. Beats from the ECG (R peaks, wfdb XQRS) vs the true R peaks (in samples); |error| ms')
     add(
         f'{"preset":<9}{"HR bpm":>7}{"fs Hz":>7}{"ref":>6}{"det":>6}{"Se":>8}{"PPV":>8}'
         f'{"med":>6}{"p95":>6}{"max":>6}'
@@ -781,7 +731,7 @@ def render(results: Mapping[str, Any]) -> str:
         'BCG on the true references of the same kind;'
     )
     add(
-        '   per beat: absolute wave time; ensemble: time after the reference; error in ms '
+        '   wave time after the reference (per beat, and of each ensemble); error in ms '
         '(bias = signed median; n = beats or ensembles with the wave)'
     )
     add(
@@ -849,7 +799,12 @@ def render(results: Mapping[str, Any]) -> str:
         )
         pb = b['per_beat_waves']
         add(
-            f'   per beat (reference J, {pb["beats"]} valid beats): '
+            f'   measured pipeline (BCG band-passed, reference J): {pb["beats"]} beats, '
+            f'{pb["valid"]} valid; invalid: '
+            + (', '.join(f'{k} {v}' for k, v in pb['invalid_reasons'].items()) or 'none')
+        )
+        add(
+            '   per beat, after the reference: '
             + ', '.join(
                 f'{k} {_ms(pb[k]["mean_s"], 0)} ± {_ms(pb[k]["sd_s"], 0)} ms '
                 f'({pb[k]["found"]} found)'
@@ -858,7 +813,7 @@ def render(results: Mapping[str, Any]) -> str:
         )
         e = b['ensemble']
         add(
-            f'   ensemble of {e["beats"]} beats: '
+            f'   ensemble of the {e["beats"]} valid beats (band-passed): '
             + ', '.join(f'{k} {_ms(v, 0)} ms' for k, v in e['waves'].items())
             + ' after J; amplitudes '
             + ', '.join(f'{k} {v:.0f}' for k, v in e['amplitudes_counts'].items() if v is not None)
