@@ -176,6 +176,9 @@ JSON_CASES = {
     'model': JsonCase(('model', '--param', 'k5=900e3', '--json')),
     'features': JsonCase(('features', COHORT, '--namespace', 'subject_01', '--json')),
     'compare': JsonCase(('compare', ROOT / 'tests/data/compare/measured_like', '--json')),
+    'fit': JsonCase(
+        ('fit', ROOT / 'tests/data/compare/measured_like', '--identifiability', 'none', '--json')
+    ),
     'info': JsonCase(('info', COHORT, '--json')),
     'echo': JsonCase(('echo', COHORT, '--topic', SUBJECT, '--json')),
     'monitor --runs': JsonCase(('monitor', '--runs', '--json')),
