@@ -70,7 +70,7 @@ def _medians(c, name: str) -> dict[str, float]:
 @pytest.mark.unit
 def test_model_against_itself_matches_exactly(recording):
     sim = _run(recording)
-    c = _against(recording, sim)
+    c = _against(recording, sim, band=None)  # the raw signals (the band-pass: below)
     valid = c.valid_beats
     early = [b for b in c.beats if b.onset_time < 3.0]
     assert len(valid) == len(c.beats) - len(early) >= 15  # the last beat too
@@ -90,6 +90,50 @@ def test_model_against_itself_matches_exactly(recording):
         assert all(p.amplitude_ratio == pytest.approx(1.0, abs=1e-9) for p in s.pairs)
     # the beats in the model's first 3 s are left out: it starts at rest
     assert early and all(not b.valid and 'settling' in b.invalid_reason for b in early)
+
+
+@pytest.mark.unit
+def test_band_passed_model_against_itself_matches_inside_the_filter_edges(recording):
+    """The default: both sides through the same band-pass; the beats within its delay of the
+    record's ends are flagged (filtered against zeros), the others match exactly."""
+    sim = _run(recording)
+    c = _against(recording, sim)
+    delay_s = 3.3
+    inner = [b for b in c.beats if 3.0 <= b.onset_time and b.onset_time + b.duration < 20 - delay_s]
+    assert len(inner) >= 10 and all(b.valid for b in inner)
+    edge = [b for b in c.beats if b.onset_time + b.duration > 20 - delay_s + 0.05]
+    assert edge and all(not b.valid and 'filter edge' in b.invalid_reason for b in edge)
+    for b in c.valid_beats:
+        for s in b.signals.values():
+            assert s.correlation == pytest.approx(1.0, abs=1e-12)
+            assert all(abs(w.difference_s) < 1e-9 for w in s.waves)
+            assert all(p.amplitude_ratio == pytest.approx(1.0, abs=1e-9) for p in s.pairs)
+
+
+@pytest.mark.unit
+def test_the_band_pass_keeps_respiration_and_drift_out_of_the_comparison():
+    """A measured-like recording (respiration 2-3x the BCG, drift, 15 dB noise) against the
+    model with the person's own body: raw, the per-beat correlation is low; band-passed, the
+    breathing is gone and the correlation is high."""
+    from bcg_nodes.core.measured_like import MODERATE
+
+    rec = make_measured_like(30.0, FS, body=OTHER_BODY, noise=MODERATE, rng=5)
+    own = ModelParams(body=OTHER_BODY)
+    r = {}
+    for band in (None, 'default'):
+        options = {'band': None} if band is None else {}
+        c = compare(
+            FS,
+            rec.p0,
+            rec.p1,
+            rec.p2,
+            scale=rec.scale_displacement,
+            wrist=rec.wrist_acceleration,
+            params=own,
+            **options,
+        )
+        r[band] = [c.summary[k]['correlation'].median for k in ('scale', 'wrist')]
+    assert r[None][0] < 0.8 and min(r['default']) > 0.85, r
 
 
 @pytest.mark.unit
@@ -133,7 +177,7 @@ def test_noise_lowers_the_correlation_and_the_ensemble_recovers_it(recording):
             k: x + rng.normal(0.0, level * np.std(x), x.size)
             for k, x in (('scale', sim.scale_displacement), ('wrist', sim.wrist_acceleration))
         }
-        c = compare(FS, recording.p0, recording.p1, recording.p2, **noisy)
+        c = compare(FS, recording.p0, recording.p1, recording.p2, band=None, **noisy)
         per_beat.append([c.summary[k]['correlation'].median for k in ('scale', 'wrist')])
         ensemble.append([c.ensemble.signals[k].correlation for k in ('scale', 'wrist')])
     per_beat, ensemble = np.array(per_beat), np.array(ensemble)

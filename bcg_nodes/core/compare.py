@@ -35,17 +35,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from bcg_nodes.core.analysis import BeatRecord
+from bcg_nodes.core.bcg_filter import EDGE, BandPass, LinearPhaseFilter, band_pass
 from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.measured_analysis import BeatReference, analyse_measured, not_measured
 from bcg_nodes.core.pipeline import ModelParams, Simulation, run_model
 from bcg_nodes.core.spans import FlaggedSpan
 from bcg_nodes.core.stats import Description, describe
 from bcg_nodes.core.waves import SCALE, WRIST, SignalResult
+
+DEFAULT_BAND = BandPass()
+"""The band-pass of both sides by default: the measured pipeline's (0.5-30 Hz)."""
 
 __all__ = [
     'MAX_LAG_S',
@@ -378,6 +382,7 @@ def compare(
     params: ModelParams = ModelParams(),
     ensemble_window: tuple[float, float] = (0.1, 0.6),
     settle_s: float = SETTLE_S,
+    band: BandPass | None = DEFAULT_BAND,
 ) -> Comparison:
     """Run the model on the pressures and compare it with the measured BCG (module docstring).
 
@@ -401,6 +406,12 @@ def compare(
     settle_s : float
         Beats that start earlier than this (s) after the first sample are invalid: the model
         starts at rest, the measured body does not (:data:`SETTLE_S`).
+    band : BandPass or None
+        The band-pass both the measured and the model BCG go through before their waves
+        are read and compared (:mod:`bcg_nodes.core.bcg_filter`, zero phase: respiration,
+        drift and offsets out of the measurement, the same response on both sides; the
+        measured pipeline's default). None compares the raw signals; the model's waves are
+        then those of its own analysis.
 
     Raises
     ------
@@ -444,16 +455,42 @@ def compare(
         references.setdefault(
             end, BeatReference(end, 'bp_onset', math.nan, False, 'the end of a model beat')
         )
+    model_signals = {'scale': sim.scale_displacement, 'wrist': sim.wrist_acceleration}
+    refs = [references[k] for k in sorted(references)]
+    if band is not None:  # both sides through the same filter, waves read the same way
+        measured = {k: band_pass(v, fs, band) for k, v in measured.items()}
+        model_signals = {k: band_pass(v, fs, band) for k, v in model_signals.items()}
+        delay = LinearPhaseFilter(fs, band).delay
+        spans = [
+            *spans,
+            FlaggedSpan(0, min(delay, n), EDGE, 'bcg', 'the filter starts on zeros'),
+            FlaggedSpan(max(0, n - delay), n, EDGE, 'bcg', 'the filter ends on zeros'),
+        ]
+        filtered = {
+            r.onset_sample_index: r
+            for r in analyse_measured(
+                fs,
+                refs,
+                scale=model_signals['scale'],
+                wrist=model_signals['wrist'],
+                reference='bp_onset',
+            )
+        }
+        model_records = [  # waves timed from the same whole-sample onset as the measured
+            replace(r, scale=filtered[k].scale, wrist=filtered[k].wrist, onset_time=k / fs)
+            if (k := r.onset_sample_index) in filtered
+            else r
+            for r in model_records
+        ]
     measured_records = analyse_measured(
         fs,
-        [references[k] for k in sorted(references)],
+        refs,
         scale=measured.get('scale'),
         wrist=measured.get('wrist'),
         spans=tuple(spans),
         reference='bp_onset',
     )
     by_onset = {r.onset_sample_index: r for r in measured_records}
-    model_signals = {'scale': sim.scale_displacement, 'wrist': sim.wrist_acceleration}
     beats = []
     for r in model_records:
         m = by_onset.get(r.onset_sample_index)
