@@ -192,6 +192,21 @@ def test_secondary_wave_at_half_period_is_not_a_beat(hr, name):
 
 
 @pytest.mark.unit
+@pytest.mark.parametrize('hr', [60.0, 100.0, 140.0])
+def test_every_beat_once_across_block_edges(hr):
+    """Clean signals: each true J exactly once, also those on a block edge (the beat's block
+    is decided by its detection-band peak, not by its window-dependent J refinement; at
+    100 bpm a J at 56.0 s was kept by neither block before)."""
+    fs = 500.0
+    for name in SIGNALS:
+        truth, peaks, spans, y = _run(hr, fs, name, {})
+        s = score(truth, peaks, spans, fs, y.size)
+        assert s['sensitivity'] == 1.0 and s['ppv'] == 1.0, (name, s)
+        index = [p.index for p in peaks]
+        assert index == sorted(set(index))
+
+
+@pytest.mark.unit
 def test_chunk_invariance():
     """Random chunkings of a noisy 60 s BCG with a movement burst and a NaN run give exactly
     the beats and spans of the whole signal."""

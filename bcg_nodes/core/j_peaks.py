@@ -230,6 +230,17 @@ class JPeak:
     invalid_reason: str = ''
 
 
+@dataclass(frozen=True)
+class _Owned:
+    """A peak as the block runner sees it: ``index`` is the detection-band peak's sample,
+    which decides the block the beat belongs to. The J's own index moves with the window's
+    template by a sample or two, so a J at a block edge could otherwise be kept by neither
+    block or by both."""
+
+    index: int
+    peak: JPeak
+
+
 class JPeakDetector:
     """Streaming J-peak detector: chunks in, peaks and flagged spans out (module docstring).
 
@@ -263,11 +274,13 @@ class JPeakDetector:
 
     def process(self, x: np.ndarray) -> tuple[list[JPeak], list[FlaggedSpan]]:
         """Next samples (shape (n,), any unit); the peaks and spans now final."""
-        return self.runner.process(x)
+        found, spans = self.runner.process(x)
+        return [f.peak for f in found], spans
 
     def flush(self) -> tuple[list[JPeak], list[FlaggedSpan]]:
         """End of stream: the rest; the detector then starts over."""
-        return self.runner.flush()
+        found, spans = self.runner.flush()
+        return [f.peak for f in found], spans
 
     def reset(self) -> None:
         """Forget the stream: the next sample is stream index 0."""
@@ -275,7 +288,7 @@ class JPeakDetector:
 
     # --- one window ---------------------------------------------------------------------
 
-    def _detect(self, w: np.ndarray, first: int) -> tuple[list[JPeak], list[FlaggedSpan]]:
+    def _detect(self, w: np.ndarray, first: int) -> tuple[list[_Owned], list[FlaggedSpan]]:
         c, fs, n = self.config, self.fs, w.size
         finite = np.isfinite(w)
         spans = [
@@ -362,7 +375,7 @@ class JPeakDetector:
 
     def _beats(
         self, y: np.ndarray, z: np.ndarray, good: np.ndarray, period: float, first: int
-    ) -> list[JPeak]:
+    ) -> list[_Owned]:
         c, fs, n = self.config, self.fs, y.size
         spaced, _ = signal.find_peaks(y, distance=max(1, round(0.7 * period)))
         spaced = spaced[good[spaced]]
@@ -414,7 +427,8 @@ class JPeakDetector:
             index = first + round(pos)
             joined = prev is not None and not breaks[k] and good[prev - first : p].all()
             interval = (index - prev) / fs if joined else math.nan
-            peaks.append(JPeak(index, amp, q, interval, not reasons, '; '.join(reasons)))
+            peak = JPeak(index, amp, q, interval, not reasons, '; '.join(reasons))
+            peaks.append(_Owned(first + p, peak))
             prev = index
         return peaks
 
