@@ -15,6 +15,12 @@ streams such a detector without changing what it finds when the stream is cut di
   both sides of a block edge);
 * :meth:`BlockRunner.flush` runs the last, partial block on what is there.
 
+A detection near a block edge is seen by two windows; it is kept by the block that owns its
+``index``. A detector whose refined positions depend on the window (a template learnt from
+it, say) can place one event just inside one block in one window and just inside the next in
+the other, and so lose it; such a detector should give ``index`` by a criterion local to the
+event (e.g. the detection-band peak, :mod:`bcg_nodes.core.j_peaks`) and refine elsewhere.
+
 The blocks, windows and so the detections depend only on the samples and their indices,
 never on the chunk sizes the stream arrived in: a stream fed in any chunks gives exactly the
 detections of the whole signal in one call followed by a flush. Memory is one window,
