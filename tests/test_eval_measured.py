@@ -112,3 +112,28 @@ def test_an_existing_figure_is_kept_without_overwrite(tmp_path) -> None:
     assert proc.stdout == '' and len(proc.stderr.strip().splitlines()) == 1
     assert 'overwrite' in proc.stderr
     assert png.read_bytes() == b'old'
+
+
+@pytest.mark.unit
+@pytest.mark.xfail(
+    strict=True,
+    reason='core.r_peaks reports an R peak on the last sample of an ECG that ends after a '
+    'T wave, with no QRS there (found by eval_measured: MODERATE, 70 bpm, 1000 Hz, seed 2700)',
+)
+def test_no_r_peak_on_the_last_sample_of_an_ecg() -> None:
+    import numpy as np
+
+    from bcg_nodes.core.measured_like import MODERATE, make_measured_like
+    from bcg_nodes.core.r_peaks import detect_r_peaks
+    from bcg_nodes.core.subject import Subject
+
+    fs = 1000.0
+    rec = make_measured_like(
+        120.0, fs, subject=Subject(heart_rate_bpm=70.0), noise=MODERATE, rng=2700
+    )
+    start = rec.ecg.size - 5000  # the last 5 s
+    peaks, _ = detect_r_peaks(rec.ecg[start:], fs)
+    truth = rec.ecg_r_peak_indices[rec.ecg_r_peak_indices >= start] - start
+    assert truth.size >= 4
+    for p in peaks:
+        assert np.min(np.abs(truth - p.index)) <= 0.05 * fs, p
