@@ -259,12 +259,12 @@ def _check_bag(bag: Path, namespace: str) -> None:
     bp = namespaced(namespace, PRESSURE)
     if (bp, bm.PRESSURE_CHUNK) not in held:
         raise InputError(
-            f'bcg fit needs the BP of the same recording ({bp}); {bag} holds: {listing}'
+            f'the fit needs the BP of the same recording ({bp}); {bag} holds: {listing}'
         )
     bcg = [namespaced(namespace, t) for t in (MEASURED_SCALE, MEASURED_WRIST)]
     if not any((t, bm.SIGNAL_CHUNK) in held for t in bcg):
         raise InputError(
-            f'bcg fit needs a measured BCG ({" or ".join(bcg)}); {bag} holds: {listing}'
+            f'the fit needs a measured BCG ({" or ".join(bcg)}); {bag} holds: {listing}'
         )
 
 
