@@ -115,11 +115,6 @@ def test_an_existing_figure_is_kept_without_overwrite(tmp_path) -> None:
 
 
 @pytest.mark.unit
-@pytest.mark.xfail(
-    strict=True,
-    reason='core.r_peaks reports an R peak on the last sample of an ECG that ends after a '
-    'T wave, with no QRS there (found by eval_measured: MODERATE, 70 bpm, 1000 Hz, seed 2700)',
-)
 def test_no_r_peak_on_the_last_sample_of_an_ecg() -> None:
     import numpy as np
 

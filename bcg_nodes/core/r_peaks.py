@@ -272,6 +272,8 @@ def _run_peaks(x: np.ndarray, fs: float, config: RPeakConfig) -> list[tuple[int,
     for i in qrs.tolist():
         lo, hi = max(0, i - half), min(y.size, i + half + 1)
         k = lo + int(np.argmax(sign * y[lo:hi]))
+        if k == 0 or k == y.size - 1:  # the run's edge, not a turning point: no R wave there
+            continue
         if found and k - found[-1][0] < refractory:
             if abs(y[k]) > abs(found[-1][1]):
                 found[-1] = (k, float(y[k]))
