@@ -285,11 +285,6 @@ def test_mimic_streamed_in_chunks_agrees_with_the_whole_record() -> None:
     assert len(offline & streamed) >= 0.99 * max(len(offline), len(streamed))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='bug: bcg_nodes.core.stages.finite_runs counts +-inf as finite (possible_runs with '
-    'infinite bounds keeps inf); r_peaks finds its runs with np.isfinite instead',
-)
 def test_stages_finite_runs_leaves_out_inf() -> None:
     from bcg_nodes.core.stages import finite_runs
 

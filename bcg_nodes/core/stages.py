@@ -14,7 +14,6 @@ functions on whole arrays. (The wave analysis' stage is
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Callable, Mapping
 
@@ -33,8 +32,14 @@ Report = Callable[[str], None]
 
 
 def finite_runs(*signals: np.ndarray) -> list[tuple[int, int]]:
-    """``[start, end)`` of the runs of samples finite in every signal (equal shapes (n,))."""
-    return possible_runs(*signals, low=-math.inf, high=math.inf)
+    """``[start, end)`` of the runs of samples finite in every signal (equal shapes (n,)):
+    NaN and +-inf are left out."""
+    n = len(signals[0])
+    if not n:
+        return []
+    good = np.logical_and.reduce([np.isfinite(s) for s in signals])
+    edges = np.flatnonzero(np.diff(np.r_[0, good.astype(np.int8), 0]))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
 class AortaStage:
