@@ -32,7 +32,15 @@ import numpy as np
 import bcg_msgs_py as bm
 from bcg_nodes import domains
 from bcg_nodes.runtime import ensure_local_discovery, shutdown, spin_until
-from bcg_nodes.topics import BEATS, FORCE, LIMB, PRESSURE, TOPIC_TYPES, message_class
+from bcg_nodes.topics import (
+    BEATS,
+    FORCE,
+    LIMB,
+    MEASURED_BEATS,
+    PRESSURE,
+    TOPIC_TYPES,
+    message_class,
+)
 
 __all__ = ['Graph', 'NODES', 'PIPELINE', 'Result', 'fair_executor']
 
@@ -359,6 +367,11 @@ class Graph:
             checks.append(
                 w.counters['ends_of_stream'] > 0 and self.received[BEATS] >= w.counters['beats']
             )
+        if 'measured_analysis' in n:
+            m = n['measured_analysis']
+            checks.append(m.finished)
+            if MEASURED_BEATS in self._collected:
+                checks.append(self.received[MEASURED_BEATS] >= m.counters['beats'])
         return all(checks)
 
     def run(

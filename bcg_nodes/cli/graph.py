@@ -24,7 +24,19 @@ from bcg_nodes.cli.common import (
 from bcg_nodes.cli.features import print_summary
 from bcg_nodes.harness import NODES
 from bcg_nodes.runtime import to_json
-from bcg_nodes.topics import BEATS, CHUNK_TOPICS, PRESSURE, namespaced
+from bcg_nodes.topics import (
+    BEATS,
+    CHUNK_TOPICS,
+    FORCE,
+    LIMB,
+    MEASURED_BEATS,
+    MEASURED_ECG,
+    MEASURED_ENSEMBLE,
+    MEASURED_SCALE,
+    MEASURED_WRIST,
+    PRESSURE,
+    namespaced,
+)
 
 __all__ = ['DEFAULT_CLOCK_HZ', 'monitor', 'record', 'register', 'run_domain']
 
@@ -92,6 +104,12 @@ def register(sub: Subparsers) -> None:
     )
     subject.add_argument(
         '--topic', help='pressure topic in the bag, in full (default: the only one)'
+    )
+    p.add_argument(
+        '--measured',
+        action='store_true',
+        help="a measured recording's /measured/* streams too, played beside its BP into the "
+        'measured_analysis node (/measured/beats, /measured/ensemble), the model beside it',
     )
     p.add_argument(
         '--json',
@@ -233,6 +251,9 @@ def _replay(args: argparse.Namespace) -> int:
     for node, values in node_params(args.param).items():
         params.setdefault(node, {}).update(values)
     nodes = list(PIPELINE)
+    if args.measured:
+        nodes.append('measured_analysis')
+        _measured_params(args, info, topic or PRESSURE, params)
     recording = None
     if args.record:
         recording = Path(args.record) / 'bag'
@@ -245,6 +266,37 @@ def _replay(args: argparse.Namespace) -> int:
     finally:
         if lease is not None:
             lease.release()
+
+
+_MEASURED_STREAMS = {
+    MEASURED_ECG: ('ecg', 'ecg_topic'),
+    MEASURED_SCALE: ('scale', 'scale_topic'),
+    MEASURED_WRIST: ('wrist', 'wrist_topic'),
+}
+
+
+def _measured_params(
+    args: argparse.Namespace, info: Any, pressure_topic: str, params: dict[str, dict[str, Any]]
+) -> None:
+    """``--measured``: the bag's measured streams (under the pressure topic's namespace)
+    played beside the pressure, and the measured_analysis node's parameters for them."""
+    from bcg_nodes.core.errors import InputError
+
+    prefix = pressure_topic[: -len(PRESSURE)] if pressure_topic.endswith(PRESSURE) else ''
+    held = {t.topic for t in info.topics if t.msgtype == bm.SIGNAL_CHUNK}
+    found = {t: _MEASURED_STREAMS[t] for t in _MEASURED_STREAMS if prefix + t in held}
+    if not any(s in ('scale', 'wrist') for s, _ in found.values()):
+        listing = ', '.join(sorted(held)) or 'none'
+        raise InputError(
+            f'--measured: {args.bag} has no measured scale displacement or wrist acceleration '
+            f'under {prefix or "/"} (its SignalChunk topics: {listing}); a scale force is '
+            'analysed offline (bcg features BAG --measured)'
+        )
+    params['bp_playback']['extra_topics'] = [prefix + t for t in found]
+    params['measured_analysis'] = {
+        'streams': [s for s, _ in found.values()] + ['bp'],
+        **{param: t for t, (_, param) in found.items()},
+    }
 
 
 def _chunks_to_play(count: int, span_s: float, args: argparse.Namespace) -> int:
@@ -334,7 +386,10 @@ def _replay_on(
     t0 = time.monotonic()
     stopped = ''  # why the replay ended before its input ('' when it played it all)
     interrupted = False
-    with Graph(nodes, params, domain_id=domain_id) as graph:
+    collect = (PRESSURE, FORCE, LIMB, BEATS) + (
+        (MEASURED_BEATS, MEASURED_ENSEMBLE) if 'measured_analysis' in nodes else ()
+    )
+    with Graph(nodes, params, collect=collect, domain_id=domain_id) as graph:
         print(announcement, file=sys.stderr, flush=True)
         playback = graph.nodes['bp_playback']
         progress = _progress_line(graph, playback, total, args.loop, t0)
@@ -351,6 +406,12 @@ def _replay_on(
         kept = ''
         if recording is not None:
             recorder = graph.nodes['recorder']
+            # DDS delivers to each reader on its own: the last beats may have reached the
+            # collector (which ended the run) a moment before the recorder; let it catch up
+            graph.spin_until(
+                lambda: all(recorder.counts.get(t, 0) >= graph.received[t] for t in collect),
+                2.0,
+            )
             if stopped:
                 recorder.mark_incomplete(f'bcg replay {stopped}')
             recorder.finish()
@@ -451,6 +512,8 @@ def _report(
             'figure': str(figure) if figure is not None else None,
             'summary': summary,
         }
+        if args.measured:
+            facts['measured'] = _measured_summary(result)
         print(to_json(facts), flush=True)
         return
     if stopped:
@@ -462,7 +525,27 @@ def _report(
         spans=[],
     )
     print_summary(Path(args.bag), feats, summary, 'limb BCG from the ROS graph')
+    if args.measured:
+        m = _measured_summary(result)
+        print(
+            f'\nmeasured BCG (measured_analysis, {MEASURED_BEATS}): {m["summary"]["beats"]} '
+            f'beats ({m["summary"]["valid_beats"]} valid), {m["ensembles"]} ensembles on '
+            f'{MEASURED_ENSEMBLE}'
+        )
+        print_summary(Path(args.bag), feats, m['summary'], 'measured BCG from the ROS graph')
     sys.stdout.flush()
+
+
+def _measured_summary(result: Any) -> dict[str, Any]:
+    """The measured beats' summary (the signals measured), and the ensembles published."""
+    from bcg_nodes.core.stats import summarise_beats
+
+    beats = result.messages.get(MEASURED_BEATS, [])
+    summary = summarise_beats(beats)
+    summary['signals'] = {
+        k: v for k, v in summary['signals'].items() if any(w['found'] for w in v['waves'].values())
+    }
+    return {'summary': summary, 'ensembles': len(result.messages.get(MEASURED_ENSEMBLE, []))}
 
 
 def _replay_figure(result: Any, path: Path, bag: Path | None = None) -> Path | None:

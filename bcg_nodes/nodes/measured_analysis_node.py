@@ -120,7 +120,9 @@ class MeasuredAnalysisNode(BcgNode):
         self._time_base: TimeBase | None = None
         self._frame = ''
         self._ended: set[str] = set()
-        self._finished = False
+        self.finished = False
+        """Whether the streams have ended (every stream's end marker) and the last beats are
+        out."""
         qos = self.qos()
         self._pub = self.create_publisher(BeatFeatures, self.param('output_topic'), qos)
         self._ens_pub = self.create_publisher(BeatFeatures, self.param('ensemble_topic'), qos)
@@ -190,8 +192,9 @@ class MeasuredAnalysisNode(BcgNode):
 
     def finish(self) -> None:
         """Publish the beats and the ensemble the pipeline can still finish."""
-        if self._pipeline is not None and not self._finished:
-            self._finished = True
+        if self._pipeline is not None and not self.finished:
+            self.finished = True
+            self.counters['ends_of_stream'] += 1
             self._publish(self._pipeline.finish())
 
 

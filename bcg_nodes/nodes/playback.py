@@ -27,6 +27,12 @@ memory stays flat whatever the bag's length, and publishes its PressureChunk str
   subscriber gets them too), before the first chunk; with ``wait_for_subscribers`` the
   start also waits (at most ``start_settle_s``) for a subscriber of it. Spans are in the
   bag's indices (``loop`` and ``start_offset_s`` keep indices, the spans apply as given).
+* ``extra_topics``: chunk streams of the bag on the pressure stream's sample grid (a measured
+  recording's ``/measured/*`` SignalChunk streams) played beside it, on their own topic names:
+  each of their chunks goes out once the pressure has been published past its first sample,
+  so they keep the pressure's pace, offset, duration and loop; each gets its end marker. A
+  topic under the pressure topic's namespace is published without it, as the pressure is
+  (``/subject_03/measured/ecg`` -> ``/measured/ecg``).
 * ``publish_clock``: publish ``/clock`` (rosgraph_msgs/Clock) at the data time, for nodes
   running with ``use_sim_time``: with ``clock_rate_hz`` 0 (the default) once per chunk, at
   its stamp; with ``clock_rate_hz`` > 0 at that rate (Hz of wall time) from the first chunk
@@ -75,18 +81,17 @@ playback goes on."""
 _SIGNALS = bm.chunk_signal_names(bm.PRESSURE_CHUNK)
 
 
-def _read_chunks(path: str, topic: str) -> Iterator[bm.Chunk]:
-    """The PressureChunk messages of ``topic`` in a bag, in log-time order, decoded straight
-    from their CDR bytes (lazily: one message at a time)."""
+def _read_chunks(path: str, topic: str, msgtype: str = bm.PRESSURE_CHUNK) -> Iterator[bm.Chunk]:
+    """The chunk messages (``msgtype``) of ``topic`` in a bag, in log-time order, decoded
+    straight from their CDR bytes (lazily: one message at a time)."""
     from bcg_msgs_py.bag import BagError, read_raw
 
     for log_time, data in read_raw(path, topic):
         try:
-            yield bm.chunk_from_cdr(bm.PRESSURE_CHUNK, data)
+            yield bm.chunk_from_cdr(msgtype, data)
         except Exception as exc:  # a corrupt message: say which
             raise BagError(
-                f'{path}: message on {topic} at {log_time} ns does not decode '
-                f'as {bm.PRESSURE_CHUNK}: {exc}'
+                f'{path}: message on {topic} at {log_time} ns does not decode as {msgtype}: {exc}'
             ) from exc
 
 
@@ -151,6 +156,14 @@ class PlaybackNode(BcgNode):
                     read_only=True,
                 ),
                 Param(
+                    'extra_topics',
+                    [''],
+                    "chunk topics of the bag on the pressure stream's sample grid (e.g. "
+                    '/measured/ecg) played beside it: each chunk once the pressure has been '
+                    'published past its first sample, on the same topic name',
+                    read_only=True,
+                ),
+                Param(
                     'pace_topics',
                     [''],
                     'rate 0: chunk topics whose sample indices pace playback',
@@ -211,6 +224,8 @@ class PlaybackNode(BcgNode):
             )
         self._topic = wanted[0].topic
         self._pub = self.create_publisher(PressureChunk, self.param('output_topic'), self.qos())
+        self._extra = self._extra_streams(info)  # topic -> (msgtype, publisher)
+        self._extra_last: dict[str, SampleChunk] = {}
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10)
         self._publish_spans()
         self._Clock = Clock
@@ -222,6 +237,7 @@ class PlaybackNode(BcgNode):
         self._passes = 0
         self._source = self._open()
         self._next: SampleChunk | None = next(self._source, None)
+        self._extra_sources = self._open_extras()
         self._t0: tuple[float, int] | None = None  # (wall s, data ns) at the start
         self.finished = False
         self.done = False
@@ -291,41 +307,79 @@ class PlaybackNode(BcgNode):
 
     # -- source ---------------------------------------------------------------------------
 
+    def _extra_streams(self, info: Any) -> dict[str, tuple[str, Any]]:
+        """The ``extra_topics`` with their chunk type and a publisher each; a topic the bag
+        lacks or that is no chunk stream stops the node, saying what the bag holds."""
+        held = {t.topic: t.msgtype for t in info.topics}
+        output = self.param('output_topic')
+        prefix = self._topic[: -len(output)] if self._topic.endswith(output) else ''
+        out = {}
+        for topic in (t for t in self.param('extra_topics') if t):
+            msgtype = held.get(topic)
+            if msgtype not in bm.CHUNK_TYPES:
+                listing = ', '.join(t for t, k in held.items() if k in bm.CHUNK_TYPES)
+                raise bm.BagError(
+                    f'{self._path}: extra topic {topic} is not a chunk stream of the bag '
+                    f'({"a " + msgtype if msgtype else "absent"}); its chunk streams: {listing}'
+                )
+            name = topic[len(prefix) :] if prefix and topic.startswith(prefix) else topic
+            out[topic] = (msgtype, self.create_publisher(message_class(msgtype), name, self.qos()))
+        return out
+
     def _open(self) -> Iterator[SampleChunk]:
+        return rechunk(self._cut(self._topic, bm.PRESSURE_CHUNK), self.param('chunk_size'))
+
+    def _open_extras(self) -> dict[str, Iterator[SampleChunk]]:
+        """An iterator per extra topic, cut as the pressure is (as recorded: not re-chunked),
+        with one chunk looked ahead (``self._extra_next``)."""
+        sources = {t: self._cut(t, k) for t, (k, _) in self._extra.items()}
+        self._extra_next = {t: next(src, None) for t, src in sources.items()}
+        return sources
+
+    def _cut(self, topic: str, msgtype: str) -> Iterator[SampleChunk]:
+        """The chunks of ``topic`` from ``start_offset_s`` for ``duration_s``, with the loop's
+        index and stamp offsets."""
         offset_ns = round(self.param('start_offset_s') * 1e9)
         duration_ns = round(self.param('duration_s') * 1e9) or None
+        start = None
+        for m in _read_chunks(self._path, topic, msgtype):
+            rate = float(m.sample_rate)
+            arrays = m.arrays
+            stamp = m.stamp_ns
+            first = int(m.first_sample_index)
+            start = stamp if start is None else start
+            n = len(next(iter(arrays.values())))
+            skip = max(0, math.ceil((start + offset_ns - stamp) * rate / 1e9))
+            keep = n
+            if duration_ns is not None:  # samples stamped before the end of the part
+                end = start + offset_ns + duration_ns
+                keep = min(n, math.ceil((end - stamp) * rate / 1e9))
+                if keep <= 0:
+                    return
+            if skip >= keep:
+                continue
+            if skip or keep < n:
+                arrays = {k: v[skip:keep] for k, v in arrays.items()}
+                stamp += round(skip / rate * 1e9)
+                first += skip
+            yield SampleChunk(
+                first + self._index_offset,
+                stamp + self._stamp_offset,
+                rate,
+                arrays,
+                m.header.frame_id,
+            )
 
-        def raw() -> Iterator[SampleChunk]:
-            start = None
-            for m in _read_chunks(self._path, self._topic):
-                rate = float(m.sample_rate)
-                arrays = m.arrays
-                stamp = m.stamp_ns
-                first = int(m.first_sample_index)
-                start = stamp if start is None else start
-                n = len(arrays['p0_inlet'])
-                skip = max(0, math.ceil((start + offset_ns - stamp) * rate / 1e9))
-                keep = n
-                if duration_ns is not None:  # samples stamped before the end of the part
-                    end = start + offset_ns + duration_ns
-                    keep = min(n, math.ceil((end - stamp) * rate / 1e9))
-                    if keep <= 0:
-                        return
-                if skip >= keep:
-                    continue
-                if skip or keep < n:
-                    arrays = {k: v[skip:keep] for k, v in arrays.items()}
-                    stamp += round(skip / rate * 1e9)
-                    first += skip
-                yield SampleChunk(
-                    first + self._index_offset,
-                    stamp + self._stamp_offset,
-                    rate,
-                    arrays,
-                    m.header.frame_id,
-                )
-
-        return rechunk(raw(), self.param('chunk_size'))
+    def _publish_extras(self, upto: int | None) -> None:
+        """The extra topics' chunks that start before stream index ``upto`` (None: all)."""
+        for topic, (msgtype, pub) in self._extra.items():
+            c = self._extra_next[topic]
+            while c is not None and (upto is None or c.first < upto):
+                pub.publish(sample_chunk_bytes(msgtype, c))
+                self._extra_last[topic] = c
+                self.counters['extra_chunks'] += 1
+                c = next(self._extra_sources[topic], None)
+            self._extra_next[topic] = c
 
     # -- pacing ---------------------------------------------------------------------------
 
@@ -421,14 +475,32 @@ class PlaybackNode(BcgNode):
                     + round(self._last.n / self._last.rate * 1e9)
                     - self._bag_stamp
                 )
+                self._publish_extras(None)
                 self._source = self._open()
                 self._next = next(self._source, None)
+                self._extra_sources = self._open_extras()
         if self._next is None and not self._loop:
             self._end_stream()
             self.set_health(self.health[0], 'finished')
 
     def _end_stream(self) -> None:
-        """Publish the end-of-stream marker after the last chunk sent (once)."""
+        """Publish the end-of-stream marker after the last chunk sent (once), on the extra
+        topics too (after what is left of them, when the pressure ended first)."""
+        if not self.finished:
+            self._publish_extras(None)
+            for topic, (msgtype, pub) in self._extra.items():
+                c = self._extra_last.get(topic)
+                if c is not None:
+                    pub.publish(
+                        chunk_bytes(
+                            msgtype,
+                            stamp_ns=c.stamp_ns + round(c.n / c.rate * 1e9),
+                            sample_rate=c.rate,
+                            first_sample_index=c.first + c.n,
+                            frame_id=c.frame,
+                            **{k: np.empty(0) for k in bm.chunk_signal_names(msgtype)},
+                        )
+                    )
         last = getattr(self, '_last', None)
         if last is not None:
             self._pub.publish(
@@ -483,6 +555,8 @@ class PlaybackNode(BcgNode):
         if self._publish_clock and self._clock_each_chunk:
             self._clock_pub.publish(bm.clock_to_cdr(c.stamp_ns))
         self._pub.publish(sample_chunk_bytes(bm.PRESSURE_CHUNK, c))
+        if self._extra:
+            self._publish_extras(c.first + c.n)
         self._last = c
         self.counters['chunks'] += 1
         self.counters['samples'] += c.n
@@ -503,6 +577,8 @@ class PlaybackNode(BcgNode):
 
     def destroy_node(self) -> None:
         self._source.close()  # closes the bag reader
+        for src in self._extra_sources.values():
+            src.close()
         super().destroy_node()
 
     def diagnostic_values(self) -> dict[str, str]:
