@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bcg_nodes.core.errors import ParameterError
@@ -125,6 +126,17 @@ def out_options(p: argparse.ArgumentParser, default: str | None) -> None:
     overwrite_option(p)
     p.add_argument(
         '--chunk', type=int, default=50, help='samples per message (default: %(default)s)'
+    )
+
+
+def bag_options(p: argparse.ArgumentParser) -> None:
+    """The bag an offline command reads (``BAG``) and ``--namespace NS``, its subject."""
+    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
+    p.add_argument(
+        '--namespace',
+        default='',
+        metavar='NS',
+        help='subject namespace: its topics under /NS, e.g. subject_03',
     )
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import bcg_msgs_py as bm
-from bcg_nodes.cli.common import EXIT_OK, EXIT_USAGE, Subparsers, command, param_option
+from bcg_nodes.cli.common import EXIT_OK, EXIT_USAGE, Subparsers, bag_options, command, param_option
 from bcg_nodes.core.beat_table import DISPLAY_UNITS
 
 __all__ = ['per_beat_csv', 'register']
@@ -40,13 +40,7 @@ def register(sub: Subparsers) -> None:
         "the model on a bag's BP against its measured limb BCG: per beat and on the "
         'ensemble, waveform correlation, wave-timing differences and amplitude ratios',
     )
-    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
-    p.add_argument(
-        '--namespace',
-        default='',
-        metavar='NS',
-        help='subject namespace: its topics under /NS, e.g. subject_03',
-    )
+    bag_options(p)
     param_option(p)
     p.add_argument('--json', action='store_true', help='the comparison as one JSON object (SI)')
     p.add_argument(

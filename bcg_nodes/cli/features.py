@@ -21,6 +21,7 @@ from bcg_nodes.cli.common import (
     EXIT_OK,
     EXIT_USAGE,
     Subparsers,
+    bag_options,
     command,
     model_params,
     param_option,
@@ -43,13 +44,7 @@ def register(sub: Subparsers) -> None:
         'per-beat I/J/K (scale), J/K/L (wrist) and force waves '
         'of a bag, and their summary (the limb BCG is simulated when the bag has BP only)',
     )
-    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
-    p.add_argument(
-        '--namespace',
-        default='',
-        metavar='NS',
-        help='subject namespace: its topics under /NS, e.g. subject_03',
-    )
+    bag_options(p)
     p.add_argument(
         '--all-namespaces',
         action='store_true',

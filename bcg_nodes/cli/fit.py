@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import bcg_msgs_py as bm
-from bcg_nodes.cli.common import EXIT_OK, Subparsers, command, param_option
+from bcg_nodes.cli.common import EXIT_OK, Subparsers, bag_options, command, param_option
 
 if TYPE_CHECKING:
     import numpy as np
@@ -69,7 +69,7 @@ def register(sub: Subparsers) -> None:
         "calibrate body parameters to a person's measured ensemble BCG, using the BP of the "
         'same recording for the model; which parameters the data identify, the residual',
     )
-    p.add_argument('bag', type=Path, help='rosbag2 bag directory or .mcap file')
+    bag_options(p)
     p.add_argument(
         '--free',
         action='append',
@@ -89,12 +89,6 @@ def register(sub: Subparsers) -> None:
         choices=_METHODS,
         default='profile',
         help='intervals: profile likelihood (default), bootstrap over the beats, or none',
-    )
-    p.add_argument(
-        '--namespace',
-        default='',
-        metavar='NS',
-        help='subject namespace: its topics under /NS, e.g. subject_03',
     )
     param_option(p)
     p.add_argument('--json', action='store_true', help='the fit result as one JSON object (SI)')
