@@ -176,6 +176,9 @@ JSON_CASES = {
     'model': JsonCase(('model', '--param', 'k5=900e3', '--json')),
     'features': JsonCase(('features', COHORT, '--namespace', 'subject_01', '--json')),
     'compare': JsonCase(('compare', ROOT / 'tests/data/compare/measured_like', '--json')),
+    'features --measured': JsonCase(
+        ('features', ROOT / 'tests/data/compare/measured_like', '--measured', '--json')
+    ),
     'fit': JsonCase(
         ('fit', ROOT / 'tests/data/compare/measured_like', '--identifiability', 'none', '--json')
     ),
