@@ -136,3 +136,24 @@ def test_bad_chunks_are_refused_clearly():
         pipe.add('scale', 0, np.zeros((2, 3)))
     with pytest.raises(ParameterError, match='> 0'):
         MeasuredPipeline(-1.0, ('scale',))
+
+
+@pytest.mark.parametrize('reference', ['ecg_r', 'bp_onset'])
+def test_movement_in_the_bcg_invalidates_ecg_and_bp_referenced_beats(reference):
+    """Beats from the ECG or the BP whose BCG a movement burst spoils are invalid, the
+    movement named; the others stay valid."""
+    from bcg_nodes.core.measured_like import MOVEMENT
+
+    rec = make_measured_like(60.0, FS, noise=MOVEMENT, rng=3)
+    assert rec.movement
+    out = analyse_streams(FS, streams(rec), reference=reference)
+    hit, clear = [], []
+    edge = 3.5 * FS
+    for b in out.beats:
+        lo, hi = b.onset_sample_index, b.onset_sample_index + round(b.duration * FS)
+        if lo < edge or hi > rec.n_samples - edge:
+            continue
+        inside = any(lo < m.stop and m.start < hi for m in rec.movement)
+        (hit if inside else clear).append(b)
+    assert hit and all(not b.valid and 'movement' in b.invalid_reason for b in hit)
+    assert sum(b.valid for b in clear) >= 0.8 * len(clear)

@@ -104,6 +104,12 @@ class BlockRunner:
         """Stream samples received so far."""
         return self._buf_first + self._buf.size
 
+    @property
+    def final_until(self) -> int:
+        """Stream index up to which every detection and span is out: the end of the blocks
+        run, or the start of a span still open across it, whichever is earlier."""
+        return min([self._next_block * self.block] + [s.start for s in self._open_spans])
+
     def process(self, x: np.ndarray) -> tuple[list[D], list[FlaggedSpan]]:
         """Take the next samples (shape (n,)); return the detections and closed spans of the
         blocks that became complete, in stream order."""

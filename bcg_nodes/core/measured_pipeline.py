@@ -22,6 +22,12 @@ Beat reference (``reference``), the first that applies with ``'auto'``:
    heart-rate consistent, with a per-beat SQI), on ``reference_signal`` (the scale
    displacement when there is one, else the wrist acceleration).
 
+When the beats come from the ECG or the BP, the BCG is checked for artefacts too: the
+J-peak detector runs on the first BCG for its flagged spans only (movement, non-finite
+samples, flat line), and the band-passed BCG is held until that check has covered it, so a
+beat never goes out before the span that makes it invalid (latency: one detector block and
+its context, about 12.5 s).
+
 The BCG is band-passed first (:mod:`bcg_nodes.core.bcg_filter`: linear phase, its delay
 taken off, so no wave moves; respiration, drift and offsets removed), then the references and
 the band-passed BCG go to one :class:`~bcg_nodes.core.measured_analysis.MeasuredAnalyzer`
@@ -188,6 +194,16 @@ class MeasuredPipeline:
             specs=specs,  # type: ignore[arg-type]
         )
         self._filters = {name: LinearPhaseFilter(self.sample_rate, band) for name in self.signals}
+        # the BCG's own artefact check when the beats come from elsewhere (ECG, BP): the
+        # J-peak detector on the first BCG, its spans only (movement, non-finite, flat line);
+        # the band-passed BCG waits for its verdict, so a beat never goes out before the span
+        # that would make it invalid
+        self._guard_stream = None if self.reference == 'bcg_j' else self.signals[0]
+        self._guard = (
+            None if self._guard_stream is None else JPeakDetector(self.sample_rate, self._j_config)
+        )
+        self._guard_origin = 0
+        self._held: dict[str, list[tuple[int, np.ndarray]]] = {s: [] for s in self.signals}
         self._filter_origin = dict.fromkeys(self.signals, 0)
         self._filter_spans: set[tuple[int, int, str]] = set()
         self._position = dict.fromkeys(self.streams, 0)
@@ -234,20 +250,57 @@ class MeasuredPipeline:
                 out.extend(self._references(*self._detector_flush()))
                 self._detector = self._new_detector()
                 self._origin = first
+            if stream == self._guard_stream:
+                self._guard_spans(self._guard.flush()[1])  # type: ignore[union-attr]
+                self._guard = JPeakDetector(self.sample_rate, self._j_config)
+                self._guard_origin = first
             if stream in self.signals:
                 out.extend(self._filtered(stream, *self._filters[stream].flush()))
                 self._filter_origin[stream] = first
         elif stream not in self._started:
             if stream == self.reference_stream:
                 self._origin = first
+            if stream == self._guard_stream:
+                self._guard_origin = first
             if stream in self.signals:
                 self._filter_origin[stream] = first
         self._started.add(stream)
         self._position[stream] = first + x.size
         if stream == self.reference_stream:
             out.extend(self._references(*self._detector.process(x)))
+        if stream == self._guard_stream:
+            self._guard_spans(self._guard.process(x)[1])  # type: ignore[union-attr]
         if stream in self.signals:
             out.extend(self._filtered(stream, *self._filters[stream].process(x)))
+        if self._guard is not None:
+            out.extend(self._release(self._guard_origin + self._guard.runner.final_until))
+        return out
+
+    def _guard_spans(self, spans: list[FlaggedSpan]) -> None:
+        o = self._guard_origin
+        if spans:
+            self.add_spans(
+                [FlaggedSpan(s.start + o, s.stop + o, s.reason, s.channel, s.detail) for s in spans]
+            )
+
+    def _release(self, until: int | None) -> MeasuredOutput:
+        """The held band-passed BCG up to stream index ``until`` (None: all) into the
+        analyzer and the averager."""
+        out = MeasuredOutput()
+        for stream, held in self._held.items():
+            while held:
+                first, y = held[0]
+                n = y.size if until is None else min(y.size, until - first)
+                if n <= 0:
+                    break
+                if n < y.size:
+                    held[0] = (first + n, y[n:])
+                else:
+                    held.pop(0)
+                out.extend(self._beats(self._analyzer.add_signal(stream, first, y[:n])))
+                done = self._ensembles.add_signal(stream, first, y[:n])
+                self.counts['ensembles'] += len(done)
+                out.ensembles += done
         return out
 
     def _filtered(
@@ -263,20 +316,19 @@ class MeasuredPipeline:
         if new:
             self._filter_spans.update((s.start, s.stop, s.reason) for s in new)
             self.add_spans(new)
-        out = MeasuredOutput()
         if y.size:
-            out.extend(self._beats(self._analyzer.add_signal(stream, first + o, y)))
-            done = self._ensembles.add_signal(stream, first + o, y)
-            self.counts['ensembles'] += len(done)
-            out.ensembles += done
-        return out
+            self._held[stream].append((first + o, y))
+        return self._release(None) if self._guard is None else MeasuredOutput()
 
     def finish(self) -> MeasuredOutput:
         """End of the streams: the beats and ensembles still pending."""
         out = MeasuredOutput()
+        if self._guard is not None and self._guard_stream in self._started:
+            self._guard_spans(self._guard.flush()[1])
         for name in self.signals:
             if name in self._started:
                 out.extend(self._filtered(name, *self._filters[name].flush()))
+        out.extend(self._release(None))
         out.extend(self._references(*self._detector_flush()))
         out.extend(self._beats(self._analyzer.flush()))
         self._ensembles_flush(out)
