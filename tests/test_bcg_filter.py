@@ -56,11 +56,12 @@ def test_missing_samples_and_edges_are_flagged_not_spread_silently():
     last, y2, end = f.flush()
     out = np.concatenate([y, y2])
     assert np.isfinite(out).all() and out.size == x.size
-    d = f.delay
+    d, e = f.delay, f.edge
+    assert e == round(0.6 * d)
     assert [(s.start, s.stop, s.reason) for s in spans + end] == [
-        (0, d, EDGE),
+        (0, e, EDGE),
         (5000 - d, 5100 + d, ACROSS),
-        (x.size - d, x.size, EDGE),
+        (x.size - e, x.size, EDGE),
     ]
     clean = slice(d, 5000 - d)
     assert np.max(np.abs(out[clean] - x[clean])) < 0.02
@@ -82,3 +83,20 @@ def test_impossible_bands_are_refused(kw, match):
 def test_a_band_past_nyquist_is_refused():
     with pytest.raises(ParameterError, match='Nyquist'):
         LinearPhaseFilter(60.0)
+
+
+def test_past_the_flagged_edges_a_record_filters_as_inside_a_longer_one():
+    """The odd reflection beyond the ends: a 25 s cut of a measured-like recording (breathing
+    2-3 x the BCG) filtered alone matches the same samples filtered in the whole 60 s to
+    < 1.5 % of the BCG's peak-to-peak outside the flagged edges."""
+    from bcg_nodes.core.measured_like import MODERATE, make_measured_like
+
+    rec = make_measured_like(60.0, FS, noise=MODERATE, rng=2)
+    a, b = int(15 * FS), int(40 * FS)
+    edge = LinearPhaseFilter(FS).edge
+    for x in (rec.scale_displacement, rec.wrist_acceleration):
+        ref = band_pass(x, FS)[a:b]
+        alone = band_pass(x[a:b], FS)
+        pp = np.percentile(ref, 99) - np.percentile(ref, 1)
+        err = np.abs(alone - ref)[edge:-edge] / pp
+        assert err.max() < 0.015, err.max()

@@ -98,7 +98,7 @@ def test_band_passed_model_against_itself_matches_inside_the_filter_edges(record
     record's ends are flagged (filtered against zeros), the others match exactly."""
     sim = _run(recording)
     c = _against(recording, sim)
-    delay_s = 3.3
+    delay_s = 2.0  # the flagged edge: 0.6 of the 3.3 s delay
     inner = [b for b in c.beats if 3.0 <= b.onset_time and b.onset_time + b.duration < 20 - delay_s]
     assert len(inner) >= 10 and all(b.valid for b in inner)
     edge = [b for b in c.beats if b.onset_time + b.duration > 20 - delay_s + 0.05]

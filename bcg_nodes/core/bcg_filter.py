@@ -12,13 +12,17 @@ window) and its constant delay ``(N - 1) / 2`` samples is taken off: output samp
 the filtered signal *at* input index ``i`` (zero phase), as :func:`scipy.signal.filtfilt`
 would give but with one pass and a known response.
 
-Defaults (:class:`BandPass`): pass 1-25 Hz; stop below 0.25 Hz (the transition band is
-0.25-0.75 Hz, cut-off 0.5 Hz, so heart rates from 45 bpm pass and respiration from 15 breaths
-per minute down is removed, -53 dB); stop above 35 Hz. The length is set by the low edge:
-``N ~ 3.3 fs / 0.5 Hz``, 6.6 s of taps, so the delay is 3.3 s: beats come 3.3 s later than
-raw, and the first and last 3.3 s of a stream, and 3.3 s on each side of missing samples, are
-filtered against zeros beyond the data and are flagged (``filter edge``,
-``filtered across missing samples``) so the beats there are not counted.
+Defaults (:class:`BandPass`): cut-offs 0.5 and 30 Hz; pass 0.75-25 Hz (heart rates from 45
+bpm), stop below 0.25 Hz (respiration from 15 breaths per minute down, -53 dB) and above
+35 Hz. The length is set by the low edge: ``N ~ 3.3 fs / 0.5 Hz``, 6.6 s of taps, so the delay
+is 3.3 s: beats come 3.3 s later than raw. Beyond a stream's ends the filter sees the odd
+reflection of the signal about its end sample (as :func:`scipy.signal.filtfilt` pads); its
+error against the same signal filtered inside a longer record is, on a measured-like
+MODERATE recording (breathing 2-3 x the BCG), 13 % of the BCG's peak-to-peak at the edge, 3 %
+1 s in and under 1 % from 2 s in (scale and wrist alike), so the first and last
+``EDGE_FRACTION`` x the delay (2.0 s) are flagged ``filter edge`` and the beats there are not
+counted. Missing samples are filtered as the first finite value, and ``delay`` samples on
+each side of them are flagged ``filtered across missing samples``.
 
 Streaming: :class:`LinearPhaseFilter` computes its outputs in fixed blocks of the stream's
 own indices (:func:`numpy.convolve` over the inputs around each block), so any chunking gives
@@ -47,6 +51,8 @@ __all__ = ['BandPass', 'LinearPhaseFilter', 'band_pass']
 _BLOCK = 1024
 """Outputs computed together: fixed blocks of the stream's indices (chunk-invariant)."""
 EDGE = 'filter edge'
+EDGE_FRACTION = 0.6
+"""The flagged part of each end, as a fraction of the delay (module docstring)."""
 ACROSS = 'filtered across missing samples'
 
 
@@ -111,6 +117,8 @@ class LinearPhaseFilter:
         self.band = band
         self.delay = (n - 1) // 2
         """Samples between an input and its filtered output (the taps' centre)."""
+        self.edge = round(EDGE_FRACTION * self.delay)
+        """Samples at each end of a stream flagged ``filter edge``."""
         self.reset()
 
     def reset(self) -> None:
@@ -119,6 +127,7 @@ class LinearPhaseFilter:
         self._buf_first = 0
         self._seen = 0  # input samples taken
         self._next = 0  # next output index
+        self._head = np.empty(0)  # the first delay + 1 inputs (the start's reflection)
         self._offset: float | None = None  # first finite sample: subtracted (no DC step)
 
     def gain(self, freqs_hz: np.ndarray) -> np.ndarray:
@@ -139,7 +148,7 @@ class LinearPhaseFilter:
             raise InputError(f'samples must be a 1-D array, got shape {x.shape}')
         spans = []
         if self._seen == 0 and x.size:
-            spans.append(FlaggedSpan(0, self.delay, EDGE, 'bcg', 'the filter starts on zeros'))
+            spans.append(FlaggedSpan(0, self.edge, EDGE, 'bcg', 'filtered on a reflection'))
         bad = ~np.isfinite(x)
         if self._offset is None and (~bad).any():
             self._offset = float(x[~bad][0])
@@ -151,7 +160,10 @@ class LinearPhaseFilter:
                     FlaggedSpan(lo, self._seen + int(b) + self.delay, ACROSS, 'bcg', 'as zeros')
                 )
             x = np.where(bad, self._offset or 0.0, x)
-        self._buf = np.concatenate([self._buf, x - (self._offset or 0.0)])
+        x = x - (self._offset or 0.0)
+        if self._head.size <= self.delay:  # the start, for its reflection
+            self._head = np.concatenate([self._head, x[: self.delay + 1 - self._head.size]])
+        self._buf = np.concatenate([self._buf, x])
         self._seen += x.size
         first = self._next
         out = []
@@ -169,21 +181,30 @@ class LinearPhaseFilter:
         spans = []
         if end:
             spans.append(
-                FlaggedSpan(max(0, end - self.delay), end, EDGE, 'bcg', 'the filter ends on zeros')
+                FlaggedSpan(max(0, end - self.edge), end, EDGE, 'bcg', 'filtered on a reflection')
             )
         self.reset()
         return first, np.concatenate(out) if out else np.empty(0), spans
 
     def _block(self, stop: int) -> np.ndarray:
-        """Outputs ``self._next .. stop`` from the inputs around them (zeros beyond the
-        stream's ends): a dot product per output over the same inputs in the same order
-        whatever the chunking, so the result is bit for bit that of the whole signal."""
+        """Outputs ``self._next .. stop`` from the inputs around them (beyond the stream's
+        ends their odd reflection about the end sample, as :func:`scipy.signal.filtfilt` pads):
+        a dot product per output over the same inputs in the same order whatever the
+        chunking, so the result is bit for bit that of the whole signal."""
         lo, hi = self._next - self.delay, stop + self.delay
-        have_lo, have_hi = max(lo, self._buf_first), min(hi, self._seen)
-        w = np.zeros(hi - lo)
-        w[have_lo - lo : have_hi - lo] = self._buf[
-            have_lo - self._buf_first : have_hi - self._buf_first
-        ]
+        idx = np.arange(lo, hi)
+        w = np.empty(hi - lo)
+        inside = (idx >= 0) & (idx < self._seen)
+        w[inside] = self._buf[idx[inside] - self._buf_first]
+        before = idx < 0
+        if before.any():  # 2 x[0] - x[-i]
+            k = np.minimum(-idx[before], self._head.size - 1)
+            w[before] = 2.0 * self._head[0] - self._head[k]
+        after = idx >= self._seen
+        if after.any():  # 2 x[end-1] - x[2 (end-1) - i]
+            last = self._seen - 1
+            k = np.maximum(2 * last - idx[after], self._buf_first)
+            w[after] = 2.0 * self._buf[last - self._buf_first] - self._buf[k - self._buf_first]
         y = np.convolve(w, self.taps, mode='valid')
         self._next = stop
         keep = max(self._buf_first, self._next - self.delay)

@@ -460,11 +460,11 @@ def compare(
     if band is not None:  # both sides through the same filter, waves read the same way
         measured = {k: band_pass(v, fs, band) for k, v in measured.items()}
         model_signals = {k: band_pass(v, fs, band) for k, v in model_signals.items()}
-        delay = LinearPhaseFilter(fs, band).delay
+        edge = LinearPhaseFilter(fs, band).edge
         spans = [
             *spans,
-            FlaggedSpan(0, min(delay, n), EDGE, 'bcg', 'the filter starts on zeros'),
-            FlaggedSpan(max(0, n - delay), n, EDGE, 'bcg', 'the filter ends on zeros'),
+            FlaggedSpan(0, min(edge, n), EDGE, 'bcg', 'filtered on a reflection'),
+            FlaggedSpan(max(0, n - edge), n, EDGE, 'bcg', 'filtered on a reflection'),
         ]
         filtered = {
             r.onset_sample_index: r
