@@ -1,4 +1,5 @@
-"""``bcg import csv`` and ``bcg import wfdb``: a recorded BP file -> a BP bag."""
+"""``bcg import csv`` and ``bcg import wfdb``: a recorded BP file -> a BP bag; with ``--signal``
+(and ``bcg import bag``, a bag made elsewhere) a measured BCG -> /measured/* topics."""
 
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ _MEASURED_ONLY = {
 
 
 def register(sub: Subparsers) -> None:
-    """Add ``import`` with its formats ``csv`` and ``wfdb``."""
+    """Add ``import`` with its formats ``csv``, ``wfdb`` and ``bag``."""
     imp = sub.add_parser(
         'import',
         help='recorded BP (or measured BCG: --signal) -> bag',
@@ -115,9 +116,41 @@ def register(sub: Subparsers) -> None:
         "file's time axis) holding the --ecg-column / --bp-column not in FILE; resampled "
         "onto FILE's grid",
     )
-    for p in (csv, wfdb):
-        _measured_options(p)
-    for p in (csv, wfdb):
+    bag = command(isub, 'bag', _import, 'import a measured BCG from a bag made elsewhere')
+    bag.add_argument('source', help='a rosbag2 directory (MCAP or sqlite3) or an .mcap file')
+    bag.add_argument('--topic', required=True, help='the BCG topic, in full (e.g. /imu)')
+    bag.add_argument(
+        '--field',
+        required=True,
+        metavar='F[,F2,F3]',
+        help='its numeric field, by dotted path (data, vector.x), or three x,y,z of a wrist '
+        'accelerometer (linear_acceleration.x,linear_acceleration.y,linear_acceleration.z)',
+    )
+    bag.add_argument('--unit', help=f'the BCG unit: a bag does not say it ({_UNITS})')
+    bag.add_argument(
+        '--resample',
+        action='store_true',
+        help='resample irregular message times onto a uniform grid (default: refuse them)',
+    )
+    bag.add_argument(
+        '--no-unit-check',
+        action='store_true',
+        help='import values that look like another unit (default: refuse them)',
+    )
+    bag.add_argument('--ecg-topic', help='an ECG topic (its rate any: onto the BCG grid)')
+    bag.add_argument('--ecg-field', help='with --ecg-topic: its numeric field (e.g. data)')
+    bag.add_argument('--bp-topic', help='a BP topic, onto /bp/aortic through the BP import')
+    bag.add_argument('--bp-field', help='with --bp-topic: its numeric field')
+    bag.add_argument('--bp-unit', help='with --bp-topic: mmHg, kPa or Pa')
+    bag.add_argument(
+        '--namespace',
+        default='',
+        metavar='NS',
+        help='write the imported topics under /NS (a subject, e.g. subject_03)',
+    )
+    for p in (csv, wfdb, bag):
+        _measured_options(p, required=p is bag)
+    for p in (csv, wfdb, bag):
         p.add_argument(
             '--site',
             default='aortic_root',
@@ -134,10 +167,11 @@ def register(sub: Subparsers) -> None:
         out_options(p, None)
 
 
-def _measured_options(p: argparse.ArgumentParser) -> None:
-    """The options of a measured import that both formats have."""
+def _measured_options(p: argparse.ArgumentParser, required: bool = False) -> None:
+    """The options of a measured import that every format has (`required`: ``--signal``)."""
     p.add_argument(
         '--signal',
+        required=required,
         choices=_SIGNALS,
         help='import a measured BCG instead of BP: onto /measured/<signal> in SI (m, N, m/s^2)',
     )
@@ -248,7 +282,7 @@ def _axis(text: str | None) -> list[float] | str | None:
 
 
 def _import_measured(args: argparse.Namespace) -> int:
-    """``bcg import csv|wfdb --signal S``: a measured BCG (ECG, BP) -> /measured/* (and
+    """``bcg import csv|wfdb|bag --signal S``: a measured BCG (ECG, BP) -> /measured/* (and
     /bp/aortic) on one sample grid."""
     from bcg_msgs_py.measured import MEASURED_KEY, write_measured
     from bcg_nodes.bags import write_pressure_stream
@@ -265,6 +299,8 @@ def _import_measured(args: argparse.Namespace) -> int:
     source = Path(args.source)
     if args.format == 'csv':
         inputs = [source] + ([Path(args.second)] if args.second else [])
+    elif args.format == 'bag':
+        inputs = [source]
     else:
         inputs = [source.with_suffix(s) for s in ('.hea', '.dat')]
     out = Path(args.out)
@@ -293,6 +329,22 @@ def _import_measured(args: argparse.Namespace) -> int:
             resample=args.resample,
             **common,
         )
+    elif args.format == 'bag':
+        from bcg_msgs_py.foreign import read_bag
+
+        rec = read_bag(
+            args.source,
+            args.signal,
+            topic=args.topic,
+            fields=args.field,
+            ecg_topic=args.ecg_topic,
+            ecg_field=args.ecg_field,
+            bp_topic=args.bp_topic,
+            bp_field=args.bp_field,
+            bp_unit=args.bp_unit,
+            resample=args.resample,
+            **common,
+        )
     else:
         if args.channel is None:
             raise ParameterError('bcg import wfdb --signal needs --channel (the BCG channel)')
@@ -304,6 +356,7 @@ def _import_measured(args: argparse.Namespace) -> int:
             bp_channel=args.bp_channel,
             **common,
         )
+    namespace = getattr(args, 'namespace', '')
     start_ns = max(0, round(rec.start_time * 1e9))
     streams = {topics[s]: x for s, x in rec.signals.items()}
     info = {topics[s]: i for s, i in rec.info.items()}
@@ -316,6 +369,7 @@ def _import_measured(args: argparse.Namespace) -> int:
             chunk_size=args.chunk,
             frame_id=source.name,
             info=info,
+            namespace=namespace,
         )
         if rec.bp is not None:
             counts[PRESSURE] = write_pressure_stream(
@@ -324,6 +378,7 @@ def _import_measured(args: argparse.Namespace) -> int:
                 rec.fs,
                 chunk_size=args.chunk,
                 start_ns=start_ns,
+                namespace=namespace,
                 frame_id=source.name,
             )
             _bp_metadata(writer, rec.bp)
