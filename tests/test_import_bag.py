@@ -49,6 +49,11 @@ def _ecg(t: np.ndarray) -> np.ndarray:
     return 0.8 * np.sin(2 * np.pi * 1.2 * t) ** 9
 
 
+def _bp(t: np.ndarray) -> np.ndarray:
+    """A smooth aortic pressure, mmHg (80-120)."""
+    return 100.0 + 20.0 * np.sin(2 * np.pi * 1.2 * t)
+
+
 def _stamp(ns: int):
     return TS.types['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9)
 
@@ -84,8 +89,8 @@ def write_foreign(
     """A bag as a ROS 2 user records it: /imu (Imu, `fs` Hz, stamps with `jitter` x the
     interval, acceleration in m/s^2 / `scale`; a sqlite3 bag without message definitions,
     as Humble's rosbag2 wrote them), /ecg (Float64 mV, 250 Hz, log time),
-    /vec (Vector3Stamped, 100 Hz), /status (Float64, no message). Returns the Imu times, s
-    since the first stamp."""
+    /vec (Vector3Stamped, 100 Hz), /bp (Float64 mmHg, 100 Hz), /status (Float64, no message).
+    Returns the Imu times, s since the first stamp."""
     rng = np.random.default_rng(seed)
     n = int(seconds * fs)
     t_imu = np.arange(n) / fs + jitter / fs * rng.uniform(-1, 1, n)
@@ -104,6 +109,7 @@ def write_foreign(
         imu = add('/imu', 'sensor_msgs/msg/Imu')
         ecg = add('/ecg', 'std_msgs/msg/Float64')
         vec = add('/vec', 'geometry_msgs/msg/Vector3Stamped')
+        bp = add('/bp', 'std_msgs/msg/Float64')
         add('/status', 'std_msgs/msg/Float64')
         events = []
         for t, a in zip(t_imu, acc):
@@ -114,6 +120,7 @@ def write_foreign(
             events.append((ns, ecg, Float64(data=float(_ecg(np.array([t]))[0]))))
         for t in t_vec:
             ns = T0_NS + round(t * 1e9)
+            events.append((ns, bp, Float64(data=float(_bp(np.array([t]))[0]))))
             v = Vector3(x=float(_bcg(np.array([t]))[0]), y=0.0, z=0.0)
             events.append((ns, vec, V3S(header=_header(ns), vector=v)))
         for ns, conn, msg in sorted(events, key=lambda e: e[0]):
@@ -299,7 +306,10 @@ def test_import_bag_errors_are_one_line(regular, tmp_path):
     out = tmp_path / 'x'
     base = ('--signal', 'wrist_acceleration', '--unit', 'm/s^2')
     cases = [
-        (('--topic', '/acc', '--field', 'data'), 'no topic /acc; its topics: /ecg (std_msgs'),
+        (
+            ('--topic', '/acc', '--field', 'data'),
+            'no topic /acc; its topics: /bp (std_msgs/msg/Float64), /ecg',
+        ),
         (('--topic', '/imu', '--field', 'accel.x'), 'its fields: header, orientation'),
         (('--topic', '/imu', '--field', 'orientation_covariance'), 'is an array'),
         (('--topic', '/status', '--field', 'data'), 'holds no message'),
@@ -310,3 +320,22 @@ def test_import_bag_errors_are_one_line(regular, tmp_path):
         assert expected in done.stderr and done.stderr.count('\n') == 1, done.stderr
     done = bcg('import', 'bag', regular, '--topic', '/imu', '--field', 'data', '--out', out)
     assert done.returncode == 2 and '--signal' in done.stderr
+
+
+@pytest.mark.cli
+def test_import_bag_bp_topic_onto_the_bcg_grid(regular, tmp_path):
+    import bcg_msgs_py as bm
+    from bcg_nodes.core.units import mmhg_to_pa
+
+    out = tmp_path / 'with_bp'
+    args = ('--topic', '/imu', '--field', 'linear_acceleration.y', '--signal', 'wrist_acceleration')
+    flags = ('--unit', 'm/s^2', '--bp-topic', '/bp', '--bp-field', 'data')
+    done = bcg('import', 'bag', regular, *args, *flags, '--bp-unit', 'Pa', '--out', out)
+    assert done.returncode == 1 and 'looks like mmHg' in done.stderr, done.stderr
+    done = bcg('import', 'bag', regular, *args, *flags, '--bp-unit', 'mmHg', '--out', out)
+    assert done.returncode == 0, done.stderr
+    assert '/bp/aortic (Pa): BP measured at aortic_root' in done.stdout
+    p0 = np.concatenate([m.msg.p0_inlet for m in bm.read_messages(out, ['/bp/aortic'])])
+    t = np.arange(p0.size) / 200.0
+    inside = t <= (1200 - 1) / 100.0  # the 100 Hz BP's own time range
+    assert p0.size == 2400 and np.max(np.abs(p0[inside] - mmhg_to_pa(_bp(t[inside])))) < 5.0
