@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import start_bcg, stop_processes
 
 import bcg_msgs_py as bm
 from bcg_nodes.core.measured_like import MODERATE, make_measured_like
@@ -98,3 +99,47 @@ def test_the_node_publishes_the_offline_beats_and_ensembles(reference):
     for msg, ens in zip(ensembles, offline.ensembles):
         assert msg.onset_sample_index == ens.record.onset_sample_index
         assert msg.valid == ens.record.valid
+
+
+@pytest.mark.slow
+def test_the_node_runs_as_its_own_process(tmp_path):
+    """``bcg node measured_analysis`` as an OS process (real DDS between processes): the
+    beats it publishes from the test's chunks are the offline analysis's."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    rec = make_measured_like(24.0, FS, noise=MODERATE, rng=12)
+    streams = {'scale': rec.scale_displacement, 'wrist': rec.wrist_acceleration}
+    offline = analyse_streams(FS, streams, reference='bcg_j')
+    log = tmp_path / 'node.log'
+    with Graph(nodes=(), collect=(MEASURED_BEATS, MEASURED_ENSEMBLE)) as g:
+        proc = start_bcg(
+            'node', 'measured_analysis', '--ros-args', '-p', 'streams:=[scale, wrist]',
+            '-p', 'reference:=bcg_j', stderr=log.open('w'),
+        )  # fmt: skip
+        try:
+            from bcg_msgs.msg import SignalChunk
+
+            qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+            pubs = {n: g.collector.create_publisher(SignalChunk, TOPICS[n], qos) for n in streams}
+            assert g.spin_until(
+                lambda: (
+                    all(p.get_subscription_count() for p in pubs.values())
+                    and g.collector.count_publishers(MEASURED_BEATS) == 1
+                ),
+                40.0,
+            ), log.read_text()
+            g.spin_until(lambda: False, 1.0)  # the node's side of the connection settles
+            n = rec.n_samples
+            for first in range(0, n, 250):
+                for name, x in streams.items():
+                    pubs[name].publish(_chunk(x[first : first + 250], first))
+                g.executor.spin_once(timeout_sec=0)
+            for name in streams:
+                pubs[name].publish(_chunk(np.empty(0), n))
+            assert g.spin_until(
+                lambda: len(g.messages[MEASURED_BEATS]) >= len(offline.beats), 60.0
+            ), (len(g.messages[MEASURED_BEATS]), len(offline.beats), log.read_text())
+        finally:
+            stop_processes([proc])
+    got = [(m.onset_sample_index, m.valid) for m in g.messages[MEASURED_BEATS]]
+    assert got == [(b.onset_sample_index, b.valid) for b in offline.beats]
