@@ -1,0 +1,122 @@
+"""Model-based BP features (bp_inversion): recovery, marginalisation, validity, identifiability."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import pytest
+
+from bcg_nodes.core import bp_inversion as bi
+from bcg_nodes.core.body import BodyParams
+from bcg_nodes.core.errors import InputError, ParameterError
+from bcg_nodes.core.units import mmhg_to_pa
+
+HR = 70.0
+# Truths off every grid node: (PWV m/s, PP mmHg)
+TRUTHS = ((7.8, 40.0), (6.2, 35.0))
+
+
+@functools.cache
+def library() -> bi.BeatLibrary:
+    """A small grid: 4 PWV x 2 PP x 1 HR (8 fit_subject calls, ~10 s)."""
+    return bi.BeatLibrary.build(
+        pwv=(5.5, 7.0, 8.5, 10.0), pp=(mmhg_to_pa(30.0), mmhg_to_pa(45.0)), heart_rate_bpm=(HR,)
+    )
+
+
+@functools.cache
+def observed(pwv: float, pp_mmhg: float, hr: float = HR) -> dict:
+    """The typical beat's waves at the truth (its own fit_subject, Table 1 body)."""
+    return bi.typical_waves(pwv, mmhg_to_pa(pp_mmhg), hr)
+
+
+@pytest.mark.unit
+@pytest.mark.slow
+def test_known_body_recovers_pwv_and_pp() -> None:
+    lib = library()
+    for pwv, pp in TRUTHS:
+        r = bi.invert(observed(pwv, pp), lib, heart_rate_bpm=HR, body=BodyParams())
+        assert r.valid, r.reason
+        assert r.body_mode == 'given'
+        assert abs(r.estimate['pwv'] / pwv - 1.0) < 0.10, r.estimate
+        assert abs(r.estimate['pp'] / mmhg_to_pa(pp) - 1.0) < 0.12, r.estimate
+        assert math.isclose(r.estimate['ptt'], lib.outlet_distance / r.estimate['pwv'])
+        assert 0 < r.sd['pwv'] < 1.0 and 0 < r.sd['pp'] < mmhg_to_pa(10.0)
+        assert r.residual < 5.0
+
+
+@pytest.mark.unit
+def test_marginalised_body_widens_and_covers_the_truth() -> None:
+    lib = library()
+    for pwv, pp in TRUTHS:
+        obs = observed(pwv, pp)
+        known = bi.invert(obs, lib, heart_rate_bpm=HR)
+        marg = bi.invert(obs, lib, heart_rate_bpm=HR, body_prior='marginalise', n_draws=12)
+        assert marg.body_mode == 'marginalise' and marg.valid, marg.reason
+        assert marg.sd['pwv'] > known.sd['pwv'] and marg.sd['pp'] > known.sd['pp']
+        lo, hi = marg.interval['pwv']
+        assert lo < pwv < hi
+        lo, hi = marg.interval['pp']
+        assert lo < mmhg_to_pa(pp) < hi
+
+
+@pytest.mark.unit
+def test_out_of_grid_is_flagged_invalid() -> None:
+    lib = library()
+    fast = bi.invert(observed(12.0, 35.0), lib, heart_rate_bpm=HR)
+    assert not fast.valid and 'grid edge' in fast.reason, fast
+    wrong_hr = bi.invert(observed(7.8, 40.0), lib, heart_rate_bpm=90.0)
+    assert not wrong_hr.valid and 'heart rate' in wrong_hr.reason
+    assert math.isnan(wrong_hr.estimate['pwv'])
+
+
+@pytest.mark.unit
+def test_bad_input_errors() -> None:
+    lib = library()
+    obs = observed(7.8, 40.0)
+    with pytest.raises(InputError):
+        bi.invert(obs, lib)  # a mapping needs the heart rate
+    with pytest.raises(InputError):
+        bi.invert([], lib, heart_rate_bpm=HR)
+    with pytest.raises(InputError):
+        bi.invert({'scale': obs['scale']}, lib, heart_rate_bpm=HR)  # no wrist waves
+    with pytest.raises(ParameterError):
+        bi.invert(obs, lib, heart_rate_bpm=HR, signals=('ecg',))
+    with pytest.raises(ParameterError):
+        bi.invert(obs, lib, heart_rate_bpm=HR, body_prior='flat')
+    with pytest.raises(ParameterError):
+        bi.BeatLibrary.build(pwv=(8.0,))
+    with pytest.raises(ParameterError):
+        bi.draw_bodies(0)
+
+
+@pytest.mark.unit
+def test_wrong_body_biases_and_draws_stay_in_prior() -> None:
+    lib = library()
+    bodies = bi.draw_bodies(5, spread=0.2, rng=1)
+    nominal = BodyParams()
+    for b in bodies:
+        for f in dataclasses.fields(b):
+            assert 0.8 <= getattr(b, f.name) / getattr(nominal, f.name) <= 1.2
+    # the own body recovers PWV at least about as well as Table 1 does
+    obs = bi.typical_waves(7.8, mmhg_to_pa(40.0), HR, bodies[0])
+    own = bi.invert(obs, lib, heart_rate_bpm=HR, body=bodies[0])
+    table1 = bi.invert(obs, lib, heart_rate_bpm=HR)
+    assert abs(own.estimate['pwv'] - 7.8) < abs(table1.estimate['pwv'] - 7.8) + 0.2
+
+
+@pytest.mark.unit
+def test_identifiability_numbers() -> None:
+    truths = [(7.0, mmhg_to_pa(40.0)), (8.0, mmhg_to_pa(35.0)), (6.5, mmhg_to_pa(42.0))]
+    out = bi.identifiability(library(), truths, heart_rate_bpm=HR, n_draws=8)
+    assert set(out) == {'scale', 'wrist', 'both'}
+    for sensor, feats in out.items():
+        for name in ('pwv', 'pp'):
+            n = feats[name]
+            assert all(math.isfinite(v) for v in n.values()), (sensor, name, n)
+            # the body prior spreads the estimates beyond the noise; calibration narrows it
+            assert n['population_sd'] > n['calibrated_sd'] * 0.8, (sensor, name, n)
+    with pytest.raises(ParameterError):
+        bi.identifiability(library(), truths[:1], heart_rate_bpm=HR)
