@@ -15,14 +15,14 @@ from bcg_nodes.core.units import mmhg_to_pa
 
 HR = 70.0
 # Truths off every grid node: (PWV m/s, PP mmHg)
-TRUTHS = ((7.8, 40.0), (6.2, 35.0))
+TRUTHS = ((7.8, 40.0), (6.2, 42.0))
 
 
 @functools.cache
 def library() -> bi.BeatLibrary:
     """A small grid: 4 PWV x 2 PP x 1 HR (8 fit_subject calls, ~10 s)."""
     return bi.BeatLibrary.build(
-        pwv=(5.5, 7.0, 8.5, 10.0), pp=(mmhg_to_pa(30.0), mmhg_to_pa(45.0)), heart_rate_bpm=(HR,)
+        pwv=(5.5, 7.0, 8.5, 10.0), pp=(mmhg_to_pa(35.0), mmhg_to_pa(45.0)), heart_rate_bpm=(HR,)
     )
 
 
@@ -40,8 +40,8 @@ def test_known_body_recovers_pwv_and_pp() -> None:
         r = bi.invert(observed(pwv, pp), lib, heart_rate_bpm=HR, body=BodyParams())
         assert r.valid, r.reason
         assert r.body_mode == 'given'
-        assert abs(r.estimate['pwv'] / pwv - 1.0) < 0.10, r.estimate
-        assert abs(r.estimate['pp'] / mmhg_to_pa(pp) - 1.0) < 0.12, r.estimate
+        assert abs(r.estimate['pwv'] / pwv - 1.0) < 0.04, r.estimate
+        assert abs(r.estimate['pp'] / mmhg_to_pa(pp) - 1.0) < 0.05, r.estimate
         assert math.isclose(r.estimate['ptt'], lib.outlet_distance / r.estimate['pwv'])
         assert 0 < r.sd['pwv'] < 1.0 and 0 < r.sd['pp'] < mmhg_to_pa(10.0)
         assert r.residual < 5.0

@@ -25,7 +25,12 @@ evaluation ~1.5 ms). Its physiological quantities:
   0.609 / 0.870 um = 0.700, J 0.699, for a PP ratio of 0.700). But the refit also moves the
   wave times by up to ~1 ms, and the times' sensitivity to PWV is only a few ms per m/s: a
   pure-gain PP (one PP node) turned 7.8 m/s at 45 mmHg into 8.8 m/s. So PP is a grid axis
-  too (interpolated linearly in log PP; beyond the axis, a gain on the end node).
+  too (interpolated linearly in log PP; beyond the axis, a gain on the end node). Its
+  nodes must be dense where the generator changes regime: at 7 m/s, 70 bpm `fit_subject`
+  lowers the beds' compliance from x1.57 (30 mmHg) to its bound x0.1 (37.5 mmHg; PPA 1.33
+  -> 1.21), and beyond that raises the stroke volume, so a 30-45 mmHg interval put the
+  scale K 11 ms and the log amplitudes 0.13 off at 37.5 mmHg (PWV 7.49 for 7.0), while a
+  35-45 mmHg interval recovers 40 mmHg at 7.8 m/s as 7.88 m/s, 40.6 mmHg.
 * **what the waves cannot carry**: DBP, MAP and SBP levels (a common pressure cancels in
   eq. 1; they show only through the tree's refit, far below the noise), and, separately
   from PP, any overall gain of the body or of the sensor (a ±20 % body changes the
@@ -254,7 +259,7 @@ class BeatLibrary:
     def build(
         cls,
         pwv: Sequence[float] = (5.0, 6.5, 8.0, 9.5, 11.0, 12.5),
-        pp: Sequence[float] = (mmhg_to_pa(30.0), _PP_REF),
+        pp: Sequence[float] = tuple(mmhg_to_pa(v) for v in (25.0, 30.0, 35.0, 40.0)),
         heart_rate_bpm: Sequence[float] = (55.0, 70.0, 85.0),
         *,
         dbp: float = _DBP,
