@@ -228,6 +228,8 @@ def test_errors_are_clear():
     x, y, g, _ = _cohort(n_subjects=10, beats=5)
     with pytest.raises(ParameterError, match="target 'hr' has no known unit"):
         br.fit(x, COLUMNS, y, 'hr', g)
+    assert br.target_unit('aortic_pwv_m_s') == 'm/s' and br.target_unit('sbp_pa') == 'Pa'
+    assert br.target_unit('ptt_outlet_s') == 's' and br.target_unit('ppa') == ''
     with pytest.raises(InputError, match='1 of 50 target values are not finite'):
         br.fit(x, COLUMNS, np.where(np.arange(50) == 3, math.nan, y), 'pwv', g)
     with pytest.raises(InputError, match='at least 2 subjects, got 1'):

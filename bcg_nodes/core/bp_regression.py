@@ -1,6 +1,6 @@
 """The data-driven BP estimator: ridge regression on per-beat wave features, with calibration.
 
-One model per target: PWV (m/s), PP / SBP / DBP / MBP (Pa) or PTT (s) (:data:`TARGET_UNITS`;
+One model per target: PWV (m/s), PP / SBP / DBP / MBP (Pa) or PTT (s) (:func:`target_unit`;
 any other target name works with its unit given). Trained on a per-beat feature matrix,
 shape (n_beats, n_features), with named columns (wave times, intervals and amplitudes of
 the scale, wrist and force signals and the heart rate, in SI units, as the simulated
@@ -76,6 +76,7 @@ __all__ = [
     'FORMAT',
     'SENSORS',
     'TARGET_UNITS',
+    'UNIT_SUFFIXES',
     'CalibratedModel',
     'Prediction',
     'RidgeModel',
@@ -85,6 +86,7 @@ __all__ = [
     'load',
     'save',
     'sensor_columns',
+    'target_unit',
 ]
 
 TARGET_UNITS: dict[str, str] = {
@@ -94,8 +96,13 @@ TARGET_UNITS: dict[str, str] = {
     'dbp': 'Pa',
     'mbp': 'Pa',
     'ptt': 's',
+    'ppa': '',
 }
-"""The BP targets and their SI units."""
+"""The BP targets and their SI units ('' dimensionless: PPA, the pulse-pressure amplification).
+A name not listed takes its unit from its suffix (:data:`UNIT_SUFFIXES`: ``aortic_pwv_m_s``
+m/s, ``sbp_pa`` Pa, ``ptt_arch_s`` s), as the simulated dataset names its targets."""
+UNIT_SUFFIXES: tuple[tuple[str, str], ...] = (('_m_s', 'm/s'), ('_pa', 'Pa'), ('_s', 's'))
+"""Target-name suffixes and their units, the first that matches."""
 SENSORS: dict[str, tuple[str, ...]] = {
     'scale': ('scale_',),
     'wrist': ('wrist_',),
@@ -109,6 +116,23 @@ FORMAT = 'limb-bcg ridge bp model'
 """The ``format`` key of a saved model."""
 _VERSION = 1
 _MAX_JSON_BYTES = 50_000_000
+
+
+def target_unit(name: str) -> str:
+    """The SI unit of a target: :data:`TARGET_UNITS`, else by :data:`UNIT_SUFFIXES`.
+
+    Raises:
+        ParameterError: a name with no known unit (pass the unit to :func:`fit`).
+    """
+    if name in TARGET_UNITS:
+        return TARGET_UNITS[name]
+    for suffix, unit in UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return unit
+    raise ParameterError(
+        f'target {name!r} has no known unit: pass unit= (known: {", ".join(TARGET_UNITS)}, '
+        f'or a name ending {", ".join(s for s, _ in UNIT_SUFFIXES)})'
+    )
 
 
 def sensor_columns(columns: Sequence[str], sensor: str | None) -> tuple[str, ...]:
@@ -419,12 +443,7 @@ def fit(
             limits.
     """
     if unit is None:
-        if target_name not in TARGET_UNITS:
-            raise ParameterError(
-                f'target {target_name!r} has no known unit: pass unit= '
-                f'(known: {", ".join(TARGET_UNITS)})'
-            )
-        unit = TARGET_UNITS[target_name]
+        unit = target_unit(target_name)
     if not 0.0 <= max_missing <= 1.0:
         raise ParameterError(f'max_missing must be within [0, 1], got {max_missing}')
     if not 0.0 < mahalanobis_quantile <= 1.0:
