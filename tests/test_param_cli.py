@@ -166,8 +166,9 @@ def test_a_node_without_parameter_services_is_timeout_exit_4(context) -> None:
     from rclpy.node import Node
 
     node = Node('mute', context=context, start_parameter_services=False)
-    try:
-        res = bcg('param', 'get', 'mute', 'x', '--timeout', '3', timeout=TIMEOUT)
+    try:  # 10 s: room for the discovery of the node under load (a CI run beside other
+        # work found no /mute within 3 s and said so instead)
+        res = bcg('param', 'get', 'mute', 'x', '--timeout', '10', timeout=TIMEOUT)
     finally:
         node.destroy_node()
     one_error_line(res, 4, 'stopped by --timeout', '/mute offers no parameter services')
