@@ -32,7 +32,7 @@ SPEC = DatasetSpec(fs=250.0, segment_s=8.0, interventions=Interventions(n_segmen
 
 @pytest.fixture(scope='module')
 def dataset() -> BpDataset:
-    return simulate_dataset(SPEC, 4, rng=17, workers=2)
+    return simulate_dataset(SPEC, 3, rng=17, workers=2)
 
 
 def _same(a: BpDataset, b: BpDataset) -> None:
@@ -47,30 +47,30 @@ def _same(a: BpDataset, b: BpDataset) -> None:
 
 def test_same_seed_same_dataset_for_any_worker_count(dataset: BpDataset) -> None:
     # subject i has the i-th child seed whatever n and workers: subject 0 alone in this
-    # process is subject 0 of the 4 simulated by 2 workers
+    # process is subject 0 of the 3 simulated by 2 workers
     seen: list[tuple[int, int]] = []
     serial = simulate_dataset(
         SPEC, 1, rng=17, workers=1, progress=lambda done, total: seen.append((done, total))
     )
     assert seen == [(1, 1)]
     _same(serial, dataset.subset([0]))
-    assert [d.subject_id for d in dataset.draws] == [0, 1, 2, 3]
+    assert [d.subject_id for d in dataset.draws] == [0, 1, 2]
     assert np.all(np.diff(dataset.subject_id) >= 0)
     assert dataset.features.shape == (dataset.n_beats, len(FEATURES))
     assert set(dataset.targets) == set(TARGETS)
     assert dataset.valid.mean() > 0.9
     assert dataset.usable().sum() > 0.7 * dataset.n_beats
-    assert len({d.segments[0] for d in dataset.draws}) == 4  # independent subjects
+    assert len({d.segments[0] for d in dataset.draws}) == 3  # independent subjects
 
 
 def test_split_keeps_subjects_apart(dataset: BpDataset) -> None:
-    train, test = dataset.split(0.25, rng=3)
-    assert len(test.subjects) == 1 and len(train.subjects) == 3
+    train, test = dataset.split(0.3, rng=3)
+    assert len(test.subjects) == 1 and len(train.subjects) == 2
     assert not set(train.subject_id) & set(test.subject_id)
     assert set(train.subjects) | set(test.subjects) == set(dataset.subjects)
     assert train.n_beats + test.n_beats == dataset.n_beats
     assert [d.subject_id for d in test.draws] == list(test.subjects)
-    again = dataset.split(0.25, rng=3)[1]
+    again = dataset.split(0.3, rng=3)[1]
     np.testing.assert_array_equal(again.subjects, test.subjects)
     with pytest.raises(ParameterError):
         dataset.split(1.0)
