@@ -16,6 +16,8 @@ Subcommands::
                                               BP -> force -> limb BCG, bag + Fig. 3 PNG
     bcg features BAG [--namespace NS | --all-namespaces] [--json] [--png FILE]
                                               per-beat I/J/K and J/K/L waves, summary
+    bcg features BAG --measured [--reference auto|ecg_r|bp_onset|bcg_j]
+                                              a measured BCG's beats, waves, ensembles
     bcg compare BAG [--param NAME=VALUE ...] [--json] [--csv FILE] [--png FILE]
                                               the model on a bag's BP against its measured
                                               BCG: correlation, timing, amplitude ratios
@@ -26,6 +28,9 @@ Subcommands::
                                               the data identify, the residual
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
+    bcg import csv|wfdb|bag SOURCE --signal KIND --unit U ... --out BAG
+                                              measured scale / wrist BCG (+ ECG, BP) ->
+                                              /measured/* topics
     bcg paper [--out DIR]                     the paper's analyses: report, JSON, figures
     bcg bench [--json] [--quick]              benchmarks against floors measured in the run
     bcg sample-bags [--out DIR]               rebuild the shipped sample bags
