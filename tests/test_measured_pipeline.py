@@ -157,3 +157,22 @@ def test_movement_in_the_bcg_invalidates_ecg_and_bp_referenced_beats(reference):
         (hit if inside else clear).append(b)
     assert hit and all(not b.valid and 'movement' in b.invalid_reason for b in hit)
     assert sum(b.valid for b in clear) >= 0.8 * len(clear)
+
+
+@pytest.mark.parametrize('reference', ['ecg_r', 'bcg_j'])
+def test_memory_stays_flat_however_long_the_stream(reference):
+    """Ten minutes streamed in 0.2 s chunks (a 40 s recording over and over, the indices
+    going on): every stage together holds about the same samples at the end as after the
+    first minute, and never more than ~40 s of the streams."""
+    rec = recording()
+    s = streams(rec)
+    names = ('ecg', 'scale', 'wrist')
+    pipe = MeasuredPipeline(FS, names, reference=reference)
+    n, chunk, held = rec.n_samples, 100, []
+    for lap in range(15):
+        for first in range(0, n, chunk):
+            for name in names:
+                pipe.add(name, lap * n + first, s[name][first : first + chunk])
+        held.append(pipe.buffered_samples)
+    assert max(held) < 40 * FS * len(names), held
+    assert max(held[2:]) <= 1.25 * max(held[:2]), held

@@ -229,7 +229,7 @@ def test_streaming_memory_stays_flat_on_a_long_stream() -> None:
     buffered, objects, found = [], [], 0
     for k in range(0, x.size, chunk):
         found += len(detector.process(x[k : k + chunk])[0])
-        buffered.append(detector._runner._buf.size)  # the samples the stream holds
+        buffered.append(detector.runner.samples_held)  # the samples the stream holds
         if k % (60 * chunk) == 0:
             gc.collect()
             objects.append(len(gc.get_objects()))

@@ -130,6 +130,11 @@ class LinearPhaseFilter:
         self._head = np.empty(0)  # the first delay + 1 inputs (the start's reflection)
         self._offset: float | None = None  # first finite sample: subtracted (no DC step)
 
+    @property
+    def buffered_samples(self) -> int:
+        """Input samples in memory now (the filter's length and a block, plus a chunk)."""
+        return int(self._buf.size + self._head.size)
+
     def gain(self, freqs_hz: np.ndarray) -> np.ndarray:
         """The zero-phase frequency response (real) at ``freqs_hz`` (Hz), shape as given."""
         f = np.asarray(freqs_hz, dtype=float)

@@ -105,6 +105,11 @@ class BlockRunner:
         return self._buf_first + self._buf.size
 
     @property
+    def samples_held(self) -> int:
+        """Samples in memory now (at most one window plus a chunk)."""
+        return int(self._buf.size)
+
+    @property
     def final_until(self) -> int:
         """Stream index up to which every detection and span is out: the end of the blocks
         run, or the start of a span still open across it, whichever is earlier."""

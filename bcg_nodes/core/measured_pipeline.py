@@ -218,6 +218,20 @@ class MeasuredPipeline:
             return OnsetDetector(self.sample_rate)
         return JPeakDetector(self.sample_rate, self._j_config)
 
+    @property
+    def buffered_samples(self) -> int:
+        """Samples held now, every stage together (detectors, band-pass, the BCG waiting for
+        its artefact check, analyzer, averager): bounded, however long the stream."""
+        det = self._detector
+        n = det.buffered_samples if isinstance(det, OnsetDetector) else det.runner.samples_held
+        if self._guard is not None:
+            n += self._guard.runner.samples_held
+        n += sum(f.buffered_samples for f in self._filters.values())
+        n += sum(y.size for held in self._held.values() for _, y in held)
+        n += sum(self._analyzer.buffered_samples.values())
+        n += sum(self._ensembles.buffered_samples.values())
+        return int(n)
+
     def add_spans(self, spans: Sequence[FlaggedSpan]) -> None:
         """Spans of the record (stream indices): beats touching one are invalid."""
         self.counts['flagged_spans'] += len(spans)

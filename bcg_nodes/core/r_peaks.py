@@ -412,7 +412,7 @@ class RPeakDetector:
     def __init__(self, fs: float, config: RPeakConfig = RPeakConfig()) -> None:
         self.fs = _check_fs(fs, config)
         self.config = config
-        self._runner = BlockRunner(
+        self.runner = BlockRunner(
             functools.partial(_detect, fs=self.fs, config=config),
             block=_samples(config.block_s, self.fs),
             context=_samples(config.context_s, self.fs),
@@ -423,22 +423,22 @@ class RPeakDetector:
     @property
     def samples_seen(self) -> int:
         """Stream samples received so far."""
-        return self._runner.samples_seen
+        return self.runner.samples_seen
 
     def process(self, x: np.ndarray) -> tuple[list[RPeak], list[FlaggedSpan]]:
         """Take the next ECG samples (V, shape (n,)); return the peaks and spans (stream
         indices) that became final."""
-        peaks, spans = self._runner.process(x)
+        peaks, spans = self.runner.process(x)
         return self._intervals.assign(peaks, spans), spans
 
     def flush(self) -> tuple[list[RPeak], list[FlaggedSpan]]:
         """End of stream: the remaining peaks and spans; the detector then starts over."""
-        peaks, spans = self._runner.flush()
+        peaks, spans = self.runner.flush()
         out = self._intervals.assign(peaks, spans)
         self._intervals.reset()
         return out, spans
 
     def reset(self) -> None:
         """Forget the stream: the next sample is stream index 0."""
-        self._runner.reset()
+        self.runner.reset()
         self._intervals.reset()
