@@ -15,7 +15,7 @@ from bcg_nodes.harness import node_class
 pytestmark = pytest.mark.ros
 
 PKG = ROOT / 'ros_ws' / 'src' / 'limb_bcg'
-OURS = ('bp_playback', 'aorta', 'body', 'wave_analysis')
+OURS = ('bp_playback', 'aorta', 'body', 'wave_analysis', 'measured_analysis')
 
 
 @pytest.mark.parametrize('name', OURS)

@@ -12,6 +12,7 @@ bp_playback:
     publish_clock: true     # /clock at the data time (for use_sim_time)
     clock_rate_hz: 0.0      # /clock rate (Hz of wall time), 0 = once per chunk
     pace_topics: [/bcg/limb]  # rate 0: stay at most max_ahead_s ahead of these streams
+    extra_topics: ['']      # chunk streams on the pressure's grid played beside it (e.g. /measured/ecg)
     max_ahead_s: 5.0
     wait_for_subscribers: -1  # -1: the pipeline's 2 subscribers of /bp/aortic; 0: at once
     wait_timeout_s: 10.0    # start anyway (with a warning) after this long without them
