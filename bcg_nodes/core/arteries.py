@@ -658,6 +658,36 @@ def _path_transit(segments: Sequence[Segment], names: Sequence[str]) -> tuple[fl
     return length, sum(by[n].length / by[n].wave_speed for n in names)
 
 
+_LINE_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_LINE_CACHE_SIZE = 4096  # entries of two complex arrays: ~16 MB at 129 frequencies
+
+
+def _line_constants(seg: Segment, f: np.ndarray, wall_tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """(gamma 1/m, Zc Pa s/m^3) of a viscoelastic Womersley line at frequencies f (Hz)."""
+    w = 2 * np.pi * f
+    rho, mu, a, r = BLOOD_DENSITY, BLOOD_VISCOSITY, seg.area, seg.radius
+    z_long = np.empty(f.shape, dtype=complex)
+    zero = w == 0
+    z_long[zero] = 8 * mu / (math.pi * r**4)
+    wn = w[~zero]
+    alpha = r * np.sqrt(wn * rho / mu)
+    z = alpha * np.exp(0.75j * np.pi)  # i^(3/2) alpha
+    f10 = 2 * special.jve(1, z) / (z * special.jve(0, z))
+    z_long[~zero] = 1j * wn * rho / (a * (1 - f10))
+    c_per_length = a / (rho * seg.wave_speed**2)
+    tau = wall_tau
+    y_tr = 1j * w * c_per_length * (1 + 1j * w * tau / 3.0) / (1 + 1j * w * tau)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        gamma = np.sqrt(z_long * y_tr)
+        zc = np.sqrt(z_long / y_tr)
+    # DC: a resistive line of zero admittance: gamma -> 0, Zc irrelevant (use Poiseuille)
+    gamma[zero] = 0.0
+    zc[zero] = z_long[zero] * seg.length
+    gamma.setflags(write=False)
+    zc.setflags(write=False)
+    return gamma, zc
+
+
 class ArterialTree:
     """A subject's arterial tree: segments, beds, and its frequency responses.
 
@@ -755,27 +785,21 @@ class ArterialTree:
 
     # --- frequency responses -----------------------------------------------------------------
     def _line(self, seg: Segment, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(gamma 1/m, Zc Pa s/m^3) of a segment at frequencies f (Hz)."""
-        w = 2 * np.pi * f
-        rho, mu, a, r = BLOOD_DENSITY, BLOOD_VISCOSITY, seg.area, seg.radius
-        z_long = np.empty(f.shape, dtype=complex)
-        zero = w == 0
-        z_long[zero] = 8 * mu / (math.pi * r**4)
-        wn = w[~zero]
-        alpha = r * np.sqrt(wn * rho / mu)
-        z = alpha * np.exp(0.75j * np.pi)  # i^(3/2) alpha
-        f10 = 2 * special.jve(1, z) / (z * special.jve(0, z))
-        z_long[~zero] = 1j * wn * rho / (a * (1 - f10))
-        c_per_length = a / (rho * seg.wave_speed**2)
-        tau = self.params.wall_tau
-        y_tr = 1j * w * c_per_length * (1 + 1j * w * tau / 3.0) / (1 + 1j * w * tau)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            gamma = np.sqrt(z_long * y_tr)
-            zc = np.sqrt(z_long / y_tr)
-        # DC: a resistive line of zero admittance: gamma -> 0, Zc irrelevant (use Poiseuille)
-        gamma[zero] = 0.0
-        zc[zero] = z_long[zero] * seg.length
-        return gamma, zc
+        """(gamma 1/m, Zc Pa s/m^3) of a segment at frequencies f (Hz); read-only arrays.
+
+        They depend on the segment's geometry, its wave speed, the wall's tau and `f`
+        only, not on the beds, so trees that differ in their beds alone (`fit_subject`
+        iterating on the resistance / compliance scales) share them through
+        `_LINE_CACHE` (bounded; the Womersley Bessel functions are most of a solve).
+        """
+        key = (seg.radius, seg.length, seg.wave_speed, self.params.wall_tau, f.tobytes())
+        hit = _LINE_CACHE.get(key)
+        if hit is None:
+            hit = _line_constants(seg, f, self.params.wall_tau)
+            if len(_LINE_CACHE) >= _LINE_CACHE_SIZE:
+                _LINE_CACHE.clear()
+            _LINE_CACHE[key] = hit
+        return hit
 
     def _solve(self, f: np.ndarray) -> dict[str, tuple]:
         """Per segment: (gamma, Zc, Z_load at its end, Z_in at its start, reflection G)."""
