@@ -15,6 +15,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(include=['bcg_nodes', 'bcg_nodes.*', 'bcg_msgs_py', 'bcg_msgs_py.*']),
+    package_data={'bcg_nodes.models': ['*.json']},  # the shipped BP model
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
