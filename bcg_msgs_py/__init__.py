@@ -5,6 +5,7 @@ which need the built ``bcg_msgs`` rclpy package.
 
 * :mod:`bcg_msgs_py.typestore` — the ``.msg`` definitions registered in a rosbags typestore;
 * :mod:`bcg_msgs_py.convert` — numpy arrays ⇄ messages (rosbags dataclasses, rclpy classes);
+* :mod:`bcg_msgs_py.records` — messages -> the core's records (``BeatRecord``, ``BpEstimate``);
 * :mod:`bcg_msgs_py.bag` — rosbag2-compatible MCAP bags;
 * :mod:`bcg_msgs_py.output` — the output rule of every writer (overwrite, input, staging);
 * :mod:`bcg_msgs_py.stream` — arrays ⇄ chunk streams in bags, with gaps and duplicates found.
@@ -43,9 +44,12 @@ from bcg_msgs_py.output import (
     check_output,
     write_file_output,
 )
+from bcg_msgs_py.records import beat_record, bp_estimate, read_bp_estimates, to_record
 from bcg_msgs_py.stream import Segment, StreamReport, join_chunks, read_stream, write_stream
 from bcg_msgs_py.typestore import (
     BEAT_FEATURES,
+    BP_ESTIMATE,
+    BP_VALUE,
     CHUNK_TYPES,
     FORCE_CHUNK,
     LIMB_BCG_CHUNK,
@@ -62,6 +66,8 @@ from bcg_msgs_py.typestore import (
 
 __all__ = [
     'BEAT_FEATURES',
+    'BP_ESTIMATE',
+    'BP_VALUE',
     'CHUNK_TYPES',
     'FORCE_CHUNK',
     'LIMB_BCG_CHUNK',
@@ -82,6 +88,8 @@ __all__ = [
     'TopicInfo',
     'as_mapping',
     'bag_info',
+    'beat_record',
+    'bp_estimate',
     'check_file_output',
     'check_output',
     'chunk_arrays',
@@ -97,11 +105,13 @@ __all__ = [
     'make_header',
     'msg_dir',
     'msg_text',
+    'read_bp_estimates',
     'read_messages',
     'read_stream',
     'record_to_cdr',
     'stamp_to_ns',
     'to_message',
+    'to_record',
     'to_rclpy',
     'typestore',
     'write_file_output',

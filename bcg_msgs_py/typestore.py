@@ -35,6 +35,10 @@ SIGNAL_WAVES = 'bcg_msgs/msg/SignalWaves'
 """The waves and pairs of one signal in one beat."""
 BEAT_FEATURES = 'bcg_msgs/msg/BeatFeatures'
 """Per-beat features of the scale, wrist and force BCG."""
+BP_VALUE = 'bcg_msgs/msg/BpValue'
+"""One estimated BP feature: value, 1-SD uncertainty (its SI unit), valid, reason, calibrated."""
+BP_ESTIMATE = 'bcg_msgs/msg/BpEstimate'
+"""Per-beat BP features from the BCG waves: PWV (m/s), PTT (s), PP, DBP, MBP, SBP (Pa), PPA."""
 
 CHUNK_TYPES = (PRESSURE_CHUNK, FORCE_CHUNK, LIMB_BCG_CHUNK, SIGNAL_CHUNK)
 """The sampled-signal chunk types: header, sample_rate, first_sample_index, float64 arrays."""
@@ -47,6 +51,8 @@ MSG_TYPES = (
     WAVE_PAIR,
     SIGNAL_WAVES,
     BEAT_FEATURES,
+    BP_VALUE,
+    BP_ESTIMATE,
 )
 """Every bcg_msgs type."""
 

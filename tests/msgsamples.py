@@ -87,6 +87,37 @@ def make_samples(seed: int = 7, n: int = 50) -> dict[str, object]:
         wrist=wrist,
         force=forcew,
     )
+    value = store.types[bm.BP_VALUE]
+    estimates = {
+        name: value(value=v, sd=v * 0.1, valid=True, reason='', calibrated=cal)
+        for name, v, cal in (
+            ('pwv', float(rng.uniform(5, 12)), False),
+            ('ptt', float(rng.uniform(0.05, 0.1)), False),
+            ('pp', float(rng.uniform(4e3, 6e3)), True),
+            ('ppa', float(rng.uniform(1.0, 1.5)), False),
+        )
+    }
+    for name in ('dbp', 'mbp', 'sbp'):
+        estimates[name] = value(
+            value=math.nan,
+            sd=math.nan,
+            valid=False,
+            reason='not in the waves: needs a cuff reading',
+            calibrated=False,
+        )
+    bp = store.types[bm.BP_ESTIMATE](
+        header=bm.make_header(1_700_000_124_000_000, 'subject-07'),
+        beat_index=42,
+        onset_sample_index=124_000,
+        onset_time=124.0,
+        estimator='ridge',
+        sensor='wrist',
+        n_beats=1,
+        heart_rate_bpm=72.3,
+        valid=True,
+        invalid_reason='',
+        **estimates,
+    )
     return {
         bm.PRESSURE_CHUNK: pressure,
         bm.FORCE_CHUNK: force,
@@ -96,6 +127,8 @@ def make_samples(seed: int = 7, n: int = 50) -> dict[str, object]:
         bm.WAVE_PAIR: scale.pairs[0],
         bm.SIGNAL_WAVES: wrist,
         bm.BEAT_FEATURES: beat,
+        bm.BP_VALUE: estimates['dbp'],
+        bm.BP_ESTIMATE: bp,
     }
 
 

@@ -25,6 +25,7 @@ TOPICS = {
     bm.WAVE_PAIR: '/test/pair',
     bm.SIGNAL_WAVES: '/test/signal_waves',
     bm.BEAT_FEATURES: '/bcg/beats',
+    bm.BP_ESTIMATE: '/bcg/bp_estimate',
 }
 REPEATS = 30
 

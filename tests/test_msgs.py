@@ -181,3 +181,43 @@ def test_every_field_is_commented(msgtype):
             words = line.split('#')[0].split()
             if words[1:2] == [unit_field.strip()] and words[0].startswith('float64'):
                 assert re.search(r'\((Pa|N|m|m/s\^2|s|Hz)\)', line), line
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('msgtype', [bm.BEAT_FEATURES, bm.BP_ESTIMATE])
+def test_core_record_round_trips_through_cdr(samples, msgtype):
+    """message -> core record (BeatRecord / BpEstimate) -> record_to_cdr: the message's bytes;
+    record -> CDR -> record: the same record, from either flavour or the bytes (NaN kept)."""
+    from bcg_nodes.core.analysis import BeatRecord
+    from bcg_nodes.core.bp_estimator import BpEstimate, Estimate
+    from bcg_nodes.core.waves import PairResult, SignalResult, WaveResult
+
+    msg = samples[msgtype]
+    convert = bm.beat_record if msgtype == bm.BEAT_FEATURES else bm.bp_estimate
+    record = convert(msg)
+    assert type(record) is (BeatRecord if msgtype == bm.BEAT_FEATURES else BpEstimate)
+    stamp = dict(stamp_ns=bm.stamp_to_ns(msg.header.stamp), frame_id=msg.header.frame_id)
+    data = bm.record_to_cdr(msgtype, record, **stamp)
+    assert data == cdr(msg)
+    assert data == cdr(bm.to_message(msgtype, record, **stamp))
+    for flavour in (data, bm.to_rclpy(msg), deserialize_message(data, type(bm.to_rclpy(msg)))):
+        assert repr(convert(flavour)) == repr(record)  # repr: exact floats, NaN, int types
+    if msgtype == bm.BEAT_FEATURES:
+        assert type(record.wrist) is SignalResult and type(record.wrist.waves) is tuple
+        assert all(type(w) is WaveResult for w in record.wrist.waves)
+        assert all(type(p) is PairResult for p in record.scale.pairs)
+        assert type(record.scale.waves[0].polarity) is int and record.scale.waves[0].polarity == -1
+        missing = record.wrist.wave('L')
+        assert not missing.found and np.isnan(missing.amplitude) and missing.missing_reason
+    else:
+        assert all(type(getattr(record, n)) is Estimate for n in ('pwv', 'pp', 'dbp', 'sbp'))
+        assert not record.dbp.valid and np.isnan(record.dbp.value) and record.dbp.reason
+        assert record.pp.calibrated and not record.pwv.calibrated
+
+
+@pytest.mark.unit
+def test_record_from_bad_bytes_is_one_line():
+    with pytest.raises(ValueError, match='do not decode as bcg_msgs/msg/BeatFeatures'):
+        bm.beat_record(b'\x00\x01\x00\x00\x01')
+    with pytest.raises(ValueError, match='need their message type'):
+        bm.to_record(dict, b'')

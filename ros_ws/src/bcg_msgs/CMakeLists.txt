@@ -14,6 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WavePair.msg"
   "msg/SignalWaves.msg"
   "msg/BeatFeatures.msg"
+  "msg/BpValue.msg"
+  "msg/BpEstimate.msg"
   DEPENDENCIES std_msgs
 )
 
