@@ -83,6 +83,7 @@ from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.calibration import _Beat
 from bcg_nodes.core.checks import RngLike, generator
 from bcg_nodes.core.errors import InputError, ParameterError
+from bcg_nodes.core.onsets import detect_onsets
 from bcg_nodes.core.propagation import propagate_periodic
 from bcg_nodes.core.subject import Subject, fit_subject
 from bcg_nodes.core.units import mmhg_to_pa
@@ -158,12 +159,26 @@ def _beat(pwv: float, pp: float, heart_rate_bpm: float, dbp: float, fs: float) -
         p0=p0,
         p1=p1,
         p2=p2,
-        onset_times=np.array([0.0]),
+        onset_times=np.array([_foot(p0, rate)]),
         delays=tree.aortic_delays,
         periodic=True,
         arteries=fitted.subject.arteries,
     )
     return _Beat.prepare(waves, fs, AortaParams(), None)
+
+
+def _foot(p0: NDArray[np.float64], rate: float) -> float:
+    """The foot of the periodic P0 (s after the ejection onset, in [0, period)), found by
+    the graph's own onset detector on repeated periods, so the library's wave times count
+    from the same foot as an analysed beat's (the foot lags the ejection by ~1.5 ms at
+    70 bpm; counting from the ejection instead read 7.6 m/s as 8.15 m/s)."""
+    period = p0.size / rate
+    onsets, _ = detect_onsets(np.tile(p0, 8), rate)
+    inner = [o.time for o in onsets if 2 * period <= o.time + 0.25 * period < 6 * period]
+    if not inner:
+        return 0.0
+    lag = float(np.median([(t + 0.5 * period) % period - 0.5 * period for t in inner]))
+    return lag % period
 
 
 def _signal_waves(beat: _Beat, body: BodyParams) -> dict[str, SignalResult]:
