@@ -283,7 +283,8 @@ def test_model_based_recovers_a_known_bodys_pwv_and_ptt() -> None:
     strict=True,
     reason="known bias: the model-based estimator reads a known body's PWV 0.3-0.5 m/s high "
     "(7.60 m/s -> 7.93 wrist, 8.12 scale on clean analysed beats; 7.78 on the library's own "
-    "typical beat), from the library's wave-time resolution and interpolation",
+    "typical beat); not the wave search's resolution (4 kHz reads the same): cause not yet "
+    'isolated (interpolation between library nodes is the suspect)',
 )
 def test_model_based_pwv_bias_with_a_known_body_is_below_0_2_m_s() -> None:
     _, true_pwv, _ = subject_beats()
