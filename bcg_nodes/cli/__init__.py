@@ -26,6 +26,14 @@ Subcommands::
                                               body parameters fitted to a person's measured
                                               ensemble BCG (model on the bag's BP), which
                                               the data identify, the residual
+    bcg estimate BAG [--estimator ridge|model] [--sensor scale|wrist|both] [--measured]
+            [--reading 't=30,sbp=120,dbp=80,unit=mmHg' ...] [--json] [--csv FILE] [--png FILE]
+                                              per-beat BP features (PWV, PTT, PP, PPA; DBP,
+                                              MBP, SBP once calibrated) of a bag's beats
+    bcg estimate simulate|train ...           simulated BP cohorts; the ridge estimator
+    bcg estimate evaluate [--train D.npz] [--test NAME=D.npz ...] [--quick] [--mimic]
+                                              the estimators on held-out subjects: report,
+                                              Bland-Altman figures (bench/results)
     bcg import csv FILE ... --out BAG         recorded BP (CSV) -> BP bag
     bcg import wfdb RECORD ... --out BAG      recorded BP (PhysioNet WFDB) -> BP bag
     bcg import csv|wfdb|bag SOURCE --signal KIND --unit U ... --out BAG
@@ -42,7 +50,8 @@ Subcommands::
 One module per group of subcommands: :mod:`~bcg_nodes.cli.demo` (demo, sample-bags),
 :mod:`~bcg_nodes.cli.graph` (replay, node, monitor, record), :mod:`~bcg_nodes.cli.model`,
 :mod:`~bcg_nodes.cli.simulate`, :mod:`~bcg_nodes.cli.features`, :mod:`~bcg_nodes.cli.compare`,
-:mod:`~bcg_nodes.cli.fit`,
+:mod:`~bcg_nodes.cli.fit`, :mod:`~bcg_nodes.cli.estimate` (estimate; its simulate and train
+in :mod:`~bcg_nodes.cli.estimate_data`),
 :mod:`~bcg_nodes.cli.records` (import csv, import wfdb), :mod:`~bcg_nodes.cli.paper`,
 :mod:`~bcg_nodes.cli.bench`, :mod:`~bcg_nodes.cli.bags` (info, echo, bag repair),
 :mod:`~bcg_nodes.cli.up`, :mod:`~bcg_nodes.cli.param`; what
@@ -91,6 +100,7 @@ from bcg_nodes.cli import (
     bench,
     compare,
     demo,
+    estimate,
     features,
     fit,
     graph,
@@ -137,6 +147,7 @@ def parser() -> argparse.ArgumentParser:
         features,
         compare,
         fit,
+        estimate,
         records,
         topic,
         param,
