@@ -282,9 +282,11 @@ def test_model_based_recovers_a_known_bodys_pwv_and_ptt() -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="known bias: the model-based estimator reads a known body's PWV 0.3-0.5 m/s high "
-    "(7.60 m/s -> 7.93 wrist, 8.12 scale on clean analysed beats; 7.78 on the library's own "
-    "typical beat); not the wave search's resolution (4 kHz reads the same): cause not yet "
-    'isolated (interpolation between library nodes is the suspect)',
+    '(7.60 m/s -> 7.93 wrist, 8.12 scale on clean analysed beats). Two causes measured: the '
+    'interpolation between PWV nodes 1.5 m/s apart (the typical beat itself reads 7.78; with '
+    'nodes 0.6 m/s apart 7.60 exactly at a node, within 0.06 between), and the analysed beats '
+    'against the steady typical beat (with the dense nodes still 7.87 wrist, 7.91 scale: wave '
+    "times ~0.5 ms earlier than the typical beat's); not the wave search's resolution",
 )
 def test_model_based_pwv_bias_with_a_known_body_is_below_0_2_m_s() -> None:
     _, true_pwv, _ = subject_beats()
