@@ -192,3 +192,49 @@ def test_benchmark_reports_speed() -> None:
     b = benchmark_dataset(1, workers=1, spec=spec)
     assert b['subjects'] == 1 and b['workers'] == 1 and b['beats'] > 0
     assert b['subjects_per_s'] == pytest.approx(1 / b['seconds'])
+
+
+def test_a_beat_under_the_pulse_floor_redraws_the_recording() -> None:
+    """A segment whose variability draws one beat's pulse pressure under the schedule's
+    10 mmHg floor is redrawn from its seed's next child instead of ending the dataset (at the
+    defaults about one subject in 150 did: a 200-subject run ended at subject 160)."""
+    from bcg_nodes.core.body import BodyParams
+    from bcg_nodes.core.bp_dataset import BP_POPULATION, _recording
+    from bcg_nodes.core.cohort import generate_cohort
+    from bcg_nodes.core.measured_like import make_measured_like
+    from bcg_nodes.core.schedule import Variability
+    from bcg_nodes.core.units import mmhg_to_pa
+
+    def mmhg(v: float) -> Spread:
+        return Spread(mmhg_to_pa(v), mmhg_to_pa(0.5), mmhg_to_pa(v - 1), mmhg_to_pa(v + 1))
+
+    cohort = dataclasses.replace(BP_POPULATION, sbp=mmhg(92.0), dbp=mmhg(70.0))  # PP ~22 mmHg
+    wide = dataclasses.replace(Variability.typical(), sbp_sd=mmhg_to_pa(8.0))
+    spec = dataclasses.replace(SPEC, cohort=cohort, variability=wide)
+    fitted = generate_cohort(1, cohort, rng=3)[0]
+    body = BodyParams()
+
+    def direct(seed: np.random.SeedSequence):
+        return make_measured_like(
+            spec.segment_s,
+            spec.fs,
+            subject=fitted,
+            body=body,
+            noise=spec.noise,
+            variability=wide,
+            rng=np.random.default_rng(seed),
+        )
+
+    failing = None
+    for k in range(30):  # a seed whose first draw has a beat under the floor
+        try:
+            direct(np.random.SeedSequence(k))
+        except ParameterError as exc:
+            assert 'pulse pressure' in str(exc)
+            failing = k
+            break
+    assert failing is not None, 'no seed drew a beat under the floor: the test proves nothing'
+    rec = _recording(fitted, body, spec, np.random.SeedSequence(failing))
+    again = _recording(fitted, body, spec, np.random.SeedSequence(failing))
+    np.testing.assert_array_equal(rec.p0, again.p0)  # the redraw is seeded too
+    assert rec.p0.size == pytest.approx(spec.segment_s * spec.fs, abs=2)

@@ -62,7 +62,13 @@ from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.checks import RngLike, generator, in_range
 from bcg_nodes.core.cohort import CohortSpec, Spread, generate_cohort
 from bcg_nodes.core.errors import InputError, ParameterError
-from bcg_nodes.core.measured_like import CHANNELS, MODERATE, SensorNoise, make_measured_like
+from bcg_nodes.core.measured_like import (
+    CHANNELS,
+    MODERATE,
+    MeasuredLike,
+    SensorNoise,
+    make_measured_like,
+)
 from bcg_nodes.core.propagation import EjectionFlow
 from bcg_nodes.core.schedule import Variability
 from bcg_nodes.core.subject import FittedSubject, Subject, fit_subject
@@ -456,19 +462,37 @@ class _Rows:
     draw: SubjectDraw
 
 
+def _recording(
+    fitted: FittedSubject, body: BodyParams, spec: DatasetSpec, seed: np.random.SeedSequence
+) -> MeasuredLike:
+    """The segment's measured-like recording from its seed. A draw of the beat-to-beat
+    variability that takes one beat's pulse pressure below the schedule's floor (10 mmHg: a
+    segment near the cohort's 20 mmHg minimum, SBP / DBP sd 3 / 2 mmHg; about one subject in
+    150) is redrawn from the seed's next child, up to `_REDRAWS` times, so one such beat does
+    not end a whole dataset; a seed that draws none keeps its recording, as before."""
+    error: ParameterError | None = None
+    for _ in range(_REDRAWS):
+        try:
+            return make_measured_like(
+                spec.segment_s,
+                spec.fs,
+                subject=fitted,
+                body=body,
+                noise=spec.noise,
+                variability=spec.variability,
+                rng=np.random.default_rng(seed),
+            )
+        except ParameterError as exc:
+            error = exc
+            (seed,) = seed.spawn(1)
+    raise ParameterError(f'no recording of a segment in {_REDRAWS} draws: {error}')
+
+
 def _segment_rows(
     fitted: FittedSubject, body: BodyParams, spec: DatasetSpec, seed: np.random.SeedSequence
 ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
     fs = spec.fs
-    rec = make_measured_like(
-        spec.segment_s,
-        fs,
-        subject=fitted,
-        body=body,
-        noise=spec.noise,
-        variability=spec.variability,
-        rng=np.random.default_rng(seed),
-    )
+    rec = _recording(fitted, body, spec, seed)
     beats, _ = analyse(fs, rec.p0, rec.scale_displacement, rec.wrist_acceleration, rec.force)
     tree = ArterialTree(fitted.subject.arteries)
     d_arch, d_out = tree.aortic_delays
