@@ -34,9 +34,11 @@ from bcg_nodes import domains
 from bcg_nodes.runtime import ensure_local_discovery, shutdown, spin_until
 from bcg_nodes.topics import (
     BEATS,
+    BP_ESTIMATE,
     FORCE,
     LIMB,
     MEASURED_BEATS,
+    MEASURED_BP_ESTIMATE,
     PRESSURE,
     TOPIC_TYPES,
     message_class,
@@ -50,6 +52,8 @@ NODES = {
     'body': 'bcg_nodes.nodes.body_node:BodyNode',
     'wave_analysis': 'bcg_nodes.nodes.wave_analysis_node:WaveAnalysisNode',
     'measured_analysis': 'bcg_nodes.nodes.measured_analysis_node:MeasuredAnalysisNode',
+    'bp_estimator': 'bcg_nodes.nodes.bp_estimator_node:BpEstimatorNode',
+    'measured_bp_estimator': 'bcg_nodes.nodes.bp_estimator_node:MeasuredBpEstimatorNode',
     'recorder': 'bcg_nodes.nodes.recorder:RecorderNode',
     'monitor': 'bcg_nodes.nodes.monitor:MonitorNode',
 }
@@ -284,6 +288,8 @@ class Graph:
             'aorta': [FORCE],
             'body': [LIMB],
             'wave_analysis': [BEATS],
+            'bp_estimator': [BP_ESTIMATE],
+            'measured_bp_estimator': [MEASURED_BP_ESTIMATE],
         }
         return [t for n in self.nodes for t in produced.get(n, [])]
 
@@ -372,6 +378,18 @@ class Graph:
             checks.append(m.finished)
             if MEASURED_BEATS in self._collected:
                 checks.append(self.received[MEASURED_BEATS] >= m.counters['beats'])
+        for name, source in (
+            ('bp_estimator', 'wave_analysis'),
+            ('measured_bp_estimator', 'measured_analysis'),
+        ):
+            if name not in n:
+                continue
+            est = n[name]
+            if source in n:  # every beat its source published has been estimated
+                checks.append(est.counters['beats'] >= n[source].counters['beats'])
+            topic = est.param('output_topic')
+            if topic in self._collected:
+                checks.append(self.received[topic] >= est.counters['estimates'])
         return all(checks)
 
     def run(

@@ -14,6 +14,7 @@ import importlib
 
 __all__ = [
     'BEATS',
+    'BP_ESTIMATE',
     'CHUNK_TOPICS',
     'CLOCK',
     'DIAGNOSTICS',
@@ -24,6 +25,7 @@ __all__ = [
     'GRAPH_TOPICS',
     'LIMB',
     'MEASURED_BEATS',
+    'MEASURED_BP_ESTIMATE',
     'MEASURED_ECG',
     'MEASURED_ENSEMBLE',
     'MEASURED_SCALE',
@@ -48,6 +50,9 @@ LIMB = '/bcg/limb'
 """Scale displacement (m) and wrist acceleration (m/s^2) (``bcg_msgs/msg/LimbBcgChunk``)."""
 BEATS = '/bcg/beats'
 """Per-beat I/J/K and J/K/L waves (``bcg_msgs/msg/BeatFeatures``)."""
+BP_ESTIMATE = '/bcg/bp_estimate'
+"""Per-beat BP features (PWV m/s, PTT s, PP / DBP / MBP / SBP Pa, PPA) estimated from the
+model's beats (``bcg_msgs/msg/BpEstimate``; the bp_estimator node)."""
 DIAGNOSTICS = '/diagnostics'
 """Every node's health (``diagnostic_msgs/msg/DiagnosticArray``)."""
 CLOCK = '/clock'
@@ -68,6 +73,8 @@ MEASURED_BEATS = '/measured/beats'
 """Per-beat waves of the measured BCG (``bcg_msgs/msg/BeatFeatures``)."""
 MEASURED_ENSEMBLE = '/measured/ensemble'
 """N-beat ensemble averages of the measured BCG's waves (``bcg_msgs/msg/BeatFeatures``)."""
+MEASURED_BP_ESTIMATE = '/measured/bp_estimate'
+"""Per-beat BP features estimated from the measured beats (``bcg_msgs/msg/BpEstimate``)."""
 MEASURED_STREAMS: dict[str, str] = {
     MEASURED_SCALE: 'm',
     MEASURED_SCALE_FORCE: 'N',
@@ -83,6 +90,7 @@ TOPIC_TYPES: dict[str, str] = {
     FORCE_DESCENDING: 'bcg_msgs/msg/ForceChunk',
     LIMB: 'bcg_msgs/msg/LimbBcgChunk',
     BEATS: 'bcg_msgs/msg/BeatFeatures',
+    BP_ESTIMATE: 'bcg_msgs/msg/BpEstimate',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     FLAGGED_SPANS: 'std_msgs/msg/String',
@@ -92,6 +100,7 @@ TOPIC_TYPES: dict[str, str] = {
     MEASURED_ECG: 'bcg_msgs/msg/SignalChunk',
     MEASURED_BEATS: 'bcg_msgs/msg/BeatFeatures',
     MEASURED_ENSEMBLE: 'bcg_msgs/msg/BeatFeatures',
+    MEASURED_BP_ESTIMATE: 'bcg_msgs/msg/BpEstimate',
 }
 """Topic (without namespace) -> ROS message type name (``package/msg/Type``)."""
 

@@ -15,7 +15,15 @@ from bcg_nodes.harness import node_class
 pytestmark = pytest.mark.ros
 
 PKG = ROOT / 'ros_ws' / 'src' / 'limb_bcg'
-OURS = ('bp_playback', 'aorta', 'body', 'wave_analysis', 'measured_analysis')
+OURS = (
+    'bp_playback',
+    'aorta',
+    'body',
+    'wave_analysis',
+    'measured_analysis',
+    'bp_estimator',
+    'measured_bp_estimator',
+)
 
 
 @pytest.mark.parametrize('name', OURS)

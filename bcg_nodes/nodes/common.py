@@ -170,12 +170,16 @@ class BcgNode(Node):
                 and given.type_ == Parameter.Type.INTEGER
             ):  # m1:=10 means 10 kg: an integer for a double parameter is taken as that double
                 overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(given.value))
+            descriptor = ParameterDescriptor(description=p.description, read_only=p.read_only)
             try:
-                self.declare_parameter(
-                    p.name,
-                    p.default,
-                    ParameterDescriptor(description=p.description, read_only=p.read_only),
-                )
+                if p.default == [] and not p.read_only:
+                    # rclpy takes an empty list for a byte array, which refuses strings: a
+                    # string array, its empty default set explicitly (none given)
+                    got = self.declare_parameter(p.name, Parameter.Type.STRING_ARRAY, descriptor)
+                    if got.value is None:
+                        self.set_parameters([Parameter(p.name, Parameter.Type.STRING_ARRAY, [])])
+                else:
+                    self.declare_parameter(p.name, p.default, descriptor)
             except InvalidParameterTypeException:
                 got = overrides[p.name].value
                 raise ParameterError(

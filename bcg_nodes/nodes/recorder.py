@@ -259,20 +259,6 @@ class RecorderNode(BcgNode):
         self.get_logger().info(f'recording to {self._writer.path}')
         self.discover()
 
-    # rclpy infers BYTE_ARRAY from an empty-list default, which then refuses string lists:
-    # declare `topics` as a typed string array and give it its empty default explicitly.
-    def declare_parameter(
-        self, name: str, value: Any = None, descriptor: Any = None, ignore_override: bool = False
-    ) -> Parameter:
-        if name != 'topics':
-            return super().declare_parameter(name, value, descriptor, ignore_override)
-        param = super().declare_parameter(
-            name, Parameter.Type.STRING_ARRAY, descriptor, ignore_override
-        )
-        if param.value is None:
-            self.set_parameters([Parameter(name, Parameter.Type.STRING_ARRAY, list(value))])
-        return self.get_parameter(name)
-
     # -- public ---------------------------------------------------------------------------
 
     @property

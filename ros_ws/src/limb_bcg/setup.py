@@ -36,6 +36,8 @@ setup(
             'body = bcg_nodes.nodes.body_node:main',
             'wave_analysis = bcg_nodes.nodes.wave_analysis_node:main',
             'measured_analysis = bcg_nodes.nodes.measured_analysis_node:main',
+            'bp_estimator = bcg_nodes.nodes.bp_estimator_node:main',
+            'measured_bp_estimator = bcg_nodes.nodes.bp_estimator_node:measured_main',
             'recorder = bcg_nodes.nodes.recorder:main',
             'monitor = bcg_nodes.nodes.monitor:main',
         ],

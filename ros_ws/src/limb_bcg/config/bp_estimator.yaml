@@ -1,0 +1,14 @@
+# bp_estimator: per-beat features (/bcg/beats) -> per-beat BP features (/bcg/bp_estimate,
+# BpEstimate: PWV m/s, PTT s, PP Pa, PPA; DBP/MBP/SBP Pa once calibrated); docs/bp_estimation.md
+bp_estimator:
+  ros__parameters:
+    estimator: ridge        # ridge (data-driven regression) or model (model-based inversion)
+    sensor: wrist           # the BCG read: scale, wrist or both
+    model_file: ''          # ridge: a trained model (bcg estimate train); '' = the shipped one
+    body_prior: table1      # model: the body as Table 1 (table1) or unknown (marginalise)
+    ensemble_beats: 10      # model: the last valid beats inverted together (1-100)
+    readings: []            # calibration readings, e.g. ['t=30,sbp=120,dbp=80,unit=mmHg']
+    input_topic: /bcg/beats
+    output_topic: /bcg/bp_estimate
+    qos_reliability: reliable
+    qos_depth: 1000

@@ -1,0 +1,238 @@
+"""The bp_estimator node on real DDS: BeatFeatures in, one BpEstimate per beat out, equal to
+the core's offline estimator on the same beats; live readings by parameter; refusals.
+
+The ridge model is a tiny one trained here (4 simulated subjects of 10 s, about 3 s) and
+handed to the node as ``model_file``: what the node computes is compared with the core on the
+same model, whatever its accuracy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from helpers import bcg, one_error_line, start_bcg, stop_processes
+
+import bcg_msgs_py as bm
+from bcg_nodes.bags import bag_features
+from bcg_nodes.core import bp_estimator as core
+from bcg_nodes.core.bp_dataset import DatasetSpec, Interventions, simulate_dataset
+from bcg_nodes.harness import PIPELINE, Graph
+from bcg_nodes.topics import BEATS, BP_ESTIMATE
+
+READING = 't=20,sbp=120,dbp=80,unit=mmHg'
+
+
+@pytest.fixture(scope='module')
+def model_file(tmp_path_factory):
+    """A ridge model of the wrist and scale sensors, trained on 4 tiny simulated subjects."""
+    spec = DatasetSpec(
+        segment_s=10.0, interventions=dataclasses.replace(Interventions(), n_segments=1)
+    )
+    ds = simulate_dataset(spec, 4, rng=3, workers=1)
+    bundles = {s: core.train_ridge(ds, s) for s in ('wrist', 'scale')}
+    return core.save_bundles(bundles, tmp_path_factory.mktemp('bp') / 'model.json')
+
+
+@pytest.fixture(scope='module')
+def beats():
+    """The representative bag's beats by the offline analysis: (BeatRecord, stamp ns)."""
+    feats = bag_features('bags/representative')
+    return [(r, feats.start_ns + round(r.onset_time * 1e9)) for r in feats.records]
+
+
+def _offline_per_beat(records, model_file, sensor='wrist', readings=()):
+    """The core estimator fed one beat per call, as the node feeds it."""
+    est = core.BpEstimator(
+        'ridge',
+        sensor,
+        bundle=core.load_bundles(model_file)[sensor],
+        readings=[core.parse_reading(r) for r in readings],
+    )
+    return [e for r in records for e in est.update([r])]
+
+
+def _publish(graph, records_and_stamps, frame='subject_b'):
+    from bcg_msgs.msg import BeatFeatures
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    pub = graph.collector.create_publisher(
+        BeatFeatures, BEATS, QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    assert graph.spin_until(lambda: pub.get_subscription_count() >= 1, 20.0)
+    graph.spin_until(lambda: False, 0.3)  # the node's side of the connection settles
+    for rec, stamp in records_and_stamps:
+        pub.publish(bm.record_to_cdr(bm.BEAT_FEATURES, rec, stamp_ns=stamp, frame_id=frame))
+        graph.executor.spin_once(timeout_sec=0)
+    return pub
+
+
+def _valid_means_finite(estimates):
+    for e in estimates:
+        for name in core.ESTIMATES:
+            v = getattr(e, name)
+            assert v.valid == math.isfinite(v.value) == math.isfinite(v.sd), (name, v)
+            assert v.valid or v.reason, (name, v)
+        assert e.valid == (not e.invalid_reason)
+
+
+@pytest.mark.ros
+def test_node_in_the_graph_gives_the_offline_estimates(model_file):
+    """playback -> aorta -> body -> wave_analysis -> bp_estimator in one process: one
+    BpEstimate per beat, stamped as the beat, equal (exactly) to the core fed the same beats;
+    the cuff reading at 20 s calibrates the beats after 30 s (DBP valid from there only)."""
+    params = {
+        'bp_playback': {'bag': 'bags/representative', 'rate': 0.0},
+        'bp_estimator': {'model_file': str(model_file), 'readings': [READING]},
+    }
+    with Graph([*PIPELINE, 'bp_estimator'], params, collect=(BEATS, BP_ESTIMATE)) as g:
+        result = g.run(timeout=120)
+        counters = dict(g.nodes['bp_estimator'].counters)
+    beats, live = result.messages[BEATS], result.messages[BP_ESTIMATE]
+    assert len(live) == len(beats) == counters['estimates'] > 100
+    records = [bm.beat_record(b) for b in beats]
+    want = _offline_per_beat(records, model_file, readings=[READING])
+    got = [bm.bp_estimate(m) for m in live]
+    assert [repr(e) for e in got] == [repr(e) for e in want]  # exact: floats, NaN, reasons
+    for m, b in zip(live, beats):
+        assert bm.stamp_to_ns(m.header.stamp) == bm.stamp_to_ns(b.header.stamp)
+    _valid_means_finite(got)
+    calibrated = [e.onset_time > 30.0 for e in got]
+    assert [e.dbp.valid for e in got] == calibrated and any(calibrated) and not all(calibrated)
+    first = next(e for e in got if e.dbp.valid)
+    assert first.dbp.value == pytest.approx(80 * 133.322387415, rel=1e-9)
+    assert first.sbp.value == pytest.approx(first.dbp.value + first.pp.value, rel=1e-12)
+    assert counters['valid_estimates'] == sum(e.valid for e in got)
+
+
+@pytest.mark.unit
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason='core: estimate_beats (one update of every beat) differs from per-beat updates '
+    'in the last bit: bp_regression.RidgeModel.predict uses z @ coef, whose BLAS rounding '
+    'depends on the number of rows',
+)
+def test_estimates_do_not_depend_on_the_grouping(model_file, beats):
+    records = [r for r, _ in beats]
+    bundle = core.load_bundles(model_file)['wrist']
+    together = core.estimate_beats(records, bundle=bundle, sensor='wrist')
+    assert [repr(e) for e in together] == [repr(e) for e in _offline_per_beat(records, model_file)]
+
+
+@pytest.mark.ros
+def test_invalid_beats_give_invalid_estimates_with_reasons(model_file, beats):
+    """An invalid beat (flagged span) and a beat with no wave found: invalid estimates whose
+    reasons say why, NaN exactly where not valid; the node keeps going."""
+    rec, stamp = beats[3]
+    flagged = dataclasses.replace(rec, valid=False, invalid_reason='overlaps a gap')
+    no_waves = dataclasses.replace(
+        rec,
+        wrist=dataclasses.replace(
+            rec.wrist,
+            waves=tuple(
+                dataclasses.replace(
+                    w,
+                    found=False,
+                    missing_reason='x',
+                    time_after_onset=math.nan,
+                    amplitude=math.nan,
+                )
+                for w in rec.wrist.waves
+            ),
+            pairs=tuple(
+                dataclasses.replace(p, valid=False, interval=math.nan, amplitude=math.nan)
+                for p in rec.wrist.pairs
+            ),
+        ),
+    )
+    sent = [(rec, stamp), (flagged, stamp + 1), (no_waves, stamp + 2), beats[4]]
+    with Graph(['bp_estimator'], {'bp_estimator': {'model_file': str(model_file)}},
+               collect=(BP_ESTIMATE,)) as g:  # fmt: skip
+        _publish(g, sent)
+        assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= len(sent), 20.0)
+    got = [bm.bp_estimate(m) for m in g.messages[BP_ESTIMATE]]
+    _valid_means_finite(got)
+    assert [e.valid for e in got] == [True, False, False, True]
+    assert got[1].invalid_reason == 'beat invalid: overlaps a gap'
+    assert all(not getattr(got[1], n).valid for n in core.ESTIMATES)
+    assert got[2].invalid_reason and not got[2].pwv.valid and got[2].pwv.reason
+    assert [repr(e) for e in got] == [
+        repr(e) for e in _offline_per_beat([r for r, _ in sent], model_file)
+    ]
+
+
+@pytest.mark.ros
+def test_a_reading_added_at_run_time_by_parameter(model_file, beats):
+    """readings set at run time: a new reading is applied as offline with it from the start
+    would (its window passed later); a malformed one, or a list dropping a reading, is
+    refused with the reason and the old list kept."""
+    from rclpy.parameter import Parameter
+
+    half = len(beats) // 3  # about 50 s: before the reading's window (40 +- 10 s) ends
+    later = 't=40,sbp=118,dbp=78,unit=mmHg'
+    with Graph(['bp_estimator'], {'bp_estimator': {'model_file': str(model_file)}},
+               collect=(BP_ESTIMATE,)) as g:  # fmt: skip
+        node = g.nodes['bp_estimator']
+        pub = _publish(g, beats[:half])
+        assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= half, 20.0)
+        ok = node.set_parameters([Parameter('readings', value=[later])])[0]
+        assert ok.successful, ok.reason
+        bad = node.set_parameters([Parameter('readings', value=[later, 't=50,sbp=120'])])[0]
+        assert not bad.successful and 'unit' in bad.reason
+        dropped = node.set_parameters([Parameter('readings', value=[READING])])[0]
+        assert not dropped.successful and 'can only be added' in dropped.reason
+        assert node.param('readings') == [later]
+        for rec, stamp in beats[half:]:
+            pub.publish(bm.record_to_cdr(bm.BEAT_FEATURES, rec, stamp_ns=stamp))
+            g.executor.spin_once(timeout_sec=0)
+        assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= len(beats), 20.0)
+        assert node.estimator.calibration['dbp'][2] == 1
+    got = [bm.bp_estimate(m) for m in g.messages[BP_ESTIMATE]]
+    want = _offline_per_beat([r for r, _ in beats], model_file, readings=[later])
+    assert [repr(e) for e in got] == [repr(e) for e in want]
+    assert any(e.dbp.valid for e in got) and not got[half - 1].dbp.valid
+
+
+@pytest.mark.cli
+@pytest.mark.parametrize(
+    'param, says',
+    [
+        ("readings:=['t=30,sbp=120']", 'give the pressure unit'),
+        ('sensor:=elbow', 'sensor must be one of scale, wrist, both'),
+        ('model_file:=/nonexistent/model.json', 'model_file'),
+        ('ensemble_beats:=0', 'ensemble_beats must be within 1-100'),
+    ],
+)
+def test_bad_parameters_are_one_line(param, says):
+    done = bcg('node', 'bp_estimator', '--ros-args', '-p', param, timeout=60)
+    one_error_line(done, 1, 'bp_estimator', says)
+
+
+@pytest.mark.cli
+def test_the_node_runs_as_its_own_process(tmp_path, model_file, beats):
+    """``bcg node bp_estimator`` as an OS process (real DDS between processes): the estimates
+    of the test's beats are the core's."""
+    log = tmp_path / 'node.log'
+    sent = beats[:40]
+    with Graph(nodes=(), collect=(BP_ESTIMATE,)) as g:
+        proc = start_bcg(
+            'node', 'bp_estimator', '--ros-args', '-p', f'model_file:={model_file}',
+            '-p', f'readings:=["{READING}"]', stderr=log.open('w'),
+        )  # fmt: skip
+        try:
+            assert g.spin_until(lambda: g.collector.count_publishers(BP_ESTIMATE) == 1, 40.0), (
+                log.read_text()
+            )
+            _publish(g, sent)
+            assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= len(sent), 30.0), (
+                len(g.messages[BP_ESTIMATE]),
+                log.read_text(),
+            )
+        finally:
+            stop_processes([proc])
+    got = [bm.bp_estimate(m) for m in g.messages[BP_ESTIMATE]]
+    want = _offline_per_beat([r for r, _ in sent], model_file, readings=[READING])
+    assert [repr(e) for e in got] == [repr(e) for e in want]
+    assert all(m.header.frame_id == 'subject_b' for m in g.messages[BP_ESTIMATE])
