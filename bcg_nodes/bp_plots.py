@@ -22,33 +22,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bcg_msgs_py.output import fsync_dir  # noqa: E402
+from bcg_nodes.bp_summary import SHOWN, shown  # noqa: E402
 from bcg_nodes.core.errors import InputError  # noqa: E402
-from bcg_nodes.core.units import pa_to_mmhg  # noqa: E402
 
 __all__ = ['SHOWN', 'plot_bland_altman', 'plot_estimates', 'save_atomic', 'shown']
 
-SHOWN: dict[str, tuple[str, str]] = {
-    'pwv': ('PWV', 'm/s'),
-    'ptt': ('PTT', 'ms'),
-    'pp': ('PP', 'mmHg'),
-    'ppa': ('PPA', ''),
-    'dbp': ('DBP', 'mmHg'),
-    'mbp': ('MBP', 'mmHg'),
-    'sbp': ('SBP', 'mmHg'),
-}
-"""Per estimate: its label and display unit."""
 _SENSOR_COLOURS = {'scale': 'tab:blue', 'wrist': 'tab:orange', 'both': 'tab:green'}
 _LEGEND = {'fontsize': 8, 'framealpha': 0.85, 'loc': 'upper left', 'bbox_to_anchor': (1.01, 1.0)}
 _MAX_POINTS = 4000  # per sensor and panel (a random subset beyond)
-
-
-def shown(name: str, values: Any) -> np.ndarray:
-    """SI values of an estimate in its display unit (:data:`SHOWN`)."""
-    v = np.asarray(values, dtype=float)
-    unit = SHOWN[name][1]
-    if unit == 'mmHg':
-        return pa_to_mmhg(v)
-    return v * 1e3 if unit == 'ms' else v
 
 
 def _axis_label(name: str) -> str:

@@ -26,10 +26,12 @@ from bcg_nodes.harness import NODES
 from bcg_nodes.runtime import to_json
 from bcg_nodes.topics import (
     BEATS,
+    BP_ESTIMATE,
     CHUNK_TOPICS,
     FORCE,
     LIMB,
     MEASURED_BEATS,
+    MEASURED_BP_ESTIMATE,
     MEASURED_ECG,
     MEASURED_ENSEMBLE,
     MEASURED_SCALE,
@@ -111,12 +113,39 @@ def register(sub: Subparsers) -> None:
         help="a measured recording's /measured/* streams too, played beside its BP into the "
         'measured_analysis node (/measured/beats, /measured/ensemble), the model beside it',
     )
+    estimate = p.add_argument_group('BP-feature estimates (issue 17; docs/bp_estimation.md)')
+    estimate.add_argument(
+        '--estimate',
+        action='store_true',
+        help=f'the bp_estimator node on the beats too ({BP_ESTIMATE}; with --measured a second '
+        f'on the measured beats, {MEASURED_BP_ESTIMATE}): recorded, summarised, plotted',
+    )
+    estimate.add_argument(
+        '--estimator',
+        choices=('ridge', 'model'),
+        help='ridge (data-driven, the default) or model (model-based inversion)',
+    )
+    estimate.add_argument(
+        '--sensor', choices=('scale', 'wrist', 'both'), help='the BCG read (default: wrist)'
+    )
+    estimate.add_argument(
+        '--reading',
+        action='append',
+        default=[],
+        metavar='TEXT',
+        help="a calibration reading, e.g. 't=30,sbp=120,dbp=80,unit=mmHg' or 't=30,pwv=7.5' "
+        '(t: s on the beats clock); repeatable',
+    )
     p.add_argument(
         '--json',
         action='store_true',
         help='one JSON object on stdout: summary, what was played and recorded, complete',
     )
-    p.add_argument('--png', help='figure of one beat (default with --record: OUT_DIR/beat.png)')
+    p.add_argument(
+        '--png',
+        help='figure of one beat (default with --record: OUT_DIR/beat.png; with --estimate '
+        'the estimates beside it, OUT_DIR/bp_estimate.png)',
+    )
     node_param_option(p)
     p.add_argument(
         '--timeout',
@@ -254,6 +283,12 @@ def _replay(args: argparse.Namespace) -> int:
     if args.measured:
         nodes.append('measured_analysis')
         _measured_params(args, info, topic or PRESSURE, params)
+    if not args.estimate and (args.reading or args.estimator or args.sensor):
+        given = '--reading' if args.reading else '--estimator' if args.estimator else '--sensor'
+        print(f'bcg replay: error: {given} needs --estimate', file=sys.stderr)
+        return EXIT_USAGE
+    if args.estimate:
+        nodes += _estimate_params(args, params)
     recording = None
     if args.record:
         recording = Path(args.record) / 'bag'
@@ -297,6 +332,28 @@ def _measured_params(
         'streams': [s for s, _ in found.values()] + ['bp'],
         **{param: t for t, (_, param) in found.items()},
     }
+
+
+def _estimate_params(args: argparse.Namespace, params: dict[str, dict[str, Any]]) -> list[str]:
+    """``--estimate``: the estimator nodes (bp_estimator; with ``--measured``
+    measured_bp_estimator too) and their parameters from ``--estimator``, ``--sensor`` and
+    ``--reading`` (each checked now: a bad one is one line naming it); ``--param`` wins."""
+    from bcg_nodes.core.bp_estimator import parse_reading
+    from bcg_nodes.core.errors import ParameterError
+
+    for text in args.reading:
+        try:
+            parse_reading(text)
+        except ParameterError as exc:
+            raise ParameterError(f'--reading: {exc}') from None
+    given = {'estimator': args.estimator, 'sensor': args.sensor}
+    values = {k: v for k, v in given.items() if v is not None}
+    if args.reading:
+        values['readings'] = list(args.reading)
+    names = ['bp_estimator'] + (['measured_bp_estimator'] if args.measured else [])
+    for name in names:
+        params[name] = {**values, **params.get(name, {})}
+    return names
 
 
 def _chunks_to_play(count: int, span_s: float, args: argparse.Namespace) -> int:
@@ -386,9 +443,14 @@ def _replay_on(
     t0 = time.monotonic()
     stopped = ''  # why the replay ended before its input ('' when it played it all)
     interrupted = False
-    collect = (PRESSURE, FORCE, LIMB, BEATS) + (
-        (MEASURED_BEATS, MEASURED_ENSEMBLE) if 'measured_analysis' in nodes else ()
+    collect = (
+        (PRESSURE, FORCE, LIMB, BEATS)
+        + ((MEASURED_BEATS, MEASURED_ENSEMBLE) if 'measured_analysis' in nodes else ())
+        + tuple(_ESTIMATE_TOPICS[n] for n in nodes if n in _ESTIMATE_TOPICS)
     )
+    estimates_png = png.with_name('bp_estimate.png') if png is not None and args.estimate else None
+    if estimates_png is not None:
+        bm.check_file_output(estimates_png, [args.bag], overwrite=args.overwrite)
     with Graph(nodes, params, collect=collect, domain_id=domain_id) as graph:
         print(announcement, file=sys.stderr, flush=True)
         playback = graph.nodes['bp_playback']
@@ -421,11 +483,22 @@ def _replay_on(
             elif stopped:
                 kept = f'; the recording {recording} is marked incomplete'
         played = {k: int(playback.counters[k]) for k in ('samples', 'chunks')}
+        estimators = {
+            _ESTIMATE_TOPICS[n]: graph.nodes[n].estimator for n in nodes if n in _ESTIMATE_TOPICS
+        }
     if sys.stderr.isatty():
         print(file=sys.stderr)  # ends the progress line
     if stopped and not interrupted:
         print(f'bcg replay: {stopped}{kept}', file=sys.stderr)
-    _report(args, result, played, recording, png, stopped)
+    _report(
+        args,
+        result,
+        played,
+        recording,
+        png,
+        stopped,
+        _estimates_report(result, estimators, estimates_png, args),
+    )
     if interrupted:
         raise KeyboardInterrupt  # after the partial report: one line and exit 130
     return EXIT_INCOMPLETE if stopped else EXIT_OK
@@ -469,6 +542,7 @@ def _report(
     recording: Path | None,
     png: Path | None,
     stopped: str,
+    estimates: dict[str, Any] | None = None,
 ) -> None:
     """What the replay played and recorded, and the summary of the beats the graph
     published: a table (``partial:`` first when ``stopped`` says why it ended early), or
@@ -514,6 +588,8 @@ def _report(
         }
         if args.measured:
             facts['measured'] = _measured_summary(result)
+        if estimates is not None:
+            facts['estimates'] = estimates
         print(to_json(facts), flush=True)
         return
     if stopped:
@@ -533,7 +609,67 @@ def _report(
             f'{MEASURED_ENSEMBLE}'
         )
         print_summary(Path(args.bag), feats, m['summary'], 'measured BCG from the ROS graph')
+    if estimates is not None:
+        from bcg_nodes.bp_summary import summary_lines
+
+        for topic, e in estimates['topics'].items():
+            title = f'BP features ({e["estimator"]} estimator, {e["sensor"]} sensor; {topic})'
+            print('\n' + '\n'.join(summary_lines(e['summary'], title)))
+            for line in e['reading_errors']:
+                print(f'  reading not used: {line}')
     sys.stdout.flush()
+
+
+_ESTIMATE_TOPICS = {'bp_estimator': BP_ESTIMATE, 'measured_bp_estimator': MEASURED_BP_ESTIMATE}
+"""The estimator nodes of ``--estimate`` and the topic each publishes."""
+
+
+def _estimates_report(
+    result: Any, estimators: dict[str, Any], png: Path | None, args: argparse.Namespace
+) -> dict[str, Any] | None:
+    """``--estimate``: per estimate topic its summary (:func:`bp_summary.estimates_summary`,
+    SI), the estimator, sensor and calibration in force and the readings not used; the
+    figure of the model's estimates over time (``bp_plots.plot_estimates``) at ``png``.
+    None without ``--estimate``."""
+    if not estimators:
+        return None
+    from bcg_nodes.bp_summary import estimates_summary
+    from bcg_nodes.core.bp_estimator import as_arrays, parse_reading
+    from bcg_nodes.core.errors import InputError
+
+    topics = {}
+    for topic, est in estimators.items():
+        records = [bm.bp_estimate(m) for m in result.messages.get(topic, [])]
+        topics[topic] = {
+            'estimator': est.estimator,
+            'sensor': est.sensor,
+            'summary': estimates_summary(records),
+            'calibration': {
+                k: {'offset': o, 'scale': s, 'readings': n}
+                for k, (o, s, n) in est.calibration.items()
+            },
+            'reading_errors': list(est.reading_errors),
+        }
+    figure = None
+    records = [bm.bp_estimate(m) for m in result.messages.get(BP_ESTIMATE, [])]
+    if png is not None and records:
+        from bcg_nodes.bp_plots import plot_estimates
+
+        try:
+            figure = plot_estimates(
+                as_arrays(records),
+                png,
+                readings=[parse_reading(r).time_s for r in args.reading],
+                title=f'{args.bag}: BP features from the ROS graph ({BP_ESTIMATE})',
+            )
+        except InputError as exc:  # no valid estimate
+            print(f'bcg replay: no BP-estimate figure: {exc}', file=sys.stderr)
+    if figure is not None:
+        print(
+            f'{"replay: " if args.json else ""}wrote {figure}',
+            file=sys.stderr if args.json else sys.stdout,
+        )
+    return {'topics': topics, 'figure': str(figure) if figure is not None else None}
 
 
 def _measured_summary(result: Any) -> dict[str, Any]:
