@@ -33,6 +33,7 @@ from tests.helpers import ROOT, bcg, start_bcg, stop_processes
 SAMPLE = ROOT / 'bags' / 'representative'
 COHORT = ROOT / 'bags' / 'cohort'
 SUBJECT = '/subject_01/bp/aortic'
+TINY_COHORT = ROOT / 'tests' / 'data' / 'bp' / 'tiny.npz'
 
 
 @dataclass(frozen=True)
@@ -182,6 +183,16 @@ JSON_CASES = {
     'fit': JsonCase(
         ('fit', ROOT / 'tests/data/compare/measured_like', '--identifiability', 'none', '--json')
     ),
+    'estimate BAG': JsonCase(('estimate', SAMPLE, '--json')),
+    'estimate simulate': JsonCase(
+        ('estimate', 'simulate', '--subjects', 1, '--segments', 1, '--segment-s', 5)
+        + ('--workers', 1, '--out', 'cohort.npz', '--json')
+    ),
+    'estimate train': JsonCase(('estimate', 'train', TINY_COHORT, '--out', 'bp.json', '--json')),
+    'estimate evaluate': JsonCase(
+        ('estimate', 'evaluate', '--train', TINY_COHORT, '--estimators', 'ridge')
+        + ('--out', '.', '--json')
+    ),
     'info': JsonCase(('info', COHORT, '--json')),
     'echo': JsonCase(('echo', COHORT, '--topic', SUBJECT, '--json')),
     'monitor --runs': JsonCase(('monitor', '--runs', '--json')),
@@ -202,7 +213,7 @@ JSON_CASES = {
 }
 """Every subcommand with ``--json`` (the key's first word), run on small inputs."""
 
-SLOW = ('bench', 'features', 'replay --timeout')
+SLOW = ('bench', 'features', 'replay --timeout', 'estimate evaluate')
 
 
 @pytest.fixture(scope='module')

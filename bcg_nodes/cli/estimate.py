@@ -260,6 +260,7 @@ def _estimate_bag(args: argparse.Namespace) -> int:
         if path:
             bm.check_file_output(path, [args.bag], overwrite=args.overwrite)
     readings = [be.parse_reading(text) for text in args.reading]
+    records, source = _beats(args)
     kwargs: dict[str, Any] = {'estimator': args.estimator, 'sensor': args.sensor}
     if args.estimator == 'ridge':
         bundles = be.load_bundles(args.model)
@@ -271,7 +272,6 @@ def _estimate_bag(args: argparse.Namespace) -> int:
     else:
         kwargs['body_prior'] = args.body_prior
         print('estimate: building the beat library (tens of s)...', file=sys.stderr, flush=True)
-    records, source = _beats(args)
     t0 = time.perf_counter()
     estimator = be.BpEstimator(readings=readings, **kwargs)
     estimates = estimator.update(records)
@@ -516,7 +516,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     from bcg_nodes.core import bp_evaluation as ev
     from bcg_nodes.core.bp_dataset import BpDataset
     from bcg_nodes.core.errors import ParameterError
-    from bcg_nodes.core.units import pa_to_mmhg
 
     estimators = tuple(x.strip() for x in args.estimators.split(',') if x.strip())
     bad = [x for x in estimators if x not in be.ESTIMATORS]
@@ -549,6 +548,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.model_subjects < 1:
         raise ParameterError(f'--model-subjects {args.model_subjects}: give N >= 1')
     tests_given = _tests(args)
+    test_ds = {name: BpDataset.load(path) for name, path in tests_given.items()}  # readable?
+    if args.model is not None:
+        be.load_bundles(args.model)
     inputs = [p for p in (args.train, args.model, *tests_given.values()) if p is not None]
     pngs = [
         args.out / f'eval-bp{pre}-ba-{est}-{mode}.png'
@@ -570,7 +572,6 @@ def _evaluate(args: argparse.Namespace) -> int:
         sim_s = time.perf_counter() - t0
         setup['simulation'] = f'{n_sim} subjects in {sim_s:.1f} s ({n_sim / sim_s:.2f} subjects/s)'
     else:
-        test_ds = {name: BpDataset.load(path) for name, path in tests_given.items()}
         if args.train:
             _say(f'loading {args.train}...')
             train_ds = BpDataset.load(args.train)
@@ -590,15 +591,15 @@ def _evaluate(args: argparse.Namespace) -> int:
             training = {'subjects': len(train_ds.draws), 'beats': train_ds.n_beats}
             if args.train:
                 training['dataset'] = args.train.name
-            training['cohort'] = train_ds.spec.get('cohort')
+            training.update(_cohort(train_ds.spec))
         else:
             bundles = be.load_bundles(args.model)
             first = next(iter(bundles.values()))
+            shipped = 'shipped (bcg_nodes/models/bp_ridge.json)'
             training = {
-                'model': str(args.model)
-                if args.model
-                else 'shipped (bcg_nodes/models/bp_ridge.json)',
+                'model': str(args.model) if args.model else shipped,
                 'subjects': first.training.get('n_subjects'),
+                'dataset': first.training.get('dataset'),
                 'cohort': first.training.get('cohort'),
             }
         setup['training'] = training
@@ -606,16 +607,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         ev.check_held_out(train_ds, beats, name, training=None if train_ds else training)
     model_tests = None
     n_draws = 24
-    t0 = time.perf_counter()  # the model's library: the model estimator and identifiability
-    _say('building the beat library' + (' (quick)' if args.quick else ' (~90 s)') + '...')
-    library = ev.quick_library() if args.quick else ev.full_library()
-    pp = pa_to_mmhg(library.pp)
-    setup['library'] = (
-        f'PWV {library.pwv.min():g}-{library.pwv.max():g} m/s x {library.pwv.size}, PP '
-        f'{pp.min():.0f}-{pp.max():.0f} mmHg x {pp.size}, HR '
-        f'{library.heart_rate_bpm.min():g}-{library.heart_rate_bpm.max():g} bpm x '
-        f'{library.heart_rate_bpm.size}, built in {time.perf_counter() - t0:.0f} s'
-    )
+    library = None
+    if 'model' in estimators:
+        t0 = time.perf_counter()
+        _say('building the beat library' + (' (quick)' if args.quick else ' (~90 s)') + '...')
+        library = ev.quick_library() if args.quick else ev.full_library()
+        setup['library'] = _describe_library(library, time.perf_counter() - t0)
     if args.quick:
         n_draws = 12
         model_tests = ['moderate']
@@ -628,7 +625,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     result = ev.evaluate(
         tests,
         bundles=bundles,
-        library=library if 'model' in estimators else None,
+        library=library,
         estimators=estimators,
         model_subjects=args.model_subjects,
         model_tests=model_tests,
@@ -638,8 +635,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         pairs=pairs,
     )
     target_test = next((n for n in tests if 'moderate' in n), next(iter(tests)))
-    _say('identifiability...')
-    ident = ev.identifiability_table(library, n_draws=8 if args.quick else 24)
+    _say('identifiability (its own beat library, ~10 s)...')
+    ident = ev.identifiability_table(ev.identifiability_library(), n_draws=8 if args.quick else 24)
     report: dict[str, Any] = {
         'setup': setup,
         'evaluation': result,
@@ -656,7 +653,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         report['mimic'] = ev.evaluate(
             {'MIMIC real BP (moderate-SNR white noise)': mimic},
             bundles=bundles,
-            library=library if 'model' in estimators else None,
+            library=library,
             estimators=estimators,
             model_subjects=args.model_subjects,
             n_draws=n_draws,
@@ -705,6 +702,24 @@ def _evaluate(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text)
     return EXIT_OK
+
+
+def _cohort(spec: dict) -> dict[str, Any]:
+    """How a dataset was simulated (``bcg estimate simulate`` records subjects, noise, seed
+    under its spec's ``cohort``), else nothing."""
+    c = spec.get('cohort')
+    return {'cohort': c} if isinstance(c, dict) and 'seed' in c else {}
+
+
+def _describe_library(library: Any, seconds: float) -> str:
+    from bcg_nodes.core.units import pa_to_mmhg
+
+    pp, hr = pa_to_mmhg(library.pp), library.heart_rate_bpm
+    return (
+        f'PWV {library.pwv.min():g}-{library.pwv.max():g} m/s x {library.pwv.size}, PP '
+        f'{pp.min():.0f}-{pp.max():.0f} mmHg x {pp.size}, HR {hr.min():g}-{hr.max():g} bpm x '
+        f'{hr.size}, built in {seconds:.0f} s'
+    )
 
 
 def _figures(

@@ -53,6 +53,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -118,6 +119,7 @@ CALIBRATION = {'pwv': 'offset', 'ptt': 'offset', 'pp': 'ratio'}
 READING_BEATS = 10
 """Valid beats (ridge) behind one calibration reading; the model's reading is one ensemble."""
 _MAX_REASONS = 8
+_NUMBER = re.compile(r'-?\d+(?:\.\d+)?(?:e[-+]?\d+)?')
 
 
 # --- beats of held-out subjects -----------------------------------------------------------
@@ -178,7 +180,7 @@ class Beats:
             ds.valid.astype(bool),
             ds.reason.astype(str),
             prints,
-            dict(ds.spec.get('cohort') or {}),
+            dict(cohort) if isinstance(cohort := ds.spec.get('cohort'), Mapping) else {},
         )
 
     @property
@@ -337,8 +339,10 @@ class Rows:
         return int(self.subject.size)
 
     def counts(self) -> dict[str, Any]:
-        """Rows, valid rows (PWV) and the invalid ones by reason (the commonest first)."""
-        tally = Counter(r for r in self.reason if r)
+        """Rows, valid rows (PWV) and the invalid ones by reason (the commonest first; the
+        numbers in a reason replaced by ``#``, so that e.g. every 'Mahalanobis distance #
+        beyond #' counts as one reason)."""
+        tally = Counter(_NUMBER.sub('#', r) for r in self.reason if r)
         return {
             'rows': self.n,
             'valid': int(self.valid['pwv'].sum()) if 'pwv' in self.valid else 0,
@@ -634,7 +638,8 @@ def evaluate(
                     entry[est][sensor] = evaluate_rows(
                         rows, READING_BEATS, _slot(pairs, name, est, sensor)
                     )
-                    say(f'{name}: ridge {sensor}: {rows.n} beats scored')
+                    ok = int(rows.valid['pwv'].sum())
+                    say(f'{name}: ridge {sensor}: {rows.n} beats, {ok} valid')
                 else:
                     if library is None or (model_tests is not None and name not in model_tests):
                         continue
@@ -843,6 +848,17 @@ def quick_library() -> BeatLibrary:
     )
 
 
+def identifiability_library() -> BeatLibrary:
+    """The beat library of :func:`identifiability_table` at its truths
+    (:data:`IDENTIFIABILITY_TRUTHS`, HR 70 bpm): PWV 5-11 m/s x 5, PP 30-40 mmHg x 3 (a
+    5 m/s tree cannot reach 45 mmHg; beyond 40 PP acts as a gain), one HR (15 nodes, ~8 s)."""
+    return BeatLibrary.build(
+        pwv=(5.0, 6.5, 8.0, 9.5, 11.0),
+        pp=tuple(mmhg_to_pa(v) for v in (30.0, 35.0, 40.0)),
+        heart_rate_bpm=(70.0,),
+    )
+
+
 def full_library() -> BeatLibrary:
     """The evaluation's beat library: PWV 4.5-15 m/s, PP 25-40 mmHg, HR 50-110 bpm
     (160 nodes, ~90 s to build here)."""
@@ -996,9 +1012,10 @@ def render(report: Mapping[str, Any]) -> str:
         "(the model's own BCG with sensor noise; not people). Statistics per estimate: r "
         '[95 % CI], MAE, bias ± SD (repeated-measures SD), within-subject trend r.',
     ]
-    meta = report.get('setup', {})
-    if meta:
-        lines.append('setup: ' + '; '.join(f'{k} {v}' for k, v in meta.items()))
+    for key, value in report.get('setup', {}).items():
+        if isinstance(value, Mapping):
+            value = ', '.join(f'{k} {v}' for k, v in value.items() if not isinstance(v, Mapping))
+        lines.append(f'  {key}: {value}')
     sections = [('simulated cohorts', report['evaluation'])]
     if report.get('mimic'):
         sections.append(('real-BP-driven beats (MIMIC record through the model)', report['mimic']))

@@ -42,11 +42,16 @@ def read_bounded(path: str | Path, limit: int, what: str = 'input') -> str:
     """The text of a regular file of at most `limit` bytes (UTF-8).
 
     Raises:
-        InputError: not a regular file, or larger than `limit` (the limit named).
+        InputError: not a regular file, larger than `limit` (the limit named), or not UTF-8.
     """
     path = regular_file(path, what)
     with path.open('rb') as f:
         data = f.read(limit + 1)
     if len(data) > limit:
         raise InputError(f'{what} {path} is larger than {limit} bytes; is it the right file?')
-    return data.decode('utf-8')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise InputError(
+            f'{what} {path} is not UTF-8 text (byte {err.start}); is it the right file?'
+        ) from None
