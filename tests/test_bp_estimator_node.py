@@ -236,3 +236,65 @@ def test_the_node_runs_as_its_own_process(tmp_path, model_file, beats):
     want = _offline_per_beat([r for r, _ in sent], model_file, readings=[READING])
     assert [repr(e) for e in got] == [repr(e) for e in want]
     assert all(m.header.frame_id == 'subject_b' for m in g.messages[BP_ESTIMATE])
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+def test_replay_estimate_records_the_estimates(tmp_path, model_file):
+    """``bcg replay --estimate --record``: /bcg/bp_estimate recorded, one per recorded beat,
+    read back by rosbags (bcg_msgs_py) and by the mcap reader alone, equal to the core on the
+    recorded beats; the JSON summary counts them; the estimates' figure is written."""
+    import json
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from msgsamples import plain, same
+
+    out = tmp_path / 'run'
+    done = bcg(
+        'replay', 'bags/representative', '--record', out, '--estimate', '--reading', READING,
+        '--param', f'bp_estimator.model_file={model_file}', '--json', timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    facts = json.loads(done.stdout)
+    bag = out / 'bag'
+    beats = [bm.beat_record(m.msg) for m in bm.read_messages(bag, [BEATS])]
+    stamped = list(bm.read_bp_estimates(bag, BP_ESTIMATE))
+    recorded = [e for _, e in stamped]
+    assert len(recorded) == len(beats) == facts['summary']['beats'] > 100
+    want = _offline_per_beat(beats, model_file, readings=[READING])
+    assert [repr(e) for e in recorded] == [repr(e) for e in want]
+    summary = facts['estimates']['topics'][BP_ESTIMATE]['summary']
+    assert summary['beats'] == len(recorded)
+    assert summary['valid_beats'] == sum(e.valid for e in recorded)
+    assert summary['estimates']['dbp']['valid'] == sum(e.dbp.valid for e in recorded) > 0
+    assert summary['estimates']['pwv']['mean'] == pytest.approx(
+        sum(e.pwv.value for e in recorded) / len(recorded), rel=1e-12
+    )
+    assert facts['estimates']['figure'] == str(out / 'bp_estimate.png')
+    assert (out / 'bp_estimate.png').stat().st_size > 10_000
+    (mcap_file,) = bag.glob('*.mcap')
+    with mcap_file.open('rb') as f:
+        decoded = [
+            plain(m)
+            for _s, channel, _m, m in make_reader(
+                f, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages()
+            if channel.topic == BP_ESTIMATE
+        ]
+    raw = [m.msg for m in bm.read_messages(bag, [BP_ESTIMATE])]
+    assert len(decoded) == len(raw)
+    assert all(same(d, bm.as_mapping(r)) for d, r in zip(decoded, raw))
+
+
+@pytest.mark.cli
+def test_replay_estimate_flags_are_checked_first():
+    one_error_line(
+        bcg('replay', 'bags/representative', '--reading', READING), 2, '--reading needs --estimate'
+    )
+    one_error_line(
+        bcg('replay', 'bags/representative', '--estimate', '--reading', 't=3,pwv=90'),
+        1,
+        '--reading',
+        'outside 2-30 m/s',
+    )
