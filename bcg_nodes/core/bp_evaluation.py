@@ -549,6 +549,8 @@ def score(
     sel = use & valid & np.isfinite(value) & np.isfinite(rows.truth[name])
     if sel.sum() < 2:
         why = 'not in the waves: needs a cuff reading' if name in ('dbp', 'mbp', 'sbp') else ''
+        if name in rows.raw and not np.isfinite(rows.raw[name]).any():
+            why = 'not estimated by this estimator'
         return {'n': int(sel.sum()), 'reason': why or 'fewer than 2 valid rows'}
     a = agreement(value[sel], rows.truth[name][sel], rows.subject[sel], be.ESTIMATES[name])
     return a.as_dict()
