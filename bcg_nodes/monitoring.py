@@ -14,6 +14,9 @@ message it receives and hands the fields to a :class:`GraphMonitor`, which keeps
   over and the restart is counted;
 * the last beats of each ``BeatFeatures`` topic (:func:`beat_summary`): the heart rate over
   the last valid beats, the valid / invalid counts and the last invalid reason;
+* the last estimate of each ``BpEstimate`` topic (:meth:`GraphMonitor.add_estimate`): its
+  line (``bp_summary.estimate_line``: PWV m/s, PP / DBP / SBP mmHg, calibrated marked), its
+  values (SI) and the valid / invalid counts;
 * the last status of each ``/diagnostics`` name (:func:`diagnostic_statuses`), STALE by the
   same rule once its statuses stopped (the node stopped);
 * the last ``/clock`` time, to tell a bag's time base when the stamps are not live
@@ -522,6 +525,51 @@ class _BeatTrack:
         }
 
 
+class _EstimateTrack:
+    """The last estimate of one BpEstimate topic and its valid / invalid counts."""
+
+    def __init__(self, restarts: int) -> None:
+        self.restarts = restarts  # of the topic's TopicStats when this track began
+        self.last: dict[str, Any] = {}
+        self.valid = 0
+        self.invalid = 0
+        self.at_ns = 0
+
+    def add(self, receive_ns: int, msg: Any) -> None:
+        from bcg_nodes.bp_summary import estimate_line
+        from bcg_nodes.core.bp_estimator import ESTIMATES
+
+        self.at_ns = receive_ns
+        self.valid += bool(msg.valid)
+        self.invalid += not msg.valid
+        self.last = {
+            'beat_index': int(msg.beat_index),
+            'onset_time_s': float(msg.onset_time),
+            'estimator': str(msg.estimator),
+            'sensor': str(msg.sensor),
+            'valid': bool(msg.valid),
+            'invalid_reason': str(msg.invalid_reason),
+            'line': estimate_line(msg),
+            'values': {
+                name: {
+                    'value': float(getattr(msg, name).value),
+                    'unit': unit,
+                    'valid': bool(getattr(msg, name).valid),
+                    'calibrated': bool(getattr(msg, name).calibrated),
+                }
+                for name, unit in ESTIMATES.items()
+            },
+        }
+
+    def snapshot(self, now_ns: int) -> dict[str, Any]:
+        return {
+            **self.last,
+            'age_s': (now_ns - self.at_ns) / _NS,
+            'valid_estimates': self.valid,
+            'invalid_estimates': self.invalid,
+        }
+
+
 class GraphMonitor:
     """The statistics of every watched topic, the last beats and the node statuses.
 
@@ -545,6 +593,7 @@ class GraphMonitor:
         self._max_statuses = max_statuses
         self.topics: dict[str, TopicStats] = {}
         self._beats: dict[str, _BeatTrack] = {}
+        self._estimates: dict[str, _EstimateTrack] = {}
         self._statuses: OrderedDict[str, tuple[int, dict[str, Any]]] = OrderedDict()
         self._clock: tuple[int, int] | None = None  # (receive_ns, /clock time ns)
 
@@ -596,6 +645,18 @@ class GraphMonitor:
             track = self._beats[topic] = _BeatTrack(stats.restarts)
         track.add(receive_ns, beat)
 
+    def add_estimate(self, topic: str, receive_ns: int, msg: Any) -> None:
+        """Remember a BpEstimate message (either flavour) as the topic's latest; call it
+        before :meth:`add` of the same message (a beat numbered below the last one begins a
+        new stream, as in :meth:`add_beat`)."""
+        stats = self.topics[topic]
+        track = self._estimates.get(topic)
+        if track is not None and int(msg.beat_index) < track.last['beat_index']:
+            stats.reset(receive_ns, 'beat numbers went back')
+        if track is None or track.restarts != stats.restarts:
+            track = self._estimates[topic] = _EstimateTrack(stats.restarts)
+        track.add(receive_ns, msg)
+
     def add_clock(self, receive_ns: int, clock_ns: int) -> None:
         """Remember the last ``/clock`` time (ns, simulated) and when it came (ns)."""
         self._clock = (receive_ns, clock_ns)
@@ -642,8 +703,11 @@ class GraphMonitor:
         'topics': {topic: TopicStats.snapshot()}, 'beats': {topic: the last beat's
         beat_summary() + age_s, heart_rate_bpm (over the last valid beats),
         heart_rate_beats, valid_beats, invalid_beats, last_invalid ({beat_index, reason} or
-        None), recent (the last beats' summaries, oldest first)}, 'diagnostics': [status +
-        age_s]}``; topics and statuses sorted by name.
+        None), recent (the last beats' summaries, oldest first)}, 'estimates': {topic: the
+        last BpEstimate's beat_index, onset_time_s, estimator, sensor, valid, invalid_reason,
+        line, values (per estimate value (SI), unit, valid, calibrated) + age_s,
+        valid_estimates, invalid_estimates}, 'diagnostics': [status + age_s]}``; topics and
+        statuses sorted by name.
         """
         topics = {t: self.topics[t].snapshot(now_ns) for t in sorted(self.topics)}
         return {
@@ -656,6 +720,11 @@ class GraphMonitor:
             'beats': {  # a track of a stream since restarted is not shown
                 t: track.snapshot(now_ns)
                 for t, track in sorted(self._beats.items())
+                if track.restarts == self.topics[t].restarts
+            },
+            'estimates': {
+                t: track.snapshot(now_ns)
+                for t, track in sorted(self._estimates.items())
                 if track.restarts == self.topics[t].restarts
             },
             'diagnostics': [
@@ -846,7 +915,8 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
     receipt only where the stamps are live) and warns once per other time base of the
     stamps; then per topic the rate, the latencies, the age and its state (STALE,
     restarted); per chunk stream its sample rates and continuity; per BeatFeatures topic
-    the heart rate, the valid / invalid counts and the last beats' waves; the node statuses.
+    the heart rate, the valid / invalid counts and the last beats' waves; per BpEstimate
+    topic the counts and the latest estimate's line; the node statuses.
     """
     clock = time.strftime('%H:%M:%S', time.localtime(snapshot['time_s']))
     lines = [
@@ -860,6 +930,13 @@ def format_table(snapshot: Mapping[str, Any]) -> str:
     lines += _topic_lines(topics) if topics else ['no topics yet']
     for topic, b in snapshot['beats'].items():
         lines += _beat_lines(topic, b)
+    for topic, e in snapshot.get('estimates', {}).items():
+        lines += [
+            '',
+            f'BP estimates on {short_name(topic, 24)} ({e["estimator"]}, {e["sensor"]}): '
+            f'valid {e["valid_estimates"]}  invalid {e["invalid_estimates"]}',
+            clip(f'  {e["line"]}   ({e["age_s"]:.1f} s ago; * calibrated)', WIDTH),
+        ]
     if snapshot['diagnostics']:
         lines += ['', 'nodes (/diagnostics)']
         lines += text_table(

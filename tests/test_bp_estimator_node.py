@@ -298,3 +298,31 @@ def test_replay_estimate_flags_are_checked_first():
         '--reading',
         'outside 2-30 m/s',
     )
+
+
+@pytest.mark.unit
+def test_monitor_shows_the_latest_estimate(samples):
+    """The monitor's view of a BpEstimate topic: the counts and the last estimate's line in
+    display units (PWV m/s, PP mmHg, calibrated marked *), its values in SI in the snapshot."""
+    from bcg_nodes.core.units import pa_to_mmhg
+    from bcg_nodes.monitoring import GraphMonitor, format_table, to_json_line
+
+    msg = samples[bm.BP_ESTIMATE]
+    invalid = dataclasses.replace(msg, beat_index=43, valid=False, invalid_reason='beat invalid: x')
+    mon = GraphMonitor()
+    mon.watch(BP_ESTIMATE, bm.BP_ESTIMATE, chunks=False)
+    for i, m in enumerate((invalid, msg)):
+        m = dataclasses.replace(m, beat_index=42 + i)
+        mon.add_estimate(BP_ESTIMATE, 10**9 * (i + 1), m)
+        mon.add(BP_ESTIMATE, 10**9 * (i + 1))
+    snap = mon.snapshot(3 * 10**9)
+    e = snap['estimates'][BP_ESTIMATE]
+    assert (e['valid_estimates'], e['invalid_estimates'], e['beat_index']) == (1, 1, 43)
+    assert e['values']['pp'] == {
+        'value': msg.pp.value, 'unit': 'Pa', 'valid': True, 'calibrated': True
+    }  # fmt: skip
+    table = format_table(snap)
+    assert f'BP estimates on {BP_ESTIMATE} (ridge, wrist): valid 1  invalid 1' in table
+    assert f'beat 43: PWV {msg.pwv.value:.2f} m/s, PP {pa_to_mmhg(msg.pp.value):.2f} mmHg*' in table
+    assert 'DBP' not in table.split('BP estimates on')[1]  # not valid: left out
+    assert '"estimates"' in to_json_line(snap)

@@ -277,6 +277,8 @@ class MonitorNode(BcgNode):
             return
         if msgtype == bm.BEAT_FEATURES:
             self.monitor.add_beat(topic, now, msg)  # first: it may restart the topic
+        elif msgtype == bm.BP_ESTIMATE:
+            self.monitor.add_estimate(topic, now, msg)
         self.monitor.add(topic, now, publish_ns=sent, stamp_ns=stamp, nbytes=len(data))
         if msgtype == DIAGNOSTIC_ARRAY:
             self.monitor.add_diagnostics(now, msg)
