@@ -326,3 +326,34 @@ def test_monitor_shows_the_latest_estimate(samples):
     assert f'beat 43: PWV {msg.pwv.value:.2f} m/s, PP {pa_to_mmhg(msg.pp.value):.2f} mmHg*' in table
     assert 'DBP' not in table.split('BP estimates on')[1]  # not valid: left out
     assert '"estimates"' in to_json_line(snap)
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+def test_replay_measured_estimate_runs_a_second_estimator(tmp_path, model_file):
+    """``--measured --estimate``: a second estimator on /measured/beats, its estimates on
+    /measured/bp_estimate, one per measured beat, equal to the core on them."""
+    import json
+
+    from bcg_nodes.topics import MEASURED_BEATS, MEASURED_BP_ESTIMATE
+
+    rec = tmp_path / 'rec'
+    made = bcg('simulate', '--measured-like', 'MODERATE', '--duration', '24', '--fs', '250',
+               '--seed', '4', '--out', rec)  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    out = tmp_path / 'run'
+    done = bcg(
+        'replay', rec, '--measured', '--estimate', '--sensor', 'scale', '--record', out,
+        '--param', f'bp_estimator.model_file={model_file}',
+        '--param', f'measured_bp_estimator.model_file={model_file}', '--json', timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    topics = json.loads(done.stdout)['estimates']['topics']
+    assert set(topics) == {BP_ESTIMATE, MEASURED_BP_ESTIMATE}
+    assert {t['sensor'] for t in topics.values()} == {'scale'}
+    beats = [bm.beat_record(m.msg) for m in bm.read_messages(out / 'bag', [MEASURED_BEATS])]
+    got = [e for _, e in bm.read_bp_estimates(out / 'bag', MEASURED_BP_ESTIMATE)]
+    assert len(got) == len(beats) == topics[MEASURED_BP_ESTIMATE]['summary']['beats'] >= 20
+    want = _offline_per_beat(beats, model_file, sensor='scale')
+    assert [repr(e) for e in got] == [repr(e) for e in want]
+    _valid_means_finite(got)
