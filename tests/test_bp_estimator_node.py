@@ -285,6 +285,16 @@ def test_replay_estimate_records_the_estimates(tmp_path, model_file):
     raw = [m.msg for m in bm.read_messages(bag, [BP_ESTIMATE])]
     assert len(decoded) == len(raw)
     assert all(same(d, bm.as_mapping(r)) for d, r in zip(decoded, raw))
+    info = bcg('info', bag, '--json')
+    assert info.returncode == 0, info.stderr
+    topics = {t['topic']: t for t in json.loads(info.stdout)['topics']}
+    assert topics[BP_ESTIMATE]['type'] == bm.BP_ESTIMATE
+    assert topics[BP_ESTIMATE]['count'] == len(recorded)
+    echo = bcg('echo', bag, '--topic', BP_ESTIMATE, '--json')
+    assert echo.returncode == 0, echo.stderr
+    lines = [json.loads(line) for line in echo.stdout.splitlines()]
+    assert len(lines) == len(recorded)
+    assert lines[-1]['msg']['dbp']['value'] == recorded[-1].dbp.value
 
 
 @pytest.mark.cli
