@@ -12,6 +12,7 @@ pressures mmHg: :data:`SHOWN`, which the BP figures use too). Estimates are core
 from __future__ import annotations
 
 import math
+import re
 from collections import Counter
 from collections.abc import Sequence
 from typing import Any
@@ -33,6 +34,8 @@ SHOWN: dict[str, tuple[str, str]] = {
     'sbp': ('SBP', 'mmHg'),
 }
 """Per estimate: its label and display unit."""
+_NUMBER = re.compile(r'-?\d+(?:\.\d+)?(?:e[-+]?\d+)?')
+"""A number in a reason: tallied as ``#`` (every 'Mahalanobis distance # beyond #' is one)."""
 
 
 def shown(name: str, values: Any) -> np.ndarray:
@@ -48,10 +51,10 @@ def estimates_summary(estimates: Sequence[Any]) -> dict[str, Any]:
     """Counts and per-beat means of estimates (SI; ``mean`` None when none is valid).
 
     Keys: ``beats``, ``valid_beats``, ``invalid_reasons`` (reason -> beats, the 5 most
-    common), ``estimates`` (per name in ``bp_estimator.ESTIMATES``: ``unit``, ``valid``,
-    ``calibrated``, ``mean``).
+    common, numbers in a reason as ``#``), ``estimates`` (per name in
+    ``bp_estimator.ESTIMATES``: ``unit``, ``valid``, ``calibrated``, ``mean``).
     """
-    reasons = Counter(str(e.invalid_reason) for e in estimates if not e.valid)
+    reasons = Counter(_NUMBER.sub('#', str(e.invalid_reason)) for e in estimates if not e.valid)
     out: dict[str, Any] = {
         'beats': len(estimates),
         'valid_beats': sum(bool(e.valid) for e in estimates),
