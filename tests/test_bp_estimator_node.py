@@ -107,13 +107,6 @@ def test_node_in_the_graph_gives_the_offline_estimates(model_file):
 
 
 @pytest.mark.unit
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason='core: estimate_beats (one update of every beat) differs from per-beat updates '
-    'in the last bit: bp_regression.RidgeModel.predict uses z @ coef, whose BLAS rounding '
-    'depends on the number of rows',
-)
 def test_estimates_do_not_depend_on_the_grouping(model_file, beats):
     records = [r for r, _ in beats]
     bundle = core.load_bundles(model_file)['wrist']
@@ -236,6 +229,57 @@ def test_the_node_runs_as_its_own_process(tmp_path, model_file, beats):
     want = _offline_per_beat([r for r, _ in sent], model_file, readings=[READING])
     assert [repr(e) for e in got] == [repr(e) for e in want]
     assert all(m.header.frame_id == 'subject_b' for m in g.messages[BP_ESTIMATE])
+
+
+@pytest.mark.cli
+@pytest.mark.slow
+def test_a_reading_set_by_bcg_param_reaches_the_node_process(tmp_path, model_file, beats):
+    """``bcg param set bp_estimator readings [...]`` on the node as its own process: the
+    added reading (a PWV at 8 s) calibrates the beats past its window, as the core given it
+    at that point; a list dropping a reading is refused in one line."""
+    log = tmp_path / 'node.log'
+    later = 't=8,pwv=7.5'
+    first, rest = beats[:20], beats[20:60]
+    with Graph(nodes=(), collect=(BP_ESTIMATE,)) as g:
+        proc = start_bcg(
+            'node', 'bp_estimator', '--ros-args', '-p', f'model_file:={model_file}',
+            '-p', f'readings:=["{READING}"]', stderr=log.open('w'),
+        )  # fmt: skip
+        try:
+            assert g.spin_until(lambda: g.collector.count_publishers(BP_ESTIMATE) == 1, 40.0), (
+                log.read_text()
+            )
+            pub = _publish(g, first)
+            assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= len(first), 30.0)
+            done = bcg('param', 'set', 'bp_estimator', 'readings', f"['{READING}', '{later}']",
+                       '--timeout', 20, timeout=60)  # fmt: skip
+            assert done.returncode == 0, done.stderr
+            refused = bcg('param', 'set', 'bp_estimator', 'readings', f"['{later}']",
+                          '--timeout', 20, timeout=60)  # fmt: skip
+            one_error_line(refused, 1, 'refused readings', 'can only be added')
+            for rec, stamp in rest:
+                pub.publish(bm.record_to_cdr(bm.BEAT_FEATURES, rec, stamp_ns=stamp))
+                g.executor.spin_once(timeout_sec=0)
+            n = len(first) + len(rest)
+            assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= n, 30.0), log.read_text()
+        finally:
+            stop_processes([proc])
+    assert 'reading added: t=8,pwv=7.5' in log.read_text()
+    est = core.BpEstimator(
+        'ridge',
+        'wrist',
+        bundle=core.load_bundles(model_file)['wrist'],
+        readings=[core.parse_reading(READING)],
+    )
+    want = [e for r, _ in first for e in est.update([r])]
+    est.add_reading(core.parse_reading(later))
+    want += [e for r, _ in rest for e in est.update([r])]
+    got = [bm.bp_estimate(m) for m in g.messages[BP_ESTIMATE]]
+    assert [repr(e) for e in got] == [repr(e) for e in want]
+    # applied once the beats passed its window (8 +- 10 s), which beat 20 had not reached
+    assert first[-1][0].onset_time < 18.0
+    assert [e.pwv.calibrated for e in got] == [e.onset_time > 18.0 for e in got]
+    assert sum(e.pwv.calibrated for e in got) > 20
 
 
 @pytest.mark.cli
