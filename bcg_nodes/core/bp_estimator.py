@@ -638,21 +638,21 @@ class BpEstimator:
         assert self.bundle is not None
         if not beats:
             return []
-        x = np.array([beat_features(b) for b in beats]).reshape(len(beats), len(FEATURES))
-        preds = {k: m.predict(x, FEATURES) for k, m in self.bundle.models.items()}
         out = []
-        for i, b in enumerate(beats):
+        for b in beats:  # one row at a time: a matrix product's rounding depends on its rows
+            x = beat_features(b)[None, :]
             values = {}
             for name in RIDGE_ESTIMATES:
-                p = preds.get(name)
+                model = self.bundle.models.get(name)
+                p = model.predict(x, FEATURES) if model is not None else None
                 if p is None:
                     values[name] = (math.nan, math.nan, False, 'not in the trained model')
                 elif not b.valid:
                     values[name] = (math.nan, math.nan, False, f'beat invalid: {b.invalid_reason}')
-                elif not p.valid[i]:
-                    values[name] = (math.nan, math.nan, False, p.reason[i])
+                elif not p.valid[0]:
+                    values[name] = (math.nan, math.nan, False, p.reason[0])
                 else:
-                    values[name] = (float(p.value[i]), float(p.sd[i]), True, '')
+                    values[name] = (float(p.value[0]), float(p.sd[0]), True, '')
             out.append(_Raw(b.onset_time, values))
         return out
 
