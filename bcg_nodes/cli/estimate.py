@@ -610,7 +610,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     library = None
     if 'model' in estimators:
         t0 = time.perf_counter()
-        _say('building the beat library' + (' (quick)' if args.quick else ' (~90 s)') + '...')
+        _say('building the beat library' + (' (quick)' if args.quick else ' (~70 s)') + '...')
         library = ev.quick_library() if args.quick else ev.full_library()
         setup['library'] = _describe_library(library, time.perf_counter() - t0)
     if args.quick:

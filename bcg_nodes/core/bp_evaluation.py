@@ -119,7 +119,7 @@ CALIBRATION = {'pwv': 'offset', 'ptt': 'offset', 'pp': 'ratio'}
 READING_BEATS = 10
 """Valid beats (ridge) behind one calibration reading; the model's reading is one ensemble."""
 _MAX_REASONS = 8
-_NUMBER = re.compile(r'-?\d+(?:\.\d+)?(?:e[-+]?\d+)?')
+_NUMBER = re.compile(r'(?<![\d.])-?\d+(?:\.\d+)?(?:e[-+]?\d+)?')
 
 
 # --- beats of held-out subjects -----------------------------------------------------------
@@ -862,11 +862,11 @@ def identifiability_library() -> BeatLibrary:
 
 
 def full_library() -> BeatLibrary:
-    """The evaluation's beat library: PWV 4.5-15 m/s, PP 25-40 mmHg, HR 50-110 bpm
-    (160 nodes, ~90 s to build here)."""
+    """The evaluation's beat library: PWV 4.5-15 m/s, PP 30-40 mmHg (a 15 m/s tree cannot
+    reach 25 mmHg; beyond 40 PP acts as a gain), HR 50-110 bpm (120 nodes, ~70 s here)."""
     return BeatLibrary.build(
         pwv=(4.5, 6.0, 7.5, 9.0, 10.5, 12.0, 13.5, 15.0),
-        pp=tuple(mmhg_to_pa(v) for v in (25.0, 30.0, 35.0, 40.0)),
+        pp=tuple(mmhg_to_pa(v) for v in (30.0, 35.0, 40.0)),
         heart_rate_bpm=(50.0, 65.0, 80.0, 95.0, 110.0),
     )
 
@@ -1090,7 +1090,7 @@ def render(report: Mapping[str, Any]) -> str:
             shown = (
                 '-'
                 if v is None
-                else (_shown(t['estimate'], v) if t['statistic'] == 'mae' else f'{v:.2f}')
+                else (_shown(t['estimate'], v) if t['statistic'] == 'mae' else f'{v:.3f}')
             )
             state = 'n/a' if t['met'] is None else ('met' if t['met'] else 'NOT met')
             lines.append(
