@@ -1,6 +1,6 @@
 """Figures of the BP-feature estimates (issue 17): a recording's estimates over time
-(``bcg estimate BAG --png``) and the evaluation's Bland-Altman plots (``bcg estimate
-evaluate``).
+(``bcg estimate BAG --png``), the evaluation's Bland-Altman plots and estimates beside
+their truth over a recording (``bcg estimate evaluate``).
 
 Units on every axis, converted here at the edge from the SI the core gives: PWV in m/s,
 PTT in ms, pressures in mmHg, time in s. Every figure is written atomically: drawn into a
@@ -25,7 +25,7 @@ from bcg_msgs_py.output import fsync_dir  # noqa: E402
 from bcg_nodes.bp_summary import SHOWN, shown  # noqa: E402
 from bcg_nodes.core.errors import InputError  # noqa: E402
 
-__all__ = ['SHOWN', 'plot_bland_altman', 'plot_estimates', 'save_atomic', 'shown']
+__all__ = ['SHOWN', 'plot_bland_altman', 'plot_estimates', 'plot_traces', 'save_atomic', 'shown']
 
 _SENSOR_COLOURS = {'scale': 'tab:blue', 'wrist': 'tab:orange', 'both': 'tab:green'}
 _LEGEND = {'fontsize': 8, 'framealpha': 0.85, 'loc': 'upper left', 'bbox_to_anchor': (1.01, 1.0)}
@@ -162,6 +162,49 @@ def plot_bland_altman(
         ax.set_ylabel(f'estimate - truth: {label}')
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc='best', framealpha=0.85)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_atomic(fig, path)
+
+
+def plot_traces(
+    beat: np.ndarray,
+    panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
+    path: str | Path,
+    *,
+    title: str,
+) -> Path:
+    """Estimates beside their truth over a recording, one panel per estimate.
+
+    Parameters
+    ----------
+    beat : ndarray, shape (n,)
+        The x axis: beat number within the person.
+    panels : mapping estimate -> label -> (values, valid)
+        SI values (n,) and their validity (n,); the label ``'truth'`` is drawn as a line.
+
+    Raises
+    ------
+    InputError
+        Nothing valid to draw.
+    """
+    names = [n for n, by in panels.items() if any(np.asarray(v[1]).any() for v in by.values())]
+    if not names:
+        raise InputError('nothing valid to draw')
+    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), names):
+        for label, (values, valid) in panels[name].items():
+            ok = np.asarray(valid, dtype=bool)
+            y = shown(name, np.where(ok, values, np.nan))
+            if label == 'truth':
+                ax.plot(beat, y, color='k', lw=1.0, label='truth (the real BP)')
+            else:
+                colour = _SENSOR_COLOURS.get(label, None)
+                ax.plot(beat[ok], y[ok], '.', ms=3, alpha=0.7, color=colour, label=label)
+        ax.set_ylabel(_axis_label(name))
+        ax.grid(alpha=0.3)
+        ax.legend(**_LEGEND)
+    np.atleast_1d(axes)[-1].set_xlabel('beat')
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_atomic(fig, path)

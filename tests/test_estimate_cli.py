@@ -127,10 +127,10 @@ def test_errors(args, code, says):
 @pytest.mark.cli
 @pytest.mark.slow
 def test_evaluate_a_held_out_split_json(tmp_path):
-    """--train alone: a quarter of its subjects held out; ridge only."""
+    """--train alone: a quarter of its subjects held out; ridge only; the MIMIC beats."""
     done = bcg(
-        'estimate', 'evaluate', '--train', TINY, '--estimators', 'ridge', '--out', tmp_path,
-        '--json', timeout=600,
+        'estimate', 'evaluate', '--train', TINY, '--estimators', 'ridge', '--mimic',
+        '--out', tmp_path, '--json', timeout=600,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
@@ -138,7 +138,13 @@ def test_evaluate_a_held_out_split_json(tmp_path):
     entry = report['evaluation']['tests']['held-out split']
     assert entry['subjects'] == 2
     assert set(entry['ridge']) == {'scale', 'wrist', 'both'}
-    assert {f.name for f in tmp_path.iterdir()} >= {'eval-bp.json', 'eval-bp.txt'}
+    mimic = report['mimic']['tests']['MIMIC real BP (moderate-SNR white noise)']
+    assert mimic['subjects'] == 6 and mimic['valid_beats'] > 1000  # 6 bodies x 300 s
+    pwv = mimic['ridge']['wrist']['modes']['population']['pwv']
+    assert pwv['n'] > 100 and pwv['n_subjects'] >= 4
+    names = {f.name for f in tmp_path.iterdir()}
+    assert {'eval-bp.json', 'eval-bp.txt', 'eval-bp-mimic-trace.png'} <= names
+    assert 'eval-bp-mimic-ba-ridge-population.png' in names
     assert json.loads((tmp_path / 'eval-bp.json').read_text())['targets'] == report['targets']
     assert 'SIMULATED' in (tmp_path / 'eval-bp.txt').read_text()
 

@@ -60,6 +60,8 @@ MIMIC_RECORD = ROOT / 'tests' / 'data' / 'physionet' / '3975656_0015'
 MIMIC_PWVS = (6.0, 8.0, 10.0)
 """Aortic PWVs (m/s) of the trees that make the record aortic, one per MIMIC person in turn."""
 OUT_FILES = ('eval-bp.json', 'eval-bp.txt')
+MIMIC_TRACE = 'eval-bp-mimic-trace.png'
+"""The MIMIC person 0's PP and SBP, true beat by beat and estimated (ridge, one reading)."""
 
 
 class _BagOrWord(argparse._SubParsersAction):
@@ -558,6 +560,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         for est in estimators
         for mode in ev.MODES
     ]
+    if args.mimic and 'ridge' in estimators:
+        pngs.append(args.out / MIMIC_TRACE)
     for path in [args.out / f for f in OUT_FILES] + pngs:
         bm.check_file_output(path, inputs, overwrite=args.overwrite)
     t_start = time.perf_counter()
@@ -661,6 +665,11 @@ def _evaluate(args: argparse.Namespace) -> int:
             progress=_say,
             pairs=mimic_pairs,
         )
+        report['mimic']['note'] = (
+            'PWV is fixed per person here (the tree that made the record aortic), so a '
+            'calibrated PWV or PTT is exact by construction and its trend r undefined; PP, DBP '
+            "and SBP carry the record's real beat-to-beat variation"
+        )
         report['mimic']['record'] = (
             f'{MIMIC_RECORD.name} (MIMIC-III, radial ABP made aortic by trees of PWV '
             f'{", ".join(f"{v:g}" for v in MIMIC_PWVS)} m/s), {mimic.subjects.size} bodies ±20 %'
@@ -681,6 +690,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         written += _figures(
             args.out, '-mimic', by, report['mimic']['tests'][name], estimators, name
         )
+    if args.mimic and bundles is not None:
+        written += _mimic_trace(args.out / MIMIC_TRACE, mimic, bundles)
     report['files'] = [p.name for p in written] + list(OUT_FILES)
     written.append(
         bm.write_file_output(
@@ -756,6 +767,39 @@ def _figures(
             except InputError as e:
                 _say(f'no figure {path.name}: {e}')
     return paths
+
+
+def _mimic_trace(path: Path, beats: Any, bundles: dict) -> list[Path]:
+    """The first MIMIC person's PP and SBP over its beats: the real BP's, and the ridge
+    estimates of each sensor after one reading (:func:`bcg_nodes.bp_plots.plot_traces`)."""
+    import numpy as np
+
+    from bcg_nodes.bp_plots import plot_traces
+    from bcg_nodes.core import bp_evaluation as ev
+    from bcg_nodes.core.errors import InputError
+
+    person = beats.subset([0])
+    panels: dict[str, dict[str, tuple]] = {'pp': {}, 'sbp': {}}
+    for sensor, bundle in bundles.items():
+        rows = ev.ridge_rows(bundle, person)
+        first, second = ev.reading_masks(rows, ev.READING_BEATS)
+        value, valid = ev.calibrated(rows, 'one_reading', first, second)
+        for name in panels:
+            panels[name].setdefault('truth', (rows.truth[name], person.valid))
+            panels[name][sensor] = (value[name], valid[name] & ~first)
+    try:
+        return [
+            plot_traces(
+                np.arange(person.n),
+                panels,
+                path,
+                title='real-BP-driven beats (MIMIC record through the model, body 1): true and '
+                'estimated (ridge, one reading) PP and SBP',
+            )
+        ]
+    except InputError as e:
+        _say(f'no figure {path.name}: {e}')
+        return []
 
 
 def _mimic_beats(seed: int) -> Any:

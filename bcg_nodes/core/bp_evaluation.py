@@ -1022,6 +1022,9 @@ def render(report: Mapping[str, Any]) -> str:
     if report.get('mimic'):
         sections.append(('real-BP-driven beats (MIMIC record through the model)', report['mimic']))
     for title, res in sections:
+        for note in (res.get('record'), res.get('note')):
+            if note:
+                lines += ['', f'{title}: {note}']
         for name, entry in res['tests'].items():
             lines.append('')
             lines.append(
