@@ -8,7 +8,8 @@ and handed to one :class:`~bcg_nodes.core.bp_estimator.BpEstimator`, the core's,
 ``bcg estimate BAG`` runs offline: the node's estimates equal
 :func:`~bcg_nodes.core.bp_estimator.estimate_beats` on the same beats.
 
-``estimator`` (``ridge``: the data-driven regression, ``model``: the model-based inversion),
+``estimator`` (``ridge``: the data-driven regression, ``model``: the model-based inversion,
+whose beat library is built when the node starts: tens of seconds, once per process),
 ``sensor`` (``scale``, ``wrist`` or ``both``), ``model_file`` (ridge: a trained model, ``''``
 the shipped one), ``body_prior`` and ``ensemble_beats`` (model) are read-only: they make the
 estimator. An invalid beat gives an invalid estimate with the reason, never a value.
@@ -123,6 +124,9 @@ class BpEstimatorNode(BcgNode):
 
         self._given: list[str] = list(self.param('readings'))
         self._estimator = self._make()
+        if self.param('estimator') == 'model':  # built now, not in the first beat's callback
+            self.get_logger().info('building the beat library of the model-based estimator')
+            _ = self._estimator.library
         self._errors_seen = 0
         self._last_onset = -math.inf  # s, the last beat's onset
         self.add_on_set_parameters_callback(self._readings_only_added)
