@@ -87,6 +87,23 @@ def test_estimate_bag_table_and_figure(model, tmp_path):
 
 
 @pytest.mark.cli
+def test_estimate_measured_beats_as_features_measured_gives_them(model):
+    bag = ROOT / 'tests' / 'data' / 'compare' / 'measured_like'
+    feats = bcg('features', bag, '--measured', '--json', timeout=300)
+    beats = [json.loads(x)['beat'] for x in feats.stdout.splitlines() if x.startswith('{"beat"')]
+    done = bcg('estimate', bag, '--measured', '--model', model, '--sensor', 'scale', '--json')
+    assert done.returncode == 0, done.stderr
+    lines = [json.loads(x) for x in done.stdout.splitlines()]
+    est, summary = [x['estimate'] for x in lines[:-1]], lines[-1]['summary']
+    assert summary['source'].startswith('measured BCG, beats on ')
+    assert [e['beat_index'] for e in est] == [b['beat_index'] for b in beats]
+    for e, b in zip(est, beats):
+        assert e['valid'] <= b['valid']  # an invalid beat gives no estimate
+        if not b['valid']:
+            assert e['invalid_reason'] == f'beat invalid: {b["invalid_reason"]}'
+
+
+@pytest.mark.cli
 @pytest.mark.parametrize(
     'args, code, says',
     [
