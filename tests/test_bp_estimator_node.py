@@ -117,7 +117,8 @@ def test_estimates_do_not_depend_on_the_grouping(model_file, beats):
 @pytest.mark.ros
 def test_invalid_beats_give_invalid_estimates_with_reasons(model_file, beats):
     """An invalid beat (flagged span) and a beat with no wave found: invalid estimates whose
-    reasons say why, NaN exactly where not valid; the node keeps going."""
+    reasons say why, NaN exactly where not valid; a beat the core refuses (a NaN onset) is
+    dropped and counted; the node keeps going."""
     rec, stamp = beats[3]
     flagged = dataclasses.replace(rec, valid=False, invalid_reason='overlaps a gap')
     no_waves = dataclasses.replace(
@@ -141,10 +142,15 @@ def test_invalid_beats_give_invalid_estimates_with_reasons(model_file, beats):
         ),
     )
     sent = [(rec, stamp), (flagged, stamp + 1), (no_waves, stamp + 2), beats[4]]
+    no_onset = dataclasses.replace(rec, onset_time=math.nan)  # refused by the core: dropped
     with Graph(['bp_estimator'], {'bp_estimator': {'model_file': str(model_file)}},
                collect=(BP_ESTIMATE,)) as g:  # fmt: skip
-        _publish(g, sent)
+        _publish(g, [*sent[:3], (no_onset, stamp + 3), sent[3]])
         assert g.spin_until(lambda: len(g.messages[BP_ESTIMATE]) >= len(sent), 20.0)
+        g.spin_until(lambda: False, 0.2)  # nothing more comes
+        counters = g.nodes['bp_estimator'].counters
+        assert (counters['beats'], counters['beats_refused']) == (len(sent) + 1, 1)
+    assert len(g.messages[BP_ESTIMATE]) == len(sent)
     got = [bm.bp_estimate(m) for m in g.messages[BP_ESTIMATE]]
     _valid_means_finite(got)
     assert [e.valid for e in got] == [True, False, False, True]

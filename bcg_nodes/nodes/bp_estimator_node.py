@@ -26,7 +26,8 @@ recorded. A reading is applied once the beats have passed its window, as offline
 
 A beat earlier than the last one (a new stream: the analysis restarted, ``--loop``) starts
 the estimator over, with the readings of the parameter; diagnostics count ``beats``,
-``estimates``, ``valid_estimates``, ``readings``, ``reading_errors`` and ``restarts`` and
+``estimates``, ``valid_estimates``, ``readings``, ``reading_errors``, ``restarts`` and
+``beats_refused`` (a beat the core cannot take, e.g. with a NaN onset: logged, dropped) and
 show the calibration in force.
 """
 
@@ -223,9 +224,15 @@ class BpEstimatorNode(BcgNode):
             )
             self._estimator = self._make()
             self._errors_seen = 0
-        self._last_onset = beat.onset_time
         stamp = bm.stamp_to_ns(msg.header.stamp)
-        for est in self._estimator.update([beat]):
+        try:
+            estimates = self._estimator.update([beat])
+        except LimbBcgError as exc:  # e.g. a NaN onset: the beat is dropped, the node goes on
+            self.counters['beats_refused'] += 1
+            self.get_logger().warning(f'beat {beat.beat_index} refused: {exc}')
+            return
+        self._last_onset = beat.onset_time
+        for est in estimates:
             self._pub.publish(
                 bm.record_to_cdr(bm.BP_ESTIMATE, est, stamp_ns=stamp, frame_id=msg.header.frame_id)
             )
