@@ -165,6 +165,8 @@ def test_invalid_beats_and_values_are_nan_exactly_when_invalid() -> None:
     for b, e in zip(spoilt, out, strict=True):
         if not b.valid:
             assert not e.valid and 'overlaps a flagged span (test)' in e.invalid_reason
+            for name in be.ESTIMATES:  # the held DBP as well
+                assert not getattr(e, name).valid, name
         for name in be.ESTIMATES:
             v = getattr(e, name)
             assert math.isnan(v.value) == (not v.valid), (name, v)

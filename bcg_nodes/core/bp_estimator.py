@@ -752,6 +752,9 @@ class BpEstimator:
         if not math.isfinite(self._dbp):
             why = 'not in the waves: needs a cuff reading'
             e['dbp'] = e['mbp'] = e['sbp'] = Estimate.invalid(why)
+        elif not b.valid:  # the held DBP too: nothing of an invalid beat is reported valid
+            why = f'beat invalid: {b.invalid_reason}'
+            e['dbp'] = e['mbp'] = e['sbp'] = Estimate.invalid(why, True)
         else:
             e['dbp'] = Estimate(self._dbp, DBP_HOLD_SD, True, '', True)
             pp = e['pp']
