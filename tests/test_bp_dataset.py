@@ -238,3 +238,23 @@ def test_a_beat_under_the_pulse_floor_redraws_the_recording() -> None:
     again = _recording(fitted, body, spec, np.random.SeedSequence(failing))
     np.testing.assert_array_equal(rec.p0, again.p0)  # the redraw is seeded too
     assert rec.p0.size == pytest.approx(spec.segment_s * spec.fs, abs=2)
+
+
+def test_a_cohort_grows_in_parts_equal_to_one_run(dataset: BpDataset) -> None:
+    # subjects 1-2 of the seed on their own, joined to subject 0: the 3-subject run
+    rest = simulate_dataset(SPEC, 2, rng=17, workers=1, first_subject=1)
+    assert [d.subject_id for d in rest.draws] == [1, 2]
+    _same(BpDataset.concat([rest, dataset.subset([0])]), dataset)
+    with pytest.raises(InputError, match='share subject ids'):
+        BpDataset.concat([dataset, rest])
+    with pytest.raises(InputError, match='another spec'):
+        other = simulate_dataset(
+            DatasetSpec(fs=250.0, segment_s=8.0, interventions=Interventions(n_segments=1)),
+            1,
+            rng=17,
+            workers=1,
+            first_subject=5,
+        )
+        BpDataset.concat([dataset, other])
+    with pytest.raises(ParameterError, match='first_subject'):
+        simulate_dataset(SPEC, 1, rng=17, first_subject=-1)

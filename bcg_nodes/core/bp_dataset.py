@@ -646,6 +646,42 @@ class BpDataset:
             spec=self.spec,
         )
 
+    @classmethod
+    def concat(cls, parts: Sequence[BpDataset]) -> BpDataset:
+        """One dataset of several with the same features, targets and spec, and distinct
+        subjects (e.g. parts of one seed made with `simulate_dataset`'s ``first_subject``).
+
+        Raises
+        ------
+        InputError
+            No part, different columns or specs, or a subject id in two parts.
+        """
+        if not parts:
+            raise InputError('concat needs at least one dataset')
+        first = parts[0]
+        for k, p in enumerate(parts[1:], 1):
+            if p.feature_names != first.feature_names or list(p.targets) != list(first.targets):
+                raise InputError(f'dataset {k} has other feature or target columns')
+            if p.spec != first.spec:
+                raise InputError(f'dataset {k} was simulated with another spec')
+        ids = [d.subject_id for p in parts for d in p.draws]
+        if len(set(ids)) != len(ids):
+            raise InputError('the datasets share subject ids: simulate them with first_subject')
+        order = np.argsort([p.draws[0].subject_id if p.draws else 0 for p in parts], kind='stable')
+        parts = [parts[i] for i in order]
+        return cls(
+            features=np.concatenate([p.features for p in parts]),
+            feature_names=first.feature_names,
+            targets={k: np.concatenate([p.targets[k] for p in parts]) for k in first.targets},
+            subject_id=np.concatenate([p.subject_id for p in parts]),
+            segment_id=np.concatenate([p.segment_id for p in parts]),
+            onset_s=np.concatenate([p.onset_s for p in parts]),
+            valid=np.concatenate([p.valid for p in parts]),
+            reason=np.concatenate([p.reason for p in parts]),
+            draws=tuple(d for p in parts for d in p.draws),
+            spec=first.spec,
+        )
+
     def split(self, test_fraction: float, rng: RngLike = None) -> tuple[BpDataset, BpDataset]:
         """(train, test) by subject: ``round(test_fraction * n_subjects)`` subjects (at least
         one, and one left to train on) drawn at random are held out with all their beats.
@@ -751,6 +787,7 @@ def simulate_dataset(
     rng: RngLike,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    first_subject: int = 0,
 ) -> BpDataset:
     """Simulate ``n_subjects`` subjects of a `DatasetSpec` in a process pool.
 
@@ -766,6 +803,10 @@ def simulate_dataset(
         Processes; None: all cores this process may use; 1: in this process (no pool).
     progress : callable(done, total), optional
         Called after each subject (in subject order).
+    first_subject : int
+        The id of the first subject (>= 0): subjects ``first_subject ..
+        first_subject + n_subjects - 1`` of this seed, each the same as in one run of all
+        of them, so a cohort grows in parts (`BpDataset.concat`).
 
     Returns
     -------
@@ -784,8 +825,11 @@ def simulate_dataset(
     n_workers = _cpu_count() if workers is None else workers
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
         raise ParameterError(f'workers = {workers!r} must be an integer >= 1 or None')
+    if isinstance(first_subject, bool) or not isinstance(first_subject, int) or first_subject < 0:
+        raise ParameterError(f'first_subject = {first_subject!r} must be an integer >= 0')
     root = np.random.SeedSequence(generator(rng).integers(0, 2**63, size=4).tolist())
-    tasks = [(spec, i, s) for i, s in enumerate(root.spawn(n_subjects))]
+    seeds = root.spawn(first_subject + n_subjects)[first_subject:]
+    tasks = [(spec, first_subject + i, s) for i, s in enumerate(seeds)]
     n_workers = min(n_workers, n_subjects)
     rows: list[_Rows] = []
     if n_workers == 1:
