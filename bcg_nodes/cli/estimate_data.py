@@ -426,12 +426,3 @@ def _model_summary(m: Any) -> dict[str, Any]:
         'n_subjects': int(m.n_subjects),
         'features': len(m.columns),
     }
-
-
-if __name__ == '__main__':  # pragma: no cover - until bcg estimate registers these
-    _p = argparse.ArgumentParser(prog='estimate_data')
-    _sub = _p.add_subparsers(dest='command', required=True)
-    add_simulate_arguments(_sub.add_parser('simulate'))
-    add_train_arguments(_sub.add_parser('train'))
-    _args = _p.parse_args()
-    raise SystemExit(run_simulate(_args) if _args.command == 'simulate' else run_train(_args))
