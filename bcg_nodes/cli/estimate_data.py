@@ -85,6 +85,15 @@ def _positive_int(flag: str, low: int = 1, high: int | None = None):
     return parse
 
 
+def _output_options(p: argparse.ArgumentParser, metavar: str, what: str) -> None:
+    """``--out FILE`` (required), ``--overwrite`` and ``--json``."""
+    from bcg_nodes.cli.common import overwrite_option
+
+    p.add_argument('--out', type=Path, required=True, metavar=metavar, help=f'{what} to write')
+    overwrite_option(p, what)
+    p.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
+
+
 def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``bcg estimate simulate`` (read by :func:`run_simulate`)."""
     p.add_argument(
@@ -137,13 +146,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         help='processes (default: every core this process may use; 1: no pool); the data do '
         'not depend on it',
     )
-    p.add_argument('--out', type=Path, required=True, metavar='FILE.npz', help='dataset to write')
-    p.add_argument(
-        '--overwrite',
-        action='store_true',
-        help='replace an existing --out, once the new one is complete',
-    )
-    p.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
+    _output_options(p, 'FILE.npz', 'dataset')
 
 
 def parse_noise(text: str) -> tuple[str, Any]:
@@ -330,13 +333,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
         metavar='S',
         help="the cross-validation folds' seed (default: %(default)s)",
     )
-    p.add_argument('--out', type=Path, required=True, metavar='MODEL.json', help='model to write')
-    p.add_argument(
-        '--overwrite',
-        action='store_true',
-        help='replace an existing --out, once the new one is complete',
-    )
-    p.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
+    _output_options(p, 'MODEL.json', 'model')
 
 
 _DISPLAY = {'pwv': ('m/s', 1.0), 'ptt': ('ms', 1e3), 'pp': ('mmHg', None), 'ppa': ('', 1.0)}
