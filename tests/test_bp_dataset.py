@@ -247,6 +247,12 @@ def test_a_cohort_grows_in_parts_equal_to_one_run(dataset: BpDataset) -> None:
     _same(BpDataset.concat([rest, dataset.subset([0])]), dataset)
     with pytest.raises(InputError, match='share subject ids'):
         BpDataset.concat([dataset, rest])
+    a = dataclasses.replace(dataset.subset([0]), spec={**dataset.spec, 'run': {'seed': 17}})
+    b = dataclasses.replace(rest, spec={**rest.spec, 'run': {'first_subject': 1}})
+    joined = BpDataset.concat([a, b])
+    assert joined.spec['run'] == {'parts': [{'seed': 17}, {'first_subject': 1}]}
+    assert {k: v for k, v in joined.spec.items() if k != 'run'} == dataset.spec
+    assert joined.spec['cohort'] == dataset.spec['cohort']  # the population, kept
     with pytest.raises(InputError, match='another spec'):
         other = simulate_dataset(
             DatasetSpec(fs=250.0, segment_s=8.0, interventions=Interventions(n_segments=1)),

@@ -90,6 +90,9 @@ __all__ = [
 ]
 
 _FORMAT = 'limb-bcg bp dataset 1'
+RUN_KEY = 'run'
+"""The key of a dataset spec's entry that says how it was made (subjects, noise, seed: set by
+the command that simulated it), beside `DatasetSpec.describe`'s ``cohort`` (the population)."""
 _MATCH_S = 0.05  # s: a detected onset this near an exact one is that beat
 _REDRAWS = 20  # draws of a segment's levels before the subject is given up
 
@@ -650,6 +653,7 @@ class BpDataset:
     def concat(cls, parts: Sequence[BpDataset]) -> BpDataset:
         """One dataset of several with the same features, targets and spec, and distinct
         subjects (e.g. parts of one seed made with `simulate_dataset`'s ``first_subject``).
+        The specs' `RUN_KEY` entries (how each part was made) are kept as their list.
 
         Raises
         ------
@@ -659,10 +663,14 @@ class BpDataset:
         if not parts:
             raise InputError('concat needs at least one dataset')
         first = parts[0]
+
+        def made(spec: Mapping[str, Any]) -> dict[str, Any]:  # the spec without its 'run'
+            return {k: v for k, v in spec.items() if k != RUN_KEY}
+
         for k, p in enumerate(parts[1:], 1):
             if p.feature_names != first.feature_names or list(p.targets) != list(first.targets):
                 raise InputError(f'dataset {k} has other feature or target columns')
-            if p.spec != first.spec:
+            if made(p.spec) != made(first.spec):
                 raise InputError(f'dataset {k} was simulated with another spec')
         ids = [d.subject_id for p in parts for d in p.draws]
         if len(set(ids)) != len(ids):
@@ -679,7 +687,14 @@ class BpDataset:
             valid=np.concatenate([p.valid for p in parts]),
             reason=np.concatenate([p.reason for p in parts]),
             draws=tuple(d for p in parts for d in p.draws),
-            spec=first.spec,
+            spec={
+                **made(first.spec),
+                **(
+                    {RUN_KEY: {'parts': [p.spec[RUN_KEY] for p in parts]}}
+                    if all(RUN_KEY in p.spec for p in parts)
+                    else {}
+                ),
+            },
         )
 
     def split(self, test_fraction: float, rng: RngLike = None) -> tuple[BpDataset, BpDataset]:
