@@ -78,6 +78,7 @@ from bcg_nodes.core.waves import SIGNALS
 __all__ = [
     'BP_POPULATION',
     'FEATURES',
+    'RUN_KEY',
     'TARGETS',
     'BpDataset',
     'DatasetSpec',
