@@ -191,3 +191,28 @@ def test_the_shipped_model_names_its_cohort_and_retrains_to_its_structure(cohort
             assert again.models[name].columns == model.columns, (sensor, name)
             assert again.models[name].target == model.target
             assert again.models[name].unit == model.unit
+
+
+def test_a_cohort_grown_in_parts_trains_as_the_whole(cohort, tmp_path) -> None:
+    """Subjects 0-1 and 2 of seed 7 simulated apart (--first-subject) are the fixture's three,
+    and train takes the parts together: the same models, named as the whole cohort."""
+    head, tail = tmp_path / 'head.npz', tmp_path / 'tail.npz'
+    _simulate(head, '--subjects', 2, '--seed', 7, '--workers', 1)
+    part = _simulate(tail, '--subjects', 1, '--first-subject', 2, '--seed', 7, '--workers', 1)
+    assert part['cohort'] == {'subjects': 1, 'noise': 'moderate', 'seed': 7, 'first_subject': 2}
+    whole = BpDataset.load(cohort[0])
+    alone = BpDataset.load(tail)
+    np.testing.assert_array_equal(alone.features, whole.subset([2]).features)
+    models = {}
+    for name, sources in (('whole', [cohort[0]]), ('parts', [tail, head])):
+        out = tmp_path / f'{name}.json'
+        done = bcg('estimate', 'train', *sources, '--sensor', 'wrist', '--out', out)
+        assert done.returncode == 0, done.stderr
+        (models[name],) = bp_estimator.load_bundles(out).values()
+    assert models['parts'].training['cohort'] == {'subjects': 3, 'noise': 'moderate', 'seed': 7}
+    for name, m in models['whole'].models.items():
+        np.testing.assert_array_equal(models['parts'].models[name].coef, m.coef)
+    other = tmp_path / 'other.npz'
+    _simulate(other, '--subjects', 1, '--first-subject', 3, '--seed', 8, '--workers', 1)
+    res = bcg('estimate', 'train', head, other, '--out', tmp_path / 'mixed.json')
+    one_error_line(res, 1, 'not parts of one cohort')

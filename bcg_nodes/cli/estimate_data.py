@@ -146,6 +146,14 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
         help='processes (default: every core this process may use; 1: no pool); the data do '
         'not depend on it',
     )
+    p.add_argument(
+        '--first-subject',
+        type=_positive_int('--first-subject', 0),
+        default=0,
+        metavar='K',
+        help='simulate subjects K .. K+N-1 of the seed, each as in one run of all: a cohort '
+        'grown in parts (bcg estimate train takes the parts together) (default: %(default)s)',
+    )
     _output_options(p, 'FILE.npz', 'dataset')
 
 
@@ -277,10 +285,17 @@ def run_simulate(args: argparse.Namespace) -> int:
     )
     t0 = time.perf_counter()
     ds = simulate_dataset(
-        spec, args.subjects, rng=args.seed, workers=workers, progress=_Progress(args.subjects)
+        spec,
+        args.subjects,
+        rng=args.seed,
+        workers=workers,
+        progress=_Progress(args.subjects),
+        first_subject=args.first_subject,
     )
     seconds = time.perf_counter() - t0
-    cohort = {'subjects': args.subjects, 'noise': noise_name, 'seed': args.seed}
+    cohort: dict[str, Any] = {'subjects': args.subjects, 'noise': noise_name, 'seed': args.seed}
+    if args.first_subject:
+        cohort['first_subject'] = args.first_subject
     ds = dataclasses.replace(ds, spec={**ds.spec, 'cohort': cohort})
     bm.check_file_output(out, overwrite=args.overwrite)  # again: it may have appeared since
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -312,7 +327,13 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 def add_train_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``bcg estimate train`` (read by :func:`run_train`)."""
-    p.add_argument('dataset', type=Path, metavar='DATASET.npz', help='a simulated cohort')
+    p.add_argument(
+        'dataset',
+        type=Path,
+        nargs='+',
+        metavar='DATASET.npz',
+        help='a simulated cohort, or its parts (one seed and noise, made with --first-subject)',
+    )
     p.add_argument(
         '--sensor',
         choices=('scale', 'wrist', 'both', 'all'),
@@ -353,22 +374,62 @@ def _estimates(text: str) -> tuple[str, ...]:
     return names
 
 
+def _load_cohort(paths: list[Path]) -> Any:
+    """One `BpDataset` of a cohort's parts (`BpDataset.concat`): they must share the noise
+    and the seed; the ``cohort`` entry of the whole names its subjects, noise and seed (and
+    ``first_subject`` unless it starts at subject 0).
+
+    Raises
+    ------
+    InputError
+        A part is not a dataset, or the parts differ in noise, seed, spec or share subjects.
+    """
+    import dataclasses
+
+    from bcg_nodes.core.bp_dataset import BpDataset
+    from bcg_nodes.core.errors import InputError
+
+    parts = [BpDataset.load(p) for p in paths]
+    if len(parts) == 1:
+        return parts[0]
+    kinds = {
+        ((p.spec.get('cohort') or {}).get('noise'), (p.spec.get('cohort') or {}).get('seed'))
+        for p in parts
+    }
+    if len(kinds) != 1 or None in next(iter(kinds)):
+        raise InputError(
+            'the datasets are not parts of one cohort (bcg estimate simulate with one --noise '
+            f'and --seed): noise, seed {sorted(map(str, kinds))}'
+        )
+    noise, seed = kinds.pop()
+    bare = [
+        dataclasses.replace(p, spec={k: v for k, v in p.spec.items() if k != 'cohort'})
+        for p in parts
+    ]
+    whole = BpDataset.concat(bare)
+    ids = sorted(d.subject_id for d in whole.draws)
+    cohort: dict[str, Any] = {'subjects': len(ids), 'noise': noise, 'seed': seed}
+    if ids[0] or ids != list(range(ids[0], ids[0] + len(ids))):
+        cohort['subject_ids'] = [ids[0], ids[-1]]
+    return dataclasses.replace(whole, spec={**whole.spec, 'cohort': cohort})
+
+
 def run_train(args: argparse.Namespace) -> int:
     """``bcg estimate train``: one ridge bundle per sensor, saved together as one JSON."""
     import bcg_msgs_py as bm
     from bcg_nodes.cli.common import EXIT_OK
     from bcg_nodes.core import bp_estimator
-    from bcg_nodes.core.bp_dataset import BpDataset
     from bcg_nodes.core.units import pa_to_mmhg
 
     estimates = _estimates(args.estimates)
-    out = bm.check_file_output(args.out, [args.dataset], overwrite=args.overwrite)
-    ds = BpDataset.load(args.dataset)
+    out = bm.check_file_output(args.out, args.dataset, overwrite=args.overwrite)
+    ds = _load_cohort(args.dataset)
     sensors = bp_estimator.SENSORS if args.sensor == 'all' else (args.sensor,)
-    about = {'dataset': Path(args.dataset).name, 'cohort': ds.spec.get('cohort')}
+    about = {'dataset': ', '.join(p.name for p in args.dataset), 'cohort': ds.spec.get('cohort')}
     print(
         f'train: {len(ds.draws)} subjects, {ds.n_beats} beats ({int(ds.valid.sum())} valid) '
-        f'from {args.dataset}; sensors {", ".join(sensors)}; estimates {", ".join(estimates)}',
+        f'from {", ".join(map(str, args.dataset))}; sensors {", ".join(sensors)}; '
+        f'estimates {", ".join(estimates)}',
         file=sys.stderr,
         flush=True,
     )
@@ -379,7 +440,7 @@ def run_train(args: argparse.Namespace) -> int:
             ds, sensor, estimates=estimates, about=about, rng=args.seed
         )
         print(f'train: {sensor} in {time.perf_counter() - t0:.1f} s', file=sys.stderr)
-    bm.check_file_output(out, [args.dataset], overwrite=args.overwrite)
+    bm.check_file_output(out, args.dataset, overwrite=args.overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     bp_estimator.save_bundles(bundles, out, overwrite=args.overwrite)
     print(f'wrote {out} ({out.stat().st_size / 1e3:.0f} kB)', file=sys.stderr)
@@ -390,7 +451,7 @@ def run_train(args: argparse.Namespace) -> int:
     if args.json:
         summary = {
             'out': str(out),
-            'dataset': str(args.dataset),
+            'dataset': [str(p) for p in args.dataset],
             'cohort': about['cohort'],
             'training_beats': {s: b.training.get('n_training_beats') for s, b in bundles.items()},
             'bytes': out.stat().st_size,
