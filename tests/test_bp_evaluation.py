@@ -132,7 +132,7 @@ def test_held_out_refuses_the_training_subjects():
     ev.check_held_out(train, held)  # other subjects: fine
     with pytest.raises(InputError, match='2 of its 2 subjects are in the training set'):
         ev.check_held_out(ds, held)
-    seed = ds.spec['cohort']['seed']
+    seed = ds.spec['run']['seed']
     with pytest.raises(InputError, match=f'seed {seed}'):
         ev.check_held_out(None, held, training={'cohort': {'seed': seed}})
     ev.check_held_out(None, held, training={'cohort': {'seed': seed + 1}})

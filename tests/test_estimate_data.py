@@ -60,7 +60,8 @@ def test_simulate_writes_a_dataset_that_reads_back(cohort) -> None:
     assert summary['valid_beats'] == int(ds.valid.sum()) > 0
     assert set(ds.subject_id.tolist()) == {0, 1, 2}
     assert ds.spec['segment_s'] == 10.0 and ds.spec['interventions']['n_segments'] == 1
-    assert ds.spec['cohort'] == {'subjects': 3, 'noise': 'moderate', 'seed': 7}
+    assert ds.spec['run'] == {'subjects': 3, 'noise': 'moderate', 'seed': 7}
+    assert 'heart_rate_bpm' in ds.spec['cohort']  # the population, not overwritten
     assert summary['speed']['workers'] == 2 and summary['speed']['subjects_per_s'] > 0
     assert '3/3 subjects' in stderr and 'subjects/s' in stderr and 'ETA' in stderr
     assert f'wrote {out}' in stderr
@@ -90,7 +91,7 @@ def test_noise_by_name_or_snr(tmp_path) -> None:
     out = tmp_path / 'snr.npz'
     summary = _simulate(out, '--subjects', 2, '--noise', '25', '--segment-s', 8, '--fs', 200)
     ds = BpDataset.load(out)
-    assert summary['cohort']['noise'] == 'snr 25 dB' == ds.spec['cohort']['noise']
+    assert summary['cohort']['noise'] == 'snr 25 dB' == ds.spec['run']['noise']
     assert ds.spec['fs_hz'] == 200.0 and ds.spec['segment_s'] == 8.0
     assert {n['snr_db'] for n in ds.spec['noise'].values()} == {25.0}
 
@@ -178,7 +179,7 @@ def test_the_shipped_model_names_its_cohort_and_retrains_to_its_structure(cohort
         cohort_meta = bundle.training['cohort']
         assert cohort_meta['noise'] == 'moderate' and cohort_meta['seed'] == 1
         assert cohort_meta['subjects'] == bundle.training['n_subjects'] >= 500
-        assert bundle.training['spec']['cohort'] == cohort_meta
+        assert bundle.training['spec']['run'] == cohort_meta
     out = tmp_path / 'retrained.json'
     done = bcg('estimate', 'train', cohort[0], '--sensor', 'all', '--out', out)
     assert done.returncode == 0, done.stderr

@@ -717,8 +717,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _cohort(spec: dict) -> dict[str, Any]:
     """How a dataset was simulated (``bcg estimate simulate`` records subjects, noise, seed
-    under its spec's ``cohort``), else nothing."""
-    c = spec.get('cohort')
+    under its spec's ``run``, `bp_dataset.RUN_KEY`), else nothing."""
+    c = spec.get('run')
     return {'cohort': c} if isinstance(c, dict) and 'seed' in c else {}
 
 

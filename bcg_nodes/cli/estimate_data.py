@@ -27,8 +27,9 @@ process pool and saves it as one ``.npz`` (`BpDataset.save`, written at a hidden
 and renamed into place when complete). The dataset depends on ``--seed`` only, never on
 ``--workers``. Progress goes to stderr (subjects done / total, subjects/s, ETA); with
 ``--json`` stdout is the summary (subjects, beats, valid beats, the spec's shape, the speed).
-The file's spec gains a ``cohort`` entry naming how it was made (subjects, noise, seed),
-which the trained model's ``training`` metadata carries on.
+The file's spec gains a ``run`` entry (`bp_dataset.RUN_KEY`) naming how it was made
+(subjects, noise, seed), beside its ``cohort`` (the population); the trained model's
+``training`` metadata carries it on as ``cohort``.
 
 ``bcg estimate train DATASET.npz --sensor scale|wrist|both|all --out MODEL.json [--overwrite]
 [--json]`` trains `bcg_nodes.core.bp_estimator.train_ridge` per sensor (``all``: the three)
@@ -237,6 +238,8 @@ def dataset_summary(ds: Any) -> dict[str, Any]:
     and 5-95 % range over the valid beats."""
     import numpy as np
 
+    from bcg_nodes.core.bp_dataset import RUN_KEY
+
     reasons: dict[str, int] = {}
     for r in ds.reason[~ds.valid]:
         reasons[str(r)] = reasons.get(str(r), 0) + 1
@@ -248,7 +251,7 @@ def dataset_summary(ds: Any) -> dict[str, Any]:
             p5, p50, p95 = np.percentile(x, [5, 50, 95])
             targets[k] = {'median': float(p50), 'p5': float(p5), 'p95': float(p95)}
     return {
-        'cohort': spec.get('cohort'),
+        'cohort': spec.get(RUN_KEY),
         'subjects': len(ds.draws),
         'beats': ds.n_beats,
         'valid_beats': int(ds.valid.sum()),
@@ -269,7 +272,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
     import bcg_msgs_py as bm
     from bcg_nodes.cli.common import EXIT_OK
-    from bcg_nodes.core.bp_dataset import _cpu_count, simulate_dataset
+    from bcg_nodes.core.bp_dataset import RUN_KEY, _cpu_count, simulate_dataset
 
     noise_name, noise = parse_noise(args.noise)
     spec = _spec(args, noise)
@@ -296,7 +299,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     cohort: dict[str, Any] = {'subjects': args.subjects, 'noise': noise_name, 'seed': args.seed}
     if args.first_subject:
         cohort['first_subject'] = args.first_subject
-    ds = dataclasses.replace(ds, spec={**ds.spec, 'cohort': cohort})
+    ds = dataclasses.replace(ds, spec={**ds.spec, RUN_KEY: cohort})
     bm.check_file_output(out, overwrite=args.overwrite)  # again: it may have appeared since
     out.parent.mkdir(parents=True, exist_ok=True)
     ds.save(out)
@@ -376,7 +379,7 @@ def _estimates(text: str) -> tuple[str, ...]:
 
 def _load_cohort(paths: list[Path]) -> Any:
     """One `BpDataset` of a cohort's parts (`BpDataset.concat`): they must share the noise
-    and the seed; the ``cohort`` entry of the whole names its subjects, noise and seed (and
+    and the seed; the ``run`` entry of the whole names its subjects, noise and seed (and
     ``first_subject`` unless it starts at subject 0).
 
     Raises
@@ -386,14 +389,14 @@ def _load_cohort(paths: list[Path]) -> Any:
     """
     import dataclasses
 
-    from bcg_nodes.core.bp_dataset import BpDataset
+    from bcg_nodes.core.bp_dataset import RUN_KEY, BpDataset
     from bcg_nodes.core.errors import InputError
 
     parts = [BpDataset.load(p) for p in paths]
     if len(parts) == 1:
         return parts[0]
     kinds = {
-        ((p.spec.get('cohort') or {}).get('noise'), (p.spec.get('cohort') or {}).get('seed'))
+        ((p.spec.get(RUN_KEY) or {}).get('noise'), (p.spec.get(RUN_KEY) or {}).get('seed'))
         for p in parts
     }
     if len(kinds) != 1 or None in next(iter(kinds)):
@@ -403,7 +406,7 @@ def _load_cohort(paths: list[Path]) -> Any:
         )
     noise, seed = kinds.pop()
     bare = [
-        dataclasses.replace(p, spec={k: v for k, v in p.spec.items() if k != 'cohort'})
+        dataclasses.replace(p, spec={k: v for k, v in p.spec.items() if k != RUN_KEY})
         for p in parts
     ]
     whole = BpDataset.concat(bare)
@@ -411,7 +414,7 @@ def _load_cohort(paths: list[Path]) -> Any:
     cohort: dict[str, Any] = {'subjects': len(ids), 'noise': noise, 'seed': seed}
     if ids[0] or ids != list(range(ids[0], ids[0] + len(ids))):
         cohort['subject_ids'] = [ids[0], ids[-1]]
-    return dataclasses.replace(whole, spec={**whole.spec, 'cohort': cohort})
+    return dataclasses.replace(whole, spec={**whole.spec, RUN_KEY: cohort})
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -419,13 +422,14 @@ def run_train(args: argparse.Namespace) -> int:
     import bcg_msgs_py as bm
     from bcg_nodes.cli.common import EXIT_OK
     from bcg_nodes.core import bp_estimator
+    from bcg_nodes.core.bp_dataset import RUN_KEY
     from bcg_nodes.core.units import pa_to_mmhg
 
     estimates = _estimates(args.estimates)
     out = bm.check_file_output(args.out, args.dataset, overwrite=args.overwrite)
     ds = _load_cohort(args.dataset)
     sensors = bp_estimator.SENSORS if args.sensor == 'all' else (args.sensor,)
-    about = {'dataset': ', '.join(p.name for p in args.dataset), 'cohort': ds.spec.get('cohort')}
+    about = {'dataset': ', '.join(p.name for p in args.dataset), 'cohort': ds.spec.get(RUN_KEY)}
     print(
         f'train: {len(ds.draws)} subjects, {ds.n_beats} beats ({int(ds.valid.sum())} valid) '
         f'from {", ".join(map(str, args.dataset))}; sensors {", ".join(sensors)}; '

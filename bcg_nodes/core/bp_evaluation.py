@@ -68,6 +68,7 @@ from bcg_nodes.core.analysis import BeatRecord, analyse
 from bcg_nodes.core.arteries import ArterialParams, ArterialTree
 from bcg_nodes.core.bp_dataset import (
     FEATURES,
+    RUN_KEY,
     BpDataset,
     DatasetSpec,
     Interventions,
@@ -180,7 +181,7 @@ class Beats:
             ds.valid.astype(bool),
             ds.reason.astype(str),
             prints,
-            dict(cohort) if isinstance(cohort := ds.spec.get('cohort'), Mapping) else {},
+            dict(cohort) if isinstance(cohort := ds.spec.get(RUN_KEY), Mapping) else {},
         )
 
     @property
