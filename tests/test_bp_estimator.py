@@ -109,6 +109,24 @@ def test_fit_calibration_kinds() -> None:
         be.fit_calibration(np.array([6.0]), np.array([7.0]), 'gain')
 
 
+@pytest.mark.unit
+def test_two_readings_fit_a_scale_only_when_they_span_enough() -> None:
+    # one reading: offset (PWV) / ratio (PP)
+    assert be.calibration_for('pwv', np.array([7.0]), np.array([8.0]))[2] == 'offset'
+    assert be.calibration_for('pp', np.array([4000.0]), np.array([5000.0]))[2] == 'ratio'
+    # two close readings (reference span 0.4 m/s < MIN_SPAN): the mean offset, not a scale
+    off, scale, kind = be.calibration_for('pwv', np.array([7.0, 7.3]), np.array([8.0, 8.4]))
+    assert kind == 'offset' and scale == 1.0 and math.isclose(off, 1.05)
+    # spanning 3 m/s: offset and scale
+    off, scale, kind = be.calibration_for('pwv', np.array([6.0, 8.0]), np.array([6.5, 9.5]))
+    assert kind == 'offset_scale' and math.isclose(scale, 1.5)
+    # a scale beyond SCALE_LIMITS is not believed
+    off, scale, kind = be.calibration_for('pwv', np.array([7.0, 7.2]), np.array([6.0, 9.0]))
+    assert kind == 'offset' and scale == 1.0
+    with pytest.raises(ParameterError, match='not calibrated'):
+        be.calibration_for('ppa', np.array([1.2]), np.array([1.3]))
+
+
 # --- the ridge estimator --------------------------------------------------------------------
 
 

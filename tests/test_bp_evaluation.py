@@ -76,13 +76,19 @@ def test_one_reading_removes_a_per_person_offset_and_gain():
 @pytest.mark.unit
 def test_two_readings_fit_offset_and_scale_exactly_when_linear():
     rows = _rows(noise=0.0)
-    raw = dict(rows.raw)
+    raw, truth = dict(rows.raw), dict(rows.truth)
     subj = rows.subject
-    raw['pwv'] = 2.0 + (1.0 + 0.1 * subj) * rows.truth['pwv']  # per-person line, no noise
-    lin = ev.Rows(**{**rows.__dict__, 'raw': raw})
+    # the second segment 3 m/s faster: the readings span more than MIN_SPAN (2 m/s)
+    truth['pwv'] = rows.truth['pwv'] + 3.0 * rows.segment
+    raw['pwv'] = 2.0 + (1.0 + 0.1 * subj) * truth['pwv']  # per-person line, no noise
+    lin = ev.Rows(**{**rows.__dict__, 'raw': raw, 'truth': truth})
     res = ev.evaluate_rows(lin, ev.READING_BEATS)
     assert res['modes']['two_readings']['pwv']['mae'] < 1e-9
     assert res['modes']['one_reading']['pwv']['mae'] > 0.1  # an offset cannot fit a slope
+    # readings closer than MIN_SPAN: the mean offset of both, not a scale fitted to noise
+    close = ev.Rows(**{**rows.__dict__, 'raw': {**raw, 'pwv': rows.truth['pwv'] + 1.0}})
+    res = ev.evaluate_rows(close, ev.READING_BEATS)
+    assert res['modes']['two_readings']['pwv']['mae'] < 1e-9
 
 
 @pytest.mark.unit

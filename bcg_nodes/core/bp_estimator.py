@@ -29,7 +29,8 @@ DBP level is not in the waves: DBP is invalid until a reading calibrates it
 tonometer's PWV or PTT, at a time on the beats' clock) is set beside the raw estimates of
 the valid beats within ``window_s`` around it (their mean). One reading gives an offset for
 PWV and PTT and a ratio for PP (an unknown body acts on the amplitudes as a gain); two or
-more give offset and scale (:func:`fit_calibration`). Then
+more whose references differ enough (:data:`MIN_SPAN`) give offset and scale
+(:func:`calibration_for`). Then
 
 * ``dbp`` is the latest reading's DBP (held: its SD :data:`DBP_HOLD_SD`, the training
   population's within-person DBP change),
@@ -73,6 +74,10 @@ from bcg_nodes.core.units import mmhg_to_pa, pressure_unit, to_pa
 
 __all__ = [
     'CALIBRATION_KINDS',
+    'MAX_REDUCED_CHI2',
+    'MIN_SPAN',
+    'ONE_READING',
+    'SCALE_LIMITS',
     'DATASET_TARGETS',
     'DBP_HOLD_SD',
     'ESTIMATES',
@@ -85,6 +90,7 @@ __all__ = [
     'Reading',
     'RidgeBundle',
     'as_arrays',
+    'calibration_for',
     'estimate_beats',
     'fit_calibration',
     'load_bundles',
@@ -124,8 +130,21 @@ DBP_HOLD_SD = mmhg_to_pa(4.2)
 SHIPPED_MODEL = Path(__file__).resolve().parent.parent / 'models' / 'bp_ridge.json'
 """The trained ridge estimators the product ships (one per sensor)."""
 
+ONE_READING: dict[str, str] = {'pwv': 'offset', 'ptt': 'offset', 'pp': 'ratio'}
+"""The calibration of each calibrated raw estimate from one reading (or several that do not
+span :data:`MIN_SPAN`): PPA and the levels are not calibrated this way."""
+MIN_SPAN: dict[str, float] = {'pwv': 2.0, 'ptt': 0.02, 'pp': mmhg_to_pa(15.0)}
+"""The least spread of the readings' reference values (m/s, s, Pa) for which two or more
+readings fit offset *and* scale; below it the fitted scale is mostly the raw estimates' noise
+(with a scale from any two differing readings, the evaluation's two-reading PWV MAE was
+about 3 m/s against 0.7 m/s from one reading)."""
+SCALE_LIMITS = (0.5, 2.0)
+"""A fitted scale outside these is not believed: the one-reading kind is used instead."""
+MAX_REDUCED_CHI2 = 100.0
+"""The model-based estimator's limit on an inversion's reduced chi-square (see
+:class:`BpEstimator`)."""
+
 _SIGNALS = {'scale': ('scale',), 'wrist': ('wrist',), 'both': ('scale', 'wrist')}
-_ONE_READING = {'pwv': 'offset', 'ptt': 'offset', 'pp': 'ratio'}
 _BUNDLE_FORMAT = 'limb-bcg bp ridge bundles'
 _MAX_JSON_BYTES = 50_000_000
 _HISTORY_CAP = 4096  # raw estimates kept at most, whatever history_s says
@@ -321,6 +340,32 @@ def fit_calibration(raw: np.ndarray, reference: np.ndarray, kind: str) -> tuple[
         raise InputError('offset_scale calibration: the readings have the same raw estimate')
     scale = float(dx @ (y - y.mean())) / float(dx @ dx)
     return float(y.mean() - scale * x.mean()), scale
+
+
+def calibration_for(name: str, raw: np.ndarray, reference: np.ndarray) -> tuple[float, float, str]:
+    """The calibration of estimate ``name`` from readings: ``(offset, scale, kind)``.
+
+    One reading: :data:`ONE_READING`'s kind. Two or more: offset and scale when their
+    references span :data:`MIN_SPAN` and the scale is within :data:`SCALE_LIMITS`, else the
+    one-reading kind over all of them. The rule of :class:`BpEstimator` and of the
+    evaluation (`bp_evaluation`).
+
+    Raises
+    ------
+    InputError, ParameterError
+        As :func:`fit_calibration`; ``name`` not calibrated this way.
+    """
+    if name not in ONE_READING:
+        raise ParameterError(f'{name!r} is not calibrated from readings ({", ".join(ONE_READING)})')
+    x = np.asarray(raw, dtype=float).ravel()
+    y = np.asarray(reference, dtype=float).ravel()
+    if x.size >= 2 and np.ptp(y) >= MIN_SPAN[name] and np.ptp(x) > 0:
+        offset, scale = fit_calibration(x, y, 'offset_scale')
+        if SCALE_LIMITS[0] <= scale <= SCALE_LIMITS[1]:
+            return offset, scale, 'offset_scale'
+    kind = ONE_READING[name]
+    offset, scale = fit_calibration(x, y, kind)
+    return offset, scale, kind
 
 
 # --- the trained data-driven estimator --------------------------------------------------------
@@ -535,7 +580,7 @@ class BpEstimator:
         ensemble_beats: int = 10,
         readings: Sequence[Reading] = (),
         history_s: float = 120.0,
-        max_reduced_chi2: float = 100.0,
+        max_reduced_chi2: float = MAX_REDUCED_CHI2,
     ) -> None:
         if estimator not in ESTIMATORS:
             raise ParameterError(f'estimator {estimator!r}: choose from {ESTIMATORS}')
@@ -724,10 +769,7 @@ class BpEstimator:
             if not pairs:
                 continue
             raw, ref = np.array(pairs).T
-            kind = _ONE_READING[name]
-            if len(pairs) >= 2 and np.ptp(raw) > 0:
-                kind = 'offset_scale'
-            offset, scale = fit_calibration(raw, ref, kind)
+            offset, scale, _ = calibration_for(name, raw, ref)
             self._calibration[name] = (offset, scale, len(pairs))
         cuffs = [a.reading for a in self._applied if math.isfinite(a.reading.dbp)]
         if cuffs:

@@ -114,9 +114,9 @@ EVALUATED = ('pwv', 'ptt', 'pp', 'ppa', 'dbp', 'mbp', 'sbp')
 RAW = ('pwv', 'ptt', 'pp', 'ppa')
 """The estimates the waves carry (the rest need a cuff reading)."""
 MODES = ('population', 'one_reading', 'two_readings')
-CALIBRATION = {'pwv': 'offset', 'ptt': 'offset', 'pp': 'ratio'}
+CALIBRATION = be.ONE_READING
 """One-reading calibration of the raw estimates the estimator calibrates (two readings:
-``'offset_scale'``); PPA stays as estimated."""
+`bp_estimator.calibration_for`); PPA stays as estimated."""
 READING_BEATS = 10
 """Valid beats (ridge) behind one calibration reading; the model's reading is one ensemble."""
 _MAX_REASONS = 8
@@ -435,6 +435,7 @@ def invert_rows(
             body_prior=body_prior,
             signals=SIGNAL_SETS[sensor],
             n_draws=n_draws,
+            max_reduced_chi2=be.MAX_REDUCED_CHI2,
             rng=seed,
         )
         for k in ('pwv', 'pp', 'ptt'):
@@ -492,8 +493,8 @@ def calibrated(
     Population: the raw estimates; DBP, MBP, SBP not valid (not in the waves). Calibrated
     (as :class:`~bcg_nodes.core.bp_estimator.BpEstimator` does): per subject, each raw
     estimate's reading value (the mean over the reading's valid rows) against the reading's
-    truth (:func:`~bcg_nodes.core.bp_estimator.fit_calibration`: :data:`CALIBRATION` for one
-    reading, ``'offset_scale'`` for two when their raw values differ), applied to all its
+    truth (:func:`~bcg_nodes.core.bp_estimator.calibration_for`: :data:`CALIBRATION` for one
+    reading, offset and scale for two whose truths span its ``MIN_SPAN``), applied to all its
     rows; PPA as estimated; DBP the latest reading's, SBP = DBP + PP, MBP = DBP + form factor
     x PP. A subject without the reading(s) the mode needs has no valid calibrated row.
     """
@@ -522,11 +523,8 @@ def calibrated(
                     ref_r.append(float(rows.truth[k][r].mean()))
             if len(raw_r) < len(readings):
                 continue
-            kind = CALIBRATION[k]
-            if len(raw_r) >= 2 and np.ptp(raw_r) > 0:
-                kind = 'offset_scale'
             try:
-                offset, scale = be.fit_calibration(np.array(raw_r), np.array(ref_r), kind)
+                offset, scale, _ = be.calibration_for(k, np.array(raw_r), np.array(ref_r))
             except (InputError, ParameterError):
                 continue
             value[k][own] = offset + scale * rows.raw[k][own]
