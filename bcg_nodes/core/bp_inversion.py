@@ -25,7 +25,8 @@ evaluation ~1.5 ms). Its physiological quantities:
   0.609 / 0.870 um = 0.700, J 0.699, for a PP ratio of 0.700). But the refit also moves the
   wave times by up to ~1 ms, and the times' sensitivity to PWV is only a few ms per m/s: a
   pure-gain PP (one PP node) turned 7.8 m/s at 45 mmHg into 8.8 m/s. So PP is a grid axis
-  too (interpolated linearly in log PP; beyond the axis, a gain on the end node). Its
+  too (interpolated linearly in log PP; beyond the axis, a gain on the end node, and an
+  estimate there is flagged invalid, see below). Its
   nodes must be dense where the generator changes regime: at 7 m/s, 70 bpm `fit_subject`
   lowers the beds' compliance from x1.57 (30 mmHg) to its bound x0.1 (37.5 mmHg; PPA 1.33
   -> 1.21), and beyond that raises the stroke volume, so a 30-45 mmHg interval put the
@@ -40,15 +41,21 @@ evaluation ~1.5 ms). Its physiological quantities:
 
 Library and interpolation
 -------------------------
-Building a beat (``fit_subject``) costs ~1.2 s, an evaluation of the body ~1.5 ms. So
+Building a beat (``fit_subject``) costs ~0.3 s, an evaluation of the body ~1.5 ms. So
 :class:`BeatLibrary` builds each grid node (PWV x PP x HR) once and keeps the force's Fourier
 coefficients; for a body it evaluates the node features once (cached per body) and
 interpolates them between nodes: a cubic spline along PWV (linear when the axis has < 4
-points), linearly along log PP and HR. (A tree of 5 m/s cannot reach 50 mmHg at 70 mmHg
-DBP: the default PP axis stops at 40 mmHg.) Inversion then never builds a beat. The features of one
-sensor: the wave times after the onset (s) and the log of the wave-to-wave amplitudes
-(scale I-J, J-K; wrist J-K, K-L), weighted by a per-beat noise (:class:`FeatureNoise`,
-divided by sqrt(n) for an ensemble of n beats).
+points), linearly along log PP and HR. Inversion then never builds a beat. The default axes
+(PWV 5-12.5 m/s x 6, PP 25-60 mmHg x 8 (:data:`DEFAULT_PP`), HR 55-85 bpm x 3 at 70 mmHg
+DBP: 144 nodes, ~40 s) cover an older subject's PP: with the axis stopping at 40 mmHg, the
+sample bag ``bags/representative`` (9.5 m/s, 118/64 mmHg: PP 55 mmHg, 72 bpm) read
+11.6 m/s (wrist) / 11.9 m/s (scale) with PP extrapolated as a gain; with the axis to
+55 mmHg, 9.5 / 9.4 m/s (the DBP of 64 vs 70 mmHg and the HR of 72 bpm moved it < 0.1 m/s).
+A node the tree cannot reach (12 of the 144: 5 m/s from 50 mmHg and at 45 mmHg / 70 bpm,
+6.5 m/s at 60 mmHg from 70 bpm) is left unbuilt and filled from its nearest built PP node
+as a gain. The features of one sensor: the wave times after the onset (s) and the log of
+the wave-to-wave amplitudes (scale I-J, J-K; wrist J-K, K-L), weighted by a per-beat noise
+(:class:`FeatureNoise`, divided by sqrt(n) for an ensemble of n beats).
 
 Estimation
 ----------
@@ -60,6 +67,11 @@ the body's 17 parameters are drawn (each x U(1 - spread, 1 + spread), default ±
 around the given body or Table 1), the fit is repeated per draw, and the estimate is the
 mixture's mean, its SD the within-draw variance plus the spread over draws, its interval
 the central 95 % of the mixture.
+
+An estimate is flagged invalid (the reason naming the value and the range) when its HR
+lies outside the library's, its PWV at a grid end, its PP beyond the PP axis (extrapolated
+as a gain, which moves the wave times and biases PWV), next to an unbuilt node, or its
+reduced chi-square above the limit.
 """
 
 from __future__ import annotations
@@ -86,11 +98,12 @@ from bcg_nodes.core.errors import InputError, ParameterError
 from bcg_nodes.core.onsets import detect_onsets
 from bcg_nodes.core.propagation import propagate_periodic
 from bcg_nodes.core.subject import Subject, fit_subject
-from bcg_nodes.core.units import mmhg_to_pa
+from bcg_nodes.core.units import mmhg_to_pa, pa_to_mmhg
 from bcg_nodes.core.waves import SignalResult
 
 __all__ = [
     'BODY_PRIORS',
+    'DEFAULT_PP',
     'FEATURES',
     'SENSORS',
     'BeatLibrary',
@@ -115,6 +128,9 @@ SENSORS: dict[str, tuple[str, ...]] = {
 }
 BODY_PRIORS = ('table1', 'marginalise')
 _MODEL_UNIT = {'scale': 1e6, 'wrist': 1e3}  # _Beat.response gives um and mm/s^2
+#: The default library's PP axis, Pa: 25-60 mmHg every 5 (dense where the generator changes
+#: regime, module docstring); a 5 m/s tree reaches only 45 mmHg at 70 mmHg DBP (unbuilt nodes).
+DEFAULT_PP: tuple[float, ...] = tuple(mmhg_to_pa(v) for v in range(25, 61, 5))
 _PP_REF = mmhg_to_pa(40.0)
 _DBP = mmhg_to_pa(70.0)
 _LPP_REF = math.log(_PP_REF)
@@ -199,7 +215,7 @@ def typical_waves(
     dbp: float = _DBP,
     fs: float = 1000.0,
 ) -> dict[str, SignalResult]:
-    """The typical beat's waves for a parameter set (builds the beat: ~1.2 s).
+    """The typical beat's waves for a parameter set (builds the beat: ~0.3 s).
 
     Parameters
     ----------
@@ -258,15 +274,19 @@ def _sigma(signals: Sequence[str], noise: FeatureNoise, n_beats: int) -> NDArray
 class BeatLibrary:
     """Typical beats on a PWV x PP x HR grid; features interpolated between nodes.
 
-    Build with :meth:`build` (one ``fit_subject`` per node, ~1.2 s each). ``beats[i][j][k]``
-    is the beat at ``pwv[i]``, ``pp[j]``, ``heart_rate_bpm[k]``. An axis of one value is not
-    interpolated: a one-HR library serves beats within `hr_tolerance` bpm of it.
+    Build with :meth:`build` (one ``fit_subject`` per node, ~0.3 s each). ``beats[i][j][k]``
+    is the beat at ``pwv[i]``, ``pp[j]``, ``heart_rate_bpm[k]``, or None where the tree
+    cannot reach that PP (a compliant slow aorta at a high PP): such a node is *unbuilt*,
+    its features are the nearest built PP node's of the same PWV and HR with PP as a gain
+    (so the interpolation stays defined), and :func:`invert` flags an estimate in a cell
+    that touches it. An axis of one value is not interpolated: a one-HR library serves
+    beats within `hr_tolerance` bpm of it.
     """
 
     pwv: NDArray[np.float64]
     pp: NDArray[np.float64]
     heart_rate_bpm: NDArray[np.float64]
-    beats: list[list[list[_Beat]]]
+    beats: list[list[list[_Beat | None]]]
     hr_tolerance: float = 2.5
     _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
@@ -274,7 +294,7 @@ class BeatLibrary:
     def build(
         cls,
         pwv: Sequence[float] = (5.0, 6.5, 8.0, 9.5, 11.0, 12.5),
-        pp: Sequence[float] = tuple(mmhg_to_pa(v) for v in (25.0, 30.0, 35.0, 40.0)),
+        pp: Sequence[float] = DEFAULT_PP,
         heart_rate_bpm: Sequence[float] = (55.0, 70.0, 85.0),
         *,
         dbp: float = _DBP,
@@ -283,10 +303,15 @@ class BeatLibrary:
     ) -> BeatLibrary:
         """Build every node (PWV m/s >= 2 values; PP Pa, HR bpm >= 1; ascending; DBP Pa; fs Hz).
 
+        A node the tree cannot reach (`fit_subject` raises) is left unbuilt (None, see the
+        class docstring) rather than failing the build: at the default axes a 5 m/s tree
+        cannot reach 50 mmHg, and an axis cut to what every PWV reaches would bias every
+        higher PP (module docstring).
+
         Raises
         ------
         ParameterError
-            On a bad axis, or a node the tree cannot reach (`fit_subject`'s message).
+            On a bad axis, or a (PWV, HR) at which the tree reaches no PP of the axis.
         """
         axes = []
         for name, values, least in (
@@ -305,19 +330,43 @@ class BeatLibrary:
                     f'{name} must be >= {least} finite ascending values, got {values!r}'
                 )
             axes.append(a)
-        beats = [[[_beat(p, q, h, dbp, fs) for h in axes[2]] for q in axes[1]] for p in axes[0]]
+        beats = [
+            [[_reachable_beat(p, q, h, dbp, fs) for h in axes[2]] for q in axes[1]] for p in axes[0]
+        ]
+        for i, p in enumerate(axes[0]):
+            for k, h in enumerate(axes[2]):
+                if all(plane[k] is None for plane in beats[i]):
+                    raise ParameterError(
+                        f'the tree reaches none of PP {_mmhg_range(axes[1])} mmHg at '
+                        f'{p:g} m/s, {h:g} bpm, DBP {pa_to_mmhg(dbp):g} mmHg'
+                    )
         return cls(axes[0], axes[1], axes[2], beats, hr_tolerance)
+
+    @property
+    def built(self) -> NDArray[np.bool_]:
+        """Which nodes were built, shape (n_pwv, n_pp, n_hr) (False: the tree cannot reach)."""
+        return np.array([[[b is not None for b in row] for row in plane] for plane in self.beats])
 
     def node_features(self, body: BodyParams, signals: Sequence[str]) -> NDArray[np.float64]:
         """Features at every node, shape (n_pwv, n_pp, n_hr, n_features); cached per body."""
         key = (body, tuple(signals))
         if key not in self._cache:
-            self._cache[key] = np.array(
+            n = len(_is_log(signals))
+            nodes = np.array(
                 [
-                    [[_features(_signal_waves(b, body), signals) for b in row] for row in plane]
+                    [
+                        [
+                            _features(_signal_waves(b, body), signals)
+                            if b is not None
+                            else np.full(n, math.nan)
+                            for b in row
+                        ]
+                        for row in plane
+                    ]
                     for plane in self.beats
                 ]
             )
+            self._cache[key] = _fill_unbuilt(nodes, self.built, np.log(self.pp), _is_log(signals))
         return self._cache[key]
 
     def model(self, body: BodyParams, signals: Sequence[str]) -> _Model:
@@ -326,6 +375,28 @@ class BeatLibrary:
         if key not in self._cache:
             self._cache[key] = _Model(self, self.node_features(body, signals), signals)
         return self._cache[key]
+
+    def covers_pp(self, pp: float) -> bool:
+        """Whether a PP (Pa) lies on the library's PP axis (beyond it PP is only a gain)."""
+        return bool(self.pp[0] <= pp <= self.pp[-1])
+
+    def unbuilt_near(self, pwv: float, pp: float, hr: float) -> tuple[float, float, float] | None:
+        """An unbuilt node (PWV m/s, PP Pa, HR bpm) among those bracketing the point, or None."""
+        built = self.built
+        corners = [
+            sorted({a, b})
+            for a, b, _ in (
+                _linear(self.pwv, pwv),
+                _linear(np.log(self.pp), math.log(pp)),
+                _linear(self.heart_rate_bpm, hr),
+            )
+        ]
+        for i in corners[0]:
+            for j in corners[1]:
+                for k in corners[2]:
+                    if not built[i, j, k]:
+                        return float(self.pwv[i]), float(self.pp[j]), float(self.heart_rate_bpm[k])
+        return None
 
     def covers_heart_rate(self, hr: float) -> bool:
         """Whether the library serves a beat at this HR (bpm)."""
@@ -338,6 +409,35 @@ class BeatLibrary:
     def outlet_distance(self) -> float:
         """Root -> outlet path length, m (PTT = distance / PWV)."""
         return ArterialTree(ArterialParams(aortic_pwv=float(self.pwv[0]))).site_distance(_OUTLET)
+
+
+def _reachable_beat(pwv: float, pp: float, hr: float, dbp: float, fs: float) -> _Beat | None:
+    """The node's beat, or None if the tree cannot reach these levels (`fit_subject`)."""
+    try:
+        return _beat(pwv, pp, hr, dbp, fs)
+    except ParameterError:
+        return None
+
+
+def _fill_unbuilt(
+    nodes: NDArray[np.float64],
+    built: NDArray[np.bool_],
+    log_pp: NDArray[np.float64],
+    is_log: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """Node features (n_pwv, n_pp, n_hr, n_features) with each unbuilt node set to the nearest
+    built PP node's of its PWV and HR, the log amplitudes offset by the log PP ratio (gain)."""
+    out = nodes.copy()
+    for i, j, k in zip(*np.nonzero(~built)):
+        have = np.nonzero(built[i, :, k])[0]
+        src = int(have[np.argmin(np.abs(log_pp[have] - log_pp[j]))])
+        out[i, j, k] = nodes[i, src, k] + is_log * (log_pp[j] - log_pp[src])
+    return out
+
+
+def _mmhg_range(pp: NDArray[np.float64]) -> str:
+    """'25-60' (mmHg) of a PP axis in Pa."""
+    return f'{pa_to_mmhg(float(pp[0])):.4g}-{pa_to_mmhg(float(pp[-1])):.4g}'
 
 
 def _linear(axis: NDArray[np.float64], x: float) -> tuple[int, int, float]:
@@ -648,6 +748,17 @@ def invert(
         reason = (
             f'PWV {estimate["pwv"]:.2f} m/s at the grid edge '
             f'({library.pwv[0]:g}-{library.pwv[-1]:g} m/s)'
+        )
+    elif not library.covers_pp(estimate['pp']):
+        reason = (
+            f"PP {pa_to_mmhg(estimate['pp']):.1f} mmHg beyond the library's PP axis "
+            f'({_mmhg_range(library.pp)} mmHg): PP extrapolated as a gain, PWV biased'
+        )
+    elif hole := library.unbuilt_near(estimate['pwv'], estimate['pp'], obs.heart_rate_bpm):
+        reason = (
+            f'PWV {estimate["pwv"]:.2f} m/s, PP {pa_to_mmhg(estimate["pp"]):.1f} mmHg next to '
+            f'a node the tree cannot reach ({hole[0]:g} m/s, {pa_to_mmhg(hole[1]):.4g} mmHg, '
+            f'{hole[2]:g} bpm: PP extrapolated as a gain there)'
         )
     elif residual > max_reduced_chi2:
         reason = f'poor fit: reduced chi-square {residual:.1f} > {max_reduced_chi2:g}'
