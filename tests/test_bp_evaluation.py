@@ -227,3 +227,20 @@ def test_mimic_beats_carry_the_real_pressure_and_the_tree_pwv():
     pp = beats.truth['pp'][beats.valid]
     assert mmhg_to_pa(20) < np.median(pp) < mmhg_to_pa(120)
     assert np.std(pp) > mmhg_to_pa(0.5)  # real beat-to-beat variation
+
+
+@pytest.mark.unit
+def test_ensemble_rows_average_the_models_ensembles():
+    rows = _rows(n_subjects=2, per_segment=25)
+    rows.valid['pwv'][3] = False
+    ens = ev.ensemble_rows(rows, 10)
+    groups = ev.ensembles(rows.subject, rows.segment, rows.valid['pwv'], 10)
+    assert ens.n == len(groups) and ens.n_beats.tolist() == [g[2].size for g in groups]
+    assert 3 not in groups[0][2] and groups[0][2].size == 10  # the invalid beat skipped
+    for i, (_, _, idx) in enumerate(groups):
+        assert math.isclose(ens.truth['pwv'][i], rows.truth['pwv'][idx].mean())
+        assert math.isclose(ens.raw['pwv'][i], rows.raw['pwv'][idx].mean())
+    # per-beat noise averages out: the ensembles' within-subject trend is the closer one
+    beat = ev.evaluate_rows(rows, ev.READING_BEATS)['modes']['population']['pwv']
+    mean = ev.evaluate_rows(ens, 1)['modes']['population']['pwv']
+    assert mean['trend_r'] >= beat['trend_r']

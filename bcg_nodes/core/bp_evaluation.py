@@ -97,6 +97,8 @@ __all__ = [
     'calibrated',
     'check_held_out',
     'check_targets',
+    'ensemble_rows',
+    'ensembles',
     'evaluate',
     'identifiability_table',
     'invert_rows',
@@ -114,6 +116,9 @@ EVALUATED = ('pwv', 'ptt', 'pp', 'ppa', 'dbp', 'mbp', 'sbp')
 RAW = ('pwv', 'ptt', 'pp', 'ppa')
 """The estimates the waves carry (the rest need a cuff reading)."""
 MODES = ('population', 'one_reading', 'two_readings')
+REPORTED = ('ridge', 'ridge_ensemble', 'model')
+"""The rows of the report: the ridge per beat, the ridge's beats averaged over the model's
+ensembles (:func:`ensemble_rows`: the same 10 beats, so trends compare), the model."""
 CALIBRATION = be.ONE_READING
 """One-reading calibration of the raw estimates the estimator calibrates (two readings:
 `bp_estimator.calibration_for`); PPA stays as estimated."""
@@ -390,6 +395,52 @@ def _order(subject: np.ndarray, segment: np.ndarray) -> np.ndarray:
     return out
 
 
+def ensembles(
+    subject: np.ndarray, segment: np.ndarray, valid: np.ndarray, size: int
+) -> list[tuple[int, int, np.ndarray]]:
+    """``(subject, segment, indices)`` of each ensemble: ``size`` consecutive valid rows of
+    one segment (a last part of at least half that many too), in subject, segment order."""
+    groups = []
+    for s in np.unique(subject):
+        for g in np.unique(segment[subject == s]):
+            idx = np.flatnonzero((subject == s) & (segment == g) & valid)
+            for a in range(0, idx.size, size):
+                part = idx[a : a + size]
+                if part.size * 2 >= size:
+                    groups.append((int(s), int(g), part))
+    return groups
+
+
+def ensemble_rows(rows: Rows, size: int) -> Rows:
+    """Per-beat rows averaged over :func:`ensembles` of ``size`` valid-PWV beats: each
+    estimate and truth the mean of its valid beats (an estimate valid where at least half
+    of them are), so a per-beat estimator is scored on the model's footing (its trend over
+    ensembles, not beats)."""
+    groups = ensembles(rows.subject, rows.segment, rows.valid['pwv'], size)
+    n = len(groups)
+    truth = {k: np.array([float(np.mean(v[g[2]])) for g in groups]) for k, v in rows.truth.items()}
+    raw, valid = {}, {}
+    for k, v in rows.raw.items():
+        ok = rows.valid[k]
+        raw[k] = np.array(
+            [float(np.mean(v[g[2]][ok[g[2]]])) if ok[g[2]].any() else math.nan for g in groups]
+        )
+        valid[k] = np.array([2 * int(ok[g[2]].sum()) >= g[2].size for g in groups], dtype=bool)
+    subject = np.array([g[0] for g in groups], dtype=np.int64)
+    segment = np.array([g[1] for g in groups], dtype=np.int64)
+    return Rows(
+        subject,
+        segment,
+        _order(subject, segment),
+        truth,
+        raw,
+        valid,
+        tuple('' for _ in range(n)),
+        np.array([g[2].size for g in groups], dtype=np.int64),
+        rows.form_factor,
+    )
+
+
 def invert_rows(
     library: BeatLibrary,
     beats: Beats,
@@ -411,14 +462,7 @@ def invert_rows(
     """
     if sensor not in SIGNAL_SETS:
         raise ParameterError(f'sensor {sensor!r}: choose from {sorted(SIGNAL_SETS)}')
-    groups = []
-    for s in beats.subjects:
-        for g in np.unique(beats.segment[beats.subject == s]):
-            idx = np.flatnonzero((beats.subject == s) & (beats.segment == g) & beats.valid)
-            for a in range(0, idx.size, ensemble_beats):
-                part = idx[a : a + ensemble_beats]
-                if part.size * 2 >= ensemble_beats:
-                    groups.append((int(s), int(g), part))
+    groups = ensembles(beats.subject, beats.segment, beats.valid, ensemble_beats)
     n = len(groups)
     truth = {k: np.full(n, math.nan) for k in EVALUATED}
     raw = {k: np.full(n, math.nan) for k in RAW}
@@ -641,6 +685,11 @@ def evaluate(
                     )
                     ok = int(rows.valid['pwv'].sum())
                     say(f'{name}: ridge {sensor}: {rows.n} beats, {ok} valid')
+                    entry.setdefault('ridge_ensemble', {})[sensor] = evaluate_rows(
+                        ensemble_rows(rows, ensemble_beats),
+                        1,
+                        _slot(pairs, name, 'ridge_ensemble', sensor),
+                    )
                 else:
                     if library is None or (model_tests is not None and name not in model_tests):
                         continue
@@ -751,7 +800,7 @@ def check_targets(results: Mapping[str, Any], test: str) -> list[dict[str, Any]]
     the value and met / not met (None when it could not be computed)."""
     rows = []
     entry = results['tests'].get(test, {})
-    for est in be.ESTIMATORS:
+    for est in REPORTED:
         for sensor, res in entry.get(est, {}).items():
             for t in TARGETS:
                 v = res['modes']['one_reading'][t.estimate].get(t.statistic)
@@ -1030,10 +1079,10 @@ def render(report: Mapping[str, Any]) -> str:
                 f'== {title}: {name} ({entry["subjects"]} held-out subjects, '
                 f'{entry["beats"]} beats, {entry["valid_beats"]} valid)'
             )
-            for est in be.ESTIMATORS:
+            for est in REPORTED:
                 for sensor, r in entry.get(est, {}).items():
                     c = r['counts']
-                    unit = 'ensembles' if est == 'model' else 'beats'
+                    unit = 'beats' if est == 'ridge' else 'ensembles'
                     lines.append(
                         f'-- {est} / {sensor}: {c["rows"]} {unit}, {c["valid"]} valid, '
                         f'{c["scored_rows"]} scored (readings excluded), {c["subjects"]} subjects'
