@@ -730,7 +730,11 @@ def invert(
     if not (math.isfinite(obs.heart_rate_bpm) and library.covers_heart_rate(obs.heart_rate_bpm)):
         return failed(
             f'heart rate {obs.heart_rate_bpm:.1f} bpm outside the library '
-            f'({hrs[0]:g}-{hrs[-1]:g} bpm)'
+            + (
+                f'({hrs[0]:g} ± {library.hr_tolerance:g} bpm)'
+                if hrs.size == 1
+                else f'({hrs[0]:g}-{hrs[-1]:g} bpm)'
+            )
         )
     fits = [
         _fit(library.model(b, signals), obs.features, sigma, obs.heart_rate_bpm) for b in bodies
