@@ -118,6 +118,8 @@ def test_estimate_measured_beats_as_features_measured_gives_them(model):
         ((SAMPLE, '--model', ROOT / 'tests' / 'data' / 'README.md'), 1, 'not JSON'),
         ((SAMPLE, '--model', TINY), 1, 'not UTF-8 text'),
         (('evaluate', '--test', f'x={SAMPLE}'), 1, 'BP dataset'),
+        ((SAMPLE, '--param', 'k5=900e3'), 2, '--param'),
+        ((SAMPLE, '--estimator', 'model', '--param', 'k5=-1'), 1, 'k5'),
     ],
     ids=[
         'no-form',
@@ -131,6 +133,8 @@ def test_estimate_measured_beats_as_features_measured_gives_them(model):
         'text-not-a-model',
         'binary-not-a-model',
         'not-a-dataset',
+        'body-for-ridge',
+        'negative-body-parameter',
     ],
 )
 def test_errors(args, code, says):

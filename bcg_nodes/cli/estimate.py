@@ -192,6 +192,15 @@ def _bag_arguments(p: argparse.ArgumentParser) -> None:
         help='ridge: the trained bundles (bcg estimate train; default the shipped model)',
     )
     p.add_argument(
+        '--param',
+        action='append',
+        default=[],
+        metavar='NAME=VALUE',
+        help='model: a body parameter of the person in SI units, e.g. the values bcg fit '
+        'gives (k5=900e3, c14=1.2e3; repeatable): the body taken as known (or the centre of '
+        'the marginalised draws) instead of Table 1',
+    )
+    p.add_argument(
         '--body-prior',
         choices=('table1', 'marginalise'),
         default='table1',
@@ -258,6 +267,13 @@ def _estimate_bag(args: argparse.Namespace) -> int:
     if args.model is not None and args.estimator != 'ridge':
         print("bcg estimate: --model is the ridge estimator's (--estimator ridge)", file=sys.stderr)
         return EXIT_USAGE
+    if args.param and args.estimator != 'model':
+        print(
+            "bcg estimate: --param (the person's body) is the model-based estimator's "
+            '(--estimator model)',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
     for path in (args.csv if args.csv != '-' else None, args.png):
         if path:
             bm.check_file_output(path, [args.bag], overwrite=args.overwrite)
@@ -272,7 +288,11 @@ def _estimate_bag(args: argparse.Namespace) -> int:
             )
         kwargs['bundle'] = bundles[args.sensor]
     else:
+        from bcg_nodes.cli.common import model_params
+
         kwargs['body_prior'] = args.body_prior
+        if args.param:
+            kwargs['body'] = model_params(args.param).body
         print('estimate: building the beat library (tens of s)...', file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     estimator = be.BpEstimator(readings=readings, **kwargs)
