@@ -195,3 +195,20 @@ def test_default_library_reads_the_representative_subject() -> None:
     )
     r = bi.invert(obs, cut, heart_rate_bpm=subject.heart_rate_bpm, signals=('wrist',))
     assert not r.valid and "beyond the library's PP axis (25-40 mmHg)" in r.reason, r.reason
+
+
+@pytest.mark.unit
+@pytest.mark.xfail(
+    strict=True,
+    reason='at 11 m/s above ~45 mmHg the scale amplitudes stop scaling with PP (fit_subject: '
+    'compliance at its bound, the stroke volume grows) and its features are not monotone '
+    'between PP nodes: the scale reads (11.0 m/s, 57.5 mmHg) as ~12.4 m/s, 55 mmHg, valid',
+)
+def test_scale_reads_a_stiff_high_pp_subject() -> None:
+    lib = bi.BeatLibrary.build(
+        pwv=(8.0, 9.5, 11.0, 12.5),
+        pp=tuple(mmhg_to_pa(v) for v in (50.0, 55.0, 60.0)),
+        heart_rate_bpm=(HR,),
+    )
+    r = bi.invert(observed(11.0, 57.5), lib, heart_rate_bpm=HR, signals=('scale',))
+    assert not r.valid or abs(r.estimate['pwv'] - 11.0) < 0.3, (r.estimate, r.reason)

@@ -53,9 +53,13 @@ sample bag ``bags/representative`` (9.5 m/s, 118/64 mmHg: PP 55 mmHg, 72 bpm) re
 55 mmHg, 9.5 / 9.4 m/s (the DBP of 64 vs 70 mmHg and the HR of 72 bpm moved it < 0.1 m/s).
 A node the tree cannot reach (12 of the 144: 5 m/s from 50 mmHg and at 45 mmHg / 70 bpm,
 6.5 m/s at 60 mmHg from 70 bpm) is left unbuilt and filled from its nearest built PP node
-as a gain. The features of one sensor: the wave times after the onset (s) and the log of
-the wave-to-wave amplitudes (scale I-J, J-K; wrist J-K, K-L), weighted by a per-beat noise
-(:class:`FeatureNoise`, divided by sqrt(n) for an ensemble of n beats).
+as a gain. Above ~45 mmHg at 11 m/s the scale amplitudes hardly grow with PP (the refit
+raises the stroke volume, the beds' compliance at its bound) and are not monotone between
+PP nodes: the scale reads 11.0 m/s, 57.5 mmHg as 11.5-12.4 m/s (the wrist 11.25), a known
+limit (the strict xfail in the tests). The features of one sensor: the wave times after
+the onset (s) and the log of the wave-to-wave amplitudes (scale I-J, J-K; wrist J-K, K-L),
+weighted by a per-beat noise (:class:`FeatureNoise`, divided by sqrt(n) for an ensemble of
+n beats).
 
 Estimation
 ----------
