@@ -202,6 +202,8 @@ def test_a_reading_added_at_run_time_by_parameter(model_file, beats):
         ('sensor:=elbow', 'sensor must be one of scale, wrist, both'),
         ('model_file:=/nonexistent/model.json', 'model_file'),
         ('ensemble_beats:=0', 'ensemble_beats must be within 1-100'),
+        ("body:=['k5=-1']", 'k5'),
+        ("body:=['k5 900e3']", 'body item takes NAME=VALUE'),
     ],
 )
 def test_bad_parameters_are_one_line(param, says):

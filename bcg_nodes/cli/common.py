@@ -7,8 +7,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bcg_nodes.core.errors import ParameterError
-
 if TYPE_CHECKING:
     from bcg_nodes.core.pipeline import ModelParams
 
@@ -159,16 +157,10 @@ def model_params(pairs: Sequence[str]) -> ModelParams:
     """
     from bcg_nodes.core.aorta import AortaParams
     from bcg_nodes.core.body import BodyParams
+    from bcg_nodes.core.checks import assignments
     from bcg_nodes.core.pipeline import ModelParams
 
     body, aorta = {}, {}
-    for pair in pairs:
-        name, sep, value = pair.partition('=')
-        if not sep:
-            raise ParameterError(f'--param takes NAME=VALUE, got {pair!r}')
-        try:
-            number = float(value)
-        except ValueError:
-            raise ParameterError(f'--param {name}: {value!r} is not a number') from None
+    for name, number in assignments(pairs, '--param').items():
         (aorta if name in ('area_ascending', 'area_descending') else body)[name] = number
     return ModelParams(BodyParams.from_mapping(body), AortaParams(**aorta))

@@ -3,7 +3,7 @@
 Numbers: :func:`positive` (finite, > 0), :func:`in_range` (finite, within bounds) and their
 dataclass forms :func:`positive_fields`, :func:`in_ranges`. Arrays: :func:`frozen_array`
 (a read-only float copy of a given dimension). Random sources: :data:`RngLike` and
-:func:`generator`.
+:func:`generator`. ``NAME=VALUE`` texts: :func:`assignments`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from bcg_nodes.core.errors import InputError, ParameterError
 
 __all__ = [
     'RngLike',
+    'assignments',
     'frozen_array',
     'generator',
     'in_range',
@@ -105,3 +106,24 @@ def frozen_array(x: object, name: str, ndim: int = 1) -> np.ndarray:
 def generator(rng: RngLike) -> np.random.Generator:
     """A Generator from a Generator (itself), a seed, or None (fresh, not reproducible)."""
     return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+
+def assignments(pairs: Any, what: str = '--param') -> dict[str, float]:
+    """``['k5=900e3', 'c14=1.2e3']`` -> ``{'k5': 900e3, 'c14': 1.2e3}`` (numbers, in order).
+
+    Raises
+    ------
+    ParameterError
+        ``"<what> takes NAME=VALUE, got ..."`` or ``"<what> NAME: ... is not a number"``.
+    """
+    out: dict[str, float] = {}
+    for pair in pairs:
+        name, sep, value = str(pair).partition('=')
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f'{what} takes NAME=VALUE, got {pair!r}')
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ParameterError(f'{what} {name}: {value!r} is not a number') from None
+    return out

@@ -11,8 +11,10 @@ and handed to one :class:`~bcg_nodes.core.bp_estimator.BpEstimator`, the core's,
 ``estimator`` (``ridge``: the data-driven regression, ``model``: the model-based inversion,
 whose beat library is built when the node starts: tens of seconds, once per process),
 ``sensor`` (``scale``, ``wrist`` or ``both``), ``model_file`` (ridge: a trained model, ``''``
-the shipped one), ``body_prior`` and ``ensemble_beats`` (model) are read-only: they make the
-estimator. An invalid beat gives an invalid estimate with the reason, never a value.
+the shipped one), ``body`` (model: the person's body parameters as ``NAME=VALUE``, e.g. what
+``bcg fit`` gives; empty: Table 1), ``body_prior`` and ``ensemble_beats`` (model) are
+read-only: they make the estimator. An invalid beat gives an invalid estimate with the
+reason, never a value.
 
 Calibration readings (a cuff's SBP / DBP, a tonometer's PWV or PTT) are the ``readings``
 parameter: one text per reading as :func:`~bcg_nodes.core.bp_estimator.parse_reading`
@@ -40,7 +42,9 @@ from typing import Any
 
 import bcg_msgs_py as bm
 from bcg_nodes.core import bp_estimator as core
+from bcg_nodes.core.body import BodyParams
 from bcg_nodes.core.bp_inversion import BODY_PRIORS
+from bcg_nodes.core.checks import assignments
 from bcg_nodes.core.errors import LimbBcgError, ParameterError
 from bcg_nodes.nodes.common import BcgNode, Param, one_of
 from bcg_nodes.topics import BEATS, BP_ESTIMATE, MEASURED_BEATS, MEASURED_BP_ESTIMATE
@@ -54,6 +58,18 @@ def _readings_check(value: Any) -> str | None:
             core.parse_reading(text)
         except ParameterError as exc:
             return f'item {i}: {exc}'
+    return None
+
+
+def _body(value: Any) -> BodyParams | None:
+    return BodyParams.from_mapping(assignments(value, 'item')) if value else None
+
+
+def _body_check(value: Any) -> str | None:
+    try:
+        _body(value)
+    except LimbBcgError as exc:
+        return str(exc)
     return None
 
 
@@ -100,6 +116,14 @@ class BpEstimatorNode(BcgNode):
                     'model: the body taken as Table 1 (table1) or unknown and marginalised '
                     '(marginalise)',
                     one_of(*BODY_PRIORS),
+                    read_only=True,
+                ),
+                Param(
+                    'body',
+                    [],
+                    "model: the person's body parameters, NAME=VALUE in SI units (e.g. "
+                    "'k5=900e3', what bcg fit gives); empty: Table 1",
+                    _body_check,
                     read_only=True,
                 ),
                 Param(
@@ -166,6 +190,7 @@ class BpEstimatorNode(BcgNode):
                 self.param('estimator'),
                 self.param('sensor'),
                 bundle=bundle,
+                body=_body(self.param('body')),
                 body_prior=self.param('body_prior'),
                 ensemble_beats=self.param('ensemble_beats'),
                 readings=[core.parse_reading(t) for t in self._given],

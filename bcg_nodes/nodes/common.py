@@ -25,7 +25,7 @@ from types import MappingProxyType
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
@@ -172,12 +172,23 @@ class BcgNode(Node):
                 overrides[p.name] = Parameter(p.name, Parameter.Type.DOUBLE, float(given.value))
             descriptor = ParameterDescriptor(description=p.description, read_only=p.read_only)
             try:
-                if p.default == [] and not p.read_only:
+                if p.default == []:
                     # rclpy takes an empty list for a byte array, which refuses strings: a
-                    # string array, its empty default set explicitly (none given)
-                    got = self.declare_parameter(p.name, Parameter.Type.STRING_ARRAY, descriptor)
+                    # string array, its empty default set explicitly (none given), then made
+                    # read-only if it is
+                    writable = ParameterDescriptor(description=p.description)
+                    got = self.declare_parameter(p.name, Parameter.Type.STRING_ARRAY, writable)
                     if got.value is None:
                         self.set_parameters([Parameter(p.name, Parameter.Type.STRING_ARRAY, [])])
+                    if p.read_only:
+                        self.set_descriptor(
+                            p.name,
+                            ParameterDescriptor(
+                                description=p.description,
+                                read_only=True,
+                                type=ParameterType.PARAMETER_STRING_ARRAY,
+                            ),
+                        )
                 else:
                     self.declare_parameter(p.name, p.default, descriptor)
             except InvalidParameterTypeException:

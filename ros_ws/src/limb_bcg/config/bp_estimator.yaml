@@ -5,6 +5,7 @@ bp_estimator:
     estimator: ridge        # ridge (data-driven regression) or model (model-based inversion)
     sensor: wrist           # the BCG read: scale, wrist or both
     model_file: ''          # ridge: a trained model (bcg estimate train); '' = the shipped one
+    body: []                # model: the person's body, e.g. ['k5=900e3'] (bcg fit); [] = Table 1
     body_prior: table1      # model: the body as Table 1 (table1) or unknown (marginalise)
     ensemble_beats: 10      # model: the last valid beats inverted together (1-100)
     readings: []            # calibration readings, e.g. ['t=30,sbp=120,dbp=80,unit=mmHg']
