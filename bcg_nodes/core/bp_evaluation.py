@@ -890,31 +890,32 @@ def quick_cohorts(
 
 
 def quick_library() -> BeatLibrary:
-    """A small beat library for ``--quick`` (30 nodes, ~15 s to build)."""
+    """A small beat library for ``--quick`` (60 nodes, those the trees reach)."""
     return BeatLibrary.build(
         pwv=(4.5, 7.0, 9.5, 12.0, 15.0),
-        pp=tuple(mmhg_to_pa(v) for v in (30.0, 40.0)),
+        pp=tuple(mmhg_to_pa(v) for v in (30.0, 40.0, 50.0, 60.0)),
         heart_rate_bpm=(50.0, 75.0, 100.0),
     )
 
 
 def identifiability_library() -> BeatLibrary:
     """The beat library of :func:`identifiability_table` at its truths
-    (:data:`IDENTIFIABILITY_TRUTHS`, HR 70 bpm): PWV 5-11 m/s x 5, PP 30-40 mmHg x 3 (a
-    5 m/s tree cannot reach 45 mmHg; beyond 40 PP acts as a gain), one HR (15 nodes, ~8 s)."""
+    (:data:`IDENTIFIABILITY_TRUTHS`, HR 70 bpm): PWV 5-11 m/s x 5, PP 30-50 mmHg x 5 (nodes
+    a tree cannot reach are left out), one HR (25 nodes)."""
     return BeatLibrary.build(
         pwv=(5.0, 6.5, 8.0, 9.5, 11.0),
-        pp=tuple(mmhg_to_pa(v) for v in (30.0, 35.0, 40.0)),
+        pp=tuple(mmhg_to_pa(v) for v in (30.0, 35.0, 40.0, 45.0, 50.0)),
         heart_rate_bpm=(70.0,),
     )
 
 
 def full_library() -> BeatLibrary:
-    """The evaluation's beat library: PWV 4.5-15 m/s, PP 30-40 mmHg (a 15 m/s tree cannot
-    reach 25 mmHg; beyond 40 PP acts as a gain), HR 50-110 bpm (120 nodes, ~70 s here)."""
+    """The evaluation's beat library: PWV 4.5-15 m/s, PP 30-80 mmHg every 5 mmHg (nodes a
+    tree cannot reach are left out: a soft tree cannot reach a high PP, a stiff one a low PP;
+    a PP beyond the axis is flagged, not extrapolated), HR 50-110 bpm (440 nodes, minutes)."""
     return BeatLibrary.build(
         pwv=(4.5, 6.0, 7.5, 9.0, 10.5, 12.0, 13.5, 15.0),
-        pp=tuple(mmhg_to_pa(v) for v in (30.0, 35.0, 40.0)),
+        pp=tuple(mmhg_to_pa(v) for v in np.arange(30.0, 80.1, 5.0)),
         heart_rate_bpm=(50.0, 65.0, 80.0, 95.0, 110.0),
     )
 
