@@ -35,7 +35,8 @@ more whose references differ enough (:data:`MIN_SPAN`) give offset and scale
 * ``dbp`` is the latest reading's DBP (held: its SD :data:`DBP_HOLD_SD`, the training
   population's within-person DBP change),
 * ``sbp = dbp + pp`` and ``mbp = dbp + form_factor * pp`` (the form factor is the training
-  cohort's median (MBP - DBP) / PP, else 1/3).
+  cohort's median (MBP - DBP) / PP, the model-based estimator's the shipped bundles', else
+  1/3).
 
 A reading is applied once the beats have passed ``time_s + window_s / 2``; estimates before
 that are uncalibrated (``calibrated=False``). The rule is the same for a live stream and an
@@ -91,6 +92,7 @@ __all__ = [
     'RidgeBundle',
     'as_arrays',
     'calibration_for',
+    'default_form_factor',
     'estimate_beats',
     'fit_calibration',
     'load_bundles',
@@ -515,6 +517,16 @@ def _load_bundles(path: str, _mtime: int) -> dict[str, RidgeBundle]:
     return {str(s): RidgeBundle.from_dict(b) for s, b in data['bundles'].items()}
 
 
+def default_form_factor() -> float:
+    """(MBP - DBP) / PP for an estimator without its own bundle (the model-based one): the
+    shipped bundles' (their training cohort's median), else the textbook 1/3."""
+    try:
+        bundles = load_bundles()
+    except (OSError, InputError):
+        return 1.0 / 3.0
+    return float(np.median([b.form_factor for b in bundles.values()]))
+
+
 @functools.lru_cache(maxsize=1)
 def default_library() -> BeatLibrary:
     """The model-based estimator's default beat library (`BeatLibrary.build`, built once per
@@ -611,7 +623,7 @@ class BpEstimator:
         if bundle is not None and bundle.sensor != sensor:
             raise ParameterError(f'the bundle is for the {bundle.sensor} sensor, not {sensor}')
         self.bundle = bundle
-        self.form_factor = bundle.form_factor if bundle is not None else 1.0 / 3.0
+        self.form_factor = bundle.form_factor if bundle is not None else default_form_factor()
         self._library = library
         self._window: deque[BeatRecord] = deque(maxlen=ensemble_beats)
         self._history: deque[_Raw] = deque(maxlen=_HISTORY_CAP)

@@ -327,7 +327,8 @@ class Rows:
     n_beats : ndarray of int, (n,)
         Beats behind each row.
     form_factor : float
-        (MBP - DBP) / PP of the estimator (the ridge bundle's; 1/3 for the model).
+        (MBP - DBP) / PP of the estimator (the ridge bundle's; the model's
+        `bp_estimator.default_form_factor`).
     """
 
     subject: np.ndarray
@@ -499,6 +500,7 @@ def invert_rows(
         valid,
         tuple(reason),
         n_b,
+        be.default_form_factor(),
     )
     rows = dataclasses.replace(rows, order=_order(rows.subject, rows.segment))
     speed = {
