@@ -229,7 +229,8 @@ def test_a_stopped_node_goes_stale_in_the_monitor_and_a_starved_one_says_so(tmp_
             assert 'no input for' in aorta_status()[1]
 
             def monitor_says() -> dict | None:
-                lines = monitor_out.read_text().splitlines()
+                # complete lines only: the monitor process may be writing the last one
+                lines = monitor_out.read_text().split('\n')[:-1]
                 for line in reversed(lines):
                     snap = json.loads(line)
                     found = [d for d in snap['diagnostics'] if d['name'].endswith('/aorta')]
